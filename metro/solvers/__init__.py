@@ -1,0 +1,1 @@
+"""Every fitted model: plane models, camera models, DLT. No I/O, no global state."""

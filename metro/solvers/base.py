@@ -1,0 +1,156 @@
+"""The model protocol every metro model follows.
+
+A model is a frozen dataclass whose array fields are float64 and read-only. It is built by a
+classmethod ``fit(...)`` that validates, normalises, solves and returns a *new* model with a
+:class:`FitInfo`; failures raise (never a sentinel). ``to_dict``/``from_dict`` carry ``schema``,
+``version`` and full-precision floats, so ``from_dict(to_dict(m)) == m`` exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from metro.errors import SchemaError
+
+
+def frozen_array(x: Any) -> np.ndarray:
+    """A float64 read-only copy of ``x``."""
+    a = np.array(x, dtype=np.float64, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class FitInfo:
+    """Diagnostics of a fit: what it saw, how well posed it was, how well it fits.
+
+    Attributes
+    ----------
+    n_points : int
+        Points used.
+    n_params : int
+        Free parameters of the model.
+    rank : int
+        Numerical rank of the design matrix (== n_params when well posed).
+    condition_number : float
+        Of the normalised design matrix.
+    residual_rms, residual_max : float
+        Of the per-point residual distances, in ``residual_unit``.
+    residual_unit : str
+        ``"mm"`` or ``"px"``.
+    extra : dict
+        Model-specific diagnostics (JSON-serialisable).
+    """
+
+    n_points: int
+    n_params: int
+    rank: int
+    condition_number: float
+    residual_rms: float
+    residual_max: float
+    residual_unit: str
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> FitInfo:
+        check_keys(d, {f.name for f in dataclasses.fields(cls)}, "fit_info")
+        return cls(**d)
+
+
+def check_keys(d: dict, required: set[str], what: str) -> None:
+    """Raise :class:`SchemaError` naming ``required - received``."""
+    missing = required - set(d)
+    if missing:
+        raise SchemaError(f"{what} is missing key(s): {', '.join(sorted(missing))}")
+
+
+def _to_json(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()  # Python floats: json writes repr, which round-trips exactly
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, tuple):
+        return [_to_json(v) for v in value]
+    return value
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """Base of fitted models: array fields, equality, (de)serialisation.
+
+    Subclasses set ``schema`` (e.g. ``"metro.plane_model"``), ``kind`` and ``version`` and list
+    their parameter fields as dataclass fields; ``fit_info`` is always last.
+    """
+
+    schema: ClassVar[str] = "metro.model"
+    kind: ClassVar[str] = "model"
+    version: ClassVar[int] = 1
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray | list) and f.name != "fit_info":
+                object.__setattr__(self, f.name, frozen_array(value))
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        for f in dataclasses.fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray):
+                if not (isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def params_dict(self) -> dict:
+        """The parameters (every field but ``fit_info``) as JSON-ready values."""
+        return {
+            f.name: _to_json(getattr(self, f.name))
+            for f in dataclasses.fields(self)
+            if f.name != "fit_info"
+        }
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict: schema, version, kind, params and fit_info, full precision."""
+        return {
+            "schema": self.schema,
+            "version": self.version,
+            "kind": self.kind,
+            "params": self.params_dict(),
+            "fit_info": None if self.fit_info is None else self.fit_info.to_dict(),
+            **self.describe(),
+        }
+
+    def describe(self) -> dict:
+        """Frames and units; subclasses override. Informational: ignored by ``from_dict``."""
+        return {}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Model:
+        check_keys(d, {"schema", "version", "kind", "params", "fit_info"}, f"{cls.schema} file")
+        if d["schema"] != cls.schema or d["kind"] != cls.kind:
+            raise SchemaError(
+                f"expected schema {cls.schema!r} kind {cls.kind!r}, "
+                f"got {d['schema']!r} kind {d['kind']!r}"
+            )
+        if d["version"] != cls.version:
+            raise SchemaError(f"{cls.schema} version {d['version']} is not known (expected {cls.version})")
+        names = {f.name for f in dataclasses.fields(cls)} - {"fit_info"}
+        check_keys(d["params"], names, f"{cls.schema} params")
+        params = {k: d["params"][k] for k in names}
+        for f in dataclasses.fields(cls):
+            if f.name in params and isinstance(params[f.name], list):
+                params[f.name] = np.array(params[f.name], dtype=np.float64)
+        fit_info = None if d["fit_info"] is None else FitInfo.from_dict(d["fit_info"])
+        return cls(**params, fit_info=fit_info)
