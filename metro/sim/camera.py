@@ -100,3 +100,42 @@ def look_at(eye_mm, target_mm, up_hint=(0.0, -1.0, 0.0)) -> RigidTransform:
     x = np.cross(y, z)
     R = np.column_stack([x, y, z])
     return RigidTransform.from_components(eye, Rotation.from_matrix(R))
+
+
+def undistort_normalized(xy_d: np.ndarray, distortion: np.ndarray, iterations: int = 50) -> np.ndarray:
+    """Invert :func:`distort_normalized` by Newton iteration (converges to ~1e-15 for mild lenses).
+
+    Parameters
+    ----------
+    xy_d : ndarray, shape (n, 2)
+        Distorted normalised coordinates.
+    """
+    xy = xy_d.copy()
+    eps = 1e-7
+    for _ in range(iterations):
+        f = distort_normalized(xy, distortion) - xy_d
+        jx = (distort_normalized(xy + [eps, 0], distortion) - distort_normalized(xy - [eps, 0], distortion)) / (2 * eps)
+        jy = (distort_normalized(xy + [0, eps], distortion) - distort_normalized(xy - [0, eps], distortion)) / (2 * eps)
+        det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
+        step_x = (f[:, 0] * jy[:, 1] - f[:, 1] * jy[:, 0]) / det
+        step_y = (jx[:, 0] * f[:, 1] - jx[:, 1] * f[:, 0]) / det
+        xy = xy - np.column_stack([step_x, step_y])
+        if np.abs(f).max() < 1e-16:
+            break
+    return xy
+
+
+def _backproject_to_plane(self: SimCamera, image_px: np.ndarray, z_mm: float = 0.0) -> np.ndarray:
+    """Intersect the rays of image points with the world plane z = ``z_mm``; returns (n, 2) mm."""
+    image_px = np.asarray(image_px, dtype=float)
+    K = self.camera_matrix
+    y = (image_px[:, 1] - K[1, 2]) / K[1, 1]
+    x = (image_px[:, 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+    xy = undistort_normalized(np.column_stack([x, y]), np.asarray(self.distortion))
+    rays = self.T_world_camera.rotation.apply(np.column_stack([xy, np.ones(len(xy))]))
+    origin = self.T_world_camera.translation
+    lam = (z_mm - origin[2]) / rays[:, 2]
+    return (origin + lam[:, None] * rays)[:, :2]
+
+
+SimCamera.backproject_to_plane = _backproject_to_plane

@@ -1,0 +1,1 @@
+"""Every file format metro reads or writes. Readers name the file and line of every rejection."""

@@ -1,0 +1,63 @@
+"""Model JSON files: ``to_dict`` of a model plus provenance; loading dispatches on schema/kind."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+from metro.errors import InputError, SchemaError
+from metro.io.output import write_json_atomic
+
+# (schema, kind) -> from_dict. Model modules register themselves on import (see _load_registry).
+_READERS: dict[tuple[str, str], Callable] = {}
+
+
+def register(cls) -> type:
+    """Class decorator: make ``load_model`` know ``cls`` by its schema and kind."""
+    _READERS[(cls.schema, cls.kind)] = cls.from_dict
+    return cls
+
+
+def _load_registry() -> None:
+    # Importing the model modules registers their classes; done lazily so `metro --help` is fast.
+    import metro.solvers.plane  # noqa: F401
+    for optional in ("metro.solvers.camera", "metro.solvers.camera_plane", "metro.solvers.dlt"):
+        try:
+            __import__(optional)
+        except ModuleNotFoundError as exc:
+            if exc.name != optional:
+                raise
+
+
+def save_model(path: str | Path, model, provenance: dict, force: bool = False) -> Path:
+    return write_json_atomic(path, {**model.to_dict(), "provenance": provenance}, force)
+
+
+def read_json(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("file not found", path=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read file: {exc}", path=path) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
+
+
+def load_model(path: str | Path):
+    """Read a model JSON written by metro; the class is chosen by its ``schema`` and ``kind``."""
+    d = read_json(path)
+    _load_registry()
+    key = (d.get("schema"), d.get("kind")) if isinstance(d, dict) else (None, None)
+    if key not in _READERS:
+        known = ", ".join(f"{s}/{k}" for s, k in sorted(_READERS))
+        raise InputError(f"not a metro model file (schema/kind {key[0]}/{key[1]}; known: {known})",
+                         path=path)
+    try:
+        return _READERS[key](d)
+    except SchemaError as exc:
+        raise InputError(str(exc), path=path) from None

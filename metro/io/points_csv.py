@@ -1,0 +1,236 @@
+"""Point CSV files: image points (``id,u,v``) and reference / CMM points (``id,x,y,z``).
+
+Readers accept what CMM software really writes: ``#`` comment lines (``# key: value`` kept as
+metadata), ``,`` ``;`` or tab delimiters, any header case, quoted fields, a UTF-8 BOM, and a
+declared unit (``# units: mm|m|in``) converted to mm on reading. Every rejection names the file,
+the line and what was expected.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from metro.errors import InputError
+from metro.points import ROLES, PointSet
+
+# Millimetres per declared unit. Reference files are in mm unless they say otherwise.
+MM_PER_UNIT = {
+    "mm": 1.0,
+    "millimeter": 1.0,
+    "millimetre": 1.0,
+    "m": 1000.0,
+    "meter": 1000.0,
+    "metre": 1000.0,
+    "cm": 10.0,
+    "um": 1e-3,
+    "µm": 1e-3,
+    "in": 25.4,
+    "inch": 25.4,
+    "inches": 25.4,
+}
+UNIT_KEYS = ("units", "unit", "length_unit", "length_units")
+
+
+class _Table:
+    """The parsed rows of a point CSV, with the file line number of each row."""
+
+    def __init__(self, path: Path, header: list[str], rows: list[tuple[int, list[str]]],
+                 metadata: dict[str, str], header_line: int):
+        self.path, self.header, self.rows = path, header, rows
+        self.metadata, self.header_line = metadata, header_line
+        self.col = {name: idx for idx, name in enumerate(header)}
+
+    def require(self, names: tuple[str, ...], kind: str) -> None:
+        missing = [n for n in names if n not in self.col]
+        if missing:
+            raise InputError(
+                f"{kind} file needs column(s) {', '.join(missing)}; header has "
+                f"{', '.join(self.header) or 'nothing'} (expected {','.join(names)})",
+                path=self.path,
+                line=self.header_line,
+            )
+
+    def numbers(self, name: str) -> np.ndarray:
+        idx = self.col[name]
+        out = np.empty(len(self.rows))
+        for k, (line, fields) in enumerate(self.rows):
+            text = fields[idx].strip()
+            try:
+                value = float(text)
+            except ValueError:
+                raise InputError(
+                    f"column {name!r}: expected a number, got {text!r}", path=self.path, line=line
+                ) from None
+            if not math.isfinite(value):
+                raise InputError(
+                    f"column {name!r}: expected a finite number, got {text!r}",
+                    path=self.path,
+                    line=line,
+                )
+            out[k] = value
+        return out
+
+    def strings(self, name: str) -> list[str]:
+        idx = self.col[name]
+        return [fields[idx].strip() for _, fields in self.rows]
+
+
+def _sniff_delimiter(header_text: str) -> str:
+    counts = {d: header_text.count(d) for d in (",", ";", "\t")}
+    best = max(counts, key=counts.get)
+    return best if counts[best] else ","
+
+
+def _read_table(path: str | Path) -> _Table:
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError("file not found", path=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read file: {exc.strerror}", path=path) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise InputError("not UTF-8 text (is this a point CSV?)", path=path, line=line) from None
+    metadata: dict[str, str] = {}
+    data_lines: list[tuple[int, str]] = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            body = stripped.lstrip("#").strip()
+            if ":" in body:
+                key, value = body.split(":", 1)
+                metadata[key.strip().lower()] = value.strip()
+            elif "=" in body:
+                key, value = body.split("=", 1)
+                metadata[key.strip().lower()] = value.strip()
+            continue
+        data_lines.append((number, line))
+    if not data_lines:
+        raise InputError("empty file: expected a header line and at least one point", path=path)
+    header_line, header_text = data_lines[0]
+    delimiter = _sniff_delimiter(header_text)
+
+    def parse(line_text: str) -> list[str]:
+        return next(csv.reader(io.StringIO(line_text), delimiter=delimiter, skipinitialspace=True))
+
+    header = [h.strip().lower() for h in parse(header_text)]
+    rows = []
+    for number, line_text in data_lines[1:]:
+        fields = parse(line_text)
+        if len(fields) != len(header):
+            raise InputError(
+                f"expected {len(header)} fields ({delimiter!r}-separated, as the header), "
+                f"got {len(fields)}",
+                path=path,
+                line=number,
+            )
+        rows.append((number, fields))
+    if not rows:
+        raise InputError("no points: the file has a header but no data rows", path=path)
+    return _Table(path, header, rows, metadata, header_line)
+
+
+def _check_unique(table: _Table, keys: list[tuple]) -> None:
+    first_line: dict[tuple, int] = {}
+    for key, (line, _) in zip(keys, table.rows, strict=True):
+        if key in first_line:
+            raise InputError(
+                f"duplicate point id {key[-1]!r} (first on line {first_line[key]})",
+                path=table.path,
+                line=line,
+            )
+        first_line[key] = line
+
+
+def _optional(table: _Table, name: str) -> list[str] | None:
+    return table.strings(name) if name in table.col else None
+
+
+def read_image_points(path: str | Path) -> PointSet:
+    """Read an image points CSV: header ``id,u,v`` in px, optional ``view`` and ``camera``.
+
+    Returns
+    -------
+    PointSet
+        ``xyz`` of shape (n, 2) in px (pixel (0, 0) = centre of the top-left pixel).
+    """
+    table = _read_table(path)
+    table.require(("id", "u", "v"), "image points")
+    ids = table.strings("id")
+    views, cameras = _optional(table, "view"), _optional(table, "camera")
+    for (line, _), pid in zip(table.rows, ids, strict=True):
+        if not pid:
+            raise InputError("empty point id", path=table.path, line=line)
+    n = len(ids)
+    _check_unique(table, list(zip(views or [""] * n, cameras or [""] * n, ids, strict=True)))
+    uv = np.column_stack([table.numbers("u"), table.numbers("v")])
+    return PointSet(ids=tuple(ids), xyz=uv, views=views, cameras=cameras,
+                    metadata=table.metadata, source=str(table.path))
+
+
+def read_reference(path: str | Path) -> PointSet:
+    """Read a reference (CMM) points CSV: ``id,x,y,z`` (optional ``u_x,u_y,u_z``, ``role``).
+
+    The unit is mm unless a ``# units:`` line declares another (m, in, ...); coordinates and
+    uncertainties are converted to mm and the conversion is recorded in ``metadata["converted"]``.
+    A missing ``z`` column is accepted for plane artefacts (z = 0).
+
+    Returns
+    -------
+    PointSet
+        ``xyz`` (n, 3) in mm in the world (CMM) frame, ``sigma`` (n, 3) mm or None,
+        ``roles`` per point (``control`` where the file gives none).
+    """
+    table = _read_table(path)
+    table.require(("id", "x", "y"), "reference")
+    metadata = dict(table.metadata)
+    scale = 1.0
+    for key in UNIT_KEYS:
+        if key in metadata:
+            unit = metadata[key].strip().lower()
+            if unit not in MM_PER_UNIT:
+                raise InputError(
+                    f"unknown unit {metadata[key]!r} in '# {key}:' (expected one of "
+                    f"{', '.join(sorted(set(MM_PER_UNIT)))})",
+                    path=table.path,
+                )
+            scale = MM_PER_UNIT[unit]
+            if scale != 1.0:
+                metadata["converted"] = f"{unit} -> mm (x {scale:g})"
+            break
+    ids = table.strings("id")
+    for (line, _), pid in zip(table.rows, ids, strict=True):
+        if not pid:
+            raise InputError("empty point id", path=table.path, line=line)
+    _check_unique(table, [(pid,) for pid in ids])
+    z = table.numbers("z") if "z" in table.col else np.zeros(len(ids))
+    xyz = np.column_stack([table.numbers("x"), table.numbers("y"), z]) * scale
+    sigma = None
+    sigma_cols = [c for c in ("u_x", "u_y", "u_z") if c in table.col]
+    if sigma_cols:
+        table.require(("u_x", "u_y", "u_z"), "reference (uncertainty)")
+        sigma = np.column_stack([table.numbers(c) for c in ("u_x", "u_y", "u_z")]) * scale
+        for (line, _), row in zip(table.rows, sigma, strict=True):
+            if (row < 0).any():
+                raise InputError("uncertainties u_x,u_y,u_z must be >= 0", path=table.path,
+                                 line=line)
+    roles = None
+    if "role" in table.col:
+        roles = [r.lower() or "control" for r in table.strings("role")]
+        for (line, _), role in zip(table.rows, roles, strict=True):
+            if role not in ROLES:
+                raise InputError(f"role must be control or check, got {role!r}", path=table.path,
+                                 line=line)
+    return PointSet(ids=tuple(ids), xyz=xyz, sigma=sigma,
+                    roles=tuple(roles) if roles else ("control",) * len(ids),
+                    metadata=metadata, source=str(table.path))

@@ -1,0 +1,1 @@
+"""Deviation statistics, tolerances and decision rules, uncertainty. No I/O."""
