@@ -1,0 +1,148 @@
+"""The Python API behind ``metro calibrate plane`` and ``metro verify`` (no file I/O here).
+
+Takes point sets (read by :mod:`metro.io.points_csv`), pairs them by id, fits or verifies, and
+returns results with the notes a user should see (unseen reference points, skipped ids).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from metro.errors import DegenerateInputError, InputError
+from metro.metrology.deviation import Verification, verify_points
+from metro.points import PointSet, match_ids
+from metro.solvers.plane import PlaneModel, plane_fitter
+from metro.solvers.select import DEFAULT_PLANE_CANDIDATES, Selection, select_plane_model
+
+
+@dataclass(frozen=True, eq=False)
+class PlaneCalibration:
+    """A fitted plane model, how it was chosen, and what the user should be told."""
+
+    model: PlaneModel
+    selection: Selection | None
+    control_ids: tuple[str, ...]
+    check_ids: tuple[str, ...]
+    unmatched_image_ids: tuple[str, ...]
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def summary(self) -> dict:
+        return {
+            "model": self.model.spec,
+            "control_points": len(self.control_ids),
+            "check_points_held_out": len(self.check_ids),
+            "unmatched_image_ids": list(self.unmatched_image_ids),
+            "selection": None if self.selection is None else self.selection.to_dict(),
+            "notes": list(self.notes),
+        }
+
+
+def _plane_xy(reference: PointSet, idx: np.ndarray) -> np.ndarray:
+    # The plane frame is the world frame's x, y: a plane artefact is measured with z ~ 0.
+    return reference.xyz[idx, :2]
+
+
+def _z_note(reference: PointSet, idx: np.ndarray) -> list[str]:
+    z = reference.xyz[idx, 2]
+    spread = float(z.max() - z.min()) if len(z) else 0.0
+    if spread > 1.0:
+        return [f"reference z spans {spread:.3f} mm: a plane model uses x, y only; "
+                "for 3-D points use a camera/DLT model"]
+    return []
+
+
+def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
+                    allow_unmatched: bool = False, rng: np.random.Generator | None = None,
+                    candidates=DEFAULT_PLANE_CANDIDATES) -> PlaneCalibration:
+    """Fit a plane model (image px -> plane mm) on the control points.
+
+    Reference rows with role ``check`` are never used for the fit; with ``model="auto"`` they
+    score the candidates (if the image file has them), else k-fold cross-validation does.
+
+    Parameters
+    ----------
+    image : PointSet
+        Image points (px), ids matching the reference.
+    reference : PointSet
+        Reference points (mm, world frame) with roles.
+    model : str
+        ``linear``, ``affine``, ``quadratic``, ``poly:N``, ``homography`` or ``auto``.
+    allow_unmatched : bool
+        Fit on the matched ids when some image ids are missing from the reference.
+    """
+    if image.dim != 2:
+        raise InputError(f"image points must be (u, v), got {image.dim} columns", path=image.source)
+    match = match_ids(image, reference, allow_unmatched)
+    if len(match.ids) == 0:
+        raise InputError("no image point id matches the reference", path=image.source)
+    roles = np.array([(reference.roles or ())[i] if reference.roles else "control"
+                      for i in match.reference_idx])
+    is_control = roles == "control"
+    ctrl_img = image.xyz[match.image_idx[is_control]]
+    ctrl_ref_idx = match.reference_idx[is_control]
+    chk_img = image.xyz[match.image_idx[~is_control]]
+    chk_ref_idx = match.reference_idx[~is_control]
+    control_ids = tuple(np.array(match.ids, dtype=object)[is_control])
+    check_ids = tuple(np.array(match.ids, dtype=object)[~is_control])
+    if len(control_ids) == 0:
+        raise DegenerateInputError("no control points: every matched reference point has role "
+                                   "'check'", path=reference.source)
+    notes = _z_note(reference, ctrl_ref_idx)
+    if match.unmatched_image:
+        notes.append(f"{len(match.unmatched_image)} image id(s) not in the reference were left "
+                     f"out: {', '.join(match.unmatched_image[:10])}")
+    unseen = [pid for pid in match.unseen_reference]
+    if unseen:
+        notes.append(f"{len(unseen)} reference point(s) have no image point (not seen, or held "
+                     f"out): {', '.join(unseen[:10])}{' ...' if len(unseen) > 10 else ''}")
+    if check_ids and model != "auto":
+        notes.append(f"{len(check_ids)} check point(s) in the image file were held out of the fit")
+    selection = None
+    if model == "auto":
+        selection = select_plane_model(
+            ctrl_img, _plane_xy(reference, ctrl_ref_idx),
+            chk_img if len(check_ids) else None,
+            _plane_xy(reference, chk_ref_idx) if len(check_ids) else None,
+            candidates=candidates, rng=rng,
+        )
+        fitted = selection.model
+    else:
+        fitted = plane_fitter(model)(ctrl_img, _plane_xy(reference, ctrl_ref_idx))
+    return PlaneCalibration(model=fitted, selection=selection, control_ids=control_ids,
+                            check_ids=check_ids, unmatched_image_ids=match.unmatched_image,
+                            notes=tuple(notes))
+
+
+def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
+                 tolerance_mm: float | None = None, allow_unmatched: bool = False,
+                 context: dict | None = None) -> tuple[Verification, tuple[str, ...]]:
+    """Map check image points with ``model`` and compare them with the reference (x, y, mm).
+
+    If the reference marks any point ``check``, only those are verified (control points were
+    seen by the fit, so their deviations are optimistic); otherwise every matched point is.
+
+    Returns
+    -------
+    (Verification, notes)
+    """
+    match = match_ids(image, reference, allow_unmatched)
+    notes = []
+    roles = np.array([reference.roles[i] if reference.roles else "control" for i in match.reference_idx])
+    keep = np.ones(len(match.ids), dtype=bool)
+    if reference.roles and "check" in reference.roles:
+        keep = roles == "check"
+        if (~keep).any():
+            notes.append(f"{int((~keep).sum())} control point(s) skipped: the fit saw them")
+    else:
+        notes.append("the reference marks no 'check' points: verifying at every matched point")
+    if match.unmatched_image:
+        notes.append(f"{len(match.unmatched_image)} image id(s) not in the reference were skipped")
+    if not keep.any():
+        raise InputError("no check point of the reference has an image point", path=image.source)
+    ids = tuple(np.array(match.ids, dtype=object)[keep])
+    measured = model.apply(image.xyz[match.image_idx[keep]])
+    ref_xy = reference.xyz[match.reference_idx[keep], :2]
+    ctx = {"model": model.spec, "points_verified": len(ids), **(context or {})}
+    return verify_points(ids, measured, ref_xy, tolerance_mm, context=ctx), tuple(notes)

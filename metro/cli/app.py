@@ -1,0 +1,36 @@
+"""The ``metro`` command. Heavy imports live inside the commands, so ``metro --help`` is instant."""
+
+from __future__ import annotations
+
+import typer
+
+from metro import __version__
+from metro.cli import calibrate, demo, points
+
+app = typer.Typer(
+    name="metro",
+    help="Calibrate vision-guided robot cells and prove their accuracy in mm against CMM points.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+app.add_typer(calibrate.app, name="calibrate")
+app.command("apply")(points.apply)
+app.command("verify")(points.verify)
+app.command("demo")(demo.demo)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"metro {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    """metro: calibration and metrology for vision-guided robot cells."""
+
+
+def main() -> None:
+    app()

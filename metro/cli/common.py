@@ -1,0 +1,93 @@
+"""What every command shares: error handling, output checks, printing results."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import typer
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_USAGE, EXIT_OUT_OF_TOLERANCE = 0, 1, 2, 3
+
+
+def fail(message: str) -> None:
+    """Print one line on stderr and exit 1."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+def note(message: str) -> None:
+    typer.echo(f"note: {message}", err=True)
+
+
+def handles_errors(func: Callable) -> Callable:
+    """Turn metro's errors (and unreadable files) into one stderr line and exit code 1."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any):
+        from metro.errors import MetroError
+
+        try:
+            return func(*args, **kwargs)
+        except MetroError as exc:
+            fail(str(exc))
+        except OSError as exc:
+            where = f"{exc.filename}: " if exc.filename else ""
+            fail(f"{where}{exc.strerror or exc}")
+        except KeyboardInterrupt:
+            typer.echo("interrupted; nothing was written", err=True)
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+def stdout_is_terminal() -> bool:
+    return sys.stdout.isatty()
+
+
+def format_mm(value: float | None, digits: int = 4) -> str:
+    return "-" if value is None else f"{value:+.{digits}f}" if value < 0 else f"{value:.{digits}f}"
+
+
+def print_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
+    """A rich table on a terminal; plain aligned text (easy to grep) otherwise."""
+    if stdout_is_terminal():
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(title=title)
+        for k, col in enumerate(columns):
+            table.add_column(col, justify="left" if k == 0 else "right")
+        for row in rows:
+            table.add_row(*row)
+        Console().print(table)
+        return
+    widths = [max(len(str(c)), *(len(str(r[k])) for r in rows)) for k, c in enumerate(columns)]
+    typer.echo(title)
+    typer.echo("  ".join(c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(columns, widths, strict=True))))
+    for row in rows:
+        typer.echo("  ".join(str(v).ljust(w) if k == 0 else str(v).rjust(w)
+                             for k, (v, w) in enumerate(zip(row, widths, strict=True))))
+
+
+def print_verification(verification, title: str = "Deviation at check points (mm)") -> None:
+    """The statistics of a Verification: per axis and radial, then the worst points."""
+    stats = verification.statistics
+    rows = []
+    for axis, s in stats["axes"].items():
+        rows.append([axis, format_mm(s["mean"]), format_mm(s["std"]), format_mm(s["rms"]),
+                     format_mm(s["max_pos"]), format_mm(s["max_neg"])])
+    r = stats["radial"]
+    rows.append(["radial", "-", "-", format_mm(r["rms"]), format_mm(r["max"]), f"p95 {r['p95']:.4f}"])
+    print_table(f"{title}, n = {stats['n']}", ["axis", "mean", "std", "rms", "max +", "max -"], rows)
+    worst = ", ".join(f"{w['id']} ({w['radial']:.4f})" for w in stats["worst"])
+    typer.echo(f"worst points: {worst}")
+    tol = verification.tolerance_mm
+    if tol is None:
+        typer.echo("verdict: not judged (give --tolerance MM)")
+    else:
+        extra = f"; {len(verification.failing_ids)} point(s) outside" if verification.failing_ids else ""
+        typer.echo(f"verdict: {verification.verdict.upper()} at tolerance {tol:g} mm "
+                   f"({verification.decision_rule}){extra}")
