@@ -19,6 +19,8 @@ from metro.errors import ConditioningWarning, InputError, MetroError
 from metro.points import as_points
 from metro.solvers.plane import PlaneModel, plane_fitter
 
+# Scores closer than this are equal: below a nanometre, differences are float round-off.
+ROUNDOFF_MM = 1e-9
 DEFAULT_PLANE_CANDIDATES = ("linear", "affine", "homography", "quadratic", "poly:3", "poly:4", "poly:5")
 
 
@@ -139,7 +141,7 @@ def select_plane_model(
                          + "; ".join(f"{c.spec}: {c.error}" for c in results))
     best_rms = min(c.score_rms_mm for c in scored)
     margin = 1.0 / np.sqrt(2 * n_scored)
-    within = [c for c in scored if c.score_rms_mm <= best_rms * (1 + margin)]
+    within = [c for c in scored if c.score_rms_mm <= best_rms * (1 + margin) + ROUNDOFF_MM]
     best = min(within, key=lambda c: (c.n_params, c.score_rms_mm))
     lowest = min(scored, key=lambda c: c.score_rms_mm)
     if best is lowest:

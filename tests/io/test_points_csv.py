@@ -1,0 +1,85 @@
+"""Point CSVs as CMM software writes them, and every way they can be wrong."""
+
+import numpy as np
+import pytest
+
+from metro.errors import InputError
+from metro.io.points_csv import read_image_points, read_reference
+
+
+def test_reference_with_metadata_units_semicolons_quotes_and_bom(write):
+    text = (
+        "\ufeff# CMM export\n"
+        "# units: in\n"
+        "# artefact: SN-123\n"
+        "# temperature_C: 20.4\n"
+        '"ID";"X";"Y";"Z";"U_X";"U_Y";"U_Z";"Role"\n'
+        '"P 1";1;2;0.5;0.001;0.001;0.002;CONTROL\n'
+        '"P;2";-1.5;0;0;0.001;0.001;0.002;check\n'
+    )
+    ref = read_reference(write("ref.csv", text.encode("utf-8")))
+    assert ref.ids == ("P 1", "P;2")
+    np.testing.assert_allclose(ref.xyz, [[25.4, 50.8, 12.7], [-38.1, 0.0, 0.0]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ref.sigma[0], [0.0254, 0.0254, 0.0508], rtol=1e-12)
+    assert ref.roles == ("control", "check")
+    assert ref.metadata["artefact"] == "SN-123"
+    assert ref.metadata["temperature_c"] == "20.4"
+    assert ref.metadata["converted"] == "in -> mm (x 25.4)"
+
+
+@pytest.mark.parametrize("sep", [",", ";", "\t"])
+def test_image_points_any_delimiter_and_header_case(write, sep):
+    text = sep.join(["Id", "U", "V", "View"]) + "\n" + sep.join(["a", "1.5", "2.25", "img1"]) + "\n"
+    pts = read_image_points(write("img.csv", text))
+    assert pts.ids == ("a",) and pts.views == ("img1",)
+    np.testing.assert_array_equal(pts.xyz, [[1.5, 2.25]])
+
+
+def test_metres_are_converted(write):
+    ref = read_reference(write("r.csv", "# units: m\nid,x,y,z\na,0.1,0.2,0.3\n"))
+    np.testing.assert_allclose(ref.xyz, [[100.0, 200.0, 300.0]])
+
+
+def test_missing_z_means_plane(write):
+    ref = read_reference(write("r.csv", "id,x,y\na,1,2\n"))
+    np.testing.assert_array_equal(ref.xyz, [[1.0, 2.0, 0.0]])
+
+
+def test_same_id_in_two_views_is_fine(write):
+    pts = read_image_points(write("v.csv", "view,id,u,v\n1,a,0,0\n2,a,1,1\n"))
+    assert set(pts.split_by("views")) == {"1", "2"}
+
+
+BAD_REFERENCE = [
+    ("id,x,z\na,1,2\n", r"line 1: reference file needs column\(s\) y"),
+    ("id,x,y,z\na,1,two,3\n", r"line 2: column 'y': expected a number, got 'two'"),
+    ("id,x,y,z\na,1,2,3\nb,nan,2,3\n", r"line 3: column 'x': expected a finite number, got 'nan'"),
+    ("id,x,y,z\na,1,2,3\nb,inf,2,3\n", r"line 3: column 'x': expected a finite number, got 'inf'"),
+    ("id,x,y,z\na,1,2,3\n# note\na,4,5,6\n", r"line 4: duplicate point id 'a' \(first on line 2\)"),
+    ("", r"empty file"),
+    ("# only comments\n\n", r"empty file"),
+    ("id,x,y,z\n", r"no points"),
+    ("id,x,y,z\na,1,2\n", r"line 2: expected 4 fields"),
+    ("id,x,y,z,role\na,1,2,3,spare\n", r"line 2: role must be control or check, got 'spare'"),
+    ("# units: furlong\nid,x,y,z\na,1,2,3\n", r"unknown unit 'furlong'"),
+    ("id,x,y,z,u_x\na,1,2,3,0.1\n", r"needs column\(s\) u_y, u_z"),
+    ("id,x,y,z,u_x,u_y,u_z\na,1,2,3,-0.1,0,0\n", r"line 2: uncertainties"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), BAD_REFERENCE)
+def test_bad_reference_names_file_and_line(write, text, message):
+    path = write("ref.csv", text)
+    with pytest.raises(InputError, match=message) as info:
+        read_reference(path)
+    assert str(info.value).startswith(str(path))
+
+
+def test_not_utf8(write):
+    with pytest.raises(InputError, match=r"line 2: not UTF-8"):
+        read_image_points(write("x.csv", b"id,u,v\n\xff\xfe,1,2\n"))
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(InputError, match=r"nope.csv: file not found"):
+        read_reference(tmp_path / "nope.csv")
