@@ -30,9 +30,14 @@ def plane(
     from metro.io.points_csv import read_image_points, read_reference
     from metro.solvers.plane import plane_fitter
 
-    check_writable(output, force)
+    from metro.errors import InputError
+
     if model != "auto":
-        plane_fitter(model)  # reject an unknown spec before reading anything
+        try:
+            plane_fitter(model)  # an unknown spec is a usage error, found before any work
+        except InputError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--model") from None
+    check_writable(output, force)
     image = read_image_points(image_points)
     ref = read_reference(reference)
     result = calibrate_plane(image, ref, model=model, allow_unmatched=allow_unmatched)
