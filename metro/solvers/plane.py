@@ -62,11 +62,12 @@ def check_spread_2d(image_px: np.ndarray, name: str = "image points") -> None:
 
 
 def _fit_info(model: PlaneModel, image_px, plane_mm, design: np.ndarray | None, n_params: int,
-              extra: dict | None = None, per_axis: bool = False) -> FitInfo:
+              extra: dict | None = None, per_axis: bool = False,
+              singular_values: np.ndarray | None = None) -> FitInfo:
     """Diagnostics; ``per_axis`` says ``design`` is shared by both axes (rank counts twice)."""
     res = model.residuals_mm(image_px, plane_mm)
     if design is not None:
-        s = np.linalg.svd(design, compute_uv=False)
+        s = np.linalg.svd(design, compute_uv=False) if singular_values is None else singular_values
         rank = int((s > s[0] * len(design) * np.finfo(float).eps).sum()) * (2 if per_axis else 1)
         cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     else:
@@ -96,12 +97,17 @@ def _prepare(image_px, plane_mm, min_points: int, spec: str):
     return image_px, plane_mm
 
 
-def _check_design(design: np.ndarray, spec: str, n_points: int) -> None:
-    s = np.linalg.svd(design, compute_uv=False)
+def _solve_design(design: np.ndarray, target: np.ndarray, spec: str) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares through one thin SVD, which also gives the rank and conditioning checks.
+
+    Returns the solution and the singular values. Raises :class:`DegenerateInputError` when the
+    points do not determine every coefficient; warns (:class:`ConditioningWarning`) when barely.
+    """
+    U, s, Vt = np.linalg.svd(design, full_matrices=False)
     rank = int((s > s[0] * len(design) * np.finfo(float).eps * 10).sum())
     if rank < design.shape[1]:
         raise DegenerateInputError(
-            f"model {spec}: the {n_points} points determine only {rank} of its "
+            f"model {spec}: the {len(design)} points determine only {rank} of its "
             f"{design.shape[1]} coefficients per axis (points on a line or a conic?); "
             "use a model with fewer parameters"
         )
@@ -113,6 +119,7 @@ def _check_design(design: np.ndarray, spec: str, n_points: int) -> None:
             ConditioningWarning,
             stacklevel=3,
         )
+    return Vt.T @ ((U.T @ target) / s[:, None]), s
 
 
 @dataclass(frozen=True, eq=False)
@@ -323,10 +330,10 @@ class PolynomialModel(PlaneModel):
         image_px, plane_mm = _prepare(image_px, plane_mm, n_terms, spec)
         offset, scale = similarity_normalization(image_px)
         design = monomials((image_px - offset) * scale, degree)
-        _check_design(design, spec, len(image_px))
-        coefficients, *_ = np.linalg.lstsq(design, plane_mm, rcond=None)
+        coefficients, singular_values = _solve_design(design, plane_mm, spec)
         model = cls(degree=degree, input_offset=offset, input_scale=scale, coefficients=coefficients)
-        info = _fit_info(model, image_px, plane_mm, design, 2 * n_terms, per_axis=True)
+        info = _fit_info(model, image_px, plane_mm, design, 2 * n_terms, per_axis=True,
+                         singular_values=singular_values)
         return cls(degree=degree, input_offset=offset, input_scale=scale,
                    coefficients=coefficients, fit_info=info)
 
@@ -372,21 +379,34 @@ class HomographyModel(PlaneModel):
         ay = np.column_stack([zeros, zeros, zeros, -u[:, 0], -u[:, 1], -ones,
                               p[:, 1] * u[:, 0], p[:, 1] * u[:, 1], p[:, 1]])
         design = np.vstack([ax, ay])
-        _, s, vt = np.linalg.svd(design)
+        _, s, vt = np.linalg.svd(design, full_matrices=False)
         if s[-2] < s[0] * 1e-12:
             raise DegenerateInputError(
                 "homography: the points do not determine it (three or more collinear?)"
             )
         Hn = vt[-1].reshape(3, 3)
 
+        x1 = np.column_stack([u, ones])
+
         def residual(h):
-            hh = np.column_stack([u, ones]) @ h.reshape(3, 3).T
+            hh = x1 @ h.reshape(3, 3).T
             return ((hh[:, :2] / hh[:, 2:3]) - p).ravel()
+
+        def jacobian(h):
+            # d(a/w)/dh for X = (h0 x) / (h2 x), Y = (h1 x) / (h2 x), rows interleaved X, Y.
+            hh = x1 @ h.reshape(3, 3).T
+            w = hh[:, 2:3]
+            jac = np.zeros((n, 2, 9))
+            jac[:, 0, 0:3] = x1 / w
+            jac[:, 1, 3:6] = x1 / w
+            jac[:, 0, 6:9] = -x1 * hh[:, 0:1] / w**2
+            jac[:, 1, 6:9] = -x1 * hh[:, 1:2] / w**2
+            return jac.reshape(2 * n, 9)
 
         extra = {}
         if refine and n > 4:
-            sol = least_squares(residual, Hn.ravel() / np.linalg.norm(Hn), method="lm",
-                                xtol=1e-15, ftol=1e-15, gtol=1e-15)
+            sol = least_squares(residual, Hn.ravel() / np.linalg.norm(Hn), jac=jacobian,
+                                method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
             if not np.all(np.isfinite(sol.x)):
                 raise FitError("homography refinement diverged")
             Hn = sol.x.reshape(3, 3)
