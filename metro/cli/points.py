@@ -29,8 +29,8 @@ def apply(
         raise typer.BadParameter(f"{model_file} is a {model.kind} model; apply takes a plane model")
     image = read_image_points(image_points)
     xy = model.apply(image.xyz)
-    write_points_csv(output, image.ids, xy, ["x", "y"], force=force,
-                     comments=[f"units: mm", f"frame: plane ({model.spec} from {model_file.name})"])
+    # Exactly `id,x,y` and nothing else: users script against this file.
+    write_points_csv(output, image.ids, xy, ["x", "y"], force=force)
     typer.echo(f"mapped {len(image)} points with {model.spec} -> {output}")
 
 

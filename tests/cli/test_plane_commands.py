@@ -38,7 +38,7 @@ def test_calibrate_apply_verify(cell_files, tmp_path, plane_cell):
     out = tmp_path / "mapped.csv"
     r = run("apply", model, "--image-points", cell_files["image_points"], "-o", out)
     assert r.exit_code == 0, r.output
-    rows = list(csv.reader(line for line in out.read_text().splitlines() if not line.startswith("#")))
+    rows = list(csv.reader(out.read_text().splitlines()))
     assert rows[0] == ["id", "x", "y"]
     ids = [row[0] for row in rows[1:]]
     assert ids == list(plane_cell.control.ids + plane_cell.check.ids)
