@@ -15,8 +15,10 @@ import numpy as np
 from metro.errors import InputError
 from metro.points import as_points
 
+from metro.metrology.decision import RULES, overall_verdict, point_decisions
+
 AXES = ("x", "y", "z")
-SIMPLE_ACCEPTANCE = "simple acceptance: pass when every check point's |deviation| <= tolerance"
+SIMPLE_ACCEPTANCE = RULES["simple"]
 
 
 def axis_statistics(d: np.ndarray) -> dict:
@@ -92,7 +94,13 @@ class Verification:
     verdict : str
         ``"pass"``, ``"fail"`` or ``"not judged"`` (no tolerance).
     failing_ids : tuple of str
-        Points outside the tolerance.
+        Points not decided ``pass``.
+    rule : str
+        ``"simple"`` or ``"guard-banded"``.
+    expanded_uncertainty_mm : ndarray, shape (n,), optional
+        U (k = 2) of each point's deviation, when known.
+    decisions : tuple of str
+        Per point decision under the rule (empty without a tolerance).
     context : dict
         What was verified (model spec, files, frames); JSON-ready.
     """
@@ -107,6 +115,9 @@ class Verification:
     verdict: str
     failing_ids: tuple[str, ...] = ()
     context: dict = field(default_factory=dict)
+    rule: str = "simple"
+    expanded_uncertainty_mm: np.ndarray | None = None
+    decisions: tuple[str, ...] = ()
 
     schema = "metro.verification"
     version = 1
@@ -124,6 +135,7 @@ class Verification:
             "verdict": self.verdict,
             "tolerance_mm": self.tolerance_mm,
             "decision_rule": self.decision_rule,
+            "rule": self.rule,
             "statistics": self.statistics,
             "failing_ids": list(self.failing_ids),
             "context": self.context,
@@ -136,6 +148,9 @@ class Verification:
                     "radial_mm": float(radial[k]),
                     "within_tolerance": None if self.tolerance_mm is None
                     else bool(radial[k] <= self.tolerance_mm),
+                    **({} if self.expanded_uncertainty_mm is None
+                       else {"U_mm": float(self.expanded_uncertainty_mm[k])}),
+                    **({"decision": self.decisions[k]} if self.decisions else {}),
                 }
                 for k, pid in enumerate(self.ids)
             ],
@@ -143,8 +158,9 @@ class Verification:
 
 
 def verify_points(ids: Sequence[str], measured_mm, reference_mm, tolerance_mm: float | None = None,
-                  context: dict | None = None) -> Verification:
-    """Compare measured points with reference points and judge them by simple acceptance.
+                  context: dict | None = None, rule: str = "simple",
+                  expanded_uncertainty_mm=None) -> Verification:
+    """Compare measured points with reference points and judge them by a decision rule.
 
     Parameters
     ----------
@@ -153,6 +169,10 @@ def verify_points(ids: Sequence[str], measured_mm, reference_mm, tolerance_mm: f
         mm, same frame, rows matched by id.
     tolerance_mm : float, optional
         Radial tolerance, mm (> 0).
+    rule : str
+        ``"simple"`` or ``"guard-banded"`` (see :mod:`metro.metrology.decision`).
+    expanded_uncertainty_mm : array_like, shape (n,), optional
+        U (k = 2) of each deviation; needed by the guard-banded rule, reported by both.
 
     Examples
     --------
@@ -173,13 +193,19 @@ def verify_points(ids: Sequence[str], measured_mm, reference_mm, tolerance_mm: f
     deviations = measured - reference
     stats = deviation_statistics(ids, deviations)
     radial = np.linalg.norm(deviations, axis=1)
+    U = None
+    if expanded_uncertainty_mm is not None:
+        U = np.array(np.broadcast_to(np.asarray(expanded_uncertainty_mm, dtype=float), radial.shape))
+        U.flags.writeable = False
     if tolerance_mm is None:
-        verdict, failing = "not judged", ()
+        verdict, failing, decisions = "not judged", (), ()
     else:
-        failing = tuple(pid for pid, r in zip(ids, radial, strict=True) if r > tolerance_mm)
-        verdict = "fail" if failing else "pass"
+        decisions = tuple(point_decisions(radial, tolerance_mm, rule, U))
+        failing = tuple(pid for pid, d in zip(ids, decisions, strict=True) if d != "pass")
+        verdict = overall_verdict(list(decisions))
     return Verification(
         ids=ids, measured_mm=measured, reference_mm=reference, deviations_mm=deviations,
-        statistics=stats, tolerance_mm=tolerance_mm, decision_rule=SIMPLE_ACCEPTANCE,
-        verdict=verdict, failing_ids=failing, context=dict(context or {}),
+        statistics=stats, tolerance_mm=tolerance_mm, decision_rule=RULES[rule] if rule in RULES else rule,
+        verdict=verdict, failing_ids=failing, context=dict(context or {}), rule=rule,
+        expanded_uncertainty_mm=U, decisions=decisions,
     )

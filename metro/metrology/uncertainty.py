@@ -1,0 +1,200 @@
+"""Uncertainty of points mapped by a plane model: Monte Carlo (JCGM 101) and linear (GUM).
+
+The measurand is the plane position of a point as the cell measures it: the model fitted to the
+control points, applied to the point's image coordinates. Its uncertainty has two sources: the
+calibration (image noise on the control points and CMM uncertainty of their reference
+positions, propagated through the fit) and the image noise of the point itself.
+
+Monte Carlo: draw both sources ``trials`` times, refit, map, and take the sample covariance.
+Linear propagation (for models linear in their parameters: linear, affine, polynomial): with
+``m(u) = G(u) theta`` and least squares ``theta = H^-1 sum G_i^T Y_i``, ``H = sum G_i^T G_i``,
+each control point's effective output noise is ``S_i = sigma_cmm^2 I + sigma_px^2 J_i J_i^T``
+(``J_i`` the 2x2 Jacobian of the map at u_i, to first order), so
+``cov theta = H^-1 (sum G_i^T S_i G_i) H^-1`` and the mapped point has
+``cov = G(u) cov theta G(u)^T + sigma_px^2 J(u) J(u)^T``.
+
+The expanded uncertainty reported per point is ``U = k * sqrt(lambda_max(cov))``: the standard
+uncertainty along the point's worst direction, times the coverage factor k (default 2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from metro.errors import InputError
+from metro.points import as_points
+from metro.solvers.plane import (
+    AffineModel,
+    LinearModel,
+    PlaneModel,
+    PolynomialModel,
+    monomial_exponents,
+    monomials,
+    similarity_normalization,
+)
+
+
+@dataclass(frozen=True, eq=False)
+class MappedUncertainty:
+    """Covariances (n, 2, 2) mm^2 of mapped points and their expanded uncertainty U (n,) mm."""
+
+    covariance_mm2: np.ndarray
+    k: float
+    method: str
+    trials: int | None = None
+
+    @property
+    def standard_mm(self) -> np.ndarray:
+        """sqrt of the largest eigenvalue of each covariance: the worst-direction std, mm."""
+        return np.sqrt(np.linalg.eigvalsh(self.covariance_mm2)[:, -1])
+
+    @property
+    def expanded_mm(self) -> np.ndarray:
+        return self.k * self.standard_mm
+
+
+def model_jacobian(model: PlaneModel, image_px: np.ndarray, step_px: float = 0.01) -> np.ndarray:
+    """d(plane mm)/d(image px) at each point, (n, 2, 2), by central differences."""
+    image_px = np.asarray(image_px, dtype=float)
+    cols = []
+    for axis in range(2):
+        e = np.zeros(2)
+        e[axis] = step_px
+        cols.append((model.apply(image_px + e) - model.apply(image_px - e)) / (2 * step_px))
+    return np.stack(cols, axis=2)
+
+
+def estimate_pixel_sigma(model: PlaneModel, image_px, plane_mm, cmm_sigma_mm: float = 0.0) -> float:
+    """Image-point noise (px, per axis) implied by a fit's residuals and the CMM uncertainty.
+
+    The per-axis residual variance SSE / (2n - p) holds pixel noise scaled to mm plus CMM noise;
+    subtract the CMM part and divide by the model's local scale (mm/px).
+    """
+    image_px = as_points(image_px, 2, "image_px", "px")
+    plane_mm = as_points(plane_mm, 2, "plane_mm", "mm")
+    dof = 2 * len(image_px) - model.n_params
+    if dof <= 0:
+        raise InputError("too few points to estimate the image noise from the residuals")
+    var = np.sum((model.apply(image_px) - plane_mm) ** 2) / dof
+    J = model_jacobian(model, image_px)
+    scale2 = np.mean(np.abs(np.linalg.det(J)))  # (mm/px)^2
+    return float(np.sqrt(max(var - cmm_sigma_mm**2, 0.0) / scale2))
+
+
+def _linear_design(model: PlaneModel, image_px: np.ndarray) -> np.ndarray:
+    """G(u): (n, 2, p) with m(u) = G(u) theta, for models linear in their parameters."""
+    n = len(image_px)
+    if isinstance(model, PolynomialModel | AffineModel):
+        degree = model.degree if isinstance(model, PolynomialModel) else 1
+        phi = monomials(image_px, degree)
+        p = phi.shape[1]
+        G = np.zeros((n, 2, 2 * p))
+        G[:, 0, :p] = phi
+        G[:, 1, p:] = phi
+        return G
+    if isinstance(model, LinearModel):
+        mirror = -1.0 if model.fit_info and model.fit_info.extra.get("mirrored") else 1.0
+        u, v = image_px[:, 0], image_px[:, 1]
+        G = np.zeros((n, 2, 4))
+        G[:, 0] = np.column_stack([u, -mirror * v, np.ones(n), np.zeros(n)])
+        G[:, 1] = np.column_stack([mirror * v, u, np.zeros(n), np.ones(n)])
+        return G
+    raise InputError(f"linear propagation needs a model linear in its parameters, not {model.spec}")
+
+
+def linear_propagation(model: PlaneModel, control_image_px, pixel_sigma_px: float,
+                       cmm_sigma_mm, points_px, k: float = 2.0) -> MappedUncertainty:
+    """GUM first-order propagation of control-point noise and the point's own image noise.
+
+    Parameters
+    ----------
+    model : LinearModel, AffineModel or PolynomialModel
+        The fitted model (its Jacobian linearises the image-noise term).
+    control_image_px : array_like, shape (n, 2)
+        The control points it was fitted on, px.
+    pixel_sigma_px : float
+        Image-point standard deviation per axis, px.
+    cmm_sigma_mm : float or array_like, shape (n,)
+        Standard uncertainty per axis of each control point's reference position, mm.
+    points_px : array_like, shape (m, 2)
+        Where to evaluate, px.
+    """
+    ctrl = as_points(control_image_px, 2, "control_image_px", "px")
+    pts = as_points(points_px, 2, "points_px", "px")
+    # Conditioning: normalise the inputs; the propagated covariance of the map is unchanged.
+    offset, scale = similarity_normalization(ctrl)
+    G = _linear_design(model, (ctrl - offset) * scale)
+    Gp = _linear_design(model, (pts - offset) * scale)
+    cmm = np.broadcast_to(np.asarray(cmm_sigma_mm, dtype=float), (len(ctrl),))
+    J = model_jacobian(model, ctrl)
+    S = cmm[:, None, None] ** 2 * np.eye(2) + pixel_sigma_px**2 * J @ J.transpose(0, 2, 1)
+    H_inv = np.linalg.inv(np.einsum("nij,nik->jk", G, G))
+    middle = np.einsum("nij,nik,nkl->jl", G, S, G)
+    cov_theta = H_inv @ middle @ H_inv
+    Jp = model_jacobian(model, pts)
+    cov = Gp @ cov_theta @ Gp.transpose(0, 2, 1) + pixel_sigma_px**2 * Jp @ Jp.transpose(0, 2, 1)
+    return MappedUncertainty(covariance_mm2=cov, k=k, method="linear propagation (GUM)")
+
+
+def monte_carlo(fit: Callable[[np.ndarray, np.ndarray], PlaneModel], control_image_px,
+                control_plane_mm, pixel_sigma_px: float, cmm_sigma_mm, points_px,
+                rng: np.random.Generator, trials: int = 2000, k: float = 2.0) -> MappedUncertainty:
+    """JCGM 101 Monte Carlo: perturb, refit, map; covariance of the mapped points.
+
+    Parameters
+    ----------
+    fit : callable
+        ``fit(image_px, plane_mm) -> PlaneModel``, as :func:`metro.solvers.plane.plane_fitter`
+        returns; polynomial and affine fits run vectorised over all trials at once.
+    control_image_px, control_plane_mm : array_like, shape (n, 2)
+        Control points (px, mm).
+    pixel_sigma_px : float
+        Image noise per axis, px (control points and the mapped points alike).
+    cmm_sigma_mm : float or array_like, shape (n,)
+        Reference standard uncertainty per axis of each control point, mm.
+    points_px : array_like, shape (m, 2)
+        Points to map (check points, a grid), px.
+    rng : numpy.random.Generator
+        Source of the draws (seed it: the result is reproducible).
+    trials : int
+        Monte Carlo trials (JCGM 101 suggests >= 10^4 / (1 - p) for 95 % intervals; 2000 gives
+        standard uncertainties to about 1.6 %).
+    """
+    ctrl = as_points(control_image_px, 2, "control_image_px", "px")
+    plane = as_points(control_plane_mm, 2, "control_plane_mm", "mm")
+    pts = as_points(points_px, 2, "points_px", "px")
+    if trials < 2:
+        raise InputError(f"Monte Carlo needs at least 2 trials, got {trials}")
+    cmm = np.broadcast_to(np.asarray(cmm_sigma_mm, dtype=float), (len(ctrl),))
+    d_ctrl = rng.normal(0.0, pixel_sigma_px, (trials, *ctrl.shape))
+    d_plane = rng.normal(0.0, 1.0, (trials, *plane.shape)) * cmm[None, :, None]
+    d_pts = rng.normal(0.0, pixel_sigma_px, (trials, *pts.shape))
+    template = fit(ctrl, plane)
+    if isinstance(template, PolynomialModel | AffineModel):
+        degree = template.degree if isinstance(template, PolynomialModel) else 1
+        mapped = _mc_polynomial(degree, ctrl + d_ctrl, plane + d_plane, pts + d_pts)
+    else:
+        mapped = np.stack([fit(ctrl + d_ctrl[t], plane + d_plane[t]).apply(pts + d_pts[t])
+                           for t in range(trials)])
+    centred = mapped - mapped.mean(axis=0)
+    cov = np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
+    return MappedUncertainty(covariance_mm2=cov, k=k, method="Monte Carlo (JCGM 101)", trials=trials)
+
+
+def _mc_polynomial(degree: int, ctrl: np.ndarray, plane: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Fit and map every trial at once: ctrl (T, n, 2), plane (T, n, 2), pts (T, m, 2)."""
+    offset, scale = similarity_normalization(ctrl[0])  # one fixed normalisation for all trials
+    exps = monomial_exponents(degree)
+
+    def design(uv):
+        un = (uv - offset) * scale
+        return np.stack([un[..., 0] ** i * un[..., 1] ** j for i, j in exps], axis=-1)
+
+    A = design(ctrl)  # (T, n, p)
+    # Thin QR per trial (batched): R c = Q^T y, stable like lstsq, vectorised over trials.
+    Q, R = np.linalg.qr(A)
+    coef = np.linalg.solve(R, np.einsum("tnp,tnk->tpk", Q, plane))
+    return np.einsum("tmp,tpk->tmk", design(pts), coef)

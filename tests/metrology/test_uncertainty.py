@@ -1,0 +1,83 @@
+"""Monte Carlo (JCGM 101) against linear propagation (GUM), and the pixel-noise estimate."""
+
+import numpy as np
+import pytest
+
+from metro.errors import InputError
+from metro.metrology.uncertainty import (
+    estimate_pixel_sigma,
+    linear_propagation,
+    monte_carlo,
+)
+from metro.solvers.plane import plane_fitter
+
+SIGMA_PX, SIGMA_CMM = 0.05, 0.02
+
+
+def control(cell):
+    return cell.control.image_px, cell.control.world_cmm_mm[:, :2]
+
+
+@pytest.mark.parametrize("spec", ["linear", "quadratic", "poly:3"])
+def test_monte_carlo_agrees_with_linear_propagation(plane_cell, spec):
+    fit = plane_fitter(spec)
+    model = fit(*control(plane_cell))
+    points = plane_cell.check.image_px[::5]
+    mc = monte_carlo(fit, *control(plane_cell), SIGMA_PX, SIGMA_CMM, points,
+                     np.random.default_rng(1), trials=2000)
+    lp = linear_propagation(model, plane_cell.control.image_px, SIGMA_PX, SIGMA_CMM, points)
+    ratio = mc.expanded_mm / lp.expanded_mm
+    assert np.all(np.abs(ratio - 1) < 0.10), (ratio.min(), ratio.max())
+
+
+def test_twin_propagation_without_image_noise_disagrees(plane_cell):
+    """A propagation that forgets the image noise is caught by the Monte Carlo."""
+    fit = plane_fitter("quadratic")
+    model = fit(*control(plane_cell))
+    points = plane_cell.check.image_px[::5]
+    mc = monte_carlo(fit, *control(plane_cell), SIGMA_PX, SIGMA_CMM, points,
+                     np.random.default_rng(1), trials=2000)
+    wrong = linear_propagation(model, plane_cell.control.image_px, 0.0, SIGMA_CMM, points)
+    assert np.all(mc.expanded_mm / wrong.expanded_mm > 1.10)
+
+
+def test_expanded_is_k_times_worst_direction(plane_cell):
+    model = plane_fitter("affine")(*control(plane_cell))
+    u = linear_propagation(model, plane_cell.control.image_px, SIGMA_PX, SIGMA_CMM,
+                           plane_cell.check.image_px[:3], k=2.0)
+    w = np.linalg.eigvalsh(u.covariance_mm2)[:, -1]
+    np.testing.assert_allclose(u.expanded_mm, 2 * np.sqrt(w))
+    # The point's own image noise alone is a lower bound: sigma_px * local scale (~0.25 mm/px).
+    assert np.all(u.standard_mm > SIGMA_PX * 0.24)
+
+
+def test_pixel_noise_estimated_from_residuals(plane_cell):
+    model = plane_fitter("poly:3")(*control(plane_cell))
+    est = estimate_pixel_sigma(model, *control(plane_cell), cmm_sigma_mm=SIGMA_CMM)
+    assert est == pytest.approx(SIGMA_PX, rel=0.25)
+
+
+def test_monte_carlo_is_reproducible(plane_cell):
+    fit = plane_fitter("quadratic")
+    args = (fit, *control(plane_cell), SIGMA_PX, SIGMA_CMM, plane_cell.check.image_px[:4])
+    a = monte_carlo(*args, np.random.default_rng(5), trials=50)
+    b = monte_carlo(*args, np.random.default_rng(5), trials=50)
+    assert np.array_equal(a.covariance_mm2, b.covariance_mm2)
+
+
+def test_monte_carlo_loop_path_matches_linear_propagation(plane_cell):
+    """Homography has no vectorised path; the per-trial loop is checked at small cost."""
+    fit = plane_fitter("affine")
+    pts = plane_cell.check.image_px[:5]
+    mc = monte_carlo(lambda i, p: plane_fitter("homography")(i, p), *control(plane_cell),
+                     SIGMA_PX, SIGMA_CMM, pts, np.random.default_rng(2), trials=300)
+    lp = linear_propagation(fit(*control(plane_cell)), plane_cell.control.image_px, SIGMA_PX,
+                            SIGMA_CMM, pts)
+    # 300 trials: std estimates to ~4 %; homography and affine differ little in their variance.
+    assert np.all(np.abs(mc.expanded_mm / lp.expanded_mm - 1) < 0.2)
+
+
+def test_needs_trials(plane_cell):
+    with pytest.raises(InputError, match="at least 2 trials"):
+        monte_carlo(plane_fitter("affine"), *control(plane_cell), SIGMA_PX, SIGMA_CMM,
+                    plane_cell.check.image_px[:2], np.random.default_rng(0), trials=1)
