@@ -115,17 +115,22 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
                             notes=tuple(notes))
 
 
-def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
-                 tolerance_mm: float | None = None, allow_unmatched: bool = False,
-                 context: dict | None = None) -> tuple[Verification, tuple[str, ...]]:
-    """Map check image points with ``model`` and compare them with the reference (x, y, mm).
+@dataclass(frozen=True, eq=False)
+class CheckRows:
+    """The points a verification judges: ids, image px, reference mm (x, y, z), sigma mm."""
 
-    If the reference marks any point ``check``, only those are verified (control points were
-    seen by the fit, so their deviations are optimistic); otherwise every matched point is.
+    ids: tuple[str, ...]
+    image_px: np.ndarray
+    reference_mm: np.ndarray
+    reference_sigma_mm: np.ndarray | None
+    notes: tuple[str, ...]
 
-    Returns
-    -------
-    (Verification, notes)
+
+def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = False) -> CheckRows:
+    """Pair image and reference points by id and keep the ones a verification may judge.
+
+    If the reference marks any point ``check``, only those are kept (control points were seen by
+    the fit, so their deviations are optimistic); otherwise every matched point is.
     """
     match = match_ids(image, reference, allow_unmatched)
     notes = []
@@ -141,8 +146,32 @@ def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
         notes.append(f"{len(match.unmatched_image)} image id(s) not in the reference were skipped")
     if not keep.any():
         raise InputError("no check point of the reference has an image point", path=image.source)
-    ids = tuple(np.array(match.ids, dtype=object)[keep])
-    measured = model.apply(image.xyz[match.image_idx[keep]])
-    ref_xy = reference.xyz[match.reference_idx[keep], :2]
-    ctx = {"model": model.spec, "points_verified": len(ids), **(context or {})}
-    return verify_points(ids, measured, ref_xy, tolerance_mm, context=ctx), tuple(notes)
+    ref_idx = match.reference_idx[keep]
+    return CheckRows(
+        ids=tuple(np.array(match.ids, dtype=object)[keep]),
+        image_px=image.xyz[match.image_idx[keep]],
+        reference_mm=reference.xyz[ref_idx],
+        reference_sigma_mm=None if reference.sigma is None else reference.sigma[ref_idx],
+        notes=tuple(notes),
+    )
+
+
+def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
+                 tolerance_mm: float | None = None, allow_unmatched: bool = False,
+                 context: dict | None = None, rule: str = "simple",
+                 expanded_uncertainty_mm=None) -> tuple[Verification, tuple[str, ...]]:
+    """Map check image points with ``model`` and compare them with the reference (x, y, mm).
+
+    ``expanded_uncertainty_mm`` (one U per verified point, in the order of :func:`check_rows`)
+    is needed by the guard-banded rule.
+
+    Returns
+    -------
+    (Verification, notes)
+    """
+    rows = check_rows(image, reference, allow_unmatched)
+    measured = model.apply(rows.image_px)
+    ctx = {"model": model.spec, "points_verified": len(rows.ids), **(context or {})}
+    verification = verify_points(rows.ids, measured, rows.reference_mm[:, :2], tolerance_mm,
+                                 context=ctx, rule=rule, expanded_uncertainty_mm=expanded_uncertainty_mm)
+    return verification, rows.notes

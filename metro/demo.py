@@ -1,38 +1,22 @@
-"""``metro demo``: the whole 2-D job on the simulated cell that ships with metro.
+"""``metro demo``: ``metro certify`` on the simulated cell that ships with metro.
 
-It writes the cell's files exactly as a user would bring them (image points, CMM reference with
-control/check roles), then runs the same code the commands run on them: read, fit every plane
-model, verify each at the check points, and compare.
+It writes the cell's files exactly as a user would bring them — image points, the CMM reference
+with control/check roles, and a cell file — then certifies that cell with the same code
+``metro certify`` runs.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from metro.calibration import calibrate_plane, verify_plane
-from metro.io.model_json import save_model
-from metro.io.output import provenance, to_json_text, write_points_csv, write_text_atomic
-from metro.io.points_csv import read_image_points, read_reference
+from metro.io.output import write_points_csv, write_text_atomic
 from metro.sim.plane_cell import PlaneCellSpec, simulate_plane_cell
 
 DEMO_SEED = 2019  # the dissertation's year; any fixed seed makes the demo reproducible
 DEMO_TOLERANCE_MM = 0.1
 DEMO_MODELS = ("linear", "affine", "homography", "quadratic", "poly:3", "poly:4", "poly:5", "auto")
-
-
-@dataclass(frozen=True)
-class DemoRow:
-    model: str
-    chosen_spec: str
-    n_params: int
-    check_rms_mm: float
-    max_pos_mm: tuple[float, float]
-    max_neg_mm: tuple[float, float]
-    max_radial_mm: float
-    verdict: str
 
 
 def write_cell_files(cell, folder: Path) -> dict[str, Path]:
@@ -60,46 +44,51 @@ def write_cell_files(cell, folder: Path) -> dict[str, Path]:
     return paths
 
 
-def run_plane_demo(folder: Path, seed: int = DEMO_SEED, tolerance_mm: float = DEMO_TOLERANCE_MM,
-                   spec: PlaneCellSpec | None = None) -> dict:
-    """Simulate the cell, write its files into ``folder``, fit and verify every plane model.
+def write_demo_cell(folder: Path, seed: int = DEMO_SEED) -> Path:
+    """Simulate the demo cell and write its files and cell file into ``folder``; returns the cell file."""
+    cell = simulate_plane_cell(PlaneCellSpec(), np.random.default_rng(seed))
+    write_cell_files(cell, folder)
+    spec = cell.spec
+    models = ", ".join(f'"{m}"' for m in DEMO_MODELS)
+    text = f'''# metro cell file for the simulated demo cell (written by `metro demo`)
+[cell]
+id = "SIM-CELL-2D"
+description = "Simulated dissertation-like cell: {spec.image_size[0]}x{spec.image_size[1]} camera {spec.height_mm:g} mm above a {spec.plane_size_mm[0]:g} x {spec.plane_size_mm[1]:g} mm plate, k1 = {spec.distortion[0]}"
+operator = "metro demo"
 
-    Returns the summary (also written to ``folder/summary.json``).
-    """
-    cell = simulate_plane_cell(spec or PlaneCellSpec(), np.random.default_rng(seed))
-    paths = write_cell_files(cell, folder / "cell")
-    image = read_image_points(paths["image_points"])
-    reference = read_reference(paths["reference"])
-    rows, selection = [], None
-    for model_name in DEMO_MODELS:
-        cal = calibrate_plane(image, reference, model=model_name)
-        if cal.selection is not None:
-            selection = cal.selection
-        verification, _ = verify_plane(cal.model, image, reference, tolerance_mm,
-                                       context={"model_requested": model_name})
-        stem = model_name.replace(":", "")
-        prov = provenance([paths["image_points"], paths["reference"]])
-        prov["calibration"] = cal.summary()
-        save_model(folder / "models" / f"{stem}.json", cal.model, prov)
-        write_text_atomic(folder / "verification" / f"{stem}.json", to_json_text(verification.to_dict()))
-        axes = verification.statistics["axes"]
-        rows.append(DemoRow(
-            model=model_name, chosen_spec=cal.model.spec, n_params=cal.model.n_params,
-            check_rms_mm=verification.statistics["radial"]["rms"],
-            max_pos_mm=(axes["x"]["max_pos"], axes["y"]["max_pos"]),
-            max_neg_mm=(axes["x"]["max_neg"], axes["y"]["max_neg"]),
-            max_radial_mm=verification.statistics["radial"]["max"],
-            verdict=verification.verdict,
-        ))
-    summary = {
-        "seed": seed,
-        "cell": asdict(cell.spec),
-        "tolerance_mm": tolerance_mm,
-        "noise_floor_rms_mm": cell.noise_floor_rms_mm(),
-        "control_points": len(cell.control.ids),
-        "check_points": len(cell.check.ids),
-        "rows": [asdict(r) for r in rows],
-        "selection": selection.to_dict(),
-    }
-    write_text_atomic(folder / "summary.json", to_json_text(summary))
-    return summary
+[artefact]
+serial = "SIM-PLATE-350x225"
+certificate = "simulated (no certificate)"
+material = "aluminium"
+alpha_per_K = 23.1e-6
+temperature_C = 20.0
+
+[cmm]
+model = "simulated CMM"
+mpe = "{spec.cmm_noise_mm * 1000:g} um per axis (standard deviation)"
+temperature_C = 20.0
+
+[metadata]
+simulation_seed = {seed}
+simulated_pixel_noise_px = {spec.pixel_noise_px}
+simulated_noise_floor_rms_mm = {cell.noise_floor_rms_mm()!r}
+
+[reference]
+file = "reference.csv"
+
+[plane]
+image_points = "image_points.csv"
+compare = [{models}]
+certify = "auto"
+
+[verification]
+tolerance_mm = {DEMO_TOLERANCE_MM}
+decision_rule = "simple"
+
+[uncertainty]
+trials = 2000
+seed = 0
+'''
+    path = folder / "cell.toml"
+    write_text_atomic(path, text)
+    return path

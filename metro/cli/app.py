@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from metro import __version__
-from metro.cli import calibrate, demo, points
+from metro.cli import calibrate, certify, points
 
 app = typer.Typer(
     name="metro",
@@ -17,7 +17,8 @@ app = typer.Typer(
 app.add_typer(calibrate.app, name="calibrate")
 app.command("apply")(points.apply)
 app.command("verify")(points.verify)
-app.command("demo")(demo.demo)
+app.command("certify")(certify.certify)
+app.command("demo")(certify.demo)
 
 
 def _version(value: bool) -> None:

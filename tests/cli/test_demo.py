@@ -7,19 +7,21 @@ from metro.cli.app import app
 runner = CliRunner()
 
 
-def test_demo_writes_everything_and_names_the_winner(tmp_path):
+def test_demo_certifies_the_simulated_cell(tmp_path):
     out = tmp_path / "demo"
     r = runner.invoke(app, ["demo", "-o", str(out)])
     assert r.exit_code == 0, r.output
-    assert "auto -> poly:3" in r.stdout and "winner: poly:3" in r.stdout
-    summary = json.loads((out / "summary.json").read_text())
-    rows = {row["model"]: row for row in summary["rows"]}
+    assert "auto -> poly:3" in r.stdout and "certified model: poly:3" in r.stdout
+    assert "VERDICT: PASS" in r.stdout
+    results = json.loads((out / "results" / "results.json").read_text())
+    rows = {row["model"]: row for row in results["plane"]["comparison"]}
     assert rows["quadratic"]["verdict"] == "fail"
-    assert rows["auto"]["check_rms_mm"] <= 1.15 * summary["noise_floor_rms_mm"]
-    for name in ("cell/image_points.csv", "cell/reference.csv", "models/poly3.json",
-                 "verification/auto.json"):
+    floor = results["cell"]["metadata"]["simulated_noise_floor_rms_mm"]
+    assert rows["auto -> poly:3"]["check_rms_mm"] <= 1.15 * floor
+    for name in ("cell/cell.toml", "cell/image_points.csv", "cell/reference.csv",
+                 "results/models/plane.json", "results/verification/plane.json"):
         assert (out / name).is_file(), name
     # Twice without --force: refused, the first result kept.
     r = runner.invoke(app, ["demo", "-o", str(out)])
     assert r.exit_code == 1 and "--force" in r.stderr
-    assert json.loads((out / "summary.json").read_text()) == summary
+    assert json.loads((out / "results" / "results.json").read_text()) == results

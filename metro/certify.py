@@ -1,0 +1,246 @@
+"""``metro certify``: calibrate, verify, quantify uncertainty and decide, for one cell file.
+
+Writes into a results folder: ``results.json`` (``docs/results-format.md``), the model and
+verification files, and — where their modules are present — ``report.html``, ``cell.rrd`` and
+the exported transform ``cell.transform.json``. Everything is computed first and written into a
+temporary folder that replaces the output folder only when all of it succeeded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+import metro
+from metro.calibration import calibrate_plane, check_rows, verify_plane
+from metro.io.cell_file import CellConfig
+from metro.io.model_json import save_model
+from metro.io.output import sha256_file, to_json_text, write_text_atomic
+from metro.io.points_csv import read_image_points, read_reference
+from metro.metrology.decision import overall_verdict
+from metro.metrology.uncertainty import estimate_pixel_sigma, monte_carlo
+from metro.points import PointSet
+from metro.solvers.plane import plane_fitter
+
+COVERAGE_K = 2.0
+GRID_SHAPE = (24, 16)  # uncertainty map: points along x, y of the work area
+
+
+@dataclass(frozen=True)
+class Certification:
+    """What certify produced: the results dict and the overall verdict."""
+
+    results: dict
+    verdict: str
+
+    @property
+    def out_of_tolerance(self) -> bool:
+        return self.verdict in ("fail", "conditional fail")
+
+
+def temperature_corrected(reference: PointSet, config: CellConfig) -> tuple[PointSet, dict | None]:
+    """Expand reference coordinates from the CMM's temperature to the artefact's in the cell.
+
+    The CMM measured the artefact at ``reference_temperature_C`` (normally 20 C); in the cell it
+    was at ``artefact_temperature_C``. With expansion coefficient alpha its points lie at
+    ``c + (x - c)(1 + alpha dT)`` about the artefact's centroid c (where it is held is unknown;
+    the centroid keeps the correction symmetric). Applied only when asked.
+    """
+    if config.alpha_per_K is None or config.artefact_temperature_C is None:
+        return reference, None
+    dT = config.artefact_temperature_C - config.reference_temperature_C
+    info = {"artefact_C": config.artefact_temperature_C,
+            "reference_C": config.reference_temperature_C, "alpha_per_K": config.alpha_per_K,
+            "scale": 1 + config.alpha_per_K * dT, "corrected": config.correct_temperature}
+    if not config.correct_temperature:
+        return reference, info
+    centre = reference.xyz.mean(axis=0)
+    xyz = centre + (reference.xyz - centre) * info["scale"]
+    return PointSet(ids=reference.ids, xyz=xyz, sigma=reference.sigma, roles=reference.roles,
+                    metadata=reference.metadata, source=reference.source), info
+
+
+def _comparison_row(name: str, model, verification) -> dict:
+    axes = verification.statistics["axes"]
+    return {
+        "model": name if name != "auto" else f"auto -> {model.spec}",
+        "n_params": model.n_params,
+        "check_rms_mm": verification.statistics["radial"]["rms"],
+        "max_pos_mm": [axes["x"]["max_pos"], axes["y"]["max_pos"]],
+        "max_neg_mm": [axes["x"]["max_neg"], axes["y"]["max_neg"]],
+        "max_radial_mm": verification.statistics["radial"]["max"],
+        "verdict": verification.verdict,
+    }
+
+
+def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.random.Generator,
+                   provenance: dict) -> tuple[dict, dict, object]:
+    section = config.plane
+    tolerance = section.tolerance_mm or config.tolerance_mm
+    image = read_image_points(section.image_points)
+    comparison, certified = [], None
+    for name in dict.fromkeys([*section.compare, section.certify]):  # keep order, no repeats
+        cal = calibrate_plane(image, reference, model=name)
+        verification, _ = verify_plane(cal.model, image, reference, tolerance)
+        if name in section.compare:
+            comparison.append(_comparison_row(name, cal.model, verification))
+        if name == section.certify:
+            certified = cal
+    model = certified.model
+    # Control points the fit used, for the uncertainty propagation.
+    ref_index = reference.index()
+    img_index = image.index()
+    ctrl_ids = certified.control_ids
+    ctrl_img = image.xyz[[img_index[i] for i in ctrl_ids]]
+    ctrl_ref = reference.xyz[[ref_index[i] for i in ctrl_ids]]
+    ctrl_sigma = (np.zeros(len(ctrl_ids)) if reference.sigma is None
+                  else reference.sigma[[ref_index[i] for i in ctrl_ids], :2].mean(axis=1))
+    sigma_px = config.pixel_sigma_px
+    sigma_source = "given in the cell file"
+    if sigma_px is None:
+        sigma_px = estimate_pixel_sigma(model, ctrl_img, ctrl_ref[:, :2], float(ctrl_sigma.mean()))
+        sigma_source = "estimated from the fit residuals (includes any model error)"
+    rows = check_rows(image, reference)
+    # Work area: the control points' extent; the map is evaluated on a grid over it, located in
+    # the image by the same model family fitted the other way (plane mm -> image px).
+    lo, hi = ctrl_ref[:, :2].min(axis=0), ctrl_ref[:, :2].max(axis=0)
+    gx = np.linspace(lo[0], hi[0], GRID_SHAPE[0])
+    gy = np.linspace(lo[1], hi[1], GRID_SHAPE[1])
+    grid_mm = np.column_stack([a.ravel() for a in np.meshgrid(gx, gy)])
+    fit = plane_fitter(model.spec)
+    grid_px = fit(ctrl_ref[:, :2], ctrl_img).apply(grid_mm)
+    mc = monte_carlo(fit, ctrl_img, ctrl_ref[:, :2], sigma_px, ctrl_sigma,
+                     np.vstack([rows.image_px, grid_px]), rng, trials=config.trials, k=COVERAGE_K)
+    n_check = len(rows.ids)
+    cov_check = mc.covariance_mm2[:n_check]
+    ref_sigma = (np.zeros(n_check) if rows.reference_sigma_mm is None
+                 else rows.reference_sigma_mm[:, :2].mean(axis=1))
+    # U of a deviation: the cell's measurement and the CMM reference, both uncertain.
+    cov_dev = cov_check + ref_sigma[:, None, None] ** 2 * np.eye(2)
+    U_dev = COVERAGE_K * np.sqrt(np.linalg.eigvalsh(cov_dev)[:, -1])
+    verification, notes = verify_plane(model, image, reference, tolerance, rule=config.decision_rule,
+                                       expanded_uncertainty_mm=U_dev,
+                                       context={"model_file": "models/plane.json",
+                                                "notes": list(certified.notes)})
+    prov = {**provenance, "calibration": certified.summary()}
+    model_dict = {**model.to_dict(), "provenance": prov}
+    save_model(out / "models" / "plane.json", model, prov)
+    verification_dict = verification.to_dict()
+    write_text_atomic(out / "verification" / "plane.json", to_json_text(verification_dict))
+    U_grid = mc.expanded_mm[n_check:].reshape(GRID_SHAPE[1], GRID_SHAPE[0])
+    section_dict = {
+        "chosen": model.spec,
+        "reason": certified.selection.reason if certified.selection else f"{model.spec} as the cell file asks",
+        "scored_on": certified.selection.scored_on if certified.selection else None,
+        "comparison": comparison,
+        "selection": certified.selection.to_dict() if certified.selection else None,
+        "model_file": "models/plane.json",
+        "model": model_dict,
+        "verification": verification_dict,
+        "control_points": [{"id": pid, "u": float(u[0]), "v": float(u[1]), "x": float(x[0]), "y": float(x[1])}
+                           for pid, u, x in zip(ctrl_ids, ctrl_img, ctrl_ref, strict=True)],
+        "residuals_per_view": None,
+        "uncertainty": {
+            "method": mc.method, "trials": mc.trials, "k": COVERAGE_K,
+            "pixel_sigma_px": sigma_px, "pixel_sigma_source": sigma_source,
+            "seed": config.seed,
+            "points": [{"id": pid, "U_mm": float(u), "U_map_mm": float(m)}
+                       for pid, u, m in zip(rows.ids, U_dev, mc.expanded_mm[:n_check], strict=True)],
+            "grid": {"x_mm": gx.tolist(), "y_mm": gy.tolist(), "U_mm": U_grid.tolist()},
+            "statement": ("U (k = 2) of each deviation combines the cell's measurement (Monte Carlo "
+                          "over image noise of the control and check points and the CMM "
+                          "uncertainty of the control points) with the CMM uncertainty of the check "
+                          "point; the map shows U of a position the cell measures."),
+        },
+        "work_area": {"x_mm": [float(lo[0]), float(hi[0])], "y_mm": [float(lo[1]), float(hi[1])]},
+        "notes": list(certified.notes) + list(notes),
+    }
+    return section_dict, verification_dict, model_dict
+
+
+def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
+    from metro.calibration3d import calibrate_dlt, image_size_of, verify_cameras
+
+    st = config.stereo
+    tolerance = st.tolerance_mm or config.tolerance_mm
+    reference, _ = temperature_corrected(read_reference(st.reference), config)
+    cameras, image_sets, entries = [], [], []
+    for cam in st.cameras:
+        image = read_image_points(cam.image_points)
+        size = cam.image_size or image_size_of(image)
+        cal = calibrate_dlt(image, reference, size, refine=st.refine)
+        name = f"models/{cam.name}.json"
+        save_model(out / name, cal.model, {**provenance, "camera": cam.name})
+        cameras.append(cal.model)
+        image_sets.append(image)
+        entries.append({"name": cam.name, "model_file": name,
+                        "rms_reprojection_px": cal.model.fit_info.residual_rms,
+                        "check_rms_px": cal.check_rms_px})
+    result = verify_cameras(cameras, image_sets, reference, tolerance_mm=tolerance, mpe=st.mpe,
+                            alignment=st.alignment, method=st.method,
+                            camera_names=[c.name for c in st.cameras])
+    verification_dict = result.verification.to_dict()
+    write_text_atomic(out / "verification" / "stereo.json", to_json_text(verification_dict))
+    lengths = None
+    if result.lengths is not None:
+        lengths = result.lengths.to_dict()
+    return {"cameras": entries, "alignment": result.alignment, "verification": verification_dict,
+            "lengths": lengths, "notes": list(result.notes)}
+
+
+def certify(config: CellConfig, out: Path, argv: list[str] | None = None) -> Certification:
+    """Run the whole job for ``config``, writing into the (empty, temporary) folder ``out``."""
+    rng = np.random.default_rng(config.seed)
+    created = datetime.now(UTC)
+    inputs = [{"path": str(p), "sha256": sha256_file(p), "what": what} for p, what in config.input_files()]
+    digest = hashlib.sha256("".join(i["sha256"] for i in inputs).encode() + created.isoformat().encode())
+    report_id = f"MC-{created:%Y%m%d}-{digest.hexdigest()[:8]}"
+    provenance = {"metro_version": metro.__version__, "command_line": list(argv or sys.argv),
+                  "created_utc": created.isoformat(timespec="seconds"), "report_id": report_id,
+                  "inputs": [{"path": i["path"], "sha256": i["sha256"]} for i in inputs]}
+    verdicts, temperature = [], None
+    plane = stereo = export = None
+    if config.plane is not None:
+        reference, temperature = temperature_corrected(read_reference(config.reference), config)
+        plane, plane_verification, plane_model = _plane_section(config, reference, out, rng, provenance)
+        verdicts.append(plane_verification["verdict"])
+        export = _export(plane_model, plane_verification, out)
+    if config.stereo is not None:
+        stereo = _stereo_section(config, out, provenance)
+        verdicts.append(stereo["verification"]["verdict"])
+        if stereo["lengths"] is not None and stereo["lengths"].get("verdict"):
+            verdicts.append(stereo["lengths"]["verdict"])
+    verdict = overall_verdict(verdicts)
+    results = {
+        "schema": "metro.certification", "version": 1, "report_id": report_id,
+        "created_utc": provenance["created_utc"], "metro_version": metro.__version__,
+        "command_line": provenance["command_line"],
+        "cell": {"id": config.cell_id, "description": config.description, "metadata": config.metadata},
+        "inputs": inputs,
+        "decision": {"rule": config.decision_rule,
+                     "statement": (plane or stereo)["verification"]["decision_rule"],
+                     "tolerance_mm": config.tolerance_mm},
+        "verdict": verdict, "temperature": temperature,
+        "plane": plane, "stereo": stereo, "drift": None, "export": export,
+    }
+    write_text_atomic(out / "results.json", to_json_text(results))
+    return Certification(results=results, verdict=verdict)
+
+
+def _export(model_dict: dict, verification_dict: dict, out: Path) -> dict | None:
+    """Export the verified plane transform for the robot runtime; none when it did not pass."""
+    try:
+        from metro.robot.transform import export_transform
+    except ModuleNotFoundError:
+        return None
+    if verification_dict["verdict"] != "pass":
+        return {"file": None, "sha256": None,
+                "refused": f"verdict {verification_dict['verdict']!r}: only a passed transform is exported"}
+    doc = export_transform(model_dict, verification_dict)
+    write_text_atomic(out / "cell.transform.json", to_json_text(doc))
+    return {"file": "cell.transform.json", "sha256": doc["sha256"]}

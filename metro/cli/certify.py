@@ -1,0 +1,122 @@
+"""``metro certify`` and ``metro demo``: the whole job for one cell."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from metro.cli.common import EXIT_OUT_OF_TOLERANCE, handles_errors, note, print_table
+
+
+def _summarise(results: dict, out: Path) -> None:
+    plane, stereo = results["plane"], results["stereo"]
+    tol = results["decision"]["tolerance_mm"]
+    if plane is not None:
+        rows = [[r["model"], str(r["n_params"]), f"{r['check_rms_mm']:.4f}",
+                 f"{r['max_pos_mm'][0]:+.3f}", f"{r['max_neg_mm'][0]:+.3f}",
+                 f"{r['max_pos_mm'][1]:+.3f}", f"{r['max_neg_mm'][1]:+.3f}", r["verdict"].upper()]
+                for r in plane["comparison"]]
+        n = plane["verification"]["statistics"]["n"]
+        print_table(f"2-D: deviation at {n} check points (mm); verdict at {tol:g} mm",
+                    ["model", "params", "rms", "max +X", "max -X", "max +Y", "max -Y", "verdict"], rows)
+        typer.echo(f"certified model: {plane['chosen']} — {plane['reason']}")
+        u = plane["uncertainty"]
+        U = [p["U_mm"] for p in u["points"]]
+        typer.echo(f"uncertainty: {u['method']}, {u['trials']} trials, U (k = 2) of the check "
+                   f"deviations {min(U):.4f} .. {max(U):.4f} mm (image noise {u['pixel_sigma_px']:.3f} px, "
+                   f"{u['pixel_sigma_source']})")
+    if stereo is not None:
+        s = stereo["verification"]["statistics"]
+        rows = [[a, f"{v['mean']:+.4f}", f"{v['std']:.4f}", f"{v['rms']:.4f}", f"{v['max_pos']:+.4f}",
+                 f"{v['max_neg']:+.4f}"] for a, v in s["axes"].items()]
+        rows.append(["radial", "-", "-", f"{s['radial']['rms']:.4f}", f"{s['radial']['max']:.4f}", ""])
+        print_table(f"3-D: triangulated check points against the CMM, n = {s['n']} (mm)",
+                    ["axis", "mean", "std", "rms", "max +", "max -"], rows)
+        lengths = stereo.get("lengths")
+        if lengths:
+            typer.echo(f"lengths: max |dL| {lengths['max_abs_dL_mm']:.4f} mm over "
+                       f"{len(lengths['pairs'])} pairs, MPE {lengths['mpe']['A_mm']:g} + L/"
+                       f"{lengths['mpe']['K']:g} mm -> {str(lengths.get('verdict')).upper()}")
+    typer.echo(f"VERDICT: {results['verdict'].upper()} ({results['decision']['statement']})")
+    wrote = ["results.json", "models/", "verification/"]
+    for name in ("report.html", "cell.rrd", "cell.transform.json"):
+        if (out / name).exists():
+            wrote.append(name)
+    if results["export"] and results["export"].get("refused"):
+        note(f"no transform exported: {results['export']['refused']}")
+    typer.echo(f"wrote {out}/: {', '.join(wrote)}")
+    if (out / "report.html").exists():
+        typer.echo(f"open the report: {(out / 'report.html').resolve()}")
+
+
+def run_certify(cell_file: Path, output: Path, force: bool) -> dict:
+    """Certify into ``output`` atomically; returns the results."""
+    from metro.certify import certify
+    from metro.io.cell_file import load_cell
+    from metro.io.output import OutputDir
+
+    config = load_cell(cell_file)
+    with OutputDir(output, force) as tmp:
+        result = certify(config, tmp)
+        _write_extras(result.results, tmp)
+    return result.results
+
+
+def _write_extras(results: dict, folder: Path) -> None:
+    """The report and the recording, where their modules are installed."""
+    try:
+        from metro.report.render import render_report
+    except ModuleNotFoundError:
+        render_report = None
+    if render_report is not None:
+        from metro.io.output import write_text_atomic
+
+        write_text_atomic(folder / "report.html", render_report(results, folder))
+    try:
+        from metro.viz import record
+    except ModuleNotFoundError:
+        return
+    record(results, folder, folder / "cell.rrd")
+
+
+@handles_errors
+def certify(
+    cell_file: Annotated[Path, typer.Argument(metavar="CELL.toml", help="The cell file (see README).")],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Results folder (default: <cell file stem>-results).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing results folder.")] = False,
+) -> None:
+    """Certify a cell: calibrate, verify on check points, uncertainty, decision, report, export.
+
+    Exit 0 when the cell passes, 3 when it is out of tolerance.
+    """
+    output = output or cell_file.with_name(f"{cell_file.stem}-results")
+    results = run_certify(cell_file, output, force)
+    _summarise(results, output)
+    if results["verdict"] in ("fail", "conditional fail"):
+        raise typer.Exit(EXIT_OUT_OF_TOLERANCE)
+
+
+@handles_errors
+def demo(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for everything the demo writes.")] = Path("metro-demo"),
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the simulation.")] = 2019,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing output folder.")] = False,
+) -> None:
+    """Certify the simulated cell that ships with metro: the whole job, no hardware needed."""
+    from metro.demo import write_demo_cell
+    from metro.io.output import OutputDir, check_writable
+
+    check_writable(output, force)
+    with OutputDir(output, force) as tmp:
+        cell_file = write_demo_cell(tmp / "cell", seed)
+        results = run_certify(cell_file, tmp / "results", force=False)
+    meta = results["cell"]["metadata"]
+    typer.echo(f"Simulated cell: {results['cell']['description']}; "
+               f"{meta['simulated_pixel_noise_px']} px image noise.")
+    _summarise(results, output / "results")
+    typer.echo(f"noise floor of this cell (from its simulated noise): "
+               f"{meta['simulated_noise_floor_rms_mm']:.4f} mm RMS")
+    typer.echo(f"the cell's inputs are in {output}/cell/ (cell.toml, image_points.csv, reference.csv): "
+               f"try `metro certify {output}/cell/cell.toml`")

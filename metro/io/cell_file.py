@@ -1,0 +1,249 @@
+"""The cell file (TOML): everything ``metro certify`` needs to certify one cell.
+
+Paths in the file are relative to the file's folder. Every rejection names the file and the
+table/key (TOML syntax errors also the line). See the README for a full example.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from metro.errors import InputError
+
+RULES = ("simple", "guard-banded")
+
+
+@dataclass(frozen=True)
+class CameraEntry:
+    name: str
+    image_points: Path
+    image_size: tuple[int, int] | None = None
+
+
+@dataclass(frozen=True)
+class PlaneSection:
+    image_points: Path
+    compare: tuple[str, ...] = ("linear", "quadratic", "auto")
+    certify: str = "auto"
+    tolerance_mm: float | None = None
+
+
+@dataclass(frozen=True)
+class StereoSection:
+    cameras: tuple[CameraEntry, ...]
+    reference: Path | None = None
+    refine: str = "distortion"
+    method: str = "linear"
+    tolerance_mm: float | None = None
+    mpe: tuple[float, float] | None = None  # (A_mm, K): MPE = A + L / K
+    alignment: str = "none"
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """A parsed cell file."""
+
+    path: Path
+    cell_id: str
+    description: str
+    metadata: dict[str, Any]
+    reference: Path | None
+    plane: PlaneSection | None
+    stereo: StereoSection | None
+    tolerance_mm: float
+    decision_rule: str
+    trials: int = 2000
+    seed: int = 0
+    pixel_sigma_px: float | None = None
+    alpha_per_K: float | None = None
+    artefact_temperature_C: float | None = None
+    reference_temperature_C: float = 20.0
+    correct_temperature: bool = False
+    raw: dict = field(default_factory=dict)
+
+    def input_files(self) -> list[tuple[Path, str]]:
+        """Every file the cell file names, with what it is (for the traceability table)."""
+        files = [(self.path, "cell file")]
+        if self.reference:
+            files.append((self.reference, "reference (CMM)"))
+        if self.plane:
+            files.append((self.plane.image_points, "plane image points"))
+        if self.stereo:
+            if self.stereo.reference and self.stereo.reference != self.reference:
+                files.append((self.stereo.reference, "3-D reference (CMM)"))
+            files += [(c.image_points, f"image points, camera {c.name}") for c in self.stereo.cameras]
+        return files
+
+
+class _Reader:
+    def __init__(self, path: Path, data: dict):
+        self.path, self.data, self.folder = path, data, path.parent
+
+    def fail(self, where: str, message: str):
+        raise InputError(f"{where}: {message}", path=self.path)
+
+    def table(self, name: str, required: bool = False) -> dict | None:
+        value = self.data.get(name)
+        if value is None:
+            if required:
+                self.fail(f"[{name}]", "missing table")
+            return None
+        if not isinstance(value, dict):
+            self.fail(f"[{name}]", "must be a table")
+        return value
+
+    def get(self, table: dict | None, tname: str, key: str, kind, default=None, required=False):
+        if table is None or key not in table:
+            if required:
+                self.fail(f"[{tname}] {key}", "missing key")
+            return default
+        value = table[key]
+        ok = isinstance(value, kind) and not (kind in (int, float) and isinstance(value, bool))
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value, ok = float(value), True
+        if not ok:
+            names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+            self.fail(f"[{tname}] {key}", f"expected {names}, got {value!r}")
+        return value
+
+    def file(self, table: dict | None, tname: str, key: str, required=True) -> Path | None:
+        value = self.get(table, tname, key, str, required=required)
+        if value is None:
+            return None
+        path = (self.folder / value).resolve() if not Path(value).is_absolute() else Path(value)
+        if not path.is_file():
+            self.fail(f"[{tname}] {key}", f"file not found: {value} (paths are relative to the cell file)")
+        return path
+
+
+def load_cell(path: str | Path) -> CellConfig:
+    """Read and validate a cell file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("file not found", path=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read the cell file: {exc}", path=path) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML: {exc}", path=path) from None
+    r = _Reader(path, data)
+    known = {"cell", "artefact", "cmm", "reference", "plane", "stereo", "verification", "uncertainty",
+             "metadata"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        r.fail(f"[{unknown[0]}]", f"unknown table (expected one of: {', '.join(sorted(known))})")
+    cell = r.table("cell", required=True)
+    cell_id = r.get(cell, "cell", "id", str, required=True)
+    artefact, cmm = r.table("artefact"), r.table("cmm")
+    metadata: dict[str, Any] = {}
+    for key in ("operator", "location", "robot", "customer"):
+        if cell and key in cell:
+            metadata[key] = str(cell[key])
+    for key, value in (artefact or {}).items():
+        metadata[f"artefact_{key}"] = value
+    for key, value in (cmm or {}).items():
+        metadata[f"cmm_{key}"] = value
+    for key, value in (r.table("metadata") or {}).items():
+        metadata[str(key)] = value
+
+    ref_table = r.table("reference")
+    reference = r.file(ref_table, "reference", "file", required=False) if ref_table else None
+
+    plane = None
+    pt = r.table("plane")
+    if pt is not None:
+        if reference is None:
+            r.fail("[plane]", "needs a [reference] file")
+        compare = r.get(pt, "plane", "compare", list, ["linear", "quadratic", "auto"])
+        if not all(isinstance(c, str) for c in compare):
+            r.fail("[plane] compare", "expected a list of model names")
+        from metro.solvers.plane import plane_fitter
+
+        certify_spec = r.get(pt, "plane", "certify", str, "auto")
+        for spec in [*compare, certify_spec]:
+            if spec != "auto":
+                try:
+                    plane_fitter(spec)
+                except InputError as exc:
+                    r.fail("[plane] compare/certify", exc.reason)
+        plane = PlaneSection(
+            image_points=r.file(pt, "plane", "image_points"),
+            compare=tuple(compare), certify=certify_spec,
+            tolerance_mm=r.get(pt, "plane", "tolerance_mm", float),
+        )
+
+    stereo = None
+    st = r.table("stereo")
+    if st is not None:
+        cams = st.get("cameras")
+        if not isinstance(cams, list) or len(cams) < 2:
+            r.fail("[stereo] cameras", "expected at least two [[stereo.cameras]] tables")
+        entries = []
+        for k, cam in enumerate(cams):
+            where = f"stereo.cameras[{k}]"
+            if not isinstance(cam, dict):
+                r.fail(f"[{where}]", "must be a table")
+            size = r.get(cam, where, "image_size", list)
+            if size is not None and (len(size) != 2 or not all(isinstance(s, int) and s > 0 for s in size)):
+                r.fail(f"[{where}] image_size", f"expected [width, height] in px, got {size!r}")
+            entries.append(CameraEntry(name=r.get(cam, where, "name", str, f"cam{k}"),
+                                       image_points=r.file(cam, where, "image_points"),
+                                       image_size=tuple(size) if size else None))
+        mpe = r.get(st, "stereo", "mpe", dict)
+        mpe_pair = None
+        if mpe is not None:
+            a, kk = mpe.get("A_mm"), mpe.get("K")
+            if not isinstance(a, int | float) or not isinstance(kk, int | float) or a < 0 or kk <= 0:
+                r.fail("[stereo] mpe", f"expected {{A_mm = >= 0, K = > 0}} (MPE = A + L/K), got {mpe!r}")
+            mpe_pair = (float(a), float(kk))
+        stereo_ref = r.file(st, "stereo", "reference", required=False) or reference
+        if stereo_ref is None:
+            r.fail("[stereo]", "needs a reference: [stereo] reference or [reference] file")
+        refine = r.get(st, "stereo", "refine", str, "distortion")
+        if refine not in ("none", "distortion"):
+            r.fail("[stereo] refine", f"expected none or distortion, got {refine!r}")
+        method = r.get(st, "stereo", "method", str, "linear")
+        if method not in ("linear", "optimal"):
+            r.fail("[stereo] method", f"expected linear or optimal, got {method!r}")
+        alignment = r.get(st, "stereo", "alignment", str, "none")
+        if alignment not in ("none", "rigid"):
+            r.fail("[stereo] alignment", f"expected none or rigid, got {alignment!r}")
+        stereo = StereoSection(cameras=tuple(entries), reference=stereo_ref, refine=refine,
+                               method=method, tolerance_mm=r.get(st, "stereo", "tolerance_mm", float),
+                               mpe=mpe_pair, alignment=alignment)
+    if plane is None and stereo is None:
+        r.fail("[plane] / [stereo]", "a cell file needs at least one of them")
+
+    ver = r.table("verification", required=True)
+    tolerance = r.get(ver, "verification", "tolerance_mm", float, required=True)
+    if not tolerance > 0:
+        r.fail("[verification] tolerance_mm", f"must be > 0, got {tolerance}")
+    rule = r.get(ver, "verification", "decision_rule", str, "simple")
+    if rule not in RULES:
+        r.fail("[verification] decision_rule", f"expected one of {', '.join(RULES)}, got {rule!r}")
+    unc = r.table("uncertainty")
+    trials = r.get(unc, "uncertainty", "trials", int, 2000)
+    if trials < 2:
+        r.fail("[uncertainty] trials", f"must be >= 2, got {trials}")
+    alpha = r.get(artefact, "artefact", "alpha_per_K", float)
+    t_art = r.get(artefact, "artefact", "temperature_C", float)
+    correct = r.get(unc, "uncertainty", "correct_temperature", bool, False)
+    if correct and (alpha is None or t_art is None):
+        r.fail("[uncertainty] correct_temperature", "needs [artefact] alpha_per_K and temperature_C")
+    return CellConfig(
+        path=path.resolve(), cell_id=cell_id,
+        description=r.get(cell, "cell", "description", str, ""),
+        metadata=metadata, reference=reference, plane=plane, stereo=stereo,
+        tolerance_mm=tolerance, decision_rule=rule, trials=trials,
+        seed=r.get(unc, "uncertainty", "seed", int, 0),
+        pixel_sigma_px=r.get(unc, "uncertainty", "pixel_sigma_px", float),
+        alpha_per_K=alpha, artefact_temperature_C=t_art,
+        reference_temperature_C=r.get(cmm, "cmm", "temperature_C", float, 20.0),
+        correct_temperature=correct, raw=data,
+    )

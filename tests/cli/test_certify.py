@@ -1,0 +1,108 @@
+"""metro certify: the cell file, exit codes, decision rules, temperature, atomic results."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from metro.cli.app import app
+from metro.demo import write_demo_cell
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def demo_cell(tmp_path_factory):
+    return write_demo_cell(tmp_path_factory.mktemp("cell"))
+
+
+def edited(cell_file, tmp_path, old, new):
+    """A copy of the cell folder's cell file with one text change (inputs stay beside it)."""
+    text = cell_file.read_text()
+    assert old in text
+    path = cell_file.with_name(f"edited-{abs(hash((old, new, str(tmp_path))))}.toml")
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_certify_passes_and_writes_results(demo_cell, tmp_path):
+    out = tmp_path / "res"
+    r = runner.invoke(app, ["certify", str(demo_cell), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    results = json.loads((out / "results.json").read_text())
+    assert results["schema"] == "metro.certification" and results["verdict"] == "pass"
+    assert results["report_id"].startswith("MC-")
+    assert {i["what"] for i in results["inputs"]} >= {"cell file", "reference (CMM)"}
+    unc = results["plane"]["uncertainty"]
+    assert unc["trials"] == 2000 and len(unc["grid"]["U_mm"]) == 16
+    assert unc["pixel_sigma_px"] == pytest.approx(0.05, rel=0.25)
+
+
+def test_tight_tolerance_exits_3(demo_cell, tmp_path):
+    cell = edited(demo_cell, tmp_path, "tolerance_mm = 0.1", "tolerance_mm = 0.02")
+    r = runner.invoke(app, ["certify", str(cell), "-o", str(tmp_path / "res")])
+    assert r.exit_code == 3, r.output
+    assert "VERDICT: FAIL" in r.stdout
+    assert "no transform exported" in r.stderr
+
+
+def test_guard_band_gives_conditional_zones(demo_cell, tmp_path):
+    cell = edited(demo_cell, tmp_path, 'decision_rule = "simple"', 'decision_rule = "guard-banded"')
+    r = runner.invoke(app, ["certify", str(cell), "-o", str(tmp_path / "res")])
+    results = json.loads((tmp_path / "res" / "results.json").read_text())
+    decisions = {p["decision"] for p in results["plane"]["verification"]["points"]}
+    # U ~ 0.05 mm at a 0.1 mm tolerance: points between 0.05 and 0.1 mm are conditional passes.
+    assert "conditional pass" in decisions and results["verdict"] == "conditional pass"
+    assert r.exit_code == 0
+    assert "guard-banded" in results["decision"]["statement"]
+
+
+def test_temperature_correction_scales_the_reference(demo_cell, tmp_path):
+    hot = edited(demo_cell, tmp_path, "temperature_C = 20.0\n\n[cmm]", "temperature_C = 30.0\n\n[cmm]")
+    corrected = edited(hot, tmp_path, "seed = 0", "seed = 0\ncorrect_temperature = true")
+    runner.invoke(app, ["certify", str(hot), "-o", str(tmp_path / "a")])
+    runner.invoke(app, ["certify", str(corrected), "-o", str(tmp_path / "b")])
+    a = json.loads((tmp_path / "a" / "results.json").read_text())
+    b = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert a["temperature"]["corrected"] is False and b["temperature"]["corrected"] is True
+    assert b["temperature"]["scale"] == pytest.approx(1 + 23.1e-6 * 10)
+    ra = np.array([p["reference_mm"] for p in a["plane"]["verification"]["points"]])
+    rb = np.array([p["reference_mm"] for p in b["plane"]["verification"]["points"]])
+    scale = 1 + 23.1e-6 * 10
+    # rb = c + (ra - c) * scale for one centre c: solve c from every point, it must agree.
+    centres = (rb - scale * ra) / (1 - scale)
+    assert np.ptp(centres, axis=0).max() < 1e-6
+    assert np.abs(rb - ra).max() > 0.02  # 10 K on aluminium moves the outer points ~40 um
+
+
+BAD_CELLS = [
+    ("[verification]\ntolerance_mm = 0.1", "[verification]\n", "[verification] tolerance_mm: missing key"),
+    ('file = "reference.csv"', 'file = "nope.csv"', "[reference] file: file not found: nope.csv"),
+    ("tolerance_mm = 0.1", 'tolerance_mm = "tight"', "[verification] tolerance_mm: expected float"),
+    ('decision_rule = "simple"', 'decision_rule = "lenient"', "expected one of simple, guard-banded"),
+    ('certify = "auto"', 'certify = "cubic"', "unknown plane model 'cubic'"),
+    ("[cell]", "[cel]\n[cell]", "[cel]: unknown table"),
+    ("[cell]", "[cell\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "message"), BAD_CELLS)
+def test_bad_cell_file(demo_cell, tmp_path, old, new, message):
+    cell = edited(demo_cell, tmp_path, old, new)
+    out = tmp_path / "res"
+    r = runner.invoke(app, ["certify", str(cell), "-o", str(out)])
+    assert r.exit_code == 1, r.output
+    assert message in r.stderr and str(cell) in r.stderr
+    assert "Traceback" not in r.output and not out.exists()
+
+
+def test_bad_points_file_leaves_no_results(demo_cell, tmp_path):
+    folder = tmp_path / "cell"
+    folder.mkdir()
+    for f in demo_cell.parent.iterdir():
+        (folder / f.name).write_bytes(f.read_bytes())
+    (folder / "image_points.csv").write_text("id,u,v\nG00-00,1,oops\n")
+    r = runner.invoke(app, ["certify", str(folder / "cell.toml"), "-o", str(tmp_path / "res")])
+    assert r.exit_code == 1 and "image_points.csv, line 2" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cell"]
