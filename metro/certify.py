@@ -193,8 +193,13 @@ def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
             "lengths": lengths, "notes": list(result.notes)}
 
 
-def certify(config: CellConfig, out: Path, argv: list[str] | None = None) -> Certification:
-    """Run the whole job for ``config``, writing into the (empty, temporary) folder ``out``."""
+def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
+            progress=None) -> Certification:
+    """Run the whole job for ``config``, writing into the (empty, temporary) folder ``out``.
+
+    ``progress``, if given, is called with a short description of each step as it starts.
+    """
+    step = progress or (lambda _text: None)
     rng = np.random.default_rng(config.seed)
     created = datetime.now(UTC)
     inputs = [{"path": str(p), "sha256": sha256_file(p), "what": what} for p, what in config.input_files()]
@@ -206,11 +211,14 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None) -> Cer
     verdicts, temperature = [], None
     plane = stereo = export = None
     if config.plane is not None:
+        step(f"2-D: fitting and verifying {len(config.plane.compare)} plane models, "
+             f"{config.trials} Monte Carlo trials")
         reference, temperature = temperature_corrected(read_reference(config.reference), config)
         plane, plane_verification, plane_model = _plane_section(config, reference, out, rng, provenance)
         verdicts.append(plane_verification["verdict"])
         export = _export(plane_model, plane_verification, out)
     if config.stereo is not None:
+        step(f"3-D: calibrating {len(config.stereo.cameras)} cameras, triangulating check points")
         stereo = _stereo_section(config, out, provenance)
         verdicts.append(stereo["verification"]["verdict"])
         if stereo["lengths"] is not None and stereo["lengths"].get("verdict"):

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from metro.cli.common import EXIT_OUT_OF_TOLERANCE, handles_errors, note, print_table
+from metro.cli.common import EXIT_OUT_OF_TOLERANCE, handles_errors, note, print_table, stdout_is_terminal
 
 
 def _summarise(results: dict, out: Path) -> None:
@@ -58,10 +59,23 @@ def run_certify(cell_file: Path, output: Path, force: bool) -> dict:
     from metro.io.output import OutputDir
 
     config = load_cell(cell_file)
-    with OutputDir(output, force) as tmp:
-        result = certify(config, tmp)
+    with OutputDir(output, force) as tmp, _progress() as step:
+        result = certify(config, tmp, progress=step)
+        step("writing the report and the recording")
         _write_extras(result.results, tmp)
     return result.results
+
+
+@contextlib.contextmanager
+def _progress():
+    """A live status line on a terminal (rich); silent when output is piped."""
+    if not stdout_is_terminal():
+        yield lambda _text: None
+        return
+    from rich.console import Console
+
+    with Console(stderr=True).status("certifying") as status:
+        yield lambda text: status.update(text)
 
 
 def _write_extras(results: dict, folder: Path) -> None:
