@@ -40,3 +40,13 @@ def write(tmp_path):
         return path
 
     return _write
+
+
+# Results folders for the report, recording and export tests (built in tests/results_fixtures.py).
+from results_fixtures import (  # noqa: E402, F401
+    build_results_in,
+    results_2d,
+    results_2d_dir,
+    results_3d,
+    results_3d_dir,
+)

@@ -50,7 +50,14 @@ def read_json(path: str | Path) -> dict:
 
 def load_model(path: str | Path):
     """Read a model JSON written by metro; the class is chosen by its ``schema`` and ``kind``."""
-    d = read_json(path)
+    return model_from_dict(read_json(path), path=path)
+
+
+def model_from_dict(d: dict, path: str | Path | None = None):
+    """Build a model from its ``to_dict()`` (class chosen by ``schema``/``kind``).
+
+    ``path`` only names where the dict came from in error messages.
+    """
     _load_registry()
     key = (d.get("schema"), d.get("kind")) if isinstance(d, dict) else (None, None)
     if key not in _READERS:

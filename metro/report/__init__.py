@@ -1,0 +1,1 @@
+"""The certification report: results.json -> one self-contained HTML file."""

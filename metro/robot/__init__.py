@@ -1,0 +1,1 @@
+"""Verified-transform export/import for the robot runtime."""

@@ -1,0 +1,197 @@
+"""Verified-transform export and reader: round trip, tamper detection, refusal of failures."""
+
+from __future__ import annotations
+
+import copy
+import json
+import re
+
+import numpy as np
+import pytest
+
+from metro.errors import InputError, SchemaError
+from metro.io.model_json import model_from_dict
+from metro.io.output import write_json_atomic
+from metro.robot.transform import (
+    UnverifiedTransformError,
+    content_sha256,
+    export_transform,
+    load_verified_transform,
+)
+
+
+@pytest.fixture
+def model_and_verification(results_2d):
+    return results_2d["plane"]["model"], results_2d["plane"]["verification"]
+
+
+def _failed(verification: dict) -> dict:
+    v = copy.deepcopy(verification)
+    v["verdict"] = "fail"
+    v["failing_ids"] = [v["points"][0]["id"]]
+    return v
+
+
+def test_round_trip_gives_the_same_model_and_mapping(tmp_path, model_and_verification):
+    model_d, ver_d = model_and_verification
+    doc = export_transform(model_d, ver_d)
+    path = write_json_atomic(tmp_path / "cell.transform.json", doc)
+    loaded = load_verified_transform(path)
+    original = model_from_dict(model_d)
+    assert loaded.model == original  # exact: parameters round-trip at full precision
+    uv = np.array([[100.0, 200.0], [1500.0, 900.0]])
+    np.testing.assert_array_equal(loaded.model.apply(uv), original.apply(uv))
+    assert loaded.verdict == "pass" and not loaded.forced
+    assert loaded.document["tolerance_mm"] == ver_d["tolerance_mm"]
+    assert loaded.document["frames"] == {"from": "image", "to": "plane"}
+
+
+def test_validity_region_is_the_verified_points_box(model_and_verification):
+    model_d, ver_d = model_and_verification
+    region = export_transform(model_d, ver_d)["validity_region"]
+    ref = np.array([p["reference_mm"] for p in ver_d["points"]])
+    assert region["bounding_box"]["min"] == ref.min(axis=0).tolist()
+    assert region["bounding_box"]["max"] == ref.max(axis=0).tolist()
+    assert region["n_points"] == len(ref) and region["frame"] == "plane"
+    # every verified point is inside or on the hull (counter-clockwise: cross products >= 0)
+    hull = np.array(region["hull"])
+    edges = np.roll(hull, -1, axis=0) - hull
+    rel = ref[:, None, :] - hull[None, :, :]
+    cross = edges[None, :, 0] * rel[:, :, 1] - edges[None, :, 1] * rel[:, :, 0]
+    assert (cross >= -1e-9).all()
+
+
+def test_hash_is_over_the_canonical_content_as_documented(model_and_verification):
+    doc = export_transform(*model_and_verification)
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    import hashlib
+
+    assert doc["sha256"] == hashlib.sha256(text.encode()).hexdigest() == content_sha256(doc)
+
+
+def _change_one_digit(text: str, pattern: str, which: int) -> str:
+    """Change one non-zero digit (``which``: 0 first, -1 last) of the first match of ``pattern``."""
+    m = re.search(pattern, text)
+    assert m, pattern
+    digits = [k for k in range(m.start(1), m.end(1)) if text[k].isdigit() and text[k] != "0"]
+    k = digits[which]
+    new = str((int(text[k]) % 9) + 1)  # a different non-zero digit
+    return text[:k] + new + text[k + 1:]
+
+
+TAMPER_SITES = [
+    r'"coefficients": \[\s*\[\s*(-?[0-9.e-]+)',   # a model coefficient
+    r'"tolerance_mm": ([0-9.e-]+)',               # the tolerance the robot trusts
+    r'"max": \[\s*([0-9.e-]+)',                    # the validity region
+]
+
+
+@pytest.mark.parametrize("pattern", TAMPER_SITES)
+def test_one_changed_leading_digit_is_refused(tmp_path, model_and_verification, pattern):
+    path = write_json_atomic(tmp_path / "t.json", export_transform(*model_and_verification))
+    load_verified_transform(path)  # the untampered file loads (the twin of the refusal below)
+    tampered = _change_one_digit(path.read_text(), pattern, 0)
+    assert tampered != path.read_text()
+    path.write_text(tampered)
+    # a re-spelled 17-digit float may also fail the spelling check first; either refuses
+    with pytest.raises(InputError, match="sha256 mismatch|edited after export"):
+        load_verified_transform(path)
+
+
+def test_changed_tolerance_digit_is_refused_by_the_hash(tmp_path, model_and_verification):
+    path = write_json_atomic(tmp_path / "t.json", export_transform(*model_and_verification))
+    text = path.read_text()
+    assert text.count('"tolerance_mm": 0.1,') == 1
+    path.write_text(text.replace('"tolerance_mm": 0.1,', '"tolerance_mm": 0.2,'))
+    with pytest.raises(InputError, match="sha256 mismatch"):
+        load_verified_transform(path)
+
+
+@pytest.mark.parametrize("pattern", TAMPER_SITES)
+def test_one_changed_last_digit_is_refused(tmp_path, model_and_verification, pattern):
+    # The last of 17 digits may not change the double (then the value hash cannot see it); the
+    # reader's canonical-spelling check catches it either way.
+    path = write_json_atomic(tmp_path / "t.json", export_transform(*model_and_verification))
+    path.write_text(_change_one_digit(path.read_text(), pattern, -1))
+    with pytest.raises(InputError, match="sha256 mismatch|edited after export"):
+        load_verified_transform(path)
+
+
+def test_a_digit_change_that_keeps_the_double_is_caught_by_spelling(tmp_path,
+                                                                   model_and_verification):
+    model_d, ver_d = model_and_verification
+    doc = export_transform(model_d, ver_d)
+    text = write_json_atomic(tmp_path / "t.json", doc).read_text()
+    value = doc["model"]["params"]["coefficients"][0][0]
+    token = repr(value)
+    # find a one-digit respelling that parses to the very same double
+    twins = [token[:-1] + d for d in "0123456789"
+             if token[:-1] + d != token and float(token[:-1] + d) == value]
+    if not twins:
+        pytest.skip(f"{token} has no same-value one-digit twin")
+    (tmp_path / "t.json").write_text(text.replace(token, twins[0], 1))
+    with pytest.raises(InputError, match="edited after export"):
+        load_verified_transform(tmp_path / "t.json")
+
+
+def test_a_changed_verdict_is_refused_by_the_hash(tmp_path, model_and_verification):
+    model_d, ver_d = model_and_verification
+    doc = export_transform(model_d, ver_d)
+    doc["validity_region"]["bounding_box"]["max"][0] += 100.0  # widen where it is "valid"
+    path = write_json_atomic(tmp_path / "t.json", doc)
+    with pytest.raises(InputError, match="sha256 mismatch"):
+        load_verified_transform(path)
+
+
+def test_failed_verification_is_refused(model_and_verification):
+    model_d, ver_d = model_and_verification
+    with pytest.raises(UnverifiedTransformError, match="verdict is 'fail'"):
+        export_transform(model_d, _failed(ver_d))
+
+
+def test_missing_verification_is_refused(model_and_verification):
+    with pytest.raises(UnverifiedTransformError, match="no verification"):
+        export_transform(model_and_verification[0], None)
+
+
+def test_conditional_pass_is_not_a_pass(model_and_verification):
+    model_d, ver_d = model_and_verification
+    v = copy.deepcopy(ver_d)
+    v["verdict"] = "conditional pass"
+    with pytest.raises(UnverifiedTransformError, match="conditional pass"):
+        export_transform(model_d, v)
+
+
+def test_forced_export_is_recorded_and_refused_by_default(tmp_path, model_and_verification):
+    model_d, ver_d = model_and_verification
+    doc = export_transform(model_d, _failed(ver_d), force=True)
+    assert doc["forced"] is True and "fail" in doc["forced_reason"]
+    path = write_json_atomic(tmp_path / "forced.json", doc)
+    with pytest.raises(UnverifiedTransformError, match="not verified"):
+        load_verified_transform(path)
+    loaded = load_verified_transform(path, allow_forced=True)
+    assert loaded.forced and loaded.verdict == "fail"
+
+
+def test_force_on_a_passing_verification_is_not_recorded_as_forced(model_and_verification):
+    assert export_transform(*model_and_verification, force=True)["forced"] is False
+
+
+def test_verification_of_another_dimension_is_rejected(results_3d, model_and_verification):
+    with pytest.raises(InputError, match="not this model's verification"):
+        export_transform(model_and_verification[0], results_3d["stereo"]["verification"])
+
+
+def test_not_a_transform_file(tmp_path):
+    path = write_json_atomic(tmp_path / "x.json", {"schema": "metro.plane_model"})
+    with pytest.raises(SchemaError, match="not a metro.verified_transform"):
+        load_verified_transform(path)
+
+
+def test_inside_validity_region(tmp_path, model_and_verification):
+    path = write_json_atomic(tmp_path / "t.json", export_transform(*model_and_verification))
+    vt = load_verified_transform(path)
+    box = vt.document["validity_region"]["bounding_box"]
+    centre = (np.array(box["min"]) + np.array(box["max"])) / 2
+    assert vt.inside_validity_region([centre, np.array(box["max"]) + 1.0]).tolist() == [True, False]
