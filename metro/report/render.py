@@ -152,15 +152,43 @@ def _temperature(results: dict) -> dict | None:
     return out
 
 
-def build_context(results: dict, base_dir: str | Path) -> dict:
-    """Everything the template shows, formatted; plots already drawn as SVG."""
-    if not isinstance(results, dict) or results.get("schema") != SCHEMA:
-        raise SchemaError(f"not a {SCHEMA} results dict (schema {results.get('schema')!r})"
-                          if isinstance(results, dict) else f"results must be a dict, got "
-                          f"{type(results).__name__}")
+def check_results(results: dict) -> None:
+    """Raise :class:`SchemaError` unless ``results`` is a version-1 ``metro.certification`` dict."""
+    if not isinstance(results, dict):
+        raise SchemaError(f"results must be a JSON object, got {type(results).__name__}")
+    if results.get("schema") != SCHEMA:
+        raise SchemaError(f"not a {SCHEMA} results dict (schema {results.get('schema')!r})")
     if results.get("version") != VERSION:
         raise SchemaError(f"{SCHEMA} version {results.get('version')} is not known "
                           f"(expected {VERSION})")
+
+
+def load_results(results_dir: str | Path) -> dict:
+    """Read and check ``RESULTS_DIR/results.json`` (what ``metro certify`` writes).
+
+    Raises
+    ------
+    InputError
+        The folder or its results.json is missing, unreadable, or not a certification result.
+    """
+    from metro.errors import InputError
+    from metro.io.model_json import read_json
+
+    folder = Path(results_dir)
+    if not folder.is_dir():
+        raise InputError("not a folder (give the folder metro certify wrote)", path=folder)
+    path = folder / "results.json"
+    results = read_json(path)
+    try:
+        check_results(results)
+    except SchemaError as exc:
+        raise InputError(str(exc), path=path) from None
+    return results
+
+
+def build_context(results: dict, base_dir: str | Path) -> dict:
+    """Everything the template shows, formatted; plots already drawn as SVG."""
+    check_results(results)
     base_dir = Path(base_dir)
     decision = results.get("decision") or {}
     rule = decision.get("rule", "simple")

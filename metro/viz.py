@@ -1,0 +1,280 @@
+"""rerun recordings of a certified cell: cameras, images, CMM points, deviations, the work plane.
+
+Entity paths follow metro's frame tree (``docs/conventions.md``)::
+
+    world                                 the CMM frame, right-handed, z up (mm)
+    world/plane                           the work plane (x, y of world at z = 0)
+    world/plane/work_area                 outline and surface of the work area
+    world/plane/cmm/control               CMM points the fit used        (grey)
+    world/plane/cmm/check                 CMM points held out to verify  (blue)
+    world/plane/measured                  check points as the model maps them (orange)
+    world/plane/deviation                 measured - CMM arrows, magnified x scale (stated)
+    world/plane/uncertainty               U (k = 2) over the work area, as coloured points
+    world/camera_<name>                   T_world_camera (camera -> world), per camera
+    world/camera_<name>/image             pinhole K; its image and detected points (px)
+    world/stereo/cmm/check                CMM check points of the 3-D artefact
+    world/stereo/triangulated             the triangulated points
+    world/stereo/deviation                triangulated - CMM arrows, magnified x scale
+    image/control                         plane-cell control points in the image (px)
+    description                           what the recording shows, the arrow scales
+
+The arrows are magnified so sub-millimetre deviations are visible over a work area hundreds of
+mm wide; the factor is stated in ``description``, in each arrow entity's ``scale`` value and in
+its labels. rerun is imported inside the functions so ``metro --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from metro.errors import InputError, MetroError
+
+# The longest deviation arrow is drawn this long, as a share of the scene's larger extent.
+ARROW_SHARE = 0.08
+CONTROL_COLOUR = (150, 150, 150)
+CHECK_COLOUR = (31, 95, 168)
+MEASURED_COLOUR = (230, 126, 34)
+OK_ARROW = (46, 139, 87)
+BAD_ARROW = (192, 57, 43)
+
+
+def arrow_scale(reference_mm: np.ndarray, deviation_mm: np.ndarray) -> float:
+    """The round magnification (1, 2, 5 x 10^k) for deviation arrows of a point set."""
+    from metro.report.svg import nice_number
+
+    extent = float(np.ptp(reference_mm, axis=0).max()) if len(reference_mm) > 1 else 1.0
+    longest = float(np.linalg.norm(deviation_mm, axis=1).max()) if len(deviation_mm) else 0.0
+    if longest <= 0 or extent <= 0:
+        return 1.0
+    return nice_number(ARROW_SHARE * extent / longest)
+
+
+def _pad3(a: np.ndarray) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    return a if a.shape[1] == 3 else np.column_stack([a, np.zeros(len(a))])
+
+
+def _verified(verification: dict) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, list]:
+    pts = verification["points"]
+    ids = [str(p["id"]) for p in pts]
+    ref = _pad3(np.array([p["reference_mm"] for p in pts], dtype=float))
+    meas = _pad3(np.array([p["measured_mm"] for p in pts], dtype=float))
+    ok = [p.get("within_tolerance") is not False for p in pts]
+    return ids, ref, meas, meas - ref, ok
+
+
+def _log_deviations(rec, path: str, ids, ref, dev, ok, scale: float) -> None:
+    import rerun as rr
+
+    radial = np.linalg.norm(dev, axis=1)
+    rec.log(path, rr.Arrows3D(
+        origins=ref, vectors=dev * scale,
+        colors=[OK_ARROW if o else BAD_ARROW for o in ok],
+        labels=[f"{i}: |d| {r:.4f} mm (arrow x{scale:g})" for i, r in zip(ids, radial, strict=True)],
+        show_labels=False,
+    ), static=True)
+    rec.log(path, rr.AnyValues(scale=float(scale), unit="mm",
+                               note=f"arrows are deviation x {scale:g}"), static=True)
+
+
+def _camera_info(entry: dict, base_dir: Path) -> dict:
+    """K, image size and T_world_camera of a camera: from its results entry, else its model file."""
+    info = {k: entry.get(k) for k in ("camera_matrix", "image_size", "T_world_camera")}
+    model_file = entry.get("model_file")
+    if model_file and any(v is None for v in info.values()) and (base_dir / model_file).is_file():
+        model = json.loads((base_dir / model_file).read_text(encoding="utf-8"))
+        params = model.get("params", {})
+        for k in info:
+            if info[k] is None:
+                info[k] = model.get(k, params.get(k))
+    return info
+
+
+def _log_camera(rec, entry: dict, base_dir: Path) -> None:
+    import rerun as rr
+
+    from metro.frames import transform_from_dict
+
+    name = str(entry.get("name", "cam"))
+    info = _camera_info(entry, base_dir)
+    if info["T_world_camera"] is None:
+        return  # no pose: nothing to place in the world
+    root = f"world/camera_{rr.escape_entity_path_part(name)}"
+    T = transform_from_dict(info["T_world_camera"]).as_matrix()
+    # rerun's default relation is parent-from-child: it maps camera points to world, like T_world_camera
+    rec.log(root, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
+    if info["camera_matrix"] is None:
+        return
+    image = f"{root}/image"
+    rec.log(image, rr.Pinhole(image_from_camera=np.asarray(info["camera_matrix"], dtype=float),
+                              resolution=info["image_size"], camera_xyz=rr.ViewCoordinates.RDF,
+                              image_plane_distance=100.0), static=True)
+    if entry.get("image") and (base_dir / entry["image"]).is_file():
+        rec.log(image, rr.EncodedImage(path=base_dir / entry["image"]), static=True)
+    if entry.get("points"):
+        uv = np.array([[p["u"], p["v"]] for p in entry["points"]], dtype=float)
+        rec.log(f"{image}/points", rr.Points2D(uv, labels=[str(p["id"]) for p in entry["points"]],
+                                               colors=[CHECK_COLOUR], radii=3.0), static=True)
+
+
+def _log_plane(rec, plane: dict) -> list[str]:
+    import rerun as rr
+
+    from metro.report.svg import colour
+
+    notes = []
+    area = plane.get("work_area")
+    if area:
+        (x0, x1), (y0, y1) = area["x_mm"], area["y_mm"]
+        corners = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], dtype=float)
+        rec.log("world/plane/work_area", rr.LineStrips3D([np.vstack([corners, corners[:1]])],
+                                                         colors=[(90, 90, 90)]), static=True)
+        rec.log("world/plane/work_area/surface", rr.Mesh3D(
+            vertex_positions=corners, triangle_indices=[[0, 1, 2], [0, 2, 3]],
+            albedo_factor=(200, 200, 200, 60)), static=True)
+    control = plane.get("control_points") or []
+    if control:
+        xyz = np.array([[p["x"], p["y"], p.get("z", 0.0)] for p in control], dtype=float)
+        rec.log("world/plane/cmm/control", rr.Points3D(
+            xyz, labels=[str(p["id"]) for p in control], colors=[CONTROL_COLOUR], radii=1.2),
+            static=True)
+        if all("u" in p and "v" in p for p in control):
+            rec.log("image/control", rr.Points2D(
+                np.array([[p["u"], p["v"]] for p in control], dtype=float),
+                labels=[str(p["id"]) for p in control], colors=[CONTROL_COLOUR], radii=3.0),
+                static=True)
+    ids, ref, meas, dev, ok = _verified(plane["verification"])
+    rec.log("world/plane/cmm/check", rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR],
+                                                 radii=1.2), static=True)
+    rec.log("world/plane/measured", rr.Points3D(meas, labels=ids, colors=[MEASURED_COLOUR],
+                                                radii=0.8), static=True)
+    scale = arrow_scale(ref, dev)
+    _log_deviations(rec, "world/plane/deviation", ids, ref, dev, ok, scale)
+    notes.append(f"world/plane/deviation: measured - CMM at {len(ids)} check points, "
+                 f"arrows magnified x{scale:g}")
+    grid = (plane.get("uncertainty") or {}).get("grid")
+    if grid:
+        gx, gy = np.meshgrid(np.asarray(grid["x_mm"], float), np.asarray(grid["y_mm"], float))
+        U = np.asarray(grid["U_mm"], dtype=float)
+        lo, hi = np.nanmin(U), np.nanmax(U)
+        t = (U - lo) / (hi - lo) if hi > lo else np.full_like(U, 0.5)
+        cols = [tuple(int(colour(v)[k:k + 2], 16) for k in (1, 3, 5)) for v in t.ravel()]
+        rec.log("world/plane/uncertainty", rr.Points3D(
+            np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)]), colors=cols, radii=2.0,
+            labels=[f"U {u:.4f} mm" for u in U.ravel()]), static=True)
+        notes.append(f"world/plane/uncertainty: U (k = 2) from {lo:.4f} to {hi:.4f} mm")
+    return notes
+
+
+def _log_stereo(rec, stereo: dict, base_dir: Path) -> list[str]:
+    import rerun as rr
+
+    for entry in stereo.get("cameras") or []:
+        _log_camera(rec, entry, base_dir)
+    ids, ref, meas, dev, ok = _verified(stereo["verification"])
+    rec.log("world/stereo/cmm/check", rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR],
+                                                  radii=2.0), static=True)
+    rec.log("world/stereo/triangulated", rr.Points3D(meas, labels=ids, colors=[MEASURED_COLOUR],
+                                                     radii=1.5), static=True)
+    scale = arrow_scale(ref, dev)
+    _log_deviations(rec, "world/stereo/deviation", ids, ref, dev, ok, scale)
+    return [f"world/stereo/deviation: triangulated - CMM at {len(ids)} points, arrows "
+            f"magnified x{scale:g}"]
+
+
+def record(results: dict, base_dir: str | Path, path: str | Path, force: bool = False) -> Path:
+    """Write a rerun recording (``.rrd``) of a certified cell.
+
+    Parameters
+    ----------
+    results : dict
+        A ``metro.certification`` results dict (``docs/results-format.md``). Optional extras
+        per ``stereo.cameras`` entry, used when present: ``T_world_camera`` (as
+        ``metro.frames.transform_to_dict``), ``camera_matrix`` (3x3, px), ``image_size``
+        (width, height), ``image`` (file relative to ``base_dir``), ``points`` [{id, u, v}];
+        missing ones are read from the camera's ``model_file``.
+    base_dir : str or Path
+        The results folder (files in ``results`` are relative to it).
+    path : str or Path
+        The ``.rrd`` to write (atomically; an existing file needs ``force``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    import rerun as rr
+
+    from metro.io.output import check_writable
+    from metro.report.render import check_results
+
+    check_results(results)
+    base_dir, path = Path(base_dir), check_writable(path, force)
+    if not results.get("plane") and not results.get("stereo"):
+        raise InputError("the results have neither a plane nor a stereo section: nothing to show")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    rec = rr.RecordingStream("metro", recording_id=str(results.get("report_id", "metro")))
+    try:
+        rec.save(tmp)
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # the CMM frame
+        notes = []
+        if results.get("plane"):
+            notes += _log_plane(rec, results["plane"])
+        if results.get("stereo"):
+            notes += _log_stereo(rec, results["stereo"], base_dir)
+        cell = results.get("cell") or {}
+        text = "\n".join([
+            f"# metro recording of cell {cell.get('id')}",
+            f"Report {results.get('report_id')}, {results.get('created_utc')}, verdict "
+            f"**{results.get('verdict')}**. Lengths in mm, image points in px; `world` is the CMM "
+            "frame; a camera's transform is T_world_camera (camera -> world).",
+            "",
+            *[f"- {n}" for n in notes],
+        ])
+        rec.log("description", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+        rec.flush()
+        rec.disconnect()  # closes the file sink: the .rrd is complete on disk
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp made it private; a recording is for sharing
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def recorded_columns(path: str | Path, entity: str, column: str) -> list:
+    """The values logged in ``column`` (e.g. ``"Points3D:positions"``) at ``entity``, read back."""
+    from rerun.chunk import RrdReader
+
+    values = []
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            if column in batch.schema.names:
+                for row in batch.column(column).to_pylist():
+                    values.extend(row if isinstance(row, list) else [row])
+    return values
+
+
+def recorded_entities(path: str | Path) -> dict[str, set[str]]:
+    """Entity path -> component columns logged there, read back with rerun's own RRD reader."""
+    from rerun.chunk import RrdReader
+
+    try:
+        chunks = list(RrdReader(path).stream())
+    except (OSError, ValueError, RuntimeError) as exc:  # rerun's bindings raise RuntimeError
+        raise MetroError(f"{path}: not a readable rerun recording: {exc}") from None
+    out: dict[str, set[str]] = {}
+    for chunk in chunks:
+        names = {n for n in chunk.to_record_batch().schema.names if not n.startswith("rerun.")}
+        out.setdefault(chunk.entity_path, set()).update(names)
+    return out

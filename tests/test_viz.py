@@ -1,0 +1,88 @@
+"""rerun recordings: read back with rerun's own RRD reader, entities and values as logged."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rerun", reason="rerun-sdk is metro's recording library")
+
+from metro.errors import MetroError, OutputExistsError  # noqa: E402
+from metro.viz import arrow_scale, record, recorded_columns, recorded_entities  # noqa: E402
+
+PLANE_ENTITIES = {"/world", "/world/plane/work_area", "/world/plane/work_area/surface",
+                  "/world/plane/cmm/control", "/world/plane/cmm/check", "/world/plane/measured",
+                  "/world/plane/deviation", "/world/plane/uncertainty", "/image/control",
+                  "/description"}
+STEREO_ENTITIES = {"/world/camera_left", "/world/camera_left/image",
+                   "/world/camera_left/image/points", "/world/camera_right",
+                   "/world/camera_right/image", "/world/stereo/cmm/check",
+                   "/world/stereo/triangulated", "/world/stereo/deviation"}
+
+
+def missing(path, expected: set[str]) -> set[str]:
+    return expected - set(recorded_entities(path))
+
+
+@pytest.fixture(scope="module")
+def rrd_3d(results_3d_dir, tmp_path_factory):
+    results = json.loads((results_3d_dir / "results.json").read_text())
+    path = record(results, results_3d_dir, tmp_path_factory.mktemp("rrd") / "cell.rrd")
+    return results, path
+
+
+def test_3d_recording_has_every_entity(rrd_3d):
+    _, path = rrd_3d
+    assert missing(path, PLANE_ENTITIES | STEREO_ENTITIES) == set()
+    cols = recorded_entities(path)
+    assert {"Pinhole:image_from_camera", "EncodedImage:blob"} <= cols["/world/camera_left/image"]
+    assert {"Transform3D:translation", "Transform3D:mat3x3"} <= cols["/world/camera_left"]
+
+
+def test_logged_values_read_back(rrd_3d):
+    results, path = rrd_3d
+    ver = results["plane"]["verification"]["points"]
+    ref = np.array([p["reference_mm"] + [0.0] for p in ver])
+    dev = np.array([[p["deviation_mm"]["x"], p["deviation_mm"]["y"], 0.0] for p in ver])
+    np.testing.assert_allclose(recorded_columns(path, "/world/plane/cmm/check", "Points3D:positions"),
+                               ref, rtol=1e-6)  # rerun stores float32
+    scale = arrow_scale(ref, dev)
+    assert recorded_columns(path, "/world/plane/deviation", "scale") == [scale]
+    np.testing.assert_allclose(recorded_columns(path, "/world/plane/deviation", "Arrows3D:vectors"),
+                               dev * scale, rtol=1e-5, atol=1e-6)
+    cam = results["stereo"]["cameras"][0]
+    T = np.array(cam["T_world_camera"]["matrix"])
+    np.testing.assert_allclose(
+        recorded_columns(path, "/world/camera_left", "Transform3D:translation"), [T[:3, 3]],
+        rtol=1e-6)
+    K = recorded_columns(path, "/world/camera_left/image", "Pinhole:image_from_camera")
+    # rerun stores the 3x3 column-major
+    np.testing.assert_allclose(np.array(K[0]).reshape(3, 3).T, cam["camera_matrix"])
+    text = recorded_columns(path, "/description", "TextDocument:text")[0]
+    assert f"x{scale:g}" in text and results["report_id"] in text
+
+
+def test_2d_recording_has_no_cameras(results_2d, results_2d_dir, tmp_path):
+    # the twin: the same entity check fails on a recording of a cell without stereo
+    path = record(results_2d, results_2d_dir, tmp_path / "cell.rrd")
+    assert missing(path, PLANE_ENTITIES) == set()
+    assert missing(path, STEREO_ENTITIES) == STEREO_ENTITIES
+
+
+def test_existing_recording_is_not_overwritten(results_2d, results_2d_dir, tmp_path):
+    path = tmp_path / "cell.rrd"
+    path.write_bytes(b"keep")
+    with pytest.raises(OutputExistsError):
+        record(results_2d, results_2d_dir, path)
+    assert path.read_bytes() == b"keep"
+    record(results_2d, results_2d_dir, path, force=True)
+    assert "/world/plane/deviation" in recorded_entities(path)
+
+
+def test_not_a_recording(tmp_path):
+    bad = tmp_path / "x.rrd"
+    bad.write_bytes(b"not an rrd")
+    with pytest.raises(MetroError, match="not a readable rerun recording"):
+        recorded_entities(bad)
