@@ -75,7 +75,8 @@ def _log_deviations(rec, path: str, ids, ref, dev, ok, scale: float) -> None:
     rec.log(path, rr.Arrows3D(
         origins=ref, vectors=dev * scale,
         colors=[OK_ARROW if o else BAD_ARROW for o in ok],
-        labels=[f"{i}: |d| {r:.4f} mm (arrow x{scale:g})" for i, r in zip(ids, radial, strict=True)],
+        labels=[f"{i}: |d| {r:.4f} mm (arrow x{scale:g})"
+                for i, r in zip(ids, radial, strict=True)],
         show_labels=False,
     ), static=True)
     rec.log(path, rr.AnyValues(scale=float(scale), unit="mm",
@@ -106,7 +107,7 @@ def _log_camera(rec, entry: dict, base_dir: Path) -> None:
         return  # no pose: nothing to place in the world
     root = f"world/camera_{rr.escape_entity_path_part(name)}"
     T = transform_from_dict(info["T_world_camera"]).as_matrix()
-    # rerun's default relation is parent-from-child: it maps camera points to world, like T_world_camera
+    # rerun's default relation is parent-from-child: camera points -> world, as T_world_camera
     rec.log(root, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
     if info["camera_matrix"] is None:
         return

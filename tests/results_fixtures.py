@@ -69,10 +69,12 @@ def _plane_section(folder: Path, seed: int) -> tuple[dict, dict, list]:
                             "x": float(xyz[0]), "y": float(xyz[1])}
                            for i, uv, xyz in zip(ctrl.ids, ctrl.image_px, ctrl.world_cmm_mm,
                                                  strict=True)],
-        "residuals_per_view": [{"view": "img1", "rms_px": 0.051}, {"view": "img2", "rms_px": 0.047}],
+        "residuals_per_view": [{"view": "img1", "rms_px": 0.051},
+                               {"view": "img2", "rms_px": 0.047}],
         "uncertainty": {"method": "Monte Carlo (JCGM 101)", "trials": 2000, "k": 2,
                         "pixel_sigma_px": 0.05, "seed": 0, "points": u_points,
-                        "grid": {"x_mm": xs.tolist(), "y_mm": ys.tolist(), "U_mm": grid_u.tolist()}},
+                        "grid": {"x_mm": xs.tolist(), "y_mm": ys.tolist(),
+                                 "U_mm": grid_u.tolist()}},
         "work_area": {"x_mm": [0.0, 350.0], "y_mm": [0.0, 225.0]},
     }
     inputs = [{"path": str(p.relative_to(folder)), "sha256": sha256_file(p), "what": what}
@@ -116,7 +118,8 @@ def _stereo_section(folder: Path, seed: int) -> dict:
             "camera_matrix": K.tolist(), "image_size": [640, 480],
             "T_world_camera": transform_to_dict(cam.T_world_camera, "world", f"camera_{name}"),
             "image": rel,
-            "points": [{"id": i, "u": float(p[0]), "v": float(p[1])} for i, p in zip(ids, uv, strict=True)],
+            "points": [{"id": i, "u": float(p[0]), "v": float(p[1])}
+                       for i, p in zip(ids, uv, strict=True)],
         })
     return {
         "cameras": cameras, "alignment": "rigid", "verification": ver,

@@ -46,8 +46,8 @@ def test_logged_values_read_back(rrd_3d):
     ver = results["plane"]["verification"]["points"]
     ref = np.array([p["reference_mm"] + [0.0] for p in ver])
     dev = np.array([[p["deviation_mm"]["x"], p["deviation_mm"]["y"], 0.0] for p in ver])
-    np.testing.assert_allclose(recorded_columns(path, "/world/plane/cmm/check", "Points3D:positions"),
-                               ref, rtol=1e-6)  # rerun stores float32
+    checks = recorded_columns(path, "/world/plane/cmm/check", "Points3D:positions")
+    np.testing.assert_allclose(checks, ref, rtol=1e-6)  # rerun stores float32
     scale = arrow_scale(ref, dev)
     assert recorded_columns(path, "/world/plane/deviation", "scale") == [scale]
     np.testing.assert_allclose(recorded_columns(path, "/world/plane/deviation", "Arrows3D:vectors"),

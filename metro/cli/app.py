@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from metro import __version__
-from metro.cli import calibrate, certify, points
+from metro.cli import calibrate, certify, points, report
 
 app = typer.Typer(
     name="metro",
@@ -19,6 +19,9 @@ app.command("apply")(points.apply)
 app.command("verify")(points.verify)
 app.command("certify")(certify.certify)
 app.command("demo")(certify.demo)
+app.command("report")(report.report)
+app.command("view")(report.view)
+app.command("export")(report.export)
 
 
 def _version(value: bool) -> None:

@@ -23,7 +23,8 @@ def _span(values: np.ndarray, pad: float = 0.04) -> tuple[float, float]:
     return lo - pad * d, hi + pad * d
 
 
-def _area(work_area: dict | None, xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+def _area(work_area: dict | None,
+          xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
     if work_area:
         (x0, x1), (y0, y1) = work_area["x_mm"], work_area["y_mm"]
         pad = 0.03 * max(x1 - x0, y1 - y0)
@@ -79,14 +80,16 @@ def deviation_vectors(ids: Sequence[str], reference_xy, deviation_xy, tolerance_
     x_start = p.x0 + 0.02 * (p.x1 - p.x0)
     y_px = p.height - 22
     length_px = ref_len * scale * p.px_per_unit_x()
-    p.parts.append(f'<line x1="{p.sx(x_start):.2f}" y1="{y_px}" x2="{p.sx(x_start) + length_px:.2f}" '
+    x_px = p.sx(x_start)
+    p.parts.append(f'<line x1="{x_px:.2f}" y1="{y_px}" x2="{x_px + length_px:.2f}" '
                    f'y2="{y_px}" stroke="{BLUE}" stroke-width="2.5"/>')
     p.text(p.sx(x_start) + length_px + 8, y_px + 4,
            f"scale: this arrow = {fmt(ref_len)} mm of deviation (x{fmt(scale)})", px=True, size=10)
     return p.to_svg()
 
 
-def hull_heat_map(reference_xy, radial_mm, work_area: dict | None = None, cells: int = 60) -> Markup:
+def hull_heat_map(reference_xy, radial_mm, work_area: dict | None = None,
+                  cells: int = 60) -> Markup:
     """|deviation| interpolated (linearly, Delaunay) inside the convex hull of the check points.
 
     Outside the hull nothing is drawn: the deviation there was not measured.
@@ -211,7 +214,8 @@ def length_errors(L_mm, dL_mm, A_mm: float, K: float, labels: Sequence[str] = ()
     return p.to_svg()
 
 
-def grid_map(x_mm, y_mm, values_mm, title: str, label: str, work_area: dict | None = None) -> Markup:
+def grid_map(x_mm, y_mm, values_mm, title: str, label: str,
+             work_area: dict | None = None) -> Markup:
     """A map of a quantity on a regular grid, ``values_mm[iy][ix]`` (uncertainty, drift)."""
     x = np.asarray(x_mm, dtype=float)
     y = np.asarray(y_mm, dtype=float)

@@ -103,7 +103,8 @@ def _verification_plots(table: dict, verification: dict, rule: str, work_area) -
         try:
             out["heat"] = plots.hull_heat_map(xy, table["radial"], work_area)
         except Exception as exc:  # noqa: BLE001 - qhull: points on a line; the map is optional
-            out["heat_missing"] = f"no heat map: the check points span no area ({type(exc).__name__})"
+            out["heat_missing"] = ("no heat map: the check points span no area "
+                                   f"({type(exc).__name__})")
     out["histograms"] = [plots.histogram(table["dev"][:, k], a, tol)
                          for k, a in enumerate(table["axes"])]
     out["sorted"] = plots.sorted_deviations(table["ids"], table["radial"], tol, table["U"],
@@ -147,7 +148,8 @@ def _temperature(results: dict) -> dict | None:
     if area and t.get("alpha_per_K") is not None and t.get("artefact_C") is not None:
         # How far the artefact's longest side grows against 20 C: tells whether correcting matters.
         length = max(area["x_mm"][1] - area["x_mm"][0], area["y_mm"][1] - area["y_mm"][0])
-        out["expansion_mm"] = t["alpha_per_K"] * (t["artefact_C"] - REFERENCE_TEMPERATURE_C) * length
+        delta_K = t["artefact_C"] - REFERENCE_TEMPERATURE_C
+        out["expansion_mm"] = t["alpha_per_K"] * delta_K * length
         out["expansion_length_mm"] = length
     return out
 

@@ -147,9 +147,17 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
     if verification_dict is None:
         problem = "the model has no verification"
     elif verification_dict.get("schema") != "metro.verification":
-        raise InputError(f"not a metro.verification dict (schema {verification_dict.get('schema')!r})")
+        raise InputError("not a metro.verification dict "
+                         f"(schema {verification_dict.get('schema')!r})")
     elif verification_dict.get("verdict") != PASS:
         problem = f"the verification's verdict is {verification_dict.get('verdict')!r}, not 'pass'"
+    if verification_dict is not None:
+        # a verification names the model it checked (metro verify records its spec)
+        checked = (verification_dict.get("context") or {}).get("model")
+        spec = model_dict.get("spec")
+        if checked is not None and spec is not None and checked != spec:
+            raise InputError(f"the verification is of model {checked!r}, not of this {spec!r} "
+                             "model: give the verification of the model being exported")
     if problem is not None and not force:
         raise UnverifiedTransformError(f"refusing to export: {problem}; use --force to export "
                                        "anyway (the file then records that it was forced)")
@@ -179,8 +187,8 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
         "created_utc": created_utc or datetime.now(UTC).isoformat(timespec="seconds"),
         "metro_version": metro.__version__,
         "verdict": None if verification_dict is None else verification_dict.get("verdict"),
-        "tolerance_mm": None if verification_dict is None else verification_dict.get("tolerance_mm"),
-        "decision_rule": None if verification_dict is None else verification_dict.get("decision_rule"),
+        "tolerance_mm": (verification_dict or {}).get("tolerance_mm"),
+        "decision_rule": (verification_dict or {}).get("decision_rule"),
         "frames": frames,
         "units": model_dict.get("units") or {},
         "validity_region": region,

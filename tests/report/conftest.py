@@ -129,10 +129,12 @@ class Browser:
         self._events = keep
 
     # --- pages ---------------------------------------------------------------------------
-    def open(self, path: Path, width: int = 1200, height: int = 1600, settle_s: float = 0.5) -> PageRun:
+    def open(self, path: Path, width: int = 1200, height: int = 1600,
+             settle_s: float = 0.5) -> PageRun:
         """Load a local file in a new tab with logging on; returns what it did."""
         target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-        session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+        session = self.send("Target.attachToTarget",
+                            {"targetId": target, "flatten": True})["sessionId"]
         for domain in ("Page", "Runtime", "Log", "Network"):
             self.send(f"{domain}.enable", session=session)
         self.send("Emulation.setDeviceMetricsOverride",

@@ -32,7 +32,8 @@ def pdf_pages_text(pdf: bytes) -> list[str]:
 def page_numbers_ok(pages: list[str]) -> bool:
     """Every page carries 'Page i of n' with the right i and n."""
     n = len(pages)
-    return n > 0 and all(re.search(rf"Page\s*{i + 1}\s*of\s*{n}(?!\d)", t) for i, t in enumerate(pages))
+    return n > 0 and all(re.search(rf"Page\s*{i + 1}\s*of\s*{n}(?!\d)", t)
+                         for i, t in enumerate(pages))
 
 
 @pytest.fixture(scope="module")

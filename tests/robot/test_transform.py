@@ -179,8 +179,10 @@ def test_force_on_a_passing_verification_is_not_recorded_as_forced(model_and_ver
 
 
 def test_verification_of_another_dimension_is_rejected(results_3d, model_and_verification):
+    v = results_3d["stereo"]["verification"]
+    v["context"] = {}  # no model named: the shape check is what must catch it
     with pytest.raises(InputError, match="not this model's verification"):
-        export_transform(model_and_verification[0], results_3d["stereo"]["verification"])
+        export_transform(model_and_verification[0], v)
 
 
 def test_not_a_transform_file(tmp_path):
@@ -195,3 +197,11 @@ def test_inside_validity_region(tmp_path, model_and_verification):
     box = vt.document["validity_region"]["bounding_box"]
     centre = (np.array(box["min"]) + np.array(box["max"])) / 2
     assert vt.inside_validity_region([centre, np.array(box["max"]) + 1.0]).tolist() == [True, False]
+
+
+def test_verification_of_another_model_is_rejected(model_and_verification):
+    model_d, ver_d = model_and_verification
+    v = copy.deepcopy(ver_d)
+    v["context"]["model"] = "linear"
+    with pytest.raises(InputError, match="verification is of model 'linear'"):
+        export_transform(model_d, v)

@@ -1,0 +1,79 @@
+"""``metro report``, ``metro view`` and ``metro export``: what a certification hands over."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from metro.cli.common import handles_errors, note
+
+
+@handles_errors
+def report(
+    results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="The folder metro certify wrote (with results.json).")],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="HTML file to write [default: RESULTS_DIR/report.html].")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing report.")] = False,
+) -> None:
+    """Rebuild the self-contained HTML certification report from saved results."""
+    from metro.io.output import check_writable, write_text_atomic
+    from metro.report.render import load_results, render_report
+
+    output = output or results_dir / "report.html"
+    check_writable(output, force)
+    results = load_results(results_dir)
+    write_text_atomic(output, render_report(results, results_dir), force=force)
+    typer.echo(f"report {results.get('report_id')} for cell {(results.get('cell') or {}).get('id')}"
+               f" (verdict {results.get('verdict')}) -> {output}")
+
+
+@handles_errors
+def view(
+    results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="The folder metro certify wrote (with results.json).")],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="rerun recording to write [default: RESULTS_DIR/cell.rrd].")] = None,
+    spawn: Annotated[bool, typer.Option("--spawn", help="Open the recording in the rerun viewer.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing recording.")] = False,
+) -> None:
+    """Write a rerun recording of the cell: cameras, images, CMM points, deviation arrows."""
+    from metro.io.output import check_writable
+    from metro.report.render import load_results
+    from metro.viz import record
+
+    output = output or results_dir / "cell.rrd"
+    check_writable(output, force)
+    path = record(load_results(results_dir), results_dir, output, force=force)
+    typer.echo(f"recording -> {path} (open it with: rerun {path})")
+    if spawn:
+        # the viewer ships with rerun-sdk; started detached so this command returns
+        subprocess.Popen([sys.executable, "-m", "rerun", str(path)], start_new_session=True)
+
+
+@handles_errors
+def export(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL.json", help="A model written by metro.")],
+    verification: Annotated[Path | None, typer.Option("--verification", help="The model's verification JSON (metro verify -o).")] = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Verified-transform file to write, e.g. cell.transform.json.")] = Path("cell.transform.json"),
+    force: Annotated[bool, typer.Option("--force", help="Export even if the verification is missing or failed (recorded in the file, which readers then refuse by default); also overwrites.")] = False,
+) -> None:
+    """Export a verified transform for the robot runtime; refuses an unverified model (exit 1)."""
+    from metro.io.model_json import read_json
+    from metro.io.output import check_writable, sha256_file, write_json_atomic
+    from metro.robot.transform import export_transform
+
+    check_writable(output, force)
+    doc = export_transform(
+        read_json(model_file), None if verification is None else read_json(verification),
+        model_sha256=sha256_file(model_file),
+        verification_sha256=None if verification is None else sha256_file(verification),
+        force=force)
+    write_json_atomic(output, doc, force=force)
+    if doc["forced"]:
+        note(f"FORCED export: {doc['forced_reason']}; readers refuse this file unless told to")
+    region = doc["validity_region"]
+    where = "" if region is None else (f"; valid in {region['frame']} box "
+                                       f"{region['bounding_box']['min']} .. {region['bounding_box']['max']} mm")
+    typer.echo(f"verified transform ({doc['verdict']}, tolerance {doc['tolerance_mm']} mm{where}) "
+               f"-> {output}\nsha256 {doc['sha256']}")
