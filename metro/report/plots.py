@@ -49,7 +49,8 @@ def deviation_scale(reference_xy: np.ndarray, deviation_xy: np.ndarray,
 
 
 def deviation_vectors(ids: Sequence[str], reference_xy, deviation_xy, tolerance_mm: float | None,
-                      work_area: dict | None = None) -> Markup:
+                      work_area: dict | None = None, title_suffix: str = "",
+                      radial_mm=None) -> Markup:
     """Deviation arrows (magnified) at each check point over the work area, with a scale arrow.
 
     Parameters
@@ -59,24 +60,30 @@ def deviation_vectors(ids: Sequence[str], reference_xy, deviation_xy, tolerance_
         CMM position and measured - reference deviation, mm.
     tolerance_mm : float or None
         Points with |deviation| above it are drawn red.
+    title_suffix : str
+        Added to the title (e.g. that 3-D deviations are shown projected).
+    radial_mm : array_like, shape (n,), optional
+        |deviation| to judge against the tolerance (default: the length of ``deviation_xy``;
+        give the 3-D length when the arrows are a projection).
     """
     ref = np.asarray(reference_xy, dtype=float)
     dev = np.asarray(deviation_xy, dtype=float)
     scale = deviation_scale(ref, dev, work_area)
     xr, yr = _area(work_area, ref)
     p = Plot(xr, yr, width=680, height=470, equal_aspect=True, x_label="x (mm)", y_label="y (mm)",
-             title=f"Deviation at check points, arrows magnified x{fmt(scale)}",
+             title=f"Deviation at check points, arrows magnified x{fmt(scale)}{title_suffix}",
              margins=(64, 20, 30, 70))
     p.axes()
     _work_area_outline(p, work_area)
-    radial = np.linalg.norm(dev, axis=1)
+    radial = np.linalg.norm(dev, axis=1) if radial_mm is None else np.asarray(radial_mm, float)
     for pid, (x, y), (dx, dy), r in zip(ids, ref, dev, radial, strict=True):
         bad = tolerance_mm is not None and r > tolerance_mm
         tip = f"{pid}: dx {dx:+.4f} mm, dy {dy:+.4f} mm, |d| {r:.4f} mm"
         p.circle(x, y, 1.6, fill=ACCENT if bad else INK)
         p.arrow(x, y, x + dx * scale, y + dy * scale, stroke=ACCENT if bad else BLUE, title=tip)
     # the scale arrow, in the bottom margin: a round length in mm at the same magnification
-    ref_len = nice_number(float(radial.max()) if radial.max() > 0 else 0.01)
+    longest = float(np.linalg.norm(dev, axis=1).max())
+    ref_len = nice_number(longest if longest > 0 else 0.01)
     x_start = p.x0 + 0.02 * (p.x1 - p.x0)
     y_px = p.height - 22
     length_px = ref_len * scale * p.px_per_unit_x()

@@ -97,9 +97,15 @@ def _stats_rows(verification: dict) -> list[dict]:
 def _verification_plots(table: dict, verification: dict, rule: str, work_area) -> dict:
     tol = verification.get("tolerance_mm")
     out = {}
-    if table["ref"].shape[1] >= 2 and len(table["ids"]) >= 3:
+    three_d = table["ref"].shape[1] == 3
+    if len(table["ids"]) >= 3:
         xy, dxy = table["ref"][:, :2], table["dev"][:, :2]
-        out["vectors"] = plots.deviation_vectors(table["ids"], xy, dxy, tol, work_area)
+        out["vectors"] = plots.deviation_vectors(
+            table["ids"], xy, dxy, tol, work_area,
+            title_suffix=" (x-y projection; colour by 3-D |d|)" if three_d else "",
+            radial_mm=table["radial"])
+    if not three_d and len(table["ids"]) >= 3:
+        # Only for a plane: a 3-D artefact's points overlap in x-y, so a 2-D map would mislead.
         try:
             out["heat"] = plots.hull_heat_map(xy, table["radial"], work_area)
         except Exception as exc:  # noqa: BLE001 - qhull: points on a line; the map is optional

@@ -92,6 +92,8 @@ def test_3d_report_adds_stereo_lengths_and_its_plots(results_3d, results_3d_dir)
     for section in ("plane", "stereo", "fig-lengths", "stereo-points"):
         assert section in ids, section
     assert text.count('class="fig-vectors"') == 2  # plane and 3-D
+    assert text.count('class="fig-heat"') == 1  # a 3-D artefact overlaps in x-y: no map
+    assert "x-y projection" in text
     assert "MPE = 0.05 mm + L/1000" in text
     assert external_references(text) == []
 
