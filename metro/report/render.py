@@ -125,7 +125,11 @@ def _transform_section(results: dict, base_dir: Path) -> dict | None:
     plane = results.get("plane") or {}
     export = results.get("export")
     info: dict[str, Any] = {"exported": export is not None, "model": plane.get("model")}
-    if export is not None:
+    if export is not None and not export.get("file"):
+        # certify refuses to export a transform that did not pass, and says why
+        info["exported"] = False
+        info["refused"] = export.get("refused") or "no file was exported"
+    elif export is not None:
         info["file"] = export.get("file")
         info["stated_sha256"] = export.get("sha256")
         path = base_dir / str(export.get("file"))
@@ -156,6 +160,7 @@ def _temperature(results: dict) -> dict | None:
         length = max(area["x_mm"][1] - area["x_mm"][0], area["y_mm"][1] - area["y_mm"][0])
         delta_K = t["artefact_C"] - REFERENCE_TEMPERATURE_C
         out["expansion_mm"] = t["alpha_per_K"] * delta_K * length
+        out["reference_C"] = t.get("reference_C", REFERENCE_TEMPERATURE_C)
         out["expansion_length_mm"] = length
     return out
 

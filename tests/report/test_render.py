@@ -186,3 +186,11 @@ def test_css_string_leaves_no_quote_or_angle_bracket():
     s = str(css_string('a"b\'c<d>e\\f\n'))
     inner = s[1:-1]
     assert not set(inner) & set("\"'<>\n") and inner.startswith("a\\000022b")
+
+
+def test_a_refused_export_is_stated(results_2d, results_2d_dir):
+    results_2d["export"] = {"file": None, "sha256": None,
+                            "refused": "verdict 'fail': only a passed transform is exported"}
+    text = render_report(results_2d, results_2d_dir)
+    assert "export-refused" in parse(text).ids and "only a passed transform" in text
+    assert "Exported transform" not in text
