@@ -16,15 +16,20 @@ from metro.cli.common import handles_errors, note
 def report(
     results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="The folder metro certify wrote (with results.json).")],
     output: Annotated[Path | None, typer.Option("-o", "--output", help="HTML file to write [default: RESULTS_DIR/report.html].")] = None,
+    previous: Annotated[Path | None, typer.Option("--previous", metavar="OLD_RESULTS_DIR", help="An earlier certification of the cell: adds how far the new transform moves points against it.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing report.")] = False,
 ) -> None:
     """Rebuild the self-contained HTML certification report from saved results."""
     from metro.io.output import check_writable, write_text_atomic
-    from metro.report.render import load_results, render_report
+    from metro.report.render import drift_against, load_results, render_report
 
     output = output or results_dir / "report.html"
     check_writable(output, force)
     results = load_results(results_dir)
+    if previous is not None:
+        results["drift"] = drift_against(results, previous)  # the report's copy; results.json stays
+        typer.echo(f"drift against {previous}: {results['drift']['rms_mm']:.4f} mm RMS, "
+                   f"{results['drift']['max_mm']:.4f} mm max over the work area")
     write_text_atomic(output, render_report(results, results_dir), force=force)
     typer.echo(f"report {results.get('report_id')} for cell {(results.get('cell') or {}).get('id')}"
                f" (verdict {results.get('verdict')}) -> {output}")

@@ -226,7 +226,7 @@ def grid_map(x_mm, y_mm, values_mm, title: str, label: str,
     """A map of a quantity on a regular grid, ``values_mm[iy][ix]`` (uncertainty, drift)."""
     x = np.asarray(x_mm, dtype=float)
     y = np.asarray(y_mm, dtype=float)
-    z = np.asarray(values_mm, dtype=float)
+    z = np.array(values_mm, dtype=float)  # None (outside a hull) becomes NaN: not drawn
     if z.shape != (len(y), len(x)):
         raise ValueError(f"grid values must have shape (len(y), len(x)) = {(len(y), len(x))}, "
                          f"got {z.shape}")

@@ -199,6 +199,36 @@ def load_results(results_dir: str | Path) -> dict:
     return results
 
 
+def drift_against(results: dict, previous_dir: str | Path) -> dict:
+    """The ``drift`` section for ``results`` against the certification in ``previous_dir``.
+
+    Both results must have a plane section; the shift is computed by
+    :func:`metro.metrology.drift.plane_drift` over the new work area.
+
+    Raises
+    ------
+    InputError
+        Either results has no plane model, or the new one has no control points / work area.
+    """
+    from metro.errors import InputError
+    from metro.io.model_json import model_from_dict
+    from metro.metrology.drift import plane_drift
+
+    previous = load_results(previous_dir)
+    new_plane, old_plane = results.get("plane"), previous.get("plane")
+    if not new_plane or not old_plane:
+        raise InputError("drift needs a plane section in both the new and the previous results",
+                         path=Path(previous_dir) / "results.json")
+    control = new_plane.get("control_points") or []
+    if len(control) < 3 or not new_plane.get("work_area"):
+        raise InputError("the new results have no control points or work area to compare over")
+    drift = plane_drift(model_from_dict(new_plane["model"]), model_from_dict(old_plane["model"]),
+                        [[p["u"], p["v"]] for p in control], [[p["x"], p["y"]] for p in control],
+                        new_plane["work_area"])
+    return {"previous": str(Path(previous_dir) / "results.json"),
+            "previous_report_id": previous.get("report_id"), **drift}
+
+
 def build_context(results: dict, base_dir: str | Path) -> dict:
     """Everything the template shows, formatted; plots already drawn as SVG."""
     check_results(results)

@@ -123,3 +123,25 @@ def test_every_command_is_listed_in_help():
     r = run("--help")
     for name in ("report", "view", "export"):
         assert name in r.output
+
+
+def test_report_with_previous_shows_the_drift(results_dir, tmp_path, results_2d):
+    old = tmp_path / "old"
+    shutil.copytree(results_dir, old)
+    results = json.loads((old / "results.json").read_text())
+    coeffs = results["plane"]["model"]["params"]["coefficients"]
+    coeffs[0] = [coeffs[0][0] + 0.03, coeffs[0][1] - 0.04]  # every point 0.05 mm away
+    (old / "results.json").write_text(json.dumps(results))
+    out = tmp_path / "report.html"
+    r = run("report", results_dir, "-o", out, "--previous", old)
+    assert r.exit_code == 0, r.output
+    assert "0.0500 mm RMS, 0.0500 mm max" in r.output
+    text = out.read_text()
+    assert 'id="drift"' in text and 'id="fig-drift"' in text
+    # results.json itself is not changed by a report
+    assert json.loads((results_dir / "results.json").read_text())["drift"] is None
+
+
+def test_report_previous_without_results_is_exit_1(results_dir, tmp_path):
+    r = run("report", results_dir, "-o", tmp_path / "r.html", "--previous", tmp_path)
+    assert r.exit_code == 1 and "results.json" in r.output
