@@ -230,10 +230,22 @@ class VerifiedTransform:
         return bool(self.document["forced"])
 
     def inside_validity_region(self, points_mm) -> np.ndarray:
-        """True for each output-frame point (n, d), mm, inside the verified bounding box."""
-        box = self.document["validity_region"]["bounding_box"]
+        """True for each output-frame point, shape (n, d) mm, where the transform was verified.
+
+        Inside the convex hull of the verified points when the file has one, else inside
+        their bounding box. A runtime should refuse (or flag) picks outside it.
+        """
+        from scipy.spatial import Delaunay
+
+        region = self.document["validity_region"]
+        if region is None:
+            raise InputError("this transform has no validity region (it was never verified)")
         p = np.asarray(points_mm, dtype=np.float64)
-        return np.all((p >= np.array(box["min"])) & (p <= np.array(box["max"])), axis=1)
+        box = region["bounding_box"]
+        inside = np.all((p >= np.array(box["min"])) & (p <= np.array(box["max"])), axis=1)
+        if region.get("hull"):
+            inside &= Delaunay(np.array(region["hull"])).find_simplex(p) >= 0
+        return inside
 
 
 def check_document(doc: dict, allow_forced: bool = False, path: str | Path | None = None) -> None:

@@ -205,3 +205,14 @@ def test_verification_of_another_model_is_rejected(model_and_verification):
     v["context"]["model"] = "linear"
     with pytest.raises(InputError, match="verification is of model 'linear'"):
         export_transform(model_d, v)
+
+
+def test_validity_uses_the_hull_not_only_the_box(tmp_path, model_and_verification):
+    path = write_json_atomic(tmp_path / "t.json", export_transform(*model_and_verification))
+    vt = load_verified_transform(path)
+    region = vt.document["validity_region"]
+    hull = np.array(region["hull"])
+    # the box's corner: inside the box, but no check point sits there, so outside the hull
+    corner = np.array(region["bounding_box"]["min"]) + 1e-6
+    assert not any(np.allclose(v, region["bounding_box"]["min"]) for v in hull)
+    assert vt.inside_validity_region([hull.mean(axis=0), corner]).tolist() == [True, False]
