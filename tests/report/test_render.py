@@ -194,3 +194,34 @@ def test_a_refused_export_is_stated(results_2d, results_2d_dir):
     text = render_report(results_2d, results_2d_dir)
     assert "export-refused" in parse(text).ids and "only a passed transform" in text
     assert "Exported transform" not in text
+
+
+def test_guard_banded_rule_draws_the_acceptance_limit(results_2d, results_2d_dir):
+    simple = render_report(results_2d, results_2d_dir)
+    assert "acceptance limit tol - U" not in simple  # the twin: no guard band under simple rule
+    results_2d["decision"]["rule"] = "guard-banded"
+    results_2d["verdict"] = "conditional pass"
+    text = render_report(results_2d, results_2d_dir)
+    u_max = max(p["U_mm"] for p in results_2d["plane"]["verification"]["points"])
+    assert f"acceptance limit tol - U = {0.1 - u_max:.6g} mm" in text
+    assert 'class="verdict cond"' in text and "CONDITIONAL PASS" in text
+
+
+def test_without_uncertainty_there_is_no_u_column_or_map(results_2d, results_2d_dir):
+    results_2d["plane"]["uncertainty"] = None
+    for p in results_2d["plane"]["verification"]["points"]:
+        p.pop("U_mm")
+    text = render_report(results_2d, results_2d_dir)
+    assert "fig-uncertainty" not in parse(text).ids and "<th>U</th>" not in text
+
+
+def test_with_uncertainty_there_is_a_u_column_and_map(results_2d, results_2d_dir):
+    # the twin of the test above
+    text = render_report(results_2d, results_2d_dir)
+    assert "fig-uncertainty" in parse(text).ids and "<th>U</th>" in text
+
+
+def test_unknown_verdict_is_not_styled_as_a_pass(results_2d, results_2d_dir):
+    results_2d["verdict"] = 'pass" onload="x'
+    text = render_report(results_2d, results_2d_dir)
+    assert 'class="verdict cond"' in text and 'onload="x' not in text
