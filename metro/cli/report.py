@@ -78,7 +78,9 @@ def export(
     if doc["forced"]:
         note(f"FORCED export: {doc['forced_reason']}; readers refuse this file unless told to")
     region = doc["validity_region"]
-    where = "" if region is None else (f"; valid in {region['frame']} box "
-                                       f"{region['bounding_box']['min']} .. {region['bounding_box']['max']} mm")
+    where = ""
+    if region is not None:
+        lo, hi = (", ".join(f"{v:.3f}" for v in region["bounding_box"][k]) for k in ("min", "max"))
+        where = f"; verified in {region['frame']} box ({lo}) .. ({hi}) mm"
     typer.echo(f"verified transform ({doc['verdict']}, tolerance {doc['tolerance_mm']} mm{where}) "
                f"-> {output}\nsha256 {doc['sha256']}")
