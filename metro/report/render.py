@@ -106,9 +106,11 @@ def _verification_plots(table: dict, verification: dict, rule: str, work_area) -
             radial_mm=table["radial"])
     if not three_d and len(table["ids"]) >= 3:
         # Only for a plane: a 3-D artefact's points overlap in x-y, so a 2-D map would mislead.
+        from scipy.spatial import QhullError
+
         try:
             out["heat"] = plots.hull_heat_map(xy, table["radial"], work_area)
-        except Exception as exc:  # noqa: BLE001 - qhull: points on a line; the map is optional
+        except QhullError as exc:  # check points on a line: they bound no area to map
             out["heat_missing"] = ("no heat map: the check points span no area "
                                    f"({type(exc).__name__})")
     out["histograms"] = [plots.histogram(table["dev"][:, k], a, tol)

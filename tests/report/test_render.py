@@ -225,3 +225,28 @@ def test_unknown_verdict_is_not_styled_as_a_pass(results_2d, results_2d_dir):
     results_2d["verdict"] = 'pass" onload="x'
     text = render_report(results_2d, results_2d_dir)
     assert 'class="verdict cond"' in text and 'onload="x' not in text
+
+
+def test_minimal_results_render(results_2d, results_2d_dir):
+    bare = {"schema": "metro.certification", "version": 1, "report_id": "R1", "verdict": "fail",
+            "cell": {"id": "C"}, "decision": None, "inputs": None, "temperature": None,
+            "plane": None, "stereo": None, "drift": None, "export": None}
+    text = render_report(bare, results_2d_dir)
+    ids = parse(text).ids
+    assert {"cover", "verdict", "traceability", "method"} <= ids
+    assert not ids & {"plane", "stereo", "transform", "drift"}
+    assert "No input files were recorded." in text and "No metadata was given." in text
+
+
+def test_noise_free_and_collinear_check_points_render(results_2d, results_2d_dir):
+    pts = results_2d["plane"]["verification"]["points"]
+    for p in pts:  # perfect data: every deviation exactly zero
+        p["deviation_mm"] = {"x": 0.0, "y": 0.0}
+        p["radial_mm"] = 0.0
+        p["measured_mm"] = p["reference_mm"]
+    text = render_report(results_2d, results_2d_dir)
+    assert text.count('class="fig-heat"') == 1
+    for k, p in enumerate(pts):  # all on one line: no area for a heat map
+        p["reference_mm"] = [float(k), 2.0 * k]
+    text = render_report(results_2d, results_2d_dir)
+    assert 'class="fig-heat"' not in text and "span no area" in text
