@@ -189,8 +189,11 @@ class Browser:
 def browser():
     executable = find_chromium()
     if executable is None:
-        pytest.skip("Debian chromium is not installed (apt-get install chromium); "
-                    "set METRO_CHROMIUM to another Chromium binary")
+        reason = ("Debian chromium is not installed (apt-get install chromium); "
+                  "set METRO_CHROMIUM to another Chromium binary")
+        if os.environ.get("METRO_REQUIRE_CHROMIUM"):
+            pytest.fail(f"METRO_REQUIRE_CHROMIUM is set but {reason}")  # CI must not skip these
+        pytest.skip(reason)
     pytest.importorskip("websocket", reason="websocket-client is needed to drive chromium")
     b = Browser(executable)
     yield b
