@@ -179,12 +179,14 @@ def sorted_deviations(ids: Sequence[str], radial_mm, tolerance_mm: float | None,
         p.circle(k, r[i], 2.0, fill=c, title=tip)
     if tolerance_mm is not None:
         p.line(-0.5, tolerance_mm, len(r) - 0.5, tolerance_mm, stroke=ACCENT, width=1.5)
-        p.text(len(r) - 0.5, tolerance_mm, f"tolerance {fmt(tolerance_mm)} mm ", anchor="end",
-               size=10, fill=ACCENT)
+        # labels at the left, where the sorted points are smallest and leave room
+        p.text(p.sx(-0.3), p.sy(tolerance_mm) - 4, f"tolerance {fmt(tolerance_mm)} mm",
+               size=10, fill=ACCENT, px=True)
         if guard_banded and U is not None:
             g = tolerance_mm - float(U.max())
             p.line(-0.5, g, len(r) - 0.5, g, stroke=ACCENT, dash="5 3")
-            p.text(-0.3, g, f" acceptance limit tol - U = {fmt(g)} mm", size=10, fill=ACCENT)
+            p.text(p.sx(-0.3), p.sy(g) + 12, f"acceptance limit tol - U = {fmt(g)} mm",
+                   size=10, fill=ACCENT, px=True)
     return p.to_svg()
 
 
