@@ -96,7 +96,8 @@ def _camera_info(entry: dict, base_dir: Path) -> dict:
     return info
 
 
-def _log_camera(rec, entry: dict, base_dir: Path) -> None:
+def _log_camera(rec, entry: dict, base_dir: Path) -> str | None:
+    """Log one camera; returns a note when it cannot be placed (no pose)."""
     import rerun as rr
 
     from metro.frames import transform_from_dict
@@ -104,13 +105,13 @@ def _log_camera(rec, entry: dict, base_dir: Path) -> None:
     name = str(entry.get("name", "cam"))
     info = _camera_info(entry, base_dir)
     if info["T_world_camera"] is None:
-        return  # no pose: nothing to place in the world
+        return f"camera {name}: no T_world_camera in the results or its model file; not shown"
     root = f"world/camera_{rr.escape_entity_path_part(name)}"
     T = transform_from_dict(info["T_world_camera"]).as_matrix()
     # rerun's default relation is parent-from-child: camera points -> world, as T_world_camera
     rec.log(root, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
     if info["camera_matrix"] is None:
-        return
+        return f"camera {name}: no camera_matrix; shown as a pose only"
     image = f"{root}/image"
     rec.log(image, rr.Pinhole(image_from_camera=np.asarray(info["camera_matrix"], dtype=float),
                               resolution=info["image_size"], camera_xyz=rr.ViewCoordinates.RDF,
@@ -121,6 +122,7 @@ def _log_camera(rec, entry: dict, base_dir: Path) -> None:
         uv = np.array([[p["u"], p["v"]] for p in entry["points"]], dtype=float)
         rec.log(f"{image}/points", rr.Points2D(uv, labels=[str(p["id"]) for p in entry["points"]],
                                                colors=[CHECK_COLOUR], radii=3.0), static=True)
+    return None
 
 
 def _log_plane(rec, plane: dict) -> list[str]:
@@ -175,8 +177,7 @@ def _log_plane(rec, plane: dict) -> list[str]:
 def _log_stereo(rec, stereo: dict, base_dir: Path) -> list[str]:
     import rerun as rr
 
-    for entry in stereo.get("cameras") or []:
-        _log_camera(rec, entry, base_dir)
+    notes = [n for n in (_log_camera(rec, e, base_dir) for e in stereo.get("cameras") or []) if n]
     ids, ref, meas, dev, ok = _verified(stereo["verification"])
     rec.log("world/stereo/cmm/check", rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR],
                                                   radii=2.0), static=True)
@@ -184,8 +185,8 @@ def _log_stereo(rec, stereo: dict, base_dir: Path) -> list[str]:
                                                      radii=1.5), static=True)
     scale = arrow_scale(ref, dev)
     _log_deviations(rec, "world/stereo/deviation", ids, ref, dev, ok, scale)
-    return [f"world/stereo/deviation: triangulated - CMM at {len(ids)} points, arrows "
-            f"magnified x{scale:g}"]
+    return notes + [f"world/stereo/deviation: triangulated - CMM at {len(ids)} points, arrows "
+                    f"magnified x{scale:g}"]
 
 
 def record(results: dict, base_dir: str | Path, path: str | Path, force: bool = False) -> Path:

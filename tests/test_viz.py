@@ -86,3 +86,14 @@ def test_not_a_recording(tmp_path):
     bad.write_bytes(b"not an rrd")
     with pytest.raises(MetroError, match="not a readable rerun recording"):
         recorded_entities(bad)
+
+
+def test_camera_without_pose_is_left_out_and_said(results_3d, results_3d_dir, tmp_path):
+    cam = results_3d["stereo"]["cameras"][1]
+    del cam["T_world_camera"]
+    cam["model_file"] = None
+    path = record(results_3d, results_3d_dir, tmp_path / "cell.rrd")
+    entities = recorded_entities(path)
+    assert "/world/camera_left" in entities and "/world/camera_right" not in entities
+    text = recorded_columns(path, "/description", "TextDocument:text")[0]
+    assert "camera right: no T_world_camera" in text
