@@ -107,7 +107,9 @@ def _log_camera(rec, entry: dict, base_dir: Path) -> str | None:
     if info["T_world_camera"] is None:
         return f"camera {name}: no T_world_camera in the results or its model file; not shown"
     root = f"world/camera_{rr.escape_entity_path_part(name)}"
-    T = transform_from_dict(info["T_world_camera"]).as_matrix()
+    pose = info["T_world_camera"]
+    # results entries carry transform_to_dict(); camera model files (metro.dlt_camera) a 4x4
+    T = transform_from_dict(pose if isinstance(pose, dict) else {"matrix": pose}).as_matrix()
     # rerun's default relation is parent-from-child: camera points -> world, as T_world_camera
     rec.log(root, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
     if info["camera_matrix"] is None:

@@ -97,3 +97,25 @@ def test_camera_without_pose_is_left_out_and_said(results_3d, results_3d_dir, tm
     assert "/world/camera_left" in entities and "/world/camera_right" not in entities
     text = recorded_columns(path, "/description", "TextDocument:text")[0]
     assert "camera right: no T_world_camera" in text
+
+
+def test_camera_read_from_its_model_file(results_3d, results_3d_dir, tmp_path):
+    # a camera model file (as metro.dlt_camera writes it: params with a 4x4 T_world_camera)
+    import shutil
+
+    folder = tmp_path / "res"
+    shutil.copytree(results_3d_dir, folder)
+    cam = results_3d["stereo"]["cameras"][0]
+    T = cam.pop("T_world_camera")["matrix"]
+    K = cam.pop("camera_matrix")
+    size = cam.pop("image_size")
+    (folder / "models").mkdir(exist_ok=True)
+    (folder / cam["model_file"]).write_text(json.dumps({
+        "schema": "metro.dlt_camera", "version": 1, "kind": "dlt_camera",
+        "params": {"camera_matrix": K, "distortion": [0.0] * 5, "T_world_camera": T,
+                   "image_size": [float(v) for v in size]}}))
+    path = record(results_3d, folder, tmp_path / "cell.rrd")
+    np.testing.assert_allclose(
+        recorded_columns(path, "/world/camera_left", "Transform3D:translation"),
+        [np.array(T)[:3, 3]], rtol=1e-6)
+    assert "Pinhole:image_from_camera" in recorded_entities(path)["/world/camera_left/image"]
