@@ -32,6 +32,17 @@ def check_writable(path: str | Path, force: bool) -> Path:
     return path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _publish_mode(path: str | Path, directory: bool = False) -> None:
+    # mkstemp/mkdtemp create private (0600/0700) entries; results are meant to be shared.
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 def write_text_atomic(path: str | Path, text: str, force: bool = False) -> Path:
     """Write ``text`` to ``path`` via a temp file in the same folder and an atomic rename."""
     path = check_writable(path, force)
@@ -42,6 +53,7 @@ def write_text_atomic(path: str | Path, text: str, force: bool = False) -> Path:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
+        _publish_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -59,6 +71,7 @@ def write_bytes_atomic(path: str | Path, data: bytes, force: bool = False) -> Pa
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        _publish_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -135,6 +148,7 @@ class OutputDir:
     def __enter__(self) -> Path:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        _publish_mode(self.tmp, directory=True)
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:

@@ -29,3 +29,18 @@ def test_output_dir_force_replaces_whole_folder(tmp_path):
         (tmp / "new.txt").write_text("new")
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["new.txt"]
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_outputs_are_readable_by_others(tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        path = write_text_atomic(tmp_path / "r.json", "x")
+        with OutputDir(tmp_path / "dir", force=False) as tmp:
+            (tmp / "a").write_text("y")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "dir").stat().st_mode) == 0o755
