@@ -193,16 +193,27 @@ def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
             "lengths": lengths, "notes": list(result.notes)}
 
 
+def _relative(path: Path, folder: Path) -> str:
+    try:
+        return path.resolve().relative_to(folder.resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
-            progress=None) -> Certification:
+            progress=None, cell_folder_label: str | None = None) -> Certification:
     """Run the whole job for ``config``, writing into the (empty, temporary) folder ``out``.
 
     ``progress``, if given, is called with a short description of each step as it starts.
+    Input paths are recorded relative to the cell file's folder, which is recorded as
+    ``cell_folder_label`` (default: its absolute path).
     """
     step = progress or (lambda _text: None)
     rng = np.random.default_rng(config.seed)
     created = datetime.now(UTC)
-    inputs = [{"path": str(p), "sha256": sha256_file(p), "what": what} for p, what in config.input_files()]
+    folder = config.path.parent
+    inputs = [{"path": _relative(p, folder), "sha256": sha256_file(p), "what": what}
+              for p, what in config.input_files()]
     digest = hashlib.sha256("".join(i["sha256"] for i in inputs).encode() + created.isoformat().encode())
     report_id = f"MC-{created:%Y%m%d}-{digest.hexdigest()[:8]}"
     provenance = {"metro_version": metro.__version__, "command_line": list(argv or sys.argv),
@@ -228,7 +239,8 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         "schema": "metro.certification", "version": 1, "report_id": report_id,
         "created_utc": provenance["created_utc"], "metro_version": metro.__version__,
         "command_line": provenance["command_line"],
-        "cell": {"id": config.cell_id, "description": config.description, "metadata": config.metadata},
+        "cell": {"id": config.cell_id, "description": config.description, "metadata": config.metadata,
+                 "folder": cell_folder_label or str(folder)},
         "inputs": inputs,
         "decision": {"rule": config.decision_rule,
                      "statement": (plane or stereo)["verification"]["decision_rule"],

@@ -52,7 +52,7 @@ def _summarise(results: dict, out: Path) -> None:
         typer.echo(f"open the report: {(out / 'report.html').resolve()}")
 
 
-def run_certify(cell_file: Path, output: Path, force: bool) -> dict:
+def run_certify(cell_file: Path, output: Path, force: bool, cell_folder_label: str | None = None) -> dict:
     """Certify into ``output`` atomically; returns the results."""
     from metro.certify import certify
     from metro.io.cell_file import load_cell
@@ -60,7 +60,7 @@ def run_certify(cell_file: Path, output: Path, force: bool) -> dict:
 
     config = load_cell(cell_file)
     with OutputDir(output, force) as tmp, _progress() as step:
-        result = certify(config, tmp, progress=step)
+        result = certify(config, tmp, progress=step, cell_folder_label=cell_folder_label)
         step("writing the report and the recording")
         _write_extras(result.results, tmp)
     return result.results
@@ -125,7 +125,8 @@ def demo(
     check_writable(output, force)
     with OutputDir(output, force) as tmp:
         cell_file = write_demo_cell(tmp / "cell", seed)
-        results = run_certify(cell_file, tmp / "results", force=False)
+        results = run_certify(cell_file, tmp / "results", force=False,
+                              cell_folder_label=str(output / "cell"))
     meta = results["cell"]["metadata"]
     typer.echo(f"Simulated cell: {results['cell']['description']}; "
                f"{meta['simulated_pixel_noise_px']} px image noise.")
