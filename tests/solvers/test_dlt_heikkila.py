@@ -1,0 +1,72 @@
+"""Real data: Heikkila's non-coplanar two-plane target (491 points, one view, 768 x 576 px).
+
+The linear DLT must equal an independent implementation; the distortion refinement must reach
+the RMS reprojection error of OpenCV's calibrateCamera (with an intrinsic guess, as a non-planar
+rig requires) on the same points and the same distortion terms within 5 %.
+"""
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from metro.solvers.dlt import DLTCamera
+from tests.solvers.test_dlt import TOL_SAME_ESTIMATOR_REL, canonical, independent_dlt, rel_diff, unnormalised_dlt
+
+pytestmark = pytest.mark.realdata
+
+IMAGE_SIZE = (768, 576)  # Heikkila's 'sony' set-up (configc.m)
+RMS_AGREEMENT = 0.05  # acceptance criterion: within 5 % of OpenCV
+
+
+def shared_data(name: str) -> Path:
+    root = os.environ.get("METRO_SHARED_DATA", str(Path(__file__).resolve().parents[2].parent / "shared" / "data"))
+    path = Path(root) / name
+    if not path.exists():
+        pytest.skip(f"real data {path} not present (set METRO_SHARED_DATA to the shared data folder)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def data3d():
+    table = np.loadtxt(shared_data("heikkila-cademo") / "data3d.csv", delimiter=",", skiprows=1)
+    assert table.shape == (491, 5)
+    return table[:, 3:5], table[:, 0:3]
+
+
+def test_linear_dlt_equals_independent_dlt(data3d):
+    image_px, world_mm = data3d
+    model = DLTCamera.fit(image_px, world_mm, IMAGE_SIZE)
+    ref = canonical(independent_dlt(image_px, world_mm), world_mm)
+    assert rel_diff(canonical(model.projection, world_mm), ref) < TOL_SAME_ESTIMATOR_REL
+    # Negative twin: the unnormalised DLT is a different estimator and the comparison sees it.
+    other = canonical(unnormalised_dlt(image_px, world_mm), world_mm)
+    assert rel_diff(canonical(model.projection, world_mm), other) > TOL_SAME_ESTIMATOR_REL
+
+
+def opencv_rms(image_px, world_mm, guess, fix_k3):
+    flags = cv2.CALIB_USE_INTRINSIC_GUESS | (cv2.CALIB_FIX_K3 if fix_k3 else 0)
+    K0 = guess.camera_matrix.copy()
+    K0[0, 1] = 0.0  # OpenCV has no skew
+    rms, K, dist, _, _ = cv2.calibrateCamera(
+        [world_mm.astype(np.float32)], [image_px.astype(np.float32)], IMAGE_SIZE, K0, np.zeros(5), flags=flags
+    )
+    return rms, K, dist.ravel()
+
+
+@pytest.mark.parametrize("k3", [False, True])
+def test_refinement_reaches_opencv_rms(data3d, k3):
+    image_px, world_mm = data3d
+    linear = DLTCamera.fit(image_px, world_mm, IMAGE_SIZE)
+    refined = DLTCamera.fit(image_px, world_mm, IMAGE_SIZE, refine="distortion", k3=k3)
+    cv_rms, cv_K, cv_dist = opencv_rms(image_px, world_mm, linear, fix_k3=not k3)
+    # OpenCV's rms is sqrt(sum |r_i|^2 / n): the same definition as metro's residual_rms.
+    ours = refined.fit_info.residual_rms
+    assert abs(ours - cv_rms) <= RMS_AGREEMENT * cv_rms
+    np.testing.assert_allclose(refined.camera_matrix, cv_K, rtol=1e-4, atol=1e-3)
+    # Negative twin: the linear DLT (no distortion) is far from OpenCV's RMS.
+    assert abs(linear.fit_info.residual_rms - cv_rms) > RMS_AGREEMENT * cv_rms
+    print(f"heikkila k3={k3}: linear {linear.fit_info.residual_rms:.5f} px, refined {ours:.6f} px, "
+          f"OpenCV {cv_rms:.6f} px")
