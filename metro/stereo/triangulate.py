@@ -179,6 +179,8 @@ def _match(image_points: Sequence[PointSet], names: Sequence[str], allow_unmatch
     union = set.union(*id_sets)
     missing = {names[j]: sorted(union - id_sets[j]) for j in range(len(names))}
     dropped = tuple(sorted(union - common))
+    if not common:
+        raise InputError("the cameras have no point id in common: nothing to triangulate")
     if dropped and not allow_unmatched:
         detail = "; ".join(
             f"camera {name!r} lacks {', '.join(repr(i) for i in miss[:5])}{' ...' if len(miss) > 5 else ''}"
@@ -189,8 +191,6 @@ def _match(image_points: Sequence[PointSet], names: Sequence[str], allow_unmatch
             f"point ids do not match across cameras ({len(dropped)} id(s) not seen by every camera): "
             f"{detail} (use --allow-unmatched to triangulate the common ids)"
         )
-    if len(ids) == 0:
-        raise InputError("the cameras have no point id in common: nothing to triangulate")
     rows = [np.array([p.index()[i] for i in ids], dtype=np.intp) for p in image_points]
     return ids, rows, dropped
 

@@ -1,0 +1,214 @@
+"""Triangulation: known answers, an independent implementation, noise propagation, bad input."""
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import RigidTransform, Rotation
+
+from metro.errors import InputError
+from metro.points import PointSet
+from metro.sim.camera import look_at
+from metro.sim.stereo_cell import observe, stereo_cell, true_dlt_camera
+from metro.stereo.triangulate import triangulate
+
+TOL_EXACT_MM = 1e-8  # noise-free: rounding of ~1e3-scaled normal equations
+TOL_SAME_ESTIMATOR_REL = 1e-6  # acceptance criterion
+NOISE_RATIO = 1.2  # acceptance: observed RMS within 1.2x of the propagated-noise prediction
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return stereo_cell()
+
+
+@pytest.fixture(scope="module")
+def cameras(cell):
+    return [true_dlt_camera(c) for c in cell.cameras]
+
+
+def pointsets(ids, observations):
+    return [PointSet(ids=ids, xyz=obs) for obs in observations]
+
+
+def third_camera(cell):
+    cam = dataclasses.replace(cell.cameras[0], T_world_camera=look_at((160.0, -250.0, 650.0), (160.0, 100.0, 45.0)),
+                              name="front")
+    return cam
+
+
+def independent_linear(sim_cameras, observations):
+    """The stacked equations solved point by point with lstsq (undistortion by OpenCV)."""
+    out = []
+    ideal = []
+    for cam, obs in zip(sim_cameras, observations, strict=True):
+        K = cam.camera_matrix
+        und = cv2.undistortPointsIter(obs[:, None, :], K, cam.distortion, None, K,
+                                      (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15))
+        ideal.append(und[:, 0, :])
+    Ps = [cam.projection_matrix / np.linalg.norm(cam.projection_matrix[2, :3]) for cam in sim_cameras]
+    for i in range(len(observations[0])):
+        rows, rhs = [], []
+        for P, px in zip(Ps, ideal, strict=True):
+            u, v = px[i]
+            for coord, r in ((u, 0), (v, 1)):
+                a = coord * P[2] - P[r]
+                rows.append(a[:3])
+                rhs.append(-a[3])
+        out.append(np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0])
+    return np.array(out)
+
+
+def predicted_covariance(sim_cameras, world_mm, sigma_px):
+    """sigma^2 (sum J^T J)^-1 with J from central differences of the simulator's projection."""
+    h = 1e-4  # mm
+    covs = []
+    for X in world_mm:
+        H = np.zeros((3, 3))
+        for cam in sim_cameras:
+            J = np.column_stack(
+                [(cam.project((X + h * e)[None]) - cam.project((X - h * e)[None]))[0] / (2 * h) for e in np.eye(3)]
+            )
+            H += J.T @ J
+        covs.append(sigma_px**2 * np.linalg.inv(H))
+    return np.array(covs)
+
+
+@pytest.mark.parametrize("method", ["linear", "optimal"])
+def test_noise_free_recovers_points(cell, cameras, method):
+    obs = [c.project(cell.xyz_mm) for c in cell.cameras]
+    tri = triangulate(cameras, pointsets(cell.ids, obs), method=method, sigma_px=0.1)
+    np.testing.assert_allclose(tri.xyz_mm, cell.xyz_mm, atol=TOL_EXACT_MM)
+    assert tri.ids == cell.ids and tri.reprojection_px.max() < 1e-6
+
+
+def test_noise_free_pinhole_agrees_with_opencv(cell, cameras):
+    pin = [dataclasses.replace(c, distortion=np.zeros(5)) for c in cell.cameras]
+    obs = [c.project(cell.xyz_mm) for c in pin]
+    models = [true_dlt_camera(c) for c in pin]
+    ours = triangulate(models, pointsets(cell.ids, obs)).xyz_mm
+    h = cv2.triangulatePoints(pin[0].projection_matrix, pin[1].projection_matrix, obs[0].T, obs[1].T)
+    np.testing.assert_allclose(ours, (h[:3] / h[3]).T, atol=1e-6)
+
+
+@pytest.mark.parametrize("n_cameras", [2, 3])
+def test_linear_equals_independent_implementation(cell, n_cameras):
+    sims = list(cell.cameras) + ([third_camera(cell)] if n_cameras == 3 else [])
+    rng = np.random.default_rng(3)
+    obs = [c.project(cell.xyz_mm) + rng.normal(0, 0.3, (len(cell.ids), 2)) for c in sims]
+    tri = triangulate([true_dlt_camera(c) for c in sims], pointsets(cell.ids, obs))
+    ref = independent_linear(sims, obs)
+    rel = np.linalg.norm(tri.xyz_mm - ref, axis=1) / np.linalg.norm(ref, axis=1)
+    assert rel.max() < TOL_SAME_ESTIMATOR_REL
+    # Negative twin: triangulating without undistortion is a different answer and is caught.
+    pin = [true_dlt_camera(dataclasses.replace(c, distortion=np.zeros(5))) for c in sims]
+    wrong = triangulate(pin, pointsets(cell.ids, obs)).xyz_mm
+    assert (np.linalg.norm(wrong - ref, axis=1) / np.linalg.norm(ref, axis=1)).max() > TOL_SAME_ESTIMATOR_REL
+
+
+def noise_ratio(cell, models, method, draws=50, seed=11):
+    """Observed RMS 3-D error of the check points over repeated noise / predicted RMS."""
+    check = cell.role_mask("check")
+    world = cell.xyz_mm[check]
+    ids = tuple(np.array(cell.ids)[check])
+    rng = np.random.default_rng(seed)
+    sq = []
+    for _ in range(draws):
+        tri = triangulate(models, pointsets(ids, observe(cell, rng, world)), method=method, sigma_px=cell.sigma_px)
+        sq.append(np.sum((tri.xyz_mm - world) ** 2, axis=1))
+    observed = np.sqrt(np.mean(sq))
+    predicted = np.sqrt(np.mean(np.trace(predicted_covariance(cell.cameras, world, cell.sigma_px), axis1=1, axis2=2)))
+    return observed / predicted, observed, predicted
+
+
+@pytest.mark.parametrize("method", ["linear", "optimal"])
+def test_check_point_error_matches_propagated_pixel_noise(cell, cameras, method):
+    ratio, observed, predicted = noise_ratio(cell, cameras, method)
+    print(f"{method}: observed RMS {observed:.5f} mm, predicted {predicted:.5f} mm, ratio {ratio:.4f}")
+    assert 1 / NOISE_RATIO < ratio < NOISE_RATIO
+
+
+def test_negative_twin_wrong_model_exceeds_the_noise_prediction(cell, cameras):
+    # The left camera's principal point 0.5 px off: a small model error the check must catch.
+    K = cameras[0].camera_matrix.copy()
+    K[0, 2] += 0.5
+    wrong = [dataclasses.replace(cameras[0], camera_matrix=K), cameras[1]]
+    ratio, _, _ = noise_ratio(cell, wrong, "optimal", draws=10)
+    assert ratio > NOISE_RATIO
+
+
+def test_reported_covariance_is_the_propagated_noise(cell, cameras):
+    obs = observe(cell, np.random.default_rng(5))
+    tri = triangulate(cameras, pointsets(cell.ids, obs), method="optimal", sigma_px=cell.sigma_px)
+    pred = predicted_covariance(cell.cameras, tri.xyz_mm, cell.sigma_px)
+    np.testing.assert_allclose(tri.covariance_mm2, pred, rtol=1e-5, atol=1e-12)
+    # The pooled a-posteriori sigma estimates the injected noise (144 points x 1 dof).
+    pooled = triangulate(cameras, pointsets(cell.ids, obs), method="optimal")
+    assert pooled.sigma_source == "pooled reprojection residuals"
+    assert pooled.sigma_px == pytest.approx(cell.sigma_px, rel=0.2)
+
+
+def test_optimal_has_lower_reprojection_error_than_linear(cell, cameras):
+    obs = observe(cell, np.random.default_rng(9))
+    lin = triangulate(cameras, pointsets(cell.ids, obs), method="linear")
+    opt = triangulate(cameras, pointsets(cell.ids, obs), method="optimal")
+    assert np.sum(opt.reprojection_px**2) <= np.sum(lin.reprojection_px**2)
+
+
+def test_ids_are_matched_not_positions(cell, cameras):
+    obs = [c.project(cell.xyz_mm) for c in cell.cameras]
+    order = np.random.default_rng(0).permutation(len(cell.ids))
+    shuffled = PointSet(ids=tuple(np.array(cell.ids)[order]), xyz=obs[1][order])
+    tri = triangulate(cameras, [PointSet(cell.ids, obs[0]), shuffled])
+    np.testing.assert_allclose(tri.xyz_mm, cell.xyz_mm, atol=TOL_EXACT_MM)
+
+
+def test_allow_unmatched_drops_ids_seen_once(cell, cameras):
+    obs = [c.project(cell.xyz_mm) for c in cell.cameras]
+    tri = triangulate(cameras, [PointSet(cell.ids, obs[0]), PointSet(cell.ids[2:], obs[1][2:])], allow_unmatched=True)
+    assert tri.dropped_ids == tuple(sorted(cell.ids[:2])) and len(tri.ids) == len(cell.ids) - 2
+
+
+def facing_away(camera):
+    """The camera turned half a turn about its x axis: it looks up, away from the part."""
+    T = RigidTransform.from_matrix(camera.T_world_camera) * RigidTransform.from_rotation(Rotation.from_euler("x", np.pi))
+    return dataclasses.replace(camera, T_world_camera=T.as_matrix())
+
+
+@pytest.mark.parametrize(
+    ("case", "match"),
+    [
+        ("ids", "do not match across cameras.*lacks 'S0-00'"),
+        ("no_common", "no point id in common"),
+        ("one_camera", "two or more cameras"),
+        ("behind", "behind camera"),
+        ("outside", "outside the 1280x720 px image"),
+        ("nan", "must be finite"),
+        ("method", "method must be one of"),
+    ],
+)
+def test_bad_input_is_rejected(cell, cameras, case, match):
+    obs = [c.project(cell.xyz_mm) for c in cell.cameras]
+    sets = pointsets(cell.ids, obs)
+    cams, method = list(cameras), "linear"
+    if case == "ids":
+        sets[1] = PointSet(cell.ids[1:], obs[1][1:])
+    elif case == "no_common":
+        sets[1] = PointSet([f"X{i}" for i in range(len(cell.ids))], obs[1])
+    elif case == "one_camera":
+        cams, sets = cams[:1], sets[:1]
+    elif case == "behind":
+        cams[1] = facing_away(cams[1])
+    elif case == "outside":
+        bad = obs[1].copy()
+        bad[4] = (1300.0, 20.0)
+        sets[1] = PointSet(cell.ids, bad)
+    elif case == "nan":
+        bad = obs[0].copy()
+        bad[2, 0] = np.nan
+        sets[0] = PointSet(cell.ids, bad)
+    elif case == "method":
+        method = "midpoint"
+    with pytest.raises(InputError, match=match):
+        triangulate(cams, sets, method=method)
