@@ -22,6 +22,7 @@ from scipy.spatial.transform import RigidTransform, Rotation
 
 from metro.errors import DegenerateInputError, FitError, InputError, NotInvertibleError
 from metro.frames import transform_to_dict
+from metro.io.model_json import register
 from metro.points import as_points
 from metro.solvers.base import FitInfo, Model
 from metro.solvers.lens import DISTORTION_NAMES, distort, undistort
@@ -242,6 +243,7 @@ def _refine(K0, R0, t0, image_px, world_mm, n_distortion):
     return unpack(result.x), extra
 
 
+@register
 @dataclass(frozen=True, eq=False)
 class DLTCamera(Model):
     """A perspective camera in the world (CMM) frame: ``K``, distortion, pose.

@@ -1,0 +1,209 @@
+"""The Python API behind ``metro calibrate dlt``, ``metro triangulate`` and 3-D ``metro verify``.
+
+No file I/O: takes point sets (read by :mod:`metro.io.points_csv`) and camera models, pairs points
+by id, fits, triangulates, verifies, and returns results with the notes a user should see.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from metro.errors import DegenerateInputError, InputError
+from metro.frames import transform_to_dict
+from metro.metrology.deviation import Verification, verify_points
+from metro.points import PointSet, match_ids
+from metro.solvers.dlt import DLTCamera
+from metro.stereo.length import ALIGNMENTS, LengthErrors, align_rigid, length_errors
+from metro.stereo.triangulate import Triangulation, triangulate
+
+
+def parse_image_size(text: str) -> tuple[int, int]:
+    """``"1920x1080"`` -> (1920, 1080)."""
+    m = re.fullmatch(r"\s*(\d+)\s*[xX,]\s*(\d+)\s*", text or "")
+    if not m or int(m.group(1)) == 0 or int(m.group(2)) == 0:
+        raise InputError(f"image size must be WIDTHxHEIGHT in px (e.g. 1920x1080), got {text!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def image_size_of(points: PointSet, given: str | None = None) -> tuple[int, int]:
+    """The image size: ``given`` (``WxH``) or the file's ``# image_size: WxH`` line."""
+    if given:
+        return parse_image_size(given)
+    if "image_size" in points.metadata:
+        return parse_image_size(points.metadata["image_size"])
+    raise InputError(
+        "the image size is unknown: give --image-size WIDTHxHEIGHT or a '# image_size: WxH' line",
+        path=points.source,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class DLTCalibration:
+    """A fitted camera, the ids it used and held out, and what the user should be told."""
+
+    model: DLTCamera
+    control_ids: tuple[str, ...]
+    check_ids: tuple[str, ...]
+    check_rms_px: float | None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def summary(self) -> dict:
+        return {
+            "method": self.model.method,
+            "control_points": len(self.control_ids),
+            "check_points_held_out": len(self.check_ids),
+            "check_rms_reprojection_px": self.check_rms_px,
+            "notes": list(self.notes),
+        }
+
+
+def _roles(reference: PointSet, idx: np.ndarray) -> np.ndarray:
+    if reference.roles is None:
+        return np.array(["control"] * len(idx))
+    return np.array([reference.roles[i] for i in idx])
+
+
+def calibrate_dlt(
+    image: PointSet,
+    reference: PointSet,
+    image_size: tuple[int, int],
+    refine: str = "none",
+    k3: bool = False,
+    allow_unmatched: bool = False,
+) -> DLTCalibration:
+    """Fit a DLT camera on the control points; report the reprojection RMS at check points.
+
+    Parameters
+    ----------
+    image : PointSet
+        Image points (px) of one camera, one view.
+    reference : PointSet
+        CMM points (mm, world frame) with roles; ``check`` points are never fitted.
+    image_size : (int, int)
+        (width, height) px.
+    refine, k3
+        See :meth:`DLTCamera.fit`.
+    """
+    if image.dim != 2:
+        raise InputError(f"image points must be (u, v), got {image.dim} columns", path=image.source)
+    match = match_ids(image, reference, allow_unmatched)
+    roles = _roles(reference, match.reference_idx)
+    control = roles == "control"
+    ids = np.array(match.ids, dtype=object)
+    if control.sum() == 0:
+        raise DegenerateInputError("no control points among the matched ids", path=reference.source)
+    world = reference.xyz[match.reference_idx]
+    px = image.xyz[match.image_idx]
+    try:
+        model = DLTCamera.fit(px[control], world[control], image_size, refine=refine, k3=k3, ids=tuple(ids[control]))
+    except InputError as exc:
+        raise type(exc)(exc.reason, path=image.source) from None
+    notes = []
+    if match.unmatched_image:
+        notes.append(f"{len(match.unmatched_image)} image id(s) not in the reference were left out")
+    check_rms = None
+    if (~control).any():
+        check_rms = float(np.sqrt(np.mean(model.residuals_px(px[~control], world[~control]) ** 2)))
+        notes.append(f"{int((~control).sum())} check point(s) were held out of the fit")
+    return DLTCalibration(
+        model=model,
+        control_ids=tuple(ids[control]),
+        check_ids=tuple(ids[~control]),
+        check_rms_px=check_rms,
+        notes=tuple(notes),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class CameraVerification:
+    """3-D verification: per-axis deviations, length errors, the triangulation behind them."""
+
+    verification: Verification
+    lengths: LengthErrors | None
+    triangulation: Triangulation
+    alignment: str
+    notes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict:
+        return {
+            **self.verification.to_dict(),
+            "alignment": self.alignment,
+            "length_errors": None if self.lengths is None else self.lengths.to_dict(),
+            "triangulation": {
+                "method": self.triangulation.method,
+                "sigma_px": self.triangulation.sigma_px,
+                "sigma_source": self.triangulation.sigma_source,
+                "reprojection_rms_px": float(np.sqrt(np.mean(self.triangulation.reprojection_px**2))),
+            },
+            "notes": list(self.notes),
+        }
+
+
+def verify_cameras(
+    cameras: Sequence[DLTCamera],
+    image_sets: Sequence[PointSet],
+    reference: PointSet,
+    tolerance_mm: float | None = None,
+    mpe: tuple[float, float] | None = None,
+    alignment: str = "none",
+    method: str = "linear",
+    sigma_px: float | None = None,
+    allow_unmatched: bool = False,
+    camera_names: Sequence[str] | None = None,
+    context: dict | None = None,
+) -> CameraVerification:
+    """Triangulate check points seen by every camera and compare them with the CMM.
+
+    Parameters
+    ----------
+    cameras : sequence of DLTCamera (N >= 2)
+    image_sets : sequence of PointSet, one per camera
+    reference : PointSet
+        CMM points (mm). If any is ``check``, only check points are verified.
+    tolerance_mm : float, optional
+        Radial tolerance per point (simple acceptance).
+    mpe : (A_mm, K), optional
+        Length-error MPE ``A + L/K`` for every pair of verified points.
+    alignment : {"none", "rigid"}
+        ``none``: the cameras are calibrated in the CMM frame, nothing is hidden. ``rigid``: the
+        triangulated points are first moved onto the CMM points by a best-fit rigid transform,
+        which hides the part of the error that is a rigid motion (reported as such).
+    """
+    if alignment not in ALIGNMENTS:
+        raise InputError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
+    tri = triangulate(cameras, image_sets, method=method, sigma_px=sigma_px, camera_names=camera_names,
+                      allow_unmatched=allow_unmatched)
+    notes = []
+    if tri.dropped_ids:
+        notes.append(f"{len(tri.dropped_ids)} id(s) not seen by every camera were skipped")
+    measured = PointSet(ids=tri.ids, xyz=tri.xyz_mm)
+    match = match_ids(measured, reference, allow_unmatched)
+    if match.unmatched_image:
+        notes.append(f"{len(match.unmatched_image)} triangulated id(s) not in the reference were skipped")
+    roles = _roles(reference, match.reference_idx)
+    keep = np.ones(len(match.ids), dtype=bool)
+    if reference.roles is not None and "check" in reference.roles:
+        keep = roles == "check"
+        if (~keep).any():
+            notes.append(f"{int((~keep).sum())} control point(s) skipped: the calibration saw them")
+    else:
+        notes.append("the reference marks no 'check' points: verifying at every matched point")
+    if not keep.any():
+        raise InputError("no check point of the reference was seen by every camera", path=reference.source)
+    ids = tuple(np.array(match.ids, dtype=object)[keep])
+    xyz = tri.xyz_mm[match.image_idx[keep]]
+    ref = reference.xyz[match.reference_idx[keep]]
+    ctx = {"cameras": list(tri.camera_names), "triangulation": method, "alignment": alignment, **(context or {})}
+    if alignment == "rigid":
+        T, xyz = align_rigid(xyz, ref)
+        ctx["T_world_measured"] = transform_to_dict(T, "world", "measured")
+        notes.append("rigid alignment: the triangulated points were best-fitted to the CMM points "
+                     "first, which hides any rigid-motion part of the error")
+    verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx)
+    lengths = length_errors(ids, xyz, ref, mpe=mpe) if len(ids) >= 2 else None
+    return CameraVerification(verification=verification, lengths=lengths, triangulation=tri,
+                              alignment=alignment, notes=tuple(notes))

@@ -1,0 +1,176 @@
+"""Length-measurement error in the manner of VDI/VDE 2634 Part 1, and the rigid alignment.
+
+For pairs of check points, the measured distance (between triangulated points) is compared with
+the CMM distance: ``dL = L_measured - L_cmm``, plotted against ``L = L_cmm``, and judged against a
+maximum permissible error ``MPE(L) = A + L / K`` (A in mm, K dimensionless, as a CMM's
+``E = A + L/K`` specification). Distances do not depend on the frame, so this test sees scale
+and distortion errors even where a rigid alignment would hide a pose error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from itertools import combinations
+
+import numpy as np
+from scipy.spatial.transform import RigidTransform, Rotation
+
+from metro.errors import DegenerateInputError, InputError
+from metro.points import as_points
+
+ALIGNMENTS = ("none", "rigid")
+
+
+def mpe_mm(length_mm: np.ndarray, a_mm: float, k: float) -> np.ndarray:
+    """Maximum permissible length error ``A + L / K``, mm.
+
+    Examples
+    --------
+    >>> mpe_mm(np.array([0.0, 100.0]), 0.05, 1000.0)
+    array([0.05, 0.15])
+    """
+    return a_mm + np.asarray(length_mm, dtype=np.float64) / k
+
+
+def parse_mpe(text: str) -> tuple[float, float]:
+    """``"A_MM,K"`` -> (A, K), e.g. ``"0.05,1000"``; raises :class:`InputError` if malformed."""
+    try:
+        a, k = (float(part) for part in text.split(","))
+    except ValueError:
+        raise InputError(f"MPE must be 'A_MM,K' (e.g. 0.05,1000 for 0.05 mm + L/1000), got {text!r}") from None
+    if not (np.isfinite(a) and np.isfinite(k) and a >= 0 and k > 0):
+        raise InputError(f"MPE needs A >= 0 mm and K > 0, got A={a:g}, K={k:g}")
+    return a, k
+
+
+@dataclass(frozen=True)
+class LengthErrors:
+    """Length-measurement errors over point pairs.
+
+    Attributes
+    ----------
+    pairs : tuple of (str, str)
+        Point id pairs.
+    length_mm : ndarray, shape (m,)
+        CMM distance L of each pair, mm.
+    error_mm : ndarray, shape (m,)
+        dL = measured distance - CMM distance, mm.
+    mpe : (float, float) or None
+        (A mm, K) of ``MPE = A + L/K``; None: not judged.
+    verdict : str
+        ``"pass"`` (every |dL| <= MPE(L)), ``"fail"`` or ``"not judged"``.
+    """
+
+    pairs: tuple[tuple[str, str], ...]
+    length_mm: np.ndarray
+    error_mm: np.ndarray
+    mpe: tuple[float, float] | None = None
+    verdict: str = "not judged"
+    failing_pairs: tuple[tuple[str, str], ...] = field(default=())
+
+    def summary(self) -> dict:
+        abs_err = np.abs(self.error_mm)
+        worst = int(np.argmax(abs_err))
+        return {
+            "n_pairs": len(self.pairs),
+            "length_range_mm": [float(self.length_mm.min()), float(self.length_mm.max())],
+            "mean_mm": float(self.error_mm.mean()),
+            "rms_mm": float(np.sqrt(np.mean(self.error_mm**2))),
+            "max_abs_mm": float(abs_err[worst]),
+            "worst_pair": list(self.pairs[worst]),
+            "worst_length_mm": float(self.length_mm[worst]),
+        }
+
+    def to_dict(self) -> dict:
+        limit = None if self.mpe is None else mpe_mm(self.length_mm, *self.mpe)
+        return {
+            "definition": "dL = measured distance - CMM distance (VDI/VDE 2634-1 style), MPE = A + L/K",
+            "mpe": None if self.mpe is None else {"A_mm": self.mpe[0], "K": self.mpe[1]},
+            "verdict": self.verdict,
+            "summary": self.summary(),
+            "failing_pairs": [list(p) for p in self.failing_pairs],
+            "pairs": [
+                {
+                    "ids": list(p),
+                    "length_mm": float(self.length_mm[k]),
+                    "error_mm": float(self.error_mm[k]),
+                    "mpe_mm": None if limit is None else float(limit[k]),
+                }
+                for k, p in enumerate(self.pairs)
+            ],
+        }
+
+
+def length_errors(
+    ids: Sequence[str],
+    measured_mm,
+    reference_mm,
+    pairs: Sequence[tuple[str, str]] | None = None,
+    mpe: tuple[float, float] | None = None,
+    min_length_mm: float = 0.0,
+) -> LengthErrors:
+    """Length-measurement errors of point pairs.
+
+    Parameters
+    ----------
+    ids : sequence of str, length n
+        Point ids, rows of ``measured_mm`` and ``reference_mm``.
+    measured_mm, reference_mm : array_like, shape (n, 3)
+        Measured (e.g. triangulated) and CMM points, mm.
+    pairs : sequence of (id, id), optional
+        The pairs to evaluate; default every pair of the n points.
+    mpe : (A_mm, K), optional
+        Judge ``|dL| <= A + L/K`` for every pair.
+    min_length_mm : float
+        Leave out pairs shorter than this (VDI/VDE 2634-1 uses lengths spread over the volume).
+
+    Examples
+    --------
+    >>> e = length_errors(["a", "b"], [[0, 0, 0], [100.1, 0, 0]], [[0, 0, 0], [100, 0, 0]], mpe=(0.05, 1000))
+    >>> round(float(e.error_mm[0]), 6), e.verdict
+    (0.1, 'pass')
+    """
+    ids = tuple(str(i) for i in ids)
+    measured = as_points(measured_mm, 3, "measured_mm", "mm")
+    reference = as_points(reference_mm, 3, "reference_mm", "mm")
+    if not len(ids) == len(measured) == len(reference):
+        raise InputError(f"{len(ids)} ids, {len(measured)} measured, {len(reference)} reference points")
+    index = {pid: k for k, pid in enumerate(ids)}
+    if pairs is None:
+        pair_idx = np.array(list(combinations(range(len(ids)), 2)), dtype=np.intp).reshape(-1, 2)
+    else:
+        try:
+            pair_idx = np.array([(index[a], index[b]) for a, b in pairs], dtype=np.intp).reshape(-1, 2)
+        except KeyError as exc:
+            raise InputError(f"pair id {exc.args[0]!r} is not among the points") from None
+    L = np.linalg.norm(reference[pair_idx[:, 0]] - reference[pair_idx[:, 1]], axis=1)
+    keep = L >= max(min_length_mm, 1e-9)
+    pair_idx, L = pair_idx[keep], L[keep]
+    if len(pair_idx) == 0:
+        raise DegenerateInputError(f"no point pair of length >= {min_length_mm:g} mm to evaluate")
+    measured_L = np.linalg.norm(measured[pair_idx[:, 0]] - measured[pair_idx[:, 1]], axis=1)
+    dL = measured_L - L
+    pair_ids = tuple((ids[a], ids[b]) for a, b in pair_idx)
+    verdict, failing = "not judged", ()
+    if mpe is not None:
+        bad = np.abs(dL) > mpe_mm(L, *mpe)
+        failing = tuple(p for p, b in zip(pair_ids, bad, strict=True) if b)
+        verdict = "fail" if failing else "pass"
+    return LengthErrors(pairs=pair_ids, length_mm=L, error_mm=dL, mpe=mpe, verdict=verdict, failing_pairs=failing)
+
+
+def align_rigid(measured_mm, reference_mm) -> tuple[RigidTransform, np.ndarray]:
+    """Best-fit rigid transform taking measured points onto the reference (least squares).
+
+    Returns ``(T_reference_measured, aligned_mm)``. A rigid alignment hides a pose error of the
+    cameras (and part of any other error), so results after it must say so.
+    """
+    measured = as_points(measured_mm, 3, "measured_mm", "mm", min_count=3)
+    reference = as_points(reference_mm, 3, "reference_mm", "mm", min_count=3)
+    cm, cr = measured.mean(axis=0), reference.mean(axis=0)
+    if np.linalg.svd(measured - cm, compute_uv=False)[1] < 1e-9 * max(1.0, np.abs(measured).max()):
+        raise DegenerateInputError("a rigid alignment needs 3 or more points not on one line")
+    rotation, _ = Rotation.align_vectors(reference - cr, measured - cm)
+    T = RigidTransform.from_translation(cr) * RigidTransform.from_rotation(rotation) * RigidTransform.from_translation(-cm)
+    return T, T.apply(measured)
