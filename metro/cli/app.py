@@ -6,6 +6,7 @@ import typer
 
 from metro import __version__
 from metro.cli import calibrate, certify, points, report
+from metro.cli import stereo  # 3-D commands (issue 4)
 
 app = typer.Typer(
     name="metro",
@@ -14,7 +15,10 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
 )
+calibrate.app.command("dlt")(stereo.calibrate_dlt)
+calibrate.app.command("stereo")(stereo.calibrate_stereo)
 app.add_typer(calibrate.app, name="calibrate")
+app.command("triangulate")(stereo.triangulate)
 app.command("apply")(points.apply)
 app.command("verify")(points.verify)
 app.command("certify")(certify.certify)

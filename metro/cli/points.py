@@ -36,23 +36,42 @@ def apply(
 
 @handles_errors
 def verify(
-    model_file: Annotated[Path, typer.Argument(metavar="MODEL.json", help="A model written by metro calibrate.")],
-    image_points: Annotated[Path, typer.Option("--image-points", help="Check image points CSV (id,u,v), px.")],
+    model_files: Annotated[list[Path], typer.Argument(metavar="MODEL.json...", help="A plane model, or two or more camera models (metro calibrate dlt / stereo).")],
+    image_points: Annotated[list[Path], typer.Option("--image-points", help="Check image points CSV (id,u,v), px; one per camera model, in the same order.")],
     reference: Annotated[Path, typer.Option("--reference", help="Reference CSV with the true positions (mm).")],
     tolerance: Annotated[float | None, typer.Option("--tolerance", help="Radial tolerance, mm: pass when every check point is within it.", min=0.0)] = None,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Verification JSON to write.")] = None,
     allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Skip image ids that the reference lacks.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+    mpe: Annotated[str | None, typer.Option("--mpe", help="Camera models: length-error MPE A_MM,K (A + L/K).")] = None,
+    alignment: Annotated[str, typer.Option("--alignment", help="Camera models: none (CMM frame) or rigid (best fit first; hides rigid errors).")] = "none",
+    method: Annotated[str, typer.Option("--method", help="Camera models: triangulation linear or optimal.")] = "linear",
+    sigma_px: Annotated[float | None, typer.Option("--sigma-px", help="Camera models: image point noise, px.", min=0.0)] = None,
 ) -> None:
-    """Verify a model at check points it never saw; exit 3 when out of tolerance."""
+    """Verify a model at check points it never saw; exit 3 when out of tolerance.
+
+    With two or more camera models, the check points are triangulated and judged in 3-D (per
+    axis, radial, and length errors against --mpe).
+    """
     from metro.calibration import verify_plane
+    from metro.errors import InputError
     from metro.io.model_json import load_model
     from metro.io.output import check_writable, provenance, write_json_atomic
     from metro.io.points_csv import read_image_points, read_reference
 
+    first = load_model(model_files[0])
+    if first.kind == "dlt_camera":
+        from metro.cli.stereo import verify_cameras
+
+        verify_cameras(model_files, image_points, reference, tolerance, output, allow_unmatched, force,
+                       mpe, alignment, method, sigma_px)
+        return
+    if len(model_files) != 1 or len(image_points) != 1:
+        raise InputError("a plane model is verified with one model file and one --image-points file")
+    model_file, image_points = model_files[0], image_points[0]
     if output is not None:
         check_writable(output, force)
-    model = load_model(model_file)
+    model = first
     image = read_image_points(image_points)
     ref = read_reference(reference)
     verification, notes = verify_plane(model, image, ref, tolerance, allow_unmatched,
