@@ -99,7 +99,9 @@ def calibrate_dlt(
     world = reference.xyz[match.reference_idx]
     px = image.xyz[match.image_idx]
     try:
-        model = DLTCamera.fit(px[control], world[control], image_size, refine=refine, k3=k3, ids=tuple(ids[control]))
+        model = DLTCamera.fit(
+            px[control], world[control], image_size, refine=refine, k3=k3, ids=tuple(ids[control])
+        )
     except InputError as exc:
         raise type(exc)(exc.reason, path=image.source) from None
     notes = []
@@ -137,7 +139,9 @@ class CameraVerification:
                 "method": self.triangulation.method,
                 "sigma_px": self.triangulation.sigma_px,
                 "sigma_source": self.triangulation.sigma_source,
-                "reprojection_rms_px": float(np.sqrt(np.mean(self.triangulation.reprojection_px**2))),
+                "reprojection_rms_px": float(
+                    np.sqrt(np.mean(self.triangulation.reprojection_px**2))
+                ),
             },
             "notes": list(self.notes),
         }
@@ -175,15 +179,23 @@ def verify_cameras(
     """
     if alignment not in ALIGNMENTS:
         raise InputError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
-    tri = triangulate(cameras, image_sets, method=method, sigma_px=sigma_px, camera_names=camera_names,
-                      allow_unmatched=allow_unmatched)
+    tri = triangulate(
+        cameras,
+        image_sets,
+        method=method,
+        sigma_px=sigma_px,
+        camera_names=camera_names,
+        allow_unmatched=allow_unmatched,
+    )
     notes = []
     if tri.dropped_ids:
         notes.append(f"{len(tri.dropped_ids)} id(s) not seen by every camera were skipped")
     measured = PointSet(ids=tri.ids, xyz=tri.xyz_mm)
     match = match_ids(measured, reference, allow_unmatched)
     if match.unmatched_image:
-        notes.append(f"{len(match.unmatched_image)} triangulated id(s) not in the reference were skipped")
+        notes.append(
+            f"{len(match.unmatched_image)} triangulated id(s) not in the reference were skipped"
+        )
     roles = _roles(reference, match.reference_idx)
     keep = np.ones(len(match.ids), dtype=bool)
     if reference.roles is not None and "check" in reference.roles:
@@ -193,17 +205,31 @@ def verify_cameras(
     else:
         notes.append("the reference marks no 'check' points: verifying at every matched point")
     if not keep.any():
-        raise InputError("no check point of the reference was seen by every camera", path=reference.source)
+        raise InputError(
+            "no check point of the reference was seen by every camera", path=reference.source
+        )
     ids = tuple(np.array(match.ids, dtype=object)[keep])
     xyz = tri.xyz_mm[match.image_idx[keep]]
     ref = reference.xyz[match.reference_idx[keep]]
-    ctx = {"cameras": list(tri.camera_names), "triangulation": method, "alignment": alignment, **(context or {})}
+    ctx = {
+        "cameras": list(tri.camera_names),
+        "triangulation": method,
+        "alignment": alignment,
+        **(context or {}),
+    }
     if alignment == "rigid":
         T, xyz = align_rigid(xyz, ref)
         ctx["T_world_measured"] = transform_to_dict(T, "world", "measured")
-        notes.append("rigid alignment: the triangulated points were best-fitted to the CMM points "
-                     "first, which hides any rigid-motion part of the error")
+        notes.append(
+            "rigid alignment: the triangulated points were best-fitted to the CMM points "
+            "first, which hides any rigid-motion part of the error"
+        )
     verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx)
     lengths = length_errors(ids, xyz, ref, mpe=mpe) if len(ids) >= 2 else None
-    return CameraVerification(verification=verification, lengths=lengths, triangulation=tri,
-                              alignment=alignment, notes=tuple(notes))
+    return CameraVerification(
+        verification=verification,
+        lengths=lengths,
+        triangulation=tri,
+        alignment=alignment,
+        notes=tuple(notes),
+    )

@@ -7,22 +7,54 @@ from typing import Annotated
 
 import typer
 
-from metro.cli.common import EXIT_OUT_OF_TOLERANCE, handles_errors, note, print_table, print_verification
+from metro.cli.common import (
+    EXIT_OUT_OF_TOLERANCE,
+    handles_errors,
+    note,
+    print_table,
+    print_verification,
+)
 
 
 @handles_errors
 def calibrate_dlt(
-    image_points: Annotated[Path, typer.Option("--image-points", help="Image points CSV (id,u,v) of one camera, px.")],
-    reference: Annotated[Path, typer.Option("--reference", help="CMM CSV (id,x,y,z[,role]), mm; 'check' rows are never fitted.")],
+    image_points: Annotated[
+        Path, typer.Option("--image-points", help="Image points CSV (id,u,v) of one camera, px.")
+    ],
+    reference: Annotated[
+        Path,
+        typer.Option(
+            "--reference", help="CMM CSV (id,x,y,z[,role]), mm; 'check' rows are never fitted."
+        ),
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Camera model JSON to write.")],
-    refine: Annotated[str, typer.Option("--refine", help="none (linear DLT) or distortion (k1 k2 p1 p2 by least squares).")] = "none",
-    k3: Annotated[bool, typer.Option("--k3", help="With --refine distortion: also fit k3.")] = False,
-    image_size: Annotated[str | None, typer.Option("--image-size", help="WIDTHxHEIGHT px (default: the file's '# image_size:' line).")] = None,
-    allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Fit on the matched ids when some image ids are not in the reference.")] = False,
+    refine: Annotated[
+        str,
+        typer.Option(
+            "--refine", help="none (linear DLT) or distortion (k1 k2 p1 p2 by least squares)."
+        ),
+    ] = "none",
+    k3: Annotated[
+        bool, typer.Option("--k3", help="With --refine distortion: also fit k3.")
+    ] = False,
+    image_size: Annotated[
+        str | None,
+        typer.Option(
+            "--image-size", help="WIDTHxHEIGHT px (default: the file's '# image_size:' line)."
+        ),
+    ] = None,
+    allow_unmatched: Annotated[
+        bool,
+        typer.Option(
+            "--allow-unmatched",
+            help="Fit on the matched ids when some image ids are not in the reference.",
+        ),
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
     """Fit the generalized perspective transformation (11-parameter DLT) against 3-D CMM points."""
-    from metro.calibration3d import calibrate_dlt as fit, image_size_of
+    from metro.calibration3d import calibrate_dlt as fit
+    from metro.calibration3d import image_size_of
     from metro.errors import InputError
     from metro.io.model_json import save_model
     from metro.io.output import check_writable, provenance
@@ -43,12 +75,16 @@ def calibrate_dlt(
     save_model(output, result.model, prov, force=force)
     m, info = result.model, result.model.fit_info
     K = m.camera_matrix
-    typer.echo(f"{m.method}: {info.n_points} control points, residual RMS {info.residual_rms:.4f} px, "
-               f"max {info.residual_max:.4f} px" +
-               ("" if result.check_rms_px is None else f"; check RMS {result.check_rms_px:.4f} px"))
-    typer.echo(f"fx {K[0, 0]:.3f} fy {K[1, 1]:.3f} cx {K[0, 2]:.3f} cy {K[1, 2]:.3f} px; distortion "
-               f"{' '.join(f'{d:.6g}' for d in m.distortion)}; camera centre "
-               f"({', '.join(f'{c:.3f}' for c in m.centre_mm)}) mm -> {output}")
+    typer.echo(
+        f"{m.method}: {info.n_points} control points, residual RMS {info.residual_rms:.4f} px, "
+        f"max {info.residual_max:.4f} px"
+        + ("" if result.check_rms_px is None else f"; check RMS {result.check_rms_px:.4f} px")
+    )
+    typer.echo(
+        f"fx {K[0, 0]:.3f} fy {K[1, 1]:.3f} cx {K[0, 2]:.3f} cy {K[1, 2]:.3f} px; distortion "
+        f"{' '.join(f'{d:.6g}' for d in m.distortion)}; camera centre "
+        f"({', '.join(f'{c:.3f}' for c in m.centre_mm)}) mm -> {output}"
+    )
 
 
 def _load_cameras(paths: list[Path]):
@@ -60,8 +96,11 @@ def _load_cameras(paths: list[Path]):
     for path in paths:
         model = load_model(path)
         if not isinstance(model, DLTCamera):
-            raise InputError(f"is a {model.kind} model; triangulation needs camera models "
-                             "(metro calibrate dlt or stereo)", path=path)
+            raise InputError(
+                f"is a {model.kind} model; triangulation needs camera models "
+                "(metro calibrate dlt or stereo)",
+                path=path,
+            )
         cams.append(model)
     return cams
 
@@ -71,9 +110,15 @@ def _read_sets(cameras: list[Path], image_points: list[Path]):
     from metro.io.points_csv import read_image_points
 
     if len(cameras) < 2 or len(cameras) != len(image_points):
-        raise InputError(f"give two or more --camera, each with its --image-points (in the same order); "
-                         f"got {len(cameras)} camera(s) and {len(image_points)} image point file(s)")
-    return _load_cameras(cameras), [read_image_points(p) for p in image_points], [p.stem for p in cameras]
+        raise InputError(
+            f"give two or more --camera, each with its --image-points (in the same order); "
+            f"got {len(cameras)} camera(s) and {len(image_points)} image point file(s)"
+        )
+    return (
+        _load_cameras(cameras),
+        [read_image_points(p) for p in image_points],
+        [p.stem for p in cameras],
+    )
 
 
 def _check_method(method: str) -> None:
@@ -86,12 +131,44 @@ def _check_method(method: str) -> None:
 
 @handles_errors
 def triangulate(
-    camera: Annotated[list[Path], typer.Option("--camera", help="Camera model JSON; repeat for each camera.")],
-    image_points: Annotated[list[Path], typer.Option("--image-points", help="Image points CSV of the camera given at the same position.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="CSV to write: id,x,y,z (mm), reprojection RMS (px), sigma x y z (mm).")],
-    method: Annotated[str, typer.Option("--method", help="linear (stacked least squares) or optimal (minimum reprojection error).")] = "linear",
-    sigma_px: Annotated[float | None, typer.Option("--sigma-px", help="Image point noise per coordinate, px (default: from the residuals).", min=0.0)] = None,
-    allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Triangulate the ids every camera saw; skip the rest.")] = False,
+    camera: Annotated[
+        list[Path], typer.Option("--camera", help="Camera model JSON; repeat for each camera.")
+    ],
+    image_points: Annotated[
+        list[Path],
+        typer.Option(
+            "--image-points", help="Image points CSV of the camera given at the same position."
+        ),
+    ],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o",
+            "--output",
+            help="CSV to write: id,x,y,z (mm), reprojection RMS (px), sigma x y z (mm).",
+        ),
+    ],
+    method: Annotated[
+        str,
+        typer.Option(
+            "--method",
+            help="linear (stacked least squares) or optimal (minimum reprojection error).",
+        ),
+    ] = "linear",
+    sigma_px: Annotated[
+        float | None,
+        typer.Option(
+            "--sigma-px",
+            help="Image point noise per coordinate, px (default: from the residuals).",
+            min=0.0,
+        ),
+    ] = None,
+    allow_unmatched: Annotated[
+        bool,
+        typer.Option(
+            "--allow-unmatched", help="Triangulate the ids every camera saw; skip the rest."
+        ),
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
     """Triangulate points seen by two or more calibrated cameras, matched by id."""
@@ -103,22 +180,50 @@ def triangulate(
     check_writable(output, force)
     _check_method(method)
     cams, sets, names = _read_sets(camera, image_points)
-    tri = run(cams, sets, method=method, sigma_px=sigma_px, camera_names=names, allow_unmatched=allow_unmatched)
+    tri = run(
+        cams,
+        sets,
+        method=method,
+        sigma_px=sigma_px,
+        camera_names=names,
+        allow_unmatched=allow_unmatched,
+    )
     if tri.dropped_ids:
         note(f"{len(tri.dropped_ids)} id(s) not seen by every camera were skipped")
     values = np.column_stack([tri.xyz_mm, tri.reprojection_rms_px, tri.sigma_mm])
-    write_points_csv(output, tri.ids, values, ["x", "y", "z", "reprojection_rms_px", "sigma_x", "sigma_y", "sigma_z"],
-                     force=force, comments=["units: mm (x, y, z, sigma), px (reprojection)", "frame: world (CMM)",
-                                            f"method: {method}; sigma_px {tri.sigma_px:.6g} ({tri.sigma_source})",
-                                            f"cameras: {', '.join(str(p) for p in camera)}"])
-    typer.echo(f"triangulated {len(tri.ids)} points ({method}) from {len(cams)} cameras; reprojection RMS "
-               f"{float(np.sqrt(np.mean(tri.reprojection_px ** 2))):.4f} px, median sigma "
-               f"{float(np.median(np.linalg.norm(tri.sigma_mm, axis=1))):.4f} mm -> {output}")
+    write_points_csv(
+        output,
+        tri.ids,
+        values,
+        ["x", "y", "z", "reprojection_rms_px", "sigma_x", "sigma_y", "sigma_z"],
+        force=force,
+        comments=[
+            "units: mm (x, y, z, sigma), px (reprojection)",
+            "frame: world (CMM)",
+            f"method: {method}; sigma_px {tri.sigma_px:.6g} ({tri.sigma_source})",
+            f"cameras: {', '.join(str(p) for p in camera)}",
+        ],
+    )
+    typer.echo(
+        f"triangulated {len(tri.ids)} points ({method}) from {len(cams)} cameras; reprojection RMS "
+        f"{float(np.sqrt(np.mean(tri.reprojection_px**2))):.4f} px, median sigma "
+        f"{float(np.median(np.linalg.norm(tri.sigma_mm, axis=1))):.4f} mm -> {output}"
+    )
 
 
-def verify_cameras(camera_files: list[Path], image_points: list[Path], reference: Path,
-                   tolerance: float | None, output: Path | None, allow_unmatched: bool, force: bool,
-                   mpe: str | None, alignment: str, method: str, sigma_px: float | None) -> None:
+def verify_cameras(
+    camera_files: list[Path],
+    image_points: list[Path],
+    reference: Path,
+    tolerance: float | None,
+    output: Path | None,
+    allow_unmatched: bool,
+    force: bool,
+    mpe: str | None,
+    alignment: str,
+    method: str,
+    sigma_px: float | None,
+) -> None:
     """3-D ``metro verify``: called by :func:`metro.cli.points.verify` for camera models."""
     from metro.calibration3d import verify_cameras as run
     from metro.errors import InputError
@@ -134,30 +239,61 @@ def verify_cameras(camera_files: list[Path], image_points: list[Path], reference
     mpe_values = None if mpe is None else parse_mpe(mpe)
     cams, sets, names = _read_sets(camera_files, image_points)
     ref = read_reference(reference)
-    result = run(cams, sets, ref, tolerance, mpe_values, alignment, method, sigma_px, allow_unmatched, names,
-                 context={"camera_files": [str(p) for p in camera_files]})
+    result = run(
+        cams,
+        sets,
+        ref,
+        tolerance,
+        mpe_values,
+        alignment,
+        method,
+        sigma_px,
+        allow_unmatched,
+        names,
+        context={"camera_files": [str(p) for p in camera_files]},
+    )
     for text in result.notes:
         note(text)
-    title = "Deviation of triangulated check points (mm)" + (", after RIGID alignment" if alignment == "rigid" else "")
+    title = "Deviation of triangulated check points (mm)" + (
+        ", after RIGID alignment" if alignment == "rigid" else ""
+    )
     print_verification(result.verification, title=title)
     lengths = result.lengths
     length_failed = False
     if lengths is not None:
         s = lengths.summary()
-        rows = [["dL", f"{s['mean_mm']:+.4f}", f"{s['rms_mm']:.4f}", f"{s['max_abs_mm']:.4f}",
-                 f"{s['length_range_mm'][0]:.1f}-{s['length_range_mm'][1]:.1f}"]]
-        print_table(f"Length error over {s['n_pairs']} check-point pairs (mm)",
-                    ["", "mean", "rms", "max |dL|", "L range"], rows)
+        rows = [
+            [
+                "dL",
+                f"{s['mean_mm']:+.4f}",
+                f"{s['rms_mm']:.4f}",
+                f"{s['max_abs_mm']:.4f}",
+                f"{s['length_range_mm'][0]:.1f}-{s['length_range_mm'][1]:.1f}",
+            ]
+        ]
+        print_table(
+            f"Length error over {s['n_pairs']} check-point pairs (mm)",
+            ["", "mean", "rms", "max |dL|", "L range"],
+            rows,
+        )
         if lengths.mpe is None:
             typer.echo("length verdict: not judged (give --mpe A_MM,K)")
         else:
             a, k = lengths.mpe
             length_failed = lengths.verdict == "fail"
-            typer.echo(f"length verdict: {lengths.verdict.upper()} against MPE {a:g} mm + L/{k:g}"
-                       + (f"; {len(lengths.failing_pairs)} pair(s) outside" if length_failed else ""))
+            typer.echo(
+                f"length verdict: {lengths.verdict.upper()} against MPE {a:g} mm + L/{k:g}"
+                + (f"; {len(lengths.failing_pairs)} pair(s) outside" if length_failed else "")
+            )
     if output is not None:
-        write_json_atomic(output, {**result.to_dict(),
-                                   "provenance": provenance([*camera_files, *image_points, reference])}, force=force)
+        write_json_atomic(
+            output,
+            {
+                **result.to_dict(),
+                "provenance": provenance([*camera_files, *image_points, reference]),
+            },
+            force=force,
+        )
         typer.echo(f"-> {output}")
     if result.verification.verdict == "fail" or length_failed:
         raise typer.Exit(EXIT_OUT_OF_TOLERANCE)
@@ -165,11 +301,26 @@ def verify_cameras(camera_files: list[Path], image_points: list[Path], reference
 
 @handles_errors
 def calibrate_stereo(
-    board: Annotated[str, typer.Option("--board", help="Chessboard inner corners and square: COLSxROWS:SQUARE_MM, e.g. 9x6:30.")],
-    left: Annotated[list[Path], typer.Option("--left", help="Left images (repeat, or a glob expanded by the shell).")],
-    right: Annotated[list[Path], typer.Option("--right", help="Right images, pair for pair with --left.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Folder to write left.json, right.json, stereo.json.")],
-    force: Annotated[bool, typer.Option("--force", help="Replace an existing output folder.")] = False,
+    board: Annotated[
+        str,
+        typer.Option(
+            "--board", help="Chessboard inner corners and square: COLSxROWS:SQUARE_MM, e.g. 9x6:30."
+        ),
+    ],
+    left: Annotated[
+        list[Path],
+        typer.Option("--left", help="Left images (repeat, or a glob expanded by the shell)."),
+    ],
+    right: Annotated[
+        list[Path], typer.Option("--right", help="Right images, pair for pair with --left.")
+    ],
+    output: Annotated[
+        Path,
+        typer.Option("-o", "--output", help="Folder to write left.json, right.json, stereo.json."),
+    ],
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace an existing output folder.")
+    ] = False,
 ) -> None:
     """Stereo-calibrate two cameras from chessboard image pairs (OpenCV stereoCalibrate).
 
@@ -188,6 +339,8 @@ def calibrate_stereo(
         write_json_atomic(tmp / "right.json", {**result.right.to_dict(), "provenance": prov})
         write_json_atomic(tmp / "stereo.json", {**result.summary(), "provenance": prov})
     s = result.summary()
-    typer.echo(f"stereo calibration from {s['pairs_used']} pairs: RMS {s['rms_px']:.4f} px, baseline "
-               f"{s['baseline_mm']:.3f} mm; epipolar error RMS {s['epipolar_rms_px']:.4f} px, "
-               f"max {s['epipolar_max_px']:.4f} px -> {output}/")
+    typer.echo(
+        f"stereo calibration from {s['pairs_used']} pairs: RMS {s['rms_px']:.4f} px, baseline "
+        f"{s['baseline_mm']:.3f} mm; epipolar error RMS {s['epipolar_rms_px']:.4f} px, "
+        f"max {s['epipolar_max_px']:.4f} px -> {output}/"
+    )

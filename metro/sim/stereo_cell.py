@@ -104,7 +104,9 @@ def stereo_cell() -> StereoCell:
     return StereoCell(ids=ids, xyz_mm=xyz, roles=roles, cameras=stereo_cameras())
 
 
-def observe(cell: StereoCell, rng: np.random.Generator, world_mm: np.ndarray | None = None) -> list[np.ndarray]:
+def observe(
+    cell: StereoCell, rng: np.random.Generator, world_mm: np.ndarray | None = None
+) -> list[np.ndarray]:
     """Noisy image points (n, 2) px of the targets (or of ``world_mm``) in each camera.
 
     Parameters
@@ -116,7 +118,9 @@ def observe(cell: StereoCell, rng: np.random.Generator, world_mm: np.ndarray | N
         Points to observe instead of the part's targets.
     """
     pts = cell.xyz_mm if world_mm is None else world_mm
-    return [cam.project(pts) + rng.normal(0.0, cell.sigma_px, (len(pts), 2)) for cam in cell.cameras]
+    return [
+        cam.project(pts) + rng.normal(0.0, cell.sigma_px, (len(pts), 2)) for cam in cell.cameras
+    ]
 
 
 def true_dlt_camera(camera: SimCamera):
@@ -124,7 +128,11 @@ def true_dlt_camera(camera: SimCamera):
     from metro.solvers.dlt import DLTCamera
 
     return DLTCamera.from_components(
-        camera.camera_matrix, camera.distortion, camera.T_world_camera, camera.image_size, method="truth"
+        camera.camera_matrix,
+        camera.distortion,
+        camera.T_world_camera,
+        camera.image_size,
+        method="truth",
     )
 
 
@@ -141,7 +149,9 @@ def cmm_csv_text(cell: StereoCell | None = None) -> str:
         "id,x,y,z,u_x,u_y,u_z,role",
     ]
     for pid, (x, y, z), role in zip(cell.ids, cell.xyz_mm.tolist(), cell.roles, strict=True):
-        lines.append(f"{pid},{x!r},{y!r},{z!r},{CMM_SIGMA_MM!r},{CMM_SIGMA_MM!r},{CMM_SIGMA_MM!r},{role}")
+        lines.append(
+            f"{pid},{x!r},{y!r},{z!r},{CMM_SIGMA_MM!r},{CMM_SIGMA_MM!r},{CMM_SIGMA_MM!r},{role}"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -204,9 +204,26 @@ def project_points(
 
 def _refine(K0, R0, t0, image_px, world_mm, n_distortion):
     """Nonlinear least squares over fx fy cx cy, distortion, rvec, t (skew fixed at 0)."""
-    names = ("fx", "fy", "cx", "cy", *DISTORTION_NAMES[:n_distortion], "rx", "ry", "rz", "tx", "ty", "tz")
+    names = (
+        "fx",
+        "fy",
+        "cx",
+        "cy",
+        *DISTORTION_NAMES[:n_distortion],
+        "rx",
+        "ry",
+        "rz",
+        "tx",
+        "ty",
+        "tz",
+    )
     x0 = np.concatenate(
-        [[K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2]], np.zeros(n_distortion), Rotation.from_matrix(R0).as_rotvec(), t0]
+        [
+            [K0[0, 0], K0[1, 1], K0[0, 2], K0[1, 2]],
+            np.zeros(n_distortion),
+            Rotation.from_matrix(R0).as_rotvec(),
+            t0,
+        ]
     )
 
     def unpack(p):
@@ -221,7 +238,9 @@ def _refine(K0, R0, t0, image_px, world_mm, n_distortion):
         return (px - image_px).ravel()
 
     # x_scale="jac": the parameters span 1e-3 (p1) to 1e3 (fx) in size.
-    result = least_squares(residual, x0, method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    result = least_squares(
+        residual, x0, method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12
+    )
     if not result.success:
         raise FitError(f"distortion refinement did not converge: {result.message}")
     J = result.jac
@@ -229,7 +248,9 @@ def _refine(K0, R0, t0, image_px, world_mm, n_distortion):
     s2 = float(result.fun @ result.fun) / dof
     _, sv, vt = np.linalg.svd(J, full_matrices=False)
     if sv[-1] <= 1e-12 * sv[0]:
-        raise FitError("distortion refinement is not determined (singular Jacobian); use more points")
+        raise FitError(
+            "distortion refinement is not determined (singular Jacobian); use more points"
+        )
     cov = s2 * (vt.T / sv**2) @ vt
     extra = {
         "param_names": list(names),
@@ -348,7 +369,9 @@ class DLTCamera(Model):
             method, n_params = "dlt+distortion", 10 + n_dist
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R.T, -R.T @ t
-        model = cls(camera_matrix=K, distortion=dist, T_world_camera=T, image_size=size, method=method)
+        model = cls(
+            camera_matrix=K, distortion=dist, T_world_camera=T, image_size=size, method=method
+        )
         residuals = model.residuals_px(image_px, world_mm)
         extra = {
             "linear_condition_number": lin["condition_number"],
@@ -360,23 +383,40 @@ class DLTCamera(Model):
             n_points=len(image_px),
             n_params=n_params,
             rank=lin["rank"] if refine == "none" else n_params,
-            condition_number=lin["condition_number"] if refine == "none" else extra["jacobian_condition_number"],
+            condition_number=lin["condition_number"]
+            if refine == "none"
+            else extra["jacobian_condition_number"],
             residual_rms=float(np.sqrt(np.mean(residuals**2))),
             residual_max=float(residuals.max()),
             residual_unit="px",
             extra=extra,
         )
-        return cls(camera_matrix=K, distortion=dist, T_world_camera=T, image_size=size, method=method, fit_info=info)
+        return cls(
+            camera_matrix=K,
+            distortion=dist,
+            T_world_camera=T,
+            image_size=size,
+            method=method,
+            fit_info=info,
+        )
 
     @classmethod
     def from_components(
-        cls, camera_matrix, distortion, T_world_camera: RigidTransform, image_size, method: str, fit_info=None
+        cls,
+        camera_matrix,
+        distortion,
+        T_world_camera: RigidTransform,
+        image_size,
+        method: str,
+        fit_info=None,
     ) -> DLTCamera:
         """A camera from K, distortion (up to 5 coefficients) and pose (e.g. from OpenCV)."""
         dist = np.zeros(5)
         d = np.asarray(distortion, dtype=np.float64).ravel()
         if len(d) > 5 and np.any(d[5:]):
-            raise InputError("only k1 k2 p1 p2 k3 are supported (rational/thin-prism terms are not)")
+            raise InputError(
+                "only k1 k2 p1 p2 k3 are supported (rational/thin-prism terms are not)"
+            )
         dist[: min(5, len(d))] = d[:5]
         return cls(
             camera_matrix=np.asarray(camera_matrix, dtype=np.float64),
@@ -433,7 +473,9 @@ class DLTCamera(Model):
         px, depth = project_points(self.camera_matrix, self.distortion, R, t, world_mm)
         if np.any(depth <= 0):
             first = int(np.flatnonzero(depth <= 0)[0])
-            raise InputError(f"world point row {first} is behind the camera (depth {depth[first]:.6g} mm)")
+            raise InputError(
+                f"world point row {first} is behind the camera (depth {depth[first]:.6g} mm)"
+            )
         return px
 
     apply = project
@@ -467,7 +509,9 @@ class DLTCamera(Model):
             "units": {"image": "px", "world": "mm"},
             "frames": {"from": "world", "to": "image"},
             "projection": self.projection.tolist(),
-            "pose": transform_to_dict(RigidTransform.from_matrix(self.T_world_camera), "world", "camera"),
+            "pose": transform_to_dict(
+                RigidTransform.from_matrix(self.T_world_camera), "world", "camera"
+            ),
             "camera_centre_mm": self.centre_mm.tolist(),
             "distortion_names": list(DISTORTION_NAMES),
             "rms_reprojection_px": None if self.fit_info is None else self.fit_info.residual_rms,

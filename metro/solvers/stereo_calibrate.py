@@ -30,7 +30,9 @@ def parse_chessboard(spec: str) -> tuple[int, int, float]:
     try:
         cols, rows, square = int(m.group(1)), int(m.group(2)), float(m.group(3))
     except (AttributeError, ValueError):
-        raise InputError(f"board must be COLSxROWS:SQUARE_MM (inner corners, e.g. 9x6:30), got {spec!r}") from None
+        raise InputError(
+            f"board must be COLSxROWS:SQUARE_MM (inner corners, e.g. 9x6:30), got {spec!r}"
+        ) from None
     if cols < 2 or rows < 2 or not square > 0:
         raise InputError(f"board needs >= 2 x 2 inner corners and a square > 0 mm, got {spec!r}")
     return cols, rows, square
@@ -54,10 +56,15 @@ def detect_chessboard(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray 
     # The sub-pixel window must stay inside one square: a window reaching the neighbouring
     # corners pulls the estimate (an 11 x 11 half-window on 33 px squares costs 0.2 px RMS).
     grid = corners.reshape(pattern[1], pattern[0], 2)
-    spacing = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(), np.linalg.norm(np.diff(grid, axis=1), axis=2).min())
+    spacing = min(
+        np.linalg.norm(np.diff(grid, axis=0), axis=2).min(),
+        np.linalg.norm(np.diff(grid, axis=1), axis=2).min(),
+    )
     half = int(np.clip(np.floor(0.2 * spacing), 2, 11))
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
-    corners = cv2.cornerSubPix(gray, corners[:, None, :].astype(np.float32), (half, half), (-1, -1), criteria)
+    corners = cv2.cornerSubPix(
+        gray, corners[:, None, :].astype(np.float32), (half, half), (-1, -1), criteria
+    )
     return corners.reshape(-1, 2).astype(np.float64)
 
 
@@ -68,7 +75,9 @@ def read_gray(path: str | Path) -> np.ndarray:
     return image
 
 
-def epipolar_distances_px(left: DLTCamera, right: DLTCamera, left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
+def epipolar_distances_px(
+    left: DLTCamera, right: DLTCamera, left_px: np.ndarray, right_px: np.ndarray
+) -> np.ndarray:
     """Symmetric point-to-epipolar-line distance (n,) px, on undistorted points.
 
     ``F = K_r^-T [t]_x R K_l^-1`` with ``(R, t)`` the left->right motion; the distance of each
@@ -83,7 +92,9 @@ def epipolar_distances_px(left: DLTCamera, right: DLTCamera, left_px: np.ndarray
     line_r = xl @ F.T  # lines in the right image
     line_l = xr @ F  # lines in the left image
     num = np.abs(np.sum(xr * line_r, axis=1))
-    return 0.5 * (num / np.hypot(line_r[:, 0], line_r[:, 1]) + num / np.hypot(line_l[:, 0], line_l[:, 1]))
+    return 0.5 * (
+        num / np.hypot(line_r[:, 0], line_r[:, 1]) + num / np.hypot(line_l[:, 0], line_l[:, 1])
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,35 +143,64 @@ def stereo_calibrate_points(
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
     n = len(left_px)
     rms, K1, d1, K2, d2, R, T, _, _, _, _, per_view = cv2.stereoCalibrateExtended(
-        obj, lp, rp, K1, d1, K2, d2, left_size, np.eye(3), np.zeros(3), flags=cv2.CALIB_USE_INTRINSIC_GUESS,
+        obj,
+        lp,
+        rp,
+        K1,
+        d1,
+        K2,
+        d2,
+        left_size,
+        np.eye(3),
+        np.zeros(3),
+        flags=cv2.CALIB_USE_INTRINSIC_GUESS,
         criteria=criteria,
     )
     if not np.isfinite(rms):
         raise FitError("stereoCalibrate failed (non-finite RMS)")
     T_right_left = RigidTransform.from_components(T.ravel(), Rotation.from_matrix(R))
-    n_params = 2 * 9 + 6 + 6 * n  # two K (4) + distortion (5), relative pose, one board pose per pair
+    n_params = (
+        2 * 9 + 6 + 6 * n
+    )  # two K (4) + distortion (5), relative pose, one board pose per pair
     info = FitInfo(
-        n_points=2 * len(object_mm) * n, n_params=n_params, rank=n_params, condition_number=0.0,
-        residual_rms=float(rms), residual_max=float(np.max(per_view)), residual_unit="px",
-        extra={"method": "cv2.stereoCalibrateExtended (CALIB_USE_INTRINSIC_GUESS after calibrateCamera)",
-               "pairs": n, "residual_max_is": "largest per-view RMS (OpenCV gives no per-point residuals)",
-               "condition_number_is": "not computed (OpenCV does not report it)",
-               "per_view_rms_px": np.asarray(per_view).tolist()},
+        n_points=2 * len(object_mm) * n,
+        n_params=n_params,
+        rank=n_params,
+        condition_number=0.0,
+        residual_rms=float(rms),
+        residual_max=float(np.max(per_view)),
+        residual_unit="px",
+        extra={
+            "method": "cv2.stereoCalibrateExtended (CALIB_USE_INTRINSIC_GUESS after calibrateCamera)",
+            "pairs": n,
+            "residual_max_is": "largest per-view RMS (OpenCV gives no per-point residuals)",
+            "condition_number_is": "not computed (OpenCV does not report it)",
+            "per_view_rms_px": np.asarray(per_view).tolist(),
+        },
     )
-    left = DLTCamera.from_components(K1, d1, RigidTransform.identity(), left_size, "stereo_calibrate", info)
-    right = DLTCamera.from_components(K2, d2, T_right_left.inv(), right_size, "stereo_calibrate", info)
+    left = DLTCamera.from_components(
+        K1, d1, RigidTransform.identity(), left_size, "stereo_calibrate", info
+    )
+    right = DLTCamera.from_components(
+        K2, d2, T_right_left.inv(), right_size, "stereo_calibrate", info
+    )
     return left, right, float(rms)
 
 
 def stereo_calibrate_images(
-    left_paths: Sequence[str | Path], right_paths: Sequence[str | Path], pattern: tuple[int, int], square_mm: float
+    left_paths: Sequence[str | Path],
+    right_paths: Sequence[str | Path],
+    pattern: tuple[int, int],
+    square_mm: float,
 ) -> StereoCalibration:
     """Detect the chessboard in each image pair and stereo-calibrate.
 
     Pairs in which either image does not show the whole board are left out (and noted).
     """
     if len(left_paths) != len(right_paths):
-        raise InputError(f"{len(left_paths)} left images for {len(right_paths)} right images: give them in pairs")
+        raise InputError(
+            f"{len(left_paths)} left images for {len(right_paths)} right images: give them in pairs"
+        )
     obj = board_points_mm(pattern, square_mm)
     used, lc, rc, notes = [], [], [], []
     left_size = right_size = None
@@ -170,15 +210,30 @@ def stereo_calibrate_images(
         if left_size is None:
             left_size, right_size = sizes
         elif sizes != (left_size, right_size):
-            raise InputError(f"image size {sizes} differs from the first pair's {(left_size, right_size)}", path=lpath)
+            raise InputError(
+                f"image size {sizes} differs from the first pair's {(left_size, right_size)}",
+                path=lpath,
+            )
         cl, cr = detect_chessboard(lg, pattern), detect_chessboard(rg, pattern)
         if cl is None or cr is None:
-            notes.append(f"pair {k} ({Path(lpath).name}, {Path(rpath).name}): board not found, left out")
+            notes.append(
+                f"pair {k} ({Path(lpath).name}, {Path(rpath).name}): board not found, left out"
+            )
             continue
         used.append(k)
         lc.append(cl)
         rc.append(cr)
     left, right, rms = stereo_calibrate_points(obj, lc, rc, left_size, right_size)
-    epi = np.concatenate([epipolar_distances_px(left, right, a, b) for a, b in zip(lc, rc, strict=True)])
-    return StereoCalibration(left=left, right=right, rms_px=rms, pairs_used=tuple(used), left_corners=tuple(lc),
-                             right_corners=tuple(rc), epipolar_px=epi, notes=tuple(notes))
+    epi = np.concatenate(
+        [epipolar_distances_px(left, right, a, b) for a, b in zip(lc, rc, strict=True)]
+    )
+    return StereoCalibration(
+        left=left,
+        right=right,
+        rms_px=rms,
+        pairs_used=tuple(used),
+        left_corners=tuple(lc),
+        right_corners=tuple(rc),
+        epipolar_px=epi,
+        notes=tuple(notes),
+    )

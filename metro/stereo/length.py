@@ -38,7 +38,9 @@ def parse_mpe(text: str) -> tuple[float, float]:
     try:
         a, k = (float(part) for part in text.split(","))
     except ValueError:
-        raise InputError(f"MPE must be 'A_MM,K' (e.g. 0.05,1000 for 0.05 mm + L/1000), got {text!r}") from None
+        raise InputError(
+            f"MPE must be 'A_MM,K' (e.g. 0.05,1000 for 0.05 mm + L/1000), got {text!r}"
+        ) from None
     if not (np.isfinite(a) and np.isfinite(k) and a >= 0 and k > 0):
         raise InputError(f"MPE needs A >= 0 mm and K > 0, got A={a:g}, K={k:g}")
     return a, k
@@ -135,13 +137,17 @@ def length_errors(
     measured = as_points(measured_mm, 3, "measured_mm", "mm")
     reference = as_points(reference_mm, 3, "reference_mm", "mm")
     if not len(ids) == len(measured) == len(reference):
-        raise InputError(f"{len(ids)} ids, {len(measured)} measured, {len(reference)} reference points")
+        raise InputError(
+            f"{len(ids)} ids, {len(measured)} measured, {len(reference)} reference points"
+        )
     index = {pid: k for k, pid in enumerate(ids)}
     if pairs is None:
         pair_idx = np.array(list(combinations(range(len(ids)), 2)), dtype=np.intp).reshape(-1, 2)
     else:
         try:
-            pair_idx = np.array([(index[a], index[b]) for a, b in pairs], dtype=np.intp).reshape(-1, 2)
+            pair_idx = np.array([(index[a], index[b]) for a, b in pairs], dtype=np.intp).reshape(
+                -1, 2
+            )
         except KeyError as exc:
             raise InputError(f"pair id {exc.args[0]!r} is not among the points") from None
     L = np.linalg.norm(reference[pair_idx[:, 0]] - reference[pair_idx[:, 1]], axis=1)
@@ -157,7 +163,9 @@ def length_errors(
         bad = np.abs(dL) > mpe_mm(L, *mpe)
         failing = tuple(p for p, b in zip(pair_ids, bad, strict=True) if b)
         verdict = "fail" if failing else "pass"
-    return LengthErrors(pairs=pair_ids, length_mm=L, error_mm=dL, mpe=mpe, verdict=verdict, failing_pairs=failing)
+    return LengthErrors(
+        pairs=pair_ids, length_mm=L, error_mm=dL, mpe=mpe, verdict=verdict, failing_pairs=failing
+    )
 
 
 def align_rigid(measured_mm, reference_mm) -> tuple[RigidTransform, np.ndarray]:
@@ -172,5 +180,9 @@ def align_rigid(measured_mm, reference_mm) -> tuple[RigidTransform, np.ndarray]:
     if np.linalg.svd(measured - cm, compute_uv=False)[1] < 1e-9 * max(1.0, np.abs(measured).max()):
         raise DegenerateInputError("a rigid alignment needs 3 or more points not on one line")
     rotation, _ = Rotation.align_vectors(reference - cr, measured - cm)
-    T = RigidTransform.from_translation(cr) * RigidTransform.from_rotation(rotation) * RigidTransform.from_translation(-cm)
+    T = (
+        RigidTransform.from_translation(cr)
+        * RigidTransform.from_rotation(rotation)
+        * RigidTransform.from_translation(-cm)
+    )
     return T, T.apply(measured)

@@ -243,10 +243,16 @@ def triangulate(
             f"triangulation needs two or more cameras, each with its image points; got "
             f"{len(cameras)} camera(s) and {len(image_points)} image point set(s)"
         )
-    names = tuple(camera_names) if camera_names is not None else tuple(f"cam{j}" for j in range(len(cameras)))
+    names = (
+        tuple(camera_names)
+        if camera_names is not None
+        else tuple(f"cam{j}" for j in range(len(cameras)))
+    )
     for pts, name in zip(image_points, names, strict=True):
         if pts.dim != 2:
-            raise InputError(f"camera {name!r}: image points must be (u, v) px, got dimension {pts.dim}")
+            raise InputError(
+                f"camera {name!r}: image points must be (u, v) px, got dimension {pts.dim}"
+            )
         as_points(pts.xyz, 2, f"camera {name!r} image points", "px")
         if len(set(pts.ids)) != len(pts.ids):
             raise InputError(f"camera {name!r}: an id occurs more than once (one view per camera)")
@@ -261,7 +267,9 @@ def triangulate(
     X = triangulate_linear(projections, ideal)
     if not np.all(np.isfinite(X)):
         bad = int(np.flatnonzero(~np.isfinite(X).all(axis=1))[0])
-        raise DegenerateInputError(f"point {ids[bad]!r} cannot be triangulated: its rays are parallel")
+        raise DegenerateInputError(
+            f"point {ids[bad]!r} cannot be triangulated: its rays are parallel"
+        )
     for cam, name in zip(cameras, names, strict=True):
         depth = cam.depth_mm(X)
         if np.any(depth <= 0):

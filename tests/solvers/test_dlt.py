@@ -16,6 +16,7 @@ TOL_SAME_ESTIMATOR_REL = 1e-6  # two implementations of one estimator (acceptanc
 
 def independent_dlt(image_px, world_mm):
     """The Hartley-normalised DLT written independently: per-point loops, eigh of A^T A."""
+
     def norm2(p):
         c = [sum(q[0] for q in p) / len(p), sum(q[1] for q in p) / len(p)]
         s = np.sqrt(2) / np.mean([np.hypot(q[0] - c[0], q[1] - c[1]) for q in p])
@@ -122,7 +123,9 @@ def test_refine_lowers_check_rms_below_linear(cell, noisy):
     noise_rms = np.sqrt(2) * cell.sigma_px
     for obs, cam in zip(noisy, cell.cameras, strict=True):
         linear = DLTCamera.fit(obs[control], cell.xyz_mm[control], cam.image_size)
-        refined = DLTCamera.fit(obs[control], cell.xyz_mm[control], cam.image_size, refine="distortion")
+        refined = DLTCamera.fit(
+            obs[control], cell.xyz_mm[control], cam.image_size, refine="distortion"
+        )
         linear_rms = check_rms_px(linear, obs[check], cell.xyz_mm[check])
         refined_rms = check_rms_px(refined, obs[check], cell.xyz_mm[check])
         assert refined_rms < linear_rms
@@ -131,7 +134,9 @@ def test_refine_lowers_check_rms_below_linear(cell, noisy):
         # Against the noise-free truth: calibration error ~ sigma sqrt(n_params / n_points) =
         # 0.04 px. (k1 and k2 separately are poorly determined: r^2 < 0.08 over the part.)
         truth_px = cam.project(cell.xyz_mm[check])
-        model_error = np.sqrt(np.mean(np.sum((refined.project(cell.xyz_mm[check]) - truth_px) ** 2, 1)))
+        model_error = np.sqrt(
+            np.mean(np.sum((refined.project(cell.xyz_mm[check]) - truth_px) ** 2, 1))
+        )
         assert model_error < 0.08
         # Negative twin: the refined model with its distortion removed is no better than linear.
         wrong = dataclasses.replace(refined, distortion=np.zeros(5))

@@ -13,20 +13,31 @@ import numpy as np
 import pytest
 
 from metro.solvers.dlt import DLTCamera
-from tests.solvers.test_dlt import TOL_SAME_ESTIMATOR_REL, canonical, independent_dlt, rel_diff, unnormalised_dlt
+from tests.solvers.test_dlt import (
+    TOL_SAME_ESTIMATOR_REL,
+    canonical,
+    independent_dlt,
+    rel_diff,
+    unnormalised_dlt,
+)
 
 pytestmark = pytest.mark.realdata
 
-IMAGE_SIZE = (768, 576)  # Heikkila's 'sony' set-up (configc.m)
-RMS_AGREEMENT = 0.05  # acceptance criterion: within 5 % of OpenCV
-
 
 def shared_data(name: str) -> Path:
-    root = os.environ.get("METRO_SHARED_DATA", str(Path(__file__).resolve().parents[2].parent / "shared" / "data"))
-    path = Path(root) / name
-    if not path.exists():
-        pytest.skip(f"real data {path} not present (set METRO_SHARED_DATA to the shared data folder)")
-    return path
+    """A folder of ../shared/data (or $METRO_SHARED_DATA), or skip saying why."""
+    root = Path(
+        os.environ.get(
+            "METRO_SHARED_DATA", Path(__file__).resolve().parents[2].parent / "shared" / "data"
+        )
+    )
+    if not (root / name).is_dir():
+        pytest.skip(f"real data set {name!r} not found at {root / name} (set METRO_SHARED_DATA)")
+    return root / name
+
+
+IMAGE_SIZE = (768, 576)  # Heikkila's 'sony' set-up (configc.m)
+RMS_AGREEMENT = 0.05  # acceptance criterion: within 5 % of OpenCV
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +62,12 @@ def opencv_rms(image_px, world_mm, guess, fix_k3):
     K0 = guess.camera_matrix.copy()
     K0[0, 1] = 0.0  # OpenCV has no skew
     rms, K, dist, _, _ = cv2.calibrateCamera(
-        [world_mm.astype(np.float32)], [image_px.astype(np.float32)], IMAGE_SIZE, K0, np.zeros(5), flags=flags
+        [world_mm.astype(np.float32)],
+        [image_px.astype(np.float32)],
+        IMAGE_SIZE,
+        K0,
+        np.zeros(5),
+        flags=flags,
     )
     return rms, K, dist.ravel()
 
@@ -68,5 +84,7 @@ def test_refinement_reaches_opencv_rms(data3d, k3):
     np.testing.assert_allclose(refined.camera_matrix, cv_K, rtol=1e-4, atol=1e-3)
     # Negative twin: the linear DLT (no distortion) is far from OpenCV's RMS.
     assert abs(linear.fit_info.residual_rms - cv_rms) > RMS_AGREEMENT * cv_rms
-    print(f"heikkila k3={k3}: linear {linear.fit_info.residual_rms:.5f} px, refined {ours:.6f} px, "
-          f"OpenCV {cv_rms:.6f} px")
+    print(
+        f"heikkila k3={k3}: linear {linear.fit_info.residual_rms:.5f} px, refined {ours:.6f} px, "
+        f"OpenCV {cv_rms:.6f} px"
+    )

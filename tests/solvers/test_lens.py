@@ -32,7 +32,11 @@ def test_undistort_inverts_distort(xy):
 def test_undistort_agrees_with_opencv(xy):
     xd = distort(xy, DIST)
     cv = cv2.undistortPointsIter(
-        xd[:, None, :], np.eye(3), DIST, None, None,
+        xd[:, None, :],
+        np.eye(3),
+        DIST,
+        None,
+        None,
         (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14),
     )[:, 0, :]
     np.testing.assert_allclose(undistort(xd, DIST), cv, atol=1e-9)

@@ -19,6 +19,19 @@ from metro.stereo.triangulate import triangulate
 
 pytestmark = pytest.mark.realdata
 
+
+def shared_data(name: str) -> Path:
+    """A folder of ../shared/data (or $METRO_SHARED_DATA), or skip saying why."""
+    root = Path(
+        os.environ.get(
+            "METRO_SHARED_DATA", Path(__file__).resolve().parents[2].parent / "shared" / "data"
+        )
+    )
+    if not (root / name).is_dir():
+        pytest.skip(f"real data set {name!r} not found at {root / name} (set METRO_SHARED_DATA)")
+    return root / name
+
+
 SQUARE_MM = 30.0
 PATTERN = (9, 6)
 # Bounds stated after a first run measured a mean error of +0.008 mm and an RMS of 0.249 mm
@@ -27,14 +40,6 @@ PATTERN = (9, 6)
 # a scale error of the calibration would show in the mean (see the negative twin).
 MAX_ABS_MEAN_ERROR_MM = 0.05
 MAX_RMS_ERROR_MM = 0.30
-
-
-def shared_data(name: str) -> Path:
-    root = os.environ.get("METRO_SHARED_DATA", str(Path(__file__).resolve().parents[2].parent / "shared" / "data"))
-    path = Path(root) / name
-    if not path.exists():
-        pytest.skip(f"real data {path} not present (set METRO_SHARED_DATA to the shared data folder)")
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +53,7 @@ def stereo():
 
 def square_errors(left, right, calib, method="linear"):
     ids = [str(k) for k in range(PATTERN[0] * PATTERN[1])]
-    errors, normalised = [], []
+    errors = []
     for cl, cr in zip(calib.left_corners, calib.right_corners, strict=True):
         tri = triangulate([left, right], [PointSet(ids, cl), PointSet(ids, cr)], method=method)
         X = tri.xyz_mm.reshape(PATTERN[1], PATTERN[0], 3)
@@ -62,8 +67,10 @@ def test_all_pairs_detected_and_epipolar_geometry_holds(stereo):
     assert s["pairs_used"] == 13 and not stereo.notes
     assert s["rms_px"] < 0.3  # OpenCV's own stereo RMS on these pairs
     assert s["epipolar_rms_px"] < 0.3
-    print(f"bouguet stereo: RMS {s['rms_px']:.4f} px, baseline {s['baseline_mm']:.3f} mm, epipolar RMS "
-          f"{s['epipolar_rms_px']:.4f} px, max {s['epipolar_max_px']:.4f} px")
+    print(
+        f"bouguet stereo: RMS {s['rms_px']:.4f} px, baseline {s['baseline_mm']:.3f} mm, epipolar RMS "
+        f"{s['epipolar_rms_px']:.4f} px, max {s['epipolar_max_px']:.4f} px"
+    )
 
 
 def test_calibration_matches_opencv_stereo_calibrate_called_directly(stereo):
@@ -74,11 +81,22 @@ def test_calibration_matches_opencv_stereo_calibrate_called_directly(stereo):
     _, K1, d1, _, _ = cv2.calibrateCamera([obj] * 13, lp, size, None, None)
     _, K2, d2, _, _ = cv2.calibrateCamera([obj] * 13, rp, size, None, None)
     rms, K1, d1, K2, d2, R, T, _, _ = cv2.stereoCalibrate(
-        [obj] * 13, lp, rp, K1, d1, K2, d2, size, flags=cv2.CALIB_USE_INTRINSIC_GUESS,
-        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12))
+        [obj] * 13,
+        lp,
+        rp,
+        K1,
+        d1,
+        K2,
+        d2,
+        size,
+        flags=cv2.CALIB_USE_INTRINSIC_GUESS,
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12),
+    )
     assert stereo.rms_px == pytest.approx(rms, rel=1e-6)
     np.testing.assert_allclose(stereo.left.camera_matrix, K1, rtol=1e-6)
-    np.testing.assert_allclose(stereo.right.T_camera_world.translation, T.ravel(), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(
+        stereo.right.T_camera_world.translation, T.ravel(), rtol=1e-6, atol=1e-6
+    )
 
 
 def test_triangulation_agrees_with_opencv_triangulate_points(stereo):
@@ -86,8 +104,12 @@ def test_triangulation_agrees_with_opencv_triangulate_points(stereo):
     cl, cr = stereo.left_corners[0], stereo.right_corners[0]
     ids = [str(k) for k in range(len(cl))]
     ours = triangulate([left, right], [PointSet(ids, cl), PointSet(ids, cr)]).xyz_mm
-    ul = cv2.undistortPoints(cl[:, None, :], left.camera_matrix, left.distortion, P=left.camera_matrix)[:, 0]
-    ur = cv2.undistortPoints(cr[:, None, :], right.camera_matrix, right.distortion, P=right.camera_matrix)[:, 0]
+    ul = cv2.undistortPoints(
+        cl[:, None, :], left.camera_matrix, left.distortion, P=left.camera_matrix
+    )[:, 0]
+    ur = cv2.undistortPoints(
+        cr[:, None, :], right.camera_matrix, right.distortion, P=right.camera_matrix
+    )[:, 0]
     h = cv2.triangulatePoints(left.projection, right.projection, ul.T, ur.T)
     # Different linear estimators (homogeneous SVD vs metro's inhomogeneous least squares) on
     # noisy points: they agree to a small fraction of the ~0.1 mm noise.
@@ -98,8 +120,10 @@ def test_triangulation_agrees_with_opencv_triangulate_points(stereo):
 def test_triangulated_square_size_is_30_mm(stereo, method):
     err = square_errors(stereo.left, stereo.right, stereo, method)
     mean, rms, worst = float(err.mean()), float(np.sqrt(np.mean(err**2))), float(np.abs(err).max())
-    print(f"bouguet square size ({method}, {len(err)} squares): mean error {mean:+.4f} mm, RMS {rms:.4f} mm, "
-          f"max |error| {worst:.4f} mm")
+    print(
+        f"bouguet square size ({method}, {len(err)} squares): mean error {mean:+.4f} mm, RMS {rms:.4f} mm, "
+        f"max |error| {worst:.4f} mm"
+    )
     assert abs(mean) < MAX_ABS_MEAN_ERROR_MM
     assert rms < MAX_RMS_ERROR_MM
 

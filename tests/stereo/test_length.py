@@ -38,7 +38,9 @@ def test_given_pairs_and_dict(points):
     meas[1] += [0.3, 0, 0]
     e = length_errors(ids, meas, ref, pairs=[("P0", "P1"), ("P2", "P3")], mpe=(0.05, 1000))
     d = e.to_dict()
-    assert d["summary"]["n_pairs"] == 2 and d["pairs"][1]["error_mm"] == pytest.approx(0.0, abs=1e-12)
+    assert d["summary"]["n_pairs"] == 2 and d["pairs"][1]["error_mm"] == pytest.approx(
+        0.0, abs=1e-12
+    )
     assert d["mpe"] == {"A_mm": 0.05, "K": 1000}
     L = np.linalg.norm(ref[0] - ref[1])
     assert d["pairs"][0]["mpe_mm"] == pytest.approx(0.05 + L / 1000)

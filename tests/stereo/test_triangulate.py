@@ -33,8 +33,11 @@ def pointsets(ids, observations):
 
 
 def third_camera(cell):
-    cam = dataclasses.replace(cell.cameras[0], T_world_camera=look_at((160.0, -250.0, 650.0), (160.0, 100.0, 45.0)),
-                              name="front")
+    cam = dataclasses.replace(
+        cell.cameras[0],
+        T_world_camera=look_at((160.0, -250.0, 650.0), (160.0, 100.0, 45.0)),
+        name="front",
+    )
     return cam
 
 
@@ -44,10 +47,18 @@ def independent_linear(sim_cameras, observations):
     ideal = []
     for cam, obs in zip(sim_cameras, observations, strict=True):
         K = cam.camera_matrix
-        und = cv2.undistortPointsIter(obs[:, None, :], K, cam.distortion, None, K,
-                                      (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15))
+        und = cv2.undistortPointsIter(
+            obs[:, None, :],
+            K,
+            cam.distortion,
+            None,
+            K,
+            (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15),
+        )
         ideal.append(und[:, 0, :])
-    Ps = [cam.projection_matrix / np.linalg.norm(cam.projection_matrix[2, :3]) for cam in sim_cameras]
+    Ps = [
+        cam.projection_matrix / np.linalg.norm(cam.projection_matrix[2, :3]) for cam in sim_cameras
+    ]
     for i in range(len(observations[0])):
         rows, rhs = [], []
         for P, px in zip(Ps, ideal, strict=True):
@@ -68,7 +79,10 @@ def predicted_covariance(sim_cameras, world_mm, sigma_px):
         H = np.zeros((3, 3))
         for cam in sim_cameras:
             J = np.column_stack(
-                [(cam.project((X + h * e)[None]) - cam.project((X - h * e)[None]))[0] / (2 * h) for e in np.eye(3)]
+                [
+                    (cam.project((X + h * e)[None]) - cam.project((X - h * e)[None]))[0] / (2 * h)
+                    for e in np.eye(3)
+                ]
             )
             H += J.T @ J
         covs.append(sigma_px**2 * np.linalg.inv(H))
@@ -88,7 +102,9 @@ def test_noise_free_pinhole_agrees_with_opencv(cell, cameras):
     obs = [c.project(cell.xyz_mm) for c in pin]
     models = [true_dlt_camera(c) for c in pin]
     ours = triangulate(models, pointsets(cell.ids, obs)).xyz_mm
-    h = cv2.triangulatePoints(pin[0].projection_matrix, pin[1].projection_matrix, obs[0].T, obs[1].T)
+    h = cv2.triangulatePoints(
+        pin[0].projection_matrix, pin[1].projection_matrix, obs[0].T, obs[1].T
+    )
     np.testing.assert_allclose(ours, (h[:3] / h[3]).T, atol=1e-6)
 
 
@@ -104,7 +120,9 @@ def test_linear_equals_independent_implementation(cell, n_cameras):
     # Negative twin: triangulating without undistortion is a different answer and is caught.
     pin = [true_dlt_camera(dataclasses.replace(c, distortion=np.zeros(5))) for c in sims]
     wrong = triangulate(pin, pointsets(cell.ids, obs)).xyz_mm
-    assert (np.linalg.norm(wrong - ref, axis=1) / np.linalg.norm(ref, axis=1)).max() > TOL_SAME_ESTIMATOR_REL
+    assert (
+        np.linalg.norm(wrong - ref, axis=1) / np.linalg.norm(ref, axis=1)
+    ).max() > TOL_SAME_ESTIMATOR_REL
 
 
 def noise_ratio(cell, models, method, draws=50, seed=11):
@@ -115,17 +133,25 @@ def noise_ratio(cell, models, method, draws=50, seed=11):
     rng = np.random.default_rng(seed)
     sq = []
     for _ in range(draws):
-        tri = triangulate(models, pointsets(ids, observe(cell, rng, world)), method=method, sigma_px=cell.sigma_px)
+        tri = triangulate(
+            models, pointsets(ids, observe(cell, rng, world)), method=method, sigma_px=cell.sigma_px
+        )
         sq.append(np.sum((tri.xyz_mm - world) ** 2, axis=1))
     observed = np.sqrt(np.mean(sq))
-    predicted = np.sqrt(np.mean(np.trace(predicted_covariance(cell.cameras, world, cell.sigma_px), axis1=1, axis2=2)))
+    predicted = np.sqrt(
+        np.mean(
+            np.trace(predicted_covariance(cell.cameras, world, cell.sigma_px), axis1=1, axis2=2)
+        )
+    )
     return observed / predicted, observed, predicted
 
 
 @pytest.mark.parametrize("method", ["linear", "optimal"])
 def test_check_point_error_matches_propagated_pixel_noise(cell, cameras, method):
     ratio, observed, predicted = noise_ratio(cell, cameras, method)
-    print(f"{method}: observed RMS {observed:.5f} mm, predicted {predicted:.5f} mm, ratio {ratio:.4f}")
+    print(
+        f"{method}: observed RMS {observed:.5f} mm, predicted {predicted:.5f} mm, ratio {ratio:.4f}"
+    )
     assert 1 / NOISE_RATIO < ratio < NOISE_RATIO
 
 
@@ -166,13 +192,19 @@ def test_ids_are_matched_not_positions(cell, cameras):
 
 def test_allow_unmatched_drops_ids_seen_once(cell, cameras):
     obs = [c.project(cell.xyz_mm) for c in cell.cameras]
-    tri = triangulate(cameras, [PointSet(cell.ids, obs[0]), PointSet(cell.ids[2:], obs[1][2:])], allow_unmatched=True)
+    tri = triangulate(
+        cameras,
+        [PointSet(cell.ids, obs[0]), PointSet(cell.ids[2:], obs[1][2:])],
+        allow_unmatched=True,
+    )
     assert tri.dropped_ids == tuple(sorted(cell.ids[:2])) and len(tri.ids) == len(cell.ids) - 2
 
 
 def facing_away(camera):
     """The camera turned half a turn about its x axis: it looks up, away from the part."""
-    T = RigidTransform.from_matrix(camera.T_world_camera) * RigidTransform.from_rotation(Rotation.from_euler("x", np.pi))
+    T = RigidTransform.from_matrix(camera.T_world_camera) * RigidTransform.from_rotation(
+        Rotation.from_euler("x", np.pi)
+    )
     return dataclasses.replace(camera, T_world_camera=T.as_matrix())
 
 
