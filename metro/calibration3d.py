@@ -94,8 +94,12 @@ def calibrate_dlt(
     roles = _roles(reference, match.reference_idx)
     control = roles == "control"
     ids = np.array(match.ids, dtype=object)
-    if control.sum() == 0:
-        raise DegenerateInputError("no control points among the matched ids", path=reference.source)
+    if control.sum() < 6:
+        raise DegenerateInputError(
+            f"the DLT needs at least 6 control points, got {int(control.sum())} "
+            f"({len(match.ids)} matched ids, {int((~control).sum())} of them check points)",
+            path=image.source,
+        )
     world = reference.xyz[match.reference_idx]
     px = image.xyz[match.image_idx]
     try:

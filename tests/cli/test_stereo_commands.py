@@ -1,0 +1,188 @@
+"""The 3-D CLI: calibrate dlt, triangulate, verify with camera models, calibrate stereo; bad input."""
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import RigidTransform, Rotation
+from typer.testing import CliRunner
+
+from metro.cli.app import app
+from metro.io.model_json import load_model
+from metro.sim.stereo_cell import CMM_FILE, image_points_csv_text, observe, stereo_cell
+from metro.solvers.dlt import DLTCamera
+
+REPO = Path(__file__).resolve().parents[2]
+runner = CliRunner()
+
+
+def run(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return stereo_cell()
+
+
+@pytest.fixture
+def files(cell, tmp_path):
+    obs = observe(cell, np.random.default_rng(2019))
+    out = {"cmm": REPO / CMM_FILE}
+    for cam, px in zip(cell.cameras, obs, strict=True):
+        path = tmp_path / f"{cam.name}.csv"
+        path.write_text(image_points_csv_text(cell.ids, px, cam))
+        out[cam.name] = path
+    return out
+
+
+def calibrate(files, tmp_path, name, refine="distortion", *extra):
+    model = tmp_path / f"{name}.json"
+    r = run("calibrate", "dlt", "--image-points", files[name], "--reference", files["cmm"],
+            "--refine", refine, "-o", model, *extra)
+    assert r.exit_code == 0, r.output
+    return model, r
+
+
+def test_calibrate_triangulate_verify(files, tmp_path, cell):
+    left, r = calibrate(files, tmp_path, "left")
+    assert "dlt+distortion: 96 control points" in r.stdout and "check RMS" in r.stdout
+    right, _ = calibrate(files, tmp_path, "right")
+    saved = json.loads(left.read_text())
+    assert saved["schema"] == "metro.dlt_camera" and len(saved["provenance"]["inputs"]) == 2
+    assert saved["provenance"]["calibration"]["check_points_held_out"] == 48
+    assert isinstance(load_model(left), DLTCamera)
+
+    xyz = tmp_path / "xyz.csv"
+    r = run("triangulate", "--camera", left, "--image-points", files["left"],
+            "--camera", right, "--image-points", files["right"], "-o", xyz, "--sigma-px", "0.1")
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(line for line in xyz.read_text().splitlines() if not line.startswith("#")))
+    assert len(rows) == 144 and set(rows[0]) == {"id", "x", "y", "z", "reprojection_rms_px",
+                                                  "sigma_x", "sigma_y", "sigma_z"}
+    got = np.array([[float(r[k]) for k in "xyz"] for r in rows])
+    assert np.sqrt(np.mean(np.sum((got - cell.xyz_mm) ** 2, axis=1))) < 0.2  # mm
+
+    report = tmp_path / "verify.json"
+    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
+            "--reference", files["cmm"], "--tolerance", "1.0", "--mpe", "0.1,500", "-o", report)
+    assert r.exit_code == 0, r.output
+    assert "Length error over 1128 check-point pairs" in r.stdout and "length verdict: PASS" in r.stdout
+    d = json.loads(report.read_text())
+    assert d["alignment"] == "none" and d["statistics"]["n"] == 48
+    assert set(d["statistics"]["axes"]) == {"x", "y", "z"}
+    assert d["length_errors"]["summary"]["n_pairs"] == 1128
+
+    # Out of tolerance is a result: exit 3. A tight MPE fails the length test alone.
+    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
+            "--reference", files["cmm"], "--tolerance", "0.001")
+    assert r.exit_code == 3
+    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
+            "--reference", files["cmm"], "--mpe", "0.001,100000")
+    assert r.exit_code == 3 and "length verdict: FAIL" in r.stdout
+    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
+            "--reference", files["cmm"], "--alignment", "rigid")
+    assert r.exit_code == 0 and "after RIGID alignment" in r.stdout and "hides" in r.stderr
+
+
+def test_refined_cameras_verify_better_than_linear(files, tmp_path):
+    def check_rms(refine):
+        models = [calibrate(files, tmp_path, n, refine, "--force")[0] for n in ("left", "right")]
+        report = tmp_path / f"v_{refine}.json"
+        r = run("verify", *models, "--image-points", files["left"], "--image-points", files["right"],
+                "--reference", files["cmm"], "-o", report)
+        assert r.exit_code == 0, r.output
+        return json.loads(report.read_text())["statistics"]["radial"]["rms"]
+
+    assert check_rms("distortion") < 0.5 * check_rms("none")
+
+
+def write_ids(path, cell, ids, px, size="1920x1080"):
+    lines = [f"# image_size: {size}", "id,u,v"] + [f"{i},{u!r},{v!r}" for i, (u, v) in zip(ids, px.tolist(), strict=True)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("case", "match"),
+    [
+        ("coplanar", "coplanar"),
+        ("five", "at least 6 control points, got 5"),
+        ("nan", "finite number"),
+        ("outside", "outside the 1920x1080 px image"),
+        ("no_size", "image size is unknown"),
+        ("ids", "do not match across cameras"),
+        ("behind", "behind camera"),
+        ("refine", "--refine must be one of"),
+        ("one_camera", "two or more --camera"),
+    ],
+)
+def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
+    obs = observe(cell, np.random.default_rng(1))[0]
+    ids = np.array(cell.ids)
+    img = files["left"]
+    if case == "coplanar":
+        img = write_ids(tmp_path / "flat.csv", cell, ids[:36], obs[:36])
+    elif case == "five":
+        five = np.flatnonzero(cell.role_mask("control"))[[0, 30, 60, 90, 95]]
+        img = write_ids(tmp_path / "five.csv", cell, ids[five], obs[five])
+    elif case == "nan":
+        img = tmp_path / "nan.csv"
+        img.write_text(files["left"].read_text().replace(files["left"].read_text().splitlines()[5].split(",")[1], "nan"))
+    elif case == "outside":
+        bad = obs.copy()
+        bad[7] = (5000.0, 10.0)
+        img = write_ids(tmp_path / "outside.csv", cell, ids, bad)
+    elif case == "no_size":
+        img = tmp_path / "nosize.csv"
+        img.write_text("\n".join(l for l in files["left"].read_text().splitlines() if "image_size" not in l))
+    if case in ("ids", "behind", "one_camera"):
+        left, _ = calibrate(files, tmp_path, "left", "none")
+        right, _ = calibrate(files, tmp_path, "right", "none")
+        right_pts = files["right"]
+        if case == "ids":
+            text = files["right"].read_text().splitlines()
+            right_pts = tmp_path / "fewer.csv"
+            right_pts.write_text("\n".join(text[:3] + text[5:]) + "\n")
+        elif case == "behind":
+            d = json.loads(right.read_text())
+            T = RigidTransform.from_matrix(np.array(d["params"]["T_world_camera"]))
+            T = T * RigidTransform.from_rotation(Rotation.from_euler("x", np.pi))  # camera looks away
+            d["params"]["T_world_camera"] = T.as_matrix().tolist()
+            right.write_text(json.dumps(d))
+        args = ["triangulate", "--camera", left, "--image-points", files["left"]]
+        if case != "one_camera":
+            args += ["--camera", right, "--image-points", right_pts]
+        r = run(*args, "-o", tmp_path / "xyz.csv")
+    else:
+        refine = "poly" if case == "refine" else "none"
+        r = run("calibrate", "dlt", "--image-points", img, "--reference", files["cmm"], "--refine", refine,
+                "-o", tmp_path / "m.json")
+    assert r.exit_code == 1, r.output
+    assert r.stderr.startswith("error: ") and r.stderr.count("\n") == 1, r.stderr
+    assert match in r.stderr
+    assert not (tmp_path / "m.json").exists() and not (tmp_path / "xyz.csv").exists()
+
+
+@pytest.mark.realdata
+def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
+    root = Path(os.environ.get("METRO_SHARED_DATA", REPO.parent / "shared" / "data")) / "opencv-stereo-bouguet"
+    if not root.is_dir():
+        pytest.skip(f"real data set not found at {root} (set METRO_SHARED_DATA)")
+    args = ["calibrate", "stereo", "--board", "9x6:30", "-o", tmp_path / "stereo"]
+    for path in sorted(root.glob("left*.jpg")):
+        args += ["--left", path]
+    for path in sorted(root.glob("right*.jpg")):
+        args += ["--right", path]
+    r = run(*args)
+    assert r.exit_code == 0, r.output
+    assert "stereo calibration from 13 pairs" in r.stdout
+    left, right = load_model(tmp_path / "stereo" / "left.json"), load_model(tmp_path / "stereo" / "right.json")
+    assert np.allclose(left.centre_mm, 0) and 95 < np.linalg.norm(right.centre_mm) < 105  # ~100 mm baseline
+    summary = json.loads((tmp_path / "stereo" / "stereo.json").read_text())
+    assert summary["world_frame"] == "camera_left" and summary["epipolar_rms_px"] < 0.3
+    r = run("calibrate", "stereo", "--board", "9x6", "--left", "a.png", "--right", "b.png", "-o", tmp_path / "s2")
+    assert r.exit_code == 1 and "COLSxROWS:SQUARE_MM" in r.stderr
