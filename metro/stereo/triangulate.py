@@ -191,7 +191,10 @@ def _match(image_points: Sequence[PointSet], names: Sequence[str], allow_unmatch
             f"point ids do not match across cameras ({len(dropped)} id(s) not seen by every camera): "
             f"{detail} (use --allow-unmatched to triangulate the common ids)"
         )
-    rows = [np.array([p.index()[i] for i in ids], dtype=np.intp) for p in image_points]
+    rows = []
+    for p in image_points:
+        index = p.index()  # once per camera: a lookup per id must not rebuild it
+        rows.append(np.fromiter((index[i] for i in ids), dtype=np.intp, count=len(ids)))
     return ids, rows, dropped
 
 
