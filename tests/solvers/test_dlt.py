@@ -215,3 +215,17 @@ def test_bad_input_is_rejected(cell, noisy, case, error, match):
         world = world * [1, -1, 1]  # a left-handed world frame
     with pytest.raises(error, match=match):
         DLTCamera.fit(obs, world, (1920, 1080), refine=refine)
+
+
+def test_golden_v1_file_loads_and_projects_exactly():
+    from pathlib import Path
+
+    from metro.io.model_json import load_model
+
+    path = Path(__file__).resolve().parents[1] / "data" / "dlt_camera_v1.json"
+    d = json.loads(path.read_text())
+    model = load_model(path)
+    assert isinstance(model, DLTCamera) and model.method == "dlt+distortion"
+    got = model.project(np.array(d["golden"]["probe_mm"]))
+    assert np.array_equal(got, np.array(d["golden"]["expected_px"]))
+    assert model.to_dict() == {k: v for k, v in d.items() if k != "golden"}
