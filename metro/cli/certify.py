@@ -123,10 +123,13 @@ def demo(
     from metro.io.output import OutputDir, check_writable
 
     check_writable(output, force)
+    from metro.demo3d import run_stereo_demo
+
     with OutputDir(output, force) as tmp:
         cell_file = write_demo_cell(tmp / "cell", seed)
         results = run_certify(cell_file, tmp / "results", force=False,
                               cell_folder_label=str(output / "cell"))
+        stereo_summary = run_stereo_demo(tmp / \"stereo\", seed=seed)
     meta = results["cell"]["metadata"]
     typer.echo(f"Simulated cell: {results['cell']['description']}; "
                f"{meta['simulated_pixel_noise_px']} px image noise.")
@@ -135,3 +138,6 @@ def demo(
                f"{meta['simulated_noise_floor_rms_mm']:.4f} mm RMS")
     typer.echo(f"the cell's inputs are in {output}/cell/ (cell.toml, image_points.csv, reference.csv): "
                f"try `metro certify {output}/cell/cell.toml`")
+    from metro.cli.stereo import print_stereo_demo
+
+    print_stereo_demo(stereo_summary, output / "stereo")

@@ -186,3 +186,19 @@ def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
     assert summary["world_frame"] == "camera_left" and summary["epipolar_rms_px"] < 0.3
     r = run("calibrate", "stereo", "--board", "9x6", "--left", "a.png", "--right", "b.png", "-o", tmp_path / "s2")
     assert r.exit_code == 1 and "COLSxROWS:SQUARE_MM" in r.stderr
+
+
+def test_stereo_demo_refined_dlt_reaches_the_noise_floor(tmp_path):
+    from metro.demo3d import run_stereo_demo
+
+    s = run_stereo_demo(tmp_path / "stereo")
+    rows = {r["refine"]: r for r in s["rows"]}
+    floor = s["noise_floor_rms_mm"]
+    # Refined cameras: check-point RMS within 1.2x of the pixel-noise floor, verdicts pass.
+    assert rows["distortion"]["check_rms_mm"] < 1.2 * floor
+    assert rows["distortion"]["verdict"] == rows["distortion"]["length_verdict"] == "pass"
+    # Negative twin: the linear DLT (no distortion) misses the same bound and fails.
+    assert rows["none"]["check_rms_mm"] > 1.2 * floor and rows["none"]["verdict"] == "fail"
+    for name in ("cell/left.csv", "cell/right.csv", "cell/reference.csv", "models/left_distortion.json",
+                 "verification/distortion.json", "summary.json"):
+        assert (tmp_path / "stereo" / name).is_file(), name
