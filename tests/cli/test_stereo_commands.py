@@ -202,3 +202,25 @@ def test_stereo_demo_refined_dlt_reaches_the_noise_floor(tmp_path):
     for name in ("cell/left.csv", "cell/right.csv", "cell/reference.csv", "models/left_distortion.json",
                  "verification/distortion.json", "summary.json"):
         assert (tmp_path / "stereo" / name).is_file(), name
+
+
+@pytest.mark.realdata
+def test_calibrate_dlt_on_heikkila_through_the_cli(tmp_path):
+    root = Path(os.environ.get("METRO_SHARED_DATA", REPO.parent / "shared" / "data")) / "heikkila-cademo"
+    if not root.is_dir():
+        pytest.skip(f"real data set not found at {root} (set METRO_SHARED_DATA)")
+    table = np.loadtxt(root / "data3d.csv", delimiter=",", skiprows=1)
+    ids = [f"H{k}" for k in range(len(table))]
+    image = tmp_path / "image.csv"
+    image.write_text("# image_size: 768x576\nid,u,v\n" + "".join(
+        f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(ids, table[:, 3:].tolist(), strict=True)))
+    ref = tmp_path / "cmm.csv"
+    ref.write_text("# units: mm\nid,x,y,z\n" + "".join(
+        f"{i},{x!r},{y!r},{z!r}\n" for i, (x, y, z) in zip(ids, table[:, :3].tolist(), strict=True)))
+    out = tmp_path / "cam.json"
+    r = run("calibrate", "dlt", "--image-points", image, "--reference", ref, "--refine", "distortion", "-o", out)
+    assert r.exit_code == 0, r.output
+    api = DLTCamera.fit(table[:, 3:], table[:, :3], (768, 576), refine="distortion")
+    saved = json.loads(out.read_text())
+    assert saved["fit_info"]["residual_rms"] == pytest.approx(api.fit_info.residual_rms, rel=1e-9)
+    assert saved["fit_info"]["extra"]["ids"][0] == "H0" and saved["rms_reprojection_px"] < 0.08
