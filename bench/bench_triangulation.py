@@ -35,7 +35,9 @@ def best_of(fn, repeat: int) -> float:
 def main() -> None:
     rng = np.random.default_rng(0)
     cell = stereo_cell()
-    pinholes = [true_dlt_camera(dataclasses.replace(c, distortion=np.zeros(5))) for c in cell.cameras]
+    pinholes = [
+        true_dlt_camera(dataclasses.replace(c, distortion=np.zeros(5))) for c in cell.cameras
+    ]
     P = np.stack([depth_normalised(c.projection) for c in pinholes])
     world = rng.uniform([10, 20, 0], [310, 180, 90], (N_POINTS, 3))  # the part's volume
     ideal = []
@@ -70,11 +72,17 @@ def main() -> None:
     print(f"  cv2.triangulatePoints          {t_cv:8.3f} s   1.00x (baseline)")
     print(f"  metro triangulate_linear       {t_metro:8.3f} s   {t_metro / t_cv:5.2f}x")
     print(f"  per-point lstsq loop (scaled)  {t_loop:8.1f} s   {t_loop / t_cv:5.0f}x")
-    print(f"  metro triangulate (full API)   {t_full:8.3f} s   {t_full / t_cv:5.2f}x  "
-          "(ids, checks, reprojection, covariance)")
-    print(f"  cv2 is {t_cv / t_metro:.2f}x metro's vectorised time; loop / metro = {t_loop / t_metro:.0f}x")
-    print(f"  agreement metro vs cv2: median {np.median(diff) * 1e3:.3f} um, max {diff.max() * 1e3:.3f} um "
-          "(different linear estimators on noisy points)")
+    print(
+        f"  metro triangulate (full API)   {t_full:8.3f} s   {t_full / t_cv:5.2f}x  "
+        "(ids, checks, reprojection, covariance)"
+    )
+    print(
+        f"  cv2 is {t_cv / t_metro:.2f}x metro's vectorised time; loop / metro = {t_loop / t_metro:.0f}x"
+    )
+    print(
+        f"  agreement metro vs cv2: median {np.median(diff) * 1e3:.3f} um, max {diff.max() * 1e3:.3f} um "
+        "(different linear estimators on noisy points)"
+    )
 
 
 if __name__ == "__main__":

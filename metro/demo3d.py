@@ -17,7 +17,13 @@ from metro.io.model_json import save_model
 from metro.io.output import provenance, to_json_text, write_text_atomic
 from metro.io.points_csv import read_image_points, read_reference
 from metro.points import PointSet
-from metro.sim.stereo_cell import cmm_csv_text, image_points_csv_text, observe, stereo_cell, true_dlt_camera
+from metro.sim.stereo_cell import (
+    cmm_csv_text,
+    image_points_csv_text,
+    observe,
+    stereo_cell,
+    true_dlt_camera,
+)
 from metro.stereo.triangulate import triangulate
 
 STEREO_DEMO_TOLERANCE_MM = 0.25
@@ -68,26 +74,37 @@ def run_stereo_demo(folder: Path, seed: int = 2019) -> dict:
             save_model(folder / "models" / f"{cam.name}_{refine}.json", cal.model, prov)
             models.append(cal.model)
             check_px.append(cal.check_rms_px)
-        result = verify_cameras(models, [images[c.name] for c in cell.cameras], reference,
-                                STEREO_DEMO_TOLERANCE_MM, STEREO_DEMO_MPE,
-                                camera_names=[c.name for c in cell.cameras])
-        write_text_atomic(folder / "verification" / f"{refine}.json", to_json_text(result.to_dict()))
+        result = verify_cameras(
+            models,
+            [images[c.name] for c in cell.cameras],
+            reference,
+            STEREO_DEMO_TOLERANCE_MM,
+            STEREO_DEMO_MPE,
+            camera_names=[c.name for c in cell.cameras],
+        )
+        write_text_atomic(
+            folder / "verification" / f"{refine}.json", to_json_text(result.to_dict())
+        )
         stats = result.verification.statistics
         lengths = result.lengths.summary()
-        rows.append({
-            "refine": refine,
-            "check_rms_px": dict(zip([c.name for c in cell.cameras], check_px, strict=True)),
-            "check_rms_mm": stats["radial"]["rms"],
-            "axis_rms_mm": {a: s["rms"] for a, s in stats["axes"].items()},
-            "max_radial_mm": stats["radial"]["max"],
-            "length_max_abs_mm": lengths["max_abs_mm"],
-            "verdict": result.verification.verdict,
-            "length_verdict": result.lengths.verdict,
-        })
+        rows.append(
+            {
+                "refine": refine,
+                "check_rms_px": dict(zip([c.name for c in cell.cameras], check_px, strict=True)),
+                "check_rms_mm": stats["radial"]["rms"],
+                "axis_rms_mm": {a: s["rms"] for a, s in stats["axes"].items()},
+                "max_radial_mm": stats["radial"]["max"],
+                "length_max_abs_mm": lengths["max_abs_mm"],
+                "verdict": result.verification.verdict,
+                "length_verdict": result.lengths.verdict,
+            }
+        )
     summary = {
         "seed": seed,
-        "cameras": [{"name": c.name, "image_size": list(c.image_size), "distortion": c.distortion.tolist()}
-                    for c in cell.cameras],
+        "cameras": [
+            {"name": c.name, "image_size": list(c.image_size), "distortion": c.distortion.tolist()}
+            for c in cell.cameras
+        ],
         "pixel_noise_px": cell.sigma_px,
         "control_points": int(cell.role_mask("control").sum()),
         "check_points": int(cell.role_mask("check").sum()),

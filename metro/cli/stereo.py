@@ -348,23 +348,51 @@ def calibrate_stereo(
 
 def print_stereo_demo(summary: dict, folder) -> None:
     """The 3-D demo's table: linear vs refined DLT at the check points (called by metro demo)."""
-    cams = ", ".join(f"{c['name']} {c['image_size'][0]}x{c['image_size'][1]} (k1 {c['distortion'][0]:g})"
-                     for c in summary["cameras"])
+    cams = ", ".join(
+        f"{c['name']} {c['image_size'][0]}x{c['image_size'][1]} (k1 {c['distortion'][0]:g})"
+        for c in summary["cameras"]
+    )
     typer.echo("")
-    typer.echo(f"Simulated stereo cell: stepped part on 4 heights, cameras {cams}, "
-               f"{summary['pixel_noise_px']} px noise; {summary['control_points']} control, "
-               f"{summary['check_points']} check points.")
+    typer.echo(
+        f"Simulated stereo cell: stepped part on 4 heights, cameras {cams}, "
+        f"{summary['pixel_noise_px']} px noise; {summary['control_points']} control, "
+        f"{summary['check_points']} check points."
+    )
     rows = []
     for r in summary["rows"]:
         px = " / ".join(f"{v:.3f}" for v in r["check_rms_px"].values())
         ax = r["axis_rms_mm"]
-        rows.append([f"dlt {r['refine']}", px, f"{ax['x']:.4f}", f"{ax['y']:.4f}", f"{ax['z']:.4f}",
-                     f"{r['check_rms_mm']:.4f}", f"{r['max_radial_mm']:.4f}", f"{r['length_max_abs_mm']:.4f}",
-                     f"{r['verdict'].upper()} / {r['length_verdict'].upper()}"])
+        rows.append(
+            [
+                f"dlt {r['refine']}",
+                px,
+                f"{ax['x']:.4f}",
+                f"{ax['y']:.4f}",
+                f"{ax['z']:.4f}",
+                f"{r['check_rms_mm']:.4f}",
+                f"{r['max_radial_mm']:.4f}",
+                f"{r['length_max_abs_mm']:.4f}",
+                f"{r['verdict'].upper()} / {r['length_verdict'].upper()}",
+            ]
+        )
     mpe = summary["mpe"]
-    print_table(f"Triangulated check points (mm); tolerance {summary['tolerance_mm']} mm, length MPE "
-                f"{mpe['A_mm']} mm + L/{mpe['K']:g}",
-                ["refine", "check px L/R", "rms X", "rms Y", "rms Z", "rms 3-D", "max", "max |dL|",
-                 "verdict / length"], rows)
-    typer.echo(f"noise floor of this cell (pixel noise propagated): {summary['noise_floor_rms_mm']:.4f} mm RMS")
+    print_table(
+        f"Triangulated check points (mm); tolerance {summary['tolerance_mm']} mm, length MPE "
+        f"{mpe['A_mm']} mm + L/{mpe['K']:g}",
+        [
+            "refine",
+            "check px L/R",
+            "rms X",
+            "rms Y",
+            "rms Z",
+            "rms 3-D",
+            "max",
+            "max |dL|",
+            "verdict / length",
+        ],
+        rows,
+    )
+    typer.echo(
+        f"noise floor of this cell (pixel noise propagated): {summary['noise_floor_rms_mm']:.4f} mm RMS"
+    )
     typer.echo(f"wrote {folder}/ (cell/, models/, verification/, summary.json)")

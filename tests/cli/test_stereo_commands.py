@@ -41,8 +41,19 @@ def files(cell, tmp_path):
 
 def calibrate(files, tmp_path, name, refine="distortion", *extra):
     model = tmp_path / f"{name}.json"
-    r = run("calibrate", "dlt", "--image-points", files[name], "--reference", files["cmm"],
-            "--refine", refine, "-o", model, *extra)
+    r = run(
+        "calibrate",
+        "dlt",
+        "--image-points",
+        files[name],
+        "--reference",
+        files["cmm"],
+        "--refine",
+        refine,
+        "-o",
+        model,
+        *extra,
+    )
     assert r.exit_code == 0, r.output
     return model, r
 
@@ -57,34 +68,108 @@ def test_calibrate_triangulate_verify(files, tmp_path, cell):
     assert isinstance(load_model(left), DLTCamera)
 
     xyz = tmp_path / "xyz.csv"
-    r = run("triangulate", "--camera", left, "--image-points", files["left"],
-            "--camera", right, "--image-points", files["right"], "-o", xyz, "--sigma-px", "0.1")
+    r = run(
+        "triangulate",
+        "--camera",
+        left,
+        "--image-points",
+        files["left"],
+        "--camera",
+        right,
+        "--image-points",
+        files["right"],
+        "-o",
+        xyz,
+        "--sigma-px",
+        "0.1",
+    )
     assert r.exit_code == 0, r.output
-    rows = list(csv.DictReader(line for line in xyz.read_text().splitlines() if not line.startswith("#")))
-    assert len(rows) == 144 and set(rows[0]) == {"id", "x", "y", "z", "reprojection_rms_px",
-                                                  "sigma_x", "sigma_y", "sigma_z"}
+    rows = list(
+        csv.DictReader(line for line in xyz.read_text().splitlines() if not line.startswith("#"))
+    )
+    assert len(rows) == 144 and set(rows[0]) == {
+        "id",
+        "x",
+        "y",
+        "z",
+        "reprojection_rms_px",
+        "sigma_x",
+        "sigma_y",
+        "sigma_z",
+    }
     got = np.array([[float(r[k]) for k in "xyz"] for r in rows])
     assert np.sqrt(np.mean(np.sum((got - cell.xyz_mm) ** 2, axis=1))) < 0.2  # mm
 
     report = tmp_path / "verify.json"
-    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
-            "--reference", files["cmm"], "--tolerance", "1.0", "--mpe", "0.1,500", "-o", report)
+    r = run(
+        "verify",
+        left,
+        right,
+        "--image-points",
+        files["left"],
+        "--image-points",
+        files["right"],
+        "--reference",
+        files["cmm"],
+        "--tolerance",
+        "1.0",
+        "--mpe",
+        "0.1,500",
+        "-o",
+        report,
+    )
     assert r.exit_code == 0, r.output
-    assert "Length error over 1128 check-point pairs" in r.stdout and "length verdict: PASS" in r.stdout
+    assert (
+        "Length error over 1128 check-point pairs" in r.stdout
+        and "length verdict: PASS" in r.stdout
+    )
     d = json.loads(report.read_text())
     assert d["alignment"] == "none" and d["statistics"]["n"] == 48
     assert set(d["statistics"]["axes"]) == {"x", "y", "z"}
     assert d["length_errors"]["summary"]["n_pairs"] == 1128
 
     # Out of tolerance is a result: exit 3. A tight MPE fails the length test alone.
-    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
-            "--reference", files["cmm"], "--tolerance", "0.001")
+    r = run(
+        "verify",
+        left,
+        right,
+        "--image-points",
+        files["left"],
+        "--image-points",
+        files["right"],
+        "--reference",
+        files["cmm"],
+        "--tolerance",
+        "0.001",
+    )
     assert r.exit_code == 3
-    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
-            "--reference", files["cmm"], "--mpe", "0.001,100000")
+    r = run(
+        "verify",
+        left,
+        right,
+        "--image-points",
+        files["left"],
+        "--image-points",
+        files["right"],
+        "--reference",
+        files["cmm"],
+        "--mpe",
+        "0.001,100000",
+    )
     assert r.exit_code == 3 and "length verdict: FAIL" in r.stdout
-    r = run("verify", left, right, "--image-points", files["left"], "--image-points", files["right"],
-            "--reference", files["cmm"], "--alignment", "rigid")
+    r = run(
+        "verify",
+        left,
+        right,
+        "--image-points",
+        files["left"],
+        "--image-points",
+        files["right"],
+        "--reference",
+        files["cmm"],
+        "--alignment",
+        "rigid",
+    )
     assert r.exit_code == 0 and "after RIGID alignment" in r.stdout and "hides" in r.stderr
 
 
@@ -92,8 +177,18 @@ def test_refined_cameras_verify_better_than_linear(files, tmp_path):
     def check_rms(refine):
         models = [calibrate(files, tmp_path, n, refine, "--force")[0] for n in ("left", "right")]
         report = tmp_path / f"v_{refine}.json"
-        r = run("verify", *models, "--image-points", files["left"], "--image-points", files["right"],
-                "--reference", files["cmm"], "-o", report)
+        r = run(
+            "verify",
+            *models,
+            "--image-points",
+            files["left"],
+            "--image-points",
+            files["right"],
+            "--reference",
+            files["cmm"],
+            "-o",
+            report,
+        )
         assert r.exit_code == 0, r.output
         return json.loads(report.read_text())["statistics"]["radial"]["rms"]
 
@@ -101,7 +196,9 @@ def test_refined_cameras_verify_better_than_linear(files, tmp_path):
 
 
 def write_ids(path, cell, ids, px, size="1920x1080"):
-    lines = [f"# image_size: {size}", "id,u,v"] + [f"{i},{u!r},{v!r}" for i, (u, v) in zip(ids, px.tolist(), strict=True)]
+    lines = [f"# image_size: {size}", "id,u,v"] + [
+        f"{i},{u!r},{v!r}" for i, (u, v) in zip(ids, px.tolist(), strict=True)
+    ]
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -131,14 +228,20 @@ def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
         img = write_ids(tmp_path / "five.csv", cell, ids[five], obs[five])
     elif case == "nan":
         img = tmp_path / "nan.csv"
-        img.write_text(files["left"].read_text().replace(files["left"].read_text().splitlines()[5].split(",")[1], "nan"))
+        img.write_text(
+            files["left"]
+            .read_text()
+            .replace(files["left"].read_text().splitlines()[5].split(",")[1], "nan")
+        )
     elif case == "outside":
         bad = obs.copy()
         bad[7] = (5000.0, 10.0)
         img = write_ids(tmp_path / "outside.csv", cell, ids, bad)
     elif case == "no_size":
         img = tmp_path / "nosize.csv"
-        img.write_text("\n".join(l for l in files["left"].read_text().splitlines() if "image_size" not in l))
+        img.write_text(
+            "\n".join(l for l in files["left"].read_text().splitlines() if "image_size" not in l)
+        )
     if case in ("ids", "behind", "one_camera"):
         left, _ = calibrate(files, tmp_path, "left", "none")
         right, _ = calibrate(files, tmp_path, "right", "none")
@@ -150,7 +253,9 @@ def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
         elif case == "behind":
             d = json.loads(right.read_text())
             T = RigidTransform.from_matrix(np.array(d["params"]["T_world_camera"]))
-            T = T * RigidTransform.from_rotation(Rotation.from_euler("x", np.pi))  # camera looks away
+            T = T * RigidTransform.from_rotation(
+                Rotation.from_euler("x", np.pi)
+            )  # camera looks away
             d["params"]["T_world_camera"] = T.as_matrix().tolist()
             right.write_text(json.dumps(d))
         args = ["triangulate", "--camera", left, "--image-points", files["left"]]
@@ -159,8 +264,18 @@ def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
         r = run(*args, "-o", tmp_path / "xyz.csv")
     else:
         refine = "poly" if case == "refine" else "none"
-        r = run("calibrate", "dlt", "--image-points", img, "--reference", files["cmm"], "--refine", refine,
-                "-o", tmp_path / "m.json")
+        r = run(
+            "calibrate",
+            "dlt",
+            "--image-points",
+            img,
+            "--reference",
+            files["cmm"],
+            "--refine",
+            refine,
+            "-o",
+            tmp_path / "m.json",
+        )
     assert r.exit_code == 1, r.output
     assert r.stderr.startswith("error: ") and r.stderr.count("\n") == 1, r.stderr
     assert match in r.stderr
@@ -169,7 +284,10 @@ def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
 
 @pytest.mark.realdata
 def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
-    root = Path(os.environ.get("METRO_SHARED_DATA", REPO.parent / "shared" / "data")) / "opencv-stereo-bouguet"
+    root = (
+        Path(os.environ.get("METRO_SHARED_DATA", REPO.parent / "shared" / "data"))
+        / "opencv-stereo-bouguet"
+    )
     if not root.is_dir():
         pytest.skip(f"real data set not found at {root} (set METRO_SHARED_DATA)")
     args = ["calibrate", "stereo", "--board", "9x6:30", "-o", tmp_path / "stereo"]
@@ -180,11 +298,27 @@ def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
     r = run(*args)
     assert r.exit_code == 0, r.output
     assert "stereo calibration from 13 pairs" in r.stdout
-    left, right = load_model(tmp_path / "stereo" / "left.json"), load_model(tmp_path / "stereo" / "right.json")
-    assert np.allclose(left.centre_mm, 0) and 95 < np.linalg.norm(right.centre_mm) < 105  # ~100 mm baseline
+    left, right = (
+        load_model(tmp_path / "stereo" / "left.json"),
+        load_model(tmp_path / "stereo" / "right.json"),
+    )
+    assert (
+        np.allclose(left.centre_mm, 0) and 95 < np.linalg.norm(right.centre_mm) < 105
+    )  # ~100 mm baseline
     summary = json.loads((tmp_path / "stereo" / "stereo.json").read_text())
     assert summary["world_frame"] == "camera_left" and summary["epipolar_rms_px"] < 0.3
-    r = run("calibrate", "stereo", "--board", "9x6", "--left", "a.png", "--right", "b.png", "-o", tmp_path / "s2")
+    r = run(
+        "calibrate",
+        "stereo",
+        "--board",
+        "9x6",
+        "--left",
+        "a.png",
+        "--right",
+        "b.png",
+        "-o",
+        tmp_path / "s2",
+    )
     assert r.exit_code == 1 and "COLSxROWS:SQUARE_MM" in r.stderr
 
 
@@ -199,26 +333,55 @@ def test_stereo_demo_refined_dlt_reaches_the_noise_floor(tmp_path):
     assert rows["distortion"]["verdict"] == rows["distortion"]["length_verdict"] == "pass"
     # Negative twin: the linear DLT (no distortion) misses the same bound and fails.
     assert rows["none"]["check_rms_mm"] > 1.2 * floor and rows["none"]["verdict"] == "fail"
-    for name in ("cell/left.csv", "cell/right.csv", "cell/reference.csv", "models/left_distortion.json",
-                 "verification/distortion.json", "summary.json"):
+    for name in (
+        "cell/left.csv",
+        "cell/right.csv",
+        "cell/reference.csv",
+        "models/left_distortion.json",
+        "verification/distortion.json",
+        "summary.json",
+    ):
         assert (tmp_path / "stereo" / name).is_file(), name
 
 
 @pytest.mark.realdata
 def test_calibrate_dlt_on_heikkila_through_the_cli(tmp_path):
-    root = Path(os.environ.get("METRO_SHARED_DATA", REPO.parent / "shared" / "data")) / "heikkila-cademo"
+    root = (
+        Path(os.environ.get("METRO_SHARED_DATA", REPO.parent / "shared" / "data"))
+        / "heikkila-cademo"
+    )
     if not root.is_dir():
         pytest.skip(f"real data set not found at {root} (set METRO_SHARED_DATA)")
     table = np.loadtxt(root / "data3d.csv", delimiter=",", skiprows=1)
     ids = [f"H{k}" for k in range(len(table))]
     image = tmp_path / "image.csv"
-    image.write_text("# image_size: 768x576\nid,u,v\n" + "".join(
-        f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(ids, table[:, 3:].tolist(), strict=True)))
+    image.write_text(
+        "# image_size: 768x576\nid,u,v\n"
+        + "".join(
+            f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(ids, table[:, 3:].tolist(), strict=True)
+        )
+    )
     ref = tmp_path / "cmm.csv"
-    ref.write_text("# units: mm\nid,x,y,z\n" + "".join(
-        f"{i},{x!r},{y!r},{z!r}\n" for i, (x, y, z) in zip(ids, table[:, :3].tolist(), strict=True)))
+    ref.write_text(
+        "# units: mm\nid,x,y,z\n"
+        + "".join(
+            f"{i},{x!r},{y!r},{z!r}\n"
+            for i, (x, y, z) in zip(ids, table[:, :3].tolist(), strict=True)
+        )
+    )
     out = tmp_path / "cam.json"
-    r = run("calibrate", "dlt", "--image-points", image, "--reference", ref, "--refine", "distortion", "-o", out)
+    r = run(
+        "calibrate",
+        "dlt",
+        "--image-points",
+        image,
+        "--reference",
+        ref,
+        "--refine",
+        "distortion",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     api = DLTCamera.fit(table[:, 3:], table[:, :3], (768, 576), refine="distortion")
     saved = json.loads(out.read_text())
