@@ -133,6 +133,20 @@ class CameraVerification:
     triangulation: Triangulation
     alignment: str
     notes: tuple[str, ...] = ()
+    surface_mm: np.ndarray | None = None  # signed point-to-CAD distances of the verified points
+
+    def surface_summary(self) -> dict | None:
+        if self.surface_mm is None:
+            return None
+        d = self.surface_mm
+        return {
+            "n": len(d),
+            "mean": float(d.mean()),
+            "rms": float(np.sqrt(np.mean(d**2))),
+            "max_pos": float(max(d.max(), 0.0)),
+            "max_neg": float(min(d.min(), 0.0)),
+            "definition": "signed distance to the CAD surface, > 0 outside, mm",
+        }
 
     def to_dict(self) -> dict:
         return {
@@ -146,6 +160,12 @@ class CameraVerification:
                 "reprojection_rms_px": float(
                     np.sqrt(np.mean(self.triangulation.reprojection_px**2))
                 ),
+            },
+            "surface_deviation": None
+            if self.surface_mm is None
+            else {
+                **self.surface_summary(),
+                "points": dict(zip(self.verification.ids, self.surface_mm.tolist(), strict=True)),
             },
             "notes": list(self.notes),
         }
@@ -163,6 +183,7 @@ def verify_cameras(
     allow_unmatched: bool = False,
     camera_names: Sequence[str] | None = None,
     context: dict | None = None,
+    cad: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CameraVerification:
     """Triangulate check points seen by every camera and compare them with the CMM.
 
@@ -180,6 +201,9 @@ def verify_cameras(
         ``none``: the cameras are calibrated in the CMM frame, nothing is hidden. ``rigid``: the
         triangulated points are first moved onto the CMM points by a best-fit rigid transform,
         which hides the part of the error that is a rigid motion (reported as such).
+    cad : (vertices_mm, triangles), optional
+        The artefact's CAD mesh in the world frame: the verified points' signed distances to its
+        surface are reported too (needs open3d).
     """
     if alignment not in ALIGNMENTS:
         raise InputError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
@@ -230,10 +254,16 @@ def verify_cameras(
         )
     verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx)
     lengths = length_errors(ids, xyz, ref, mpe=mpe) if len(ids) >= 2 else None
+    surface = None
+    if cad is not None:
+        from metro.metrology.surface import surface_deviation_mm
+
+        surface = surface_deviation_mm(cad[0], cad[1], xyz)
     return CameraVerification(
         verification=verification,
         lengths=lengths,
         triangulation=tri,
         alignment=alignment,
         notes=tuple(notes),
+        surface_mm=surface,
     )

@@ -47,6 +47,7 @@ def verify(
     alignment: Annotated[str, typer.Option("--alignment", help="Camera models: none (CMM frame) or rigid (best fit first; hides rigid errors).")] = "none",
     method: Annotated[str, typer.Option("--method", help="Camera models: triangulation linear or optimal.")] = "linear",
     sigma_px: Annotated[float | None, typer.Option("--sigma-px", help="Camera models: image point noise, px.", min=0.0)] = None,
+    cad: Annotated[Path | None, typer.Option("--cad", help="Camera models: the artefact's CAD mesh (STL/PLY, mm, world frame) for point-to-surface deviation (needs open3d).")] = None,
 ) -> None:
     """Verify a model at check points it never saw; exit 3 when out of tolerance.
 
@@ -64,7 +65,7 @@ def verify(
         from metro.cli.stereo import verify_cameras
 
         verify_cameras(model_files, image_points, reference, tolerance, output, allow_unmatched, force,
-                       mpe, alignment, method, sigma_px)
+                       mpe, alignment, method, sigma_px, cad)
         return
     if len(model_files) != 1 or len(image_points) != 1:
         raise InputError("a plane model is verified with one model file and one --image-points file")

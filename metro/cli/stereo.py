@@ -223,6 +223,7 @@ def verify_cameras(
     alignment: str,
     method: str,
     sigma_px: float | None,
+    cad: Path | None = None,
 ) -> None:
     """3-D ``metro verify``: called by :func:`metro.cli.points.verify` for camera models."""
     from metro.calibration3d import verify_cameras as run
@@ -239,6 +240,11 @@ def verify_cameras(
     mpe_values = None if mpe is None else parse_mpe(mpe)
     cams, sets, names = _read_sets(camera_files, image_points)
     ref = read_reference(reference)
+    mesh = None
+    if cad is not None:
+        from metro.io.geometry3d import read_mesh_mm
+
+        mesh = read_mesh_mm(cad)
     result = run(
         cams,
         sets,
@@ -251,6 +257,7 @@ def verify_cameras(
         allow_unmatched,
         names,
         context={"camera_files": [str(p) for p in camera_files]},
+        cad=mesh,
     )
     for text in result.notes:
         note(text)
@@ -285,12 +292,20 @@ def verify_cameras(
                 f"length verdict: {lengths.verdict.upper()} against MPE {a:g} mm + L/{k:g}"
                 + (f"; {len(lengths.failing_pairs)} pair(s) outside" if length_failed else "")
             )
+    surface = result.surface_summary()
+    if surface is not None:
+        typer.echo(
+            f"distance to the CAD surface ({cad.name}), n = {surface['n']}: mean {surface['mean']:+.4f}, "
+            f"RMS {surface['rms']:.4f}, max + {surface['max_pos']:.4f}, max - {surface['max_neg']:+.4f} mm"
+        )
     if output is not None:
         write_json_atomic(
             output,
             {
                 **result.to_dict(),
-                "provenance": provenance([*camera_files, *image_points, reference]),
+                "provenance": provenance(
+                    [*camera_files, *image_points, reference, *([cad] if cad else [])]
+                ),
             },
             force=force,
         )

@@ -161,3 +161,57 @@ def image_points_csv_text(ids, image_px: np.ndarray, camera: SimCamera) -> str:
     lines = [f"# camera: {camera.name}", f"# image_size: {w}x{h}", "id,u,v"]
     lines += [f"{pid},{u!r},{v!r}" for pid, (u, v) in zip(ids, image_px.tolist(), strict=True)]
     return "\n".join(lines) + "\n"
+
+
+#: Depth of the part below its lowest step top, mm (the CAD solid's bottom is at -BASE_MM).
+BASE_MM = 20.0
+CAD_FILE = "reference/cad/stereo_cell_part.stl"
+
+
+def box_mesh(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (8, 3) and triangles (12, 3) of an axis-aligned box, outward (counter-clockwise)."""
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    v = np.array(
+        [
+            [x0, y0, z0],
+            [x1, y0, z0],
+            [x1, y1, z0],
+            [x0, y1, z0],
+            [x0, y0, z1],
+            [x1, y0, z1],
+            [x1, y1, z1],
+            [x0, y1, z1],
+        ],
+        dtype=np.float64,
+    )
+    t = np.array(
+        [
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
+        ]
+    )
+    return v, t
+
+
+def stepped_part_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """The part's nominal CAD: one box per step (vertices mm, triangles), world frame.
+
+    The boxes touch along the risers; distances are measured to the closest face with that
+    face's normal, so the shared internal faces do not matter for points on the surface.
+    """
+    vertices, triangles = [], []
+    for x0, x1, z in STEPS_MM:
+        v, t = box_mesh((x0, 0.0, -BASE_MM), (x1, PART_DEPTH_MM, z))
+        triangles.append(t + 8 * len(vertices))
+        vertices.append(v)
+    return np.vstack(vertices), np.vstack(triangles)

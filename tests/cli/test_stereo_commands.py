@@ -387,3 +387,53 @@ def test_calibrate_dlt_on_heikkila_through_the_cli(tmp_path):
     saved = json.loads(out.read_text())
     assert saved["fit_info"]["residual_rms"] == pytest.approx(api.fit_info.residual_rms, rel=1e-9)
     assert saved["fit_info"]["extra"]["ids"][0] == "H0" and saved["rms_reprojection_px"] < 0.08
+
+
+def test_verify_against_the_cad_mesh(files, tmp_path):
+    pytest.importorskip(
+        "open3d", reason="open3d is optional (pip install metro[3d]; needs libusb-1.0-0)"
+    )
+    left, _ = calibrate(files, tmp_path, "left")
+    right, _ = calibrate(files, tmp_path, "right")
+    report = tmp_path / "v.json"
+    r = run(
+        "verify",
+        left,
+        right,
+        "--image-points",
+        files["left"],
+        "--image-points",
+        files["right"],
+        "--reference",
+        files["cmm"],
+        "--cad",
+        REPO / "reference" / "cad" / "stereo_cell_part.stl",
+        "-o",
+        report,
+    )
+    assert r.exit_code == 0, r.output
+    assert "distance to the CAD surface" in r.stdout
+    d = json.loads(report.read_text())
+    surface = d["surface_deviation"]
+    # Check points on horizontal tops: the CAD distance is the z deviation from nominal, which is
+    # the triangulation's z error plus the part's known manufacturing deviation (< 0.05 mm).
+    z_dev = {
+        p["id"]: p["deviation_mm"]["z"] + p["reference_mm"][2] - round(p["reference_mm"][2], -1)
+        for p in d["points"]
+    }
+    for pid, dist in surface["points"].items():
+        assert dist == pytest.approx(z_dev[pid], abs=1e-4)
+    r = run(
+        "verify",
+        left,
+        right,
+        "--image-points",
+        files["left"],
+        "--image-points",
+        files["right"],
+        "--reference",
+        files["cmm"],
+        "--cad",
+        files["cmm"],
+    )
+    assert r.exit_code == 1 and "not a mesh file" in r.stderr
