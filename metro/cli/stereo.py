@@ -314,6 +314,21 @@ def verify_cameras(
         raise typer.Exit(EXIT_OUT_OF_TOLERANCE)
 
 
+def _read_gray(path: Path):
+    """An image file as an 8-bit grey array (when metro.io.images from the boards work is merged,
+    this becomes its read_image)."""
+    import cv2
+    import numpy as np
+
+    from metro.errors import InputError
+
+    data = np.fromfile(path, dtype=np.uint8) if path.is_file() else None
+    image = None if data is None or data.size == 0 else cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise InputError("not a readable image file", path=path)
+    return image
+
+
 @handles_errors
 def calibrate_stereo(
     board: Annotated[
@@ -345,7 +360,13 @@ def calibrate_stereo(
     from metro.solvers.stereo_calibrate import parse_chessboard, stereo_calibrate_images
 
     cols, rows, square = parse_chessboard(board)
-    result = stereo_calibrate_images(left, right, (cols, rows), square)
+    result = stereo_calibrate_images(
+        [_read_gray(p) for p in left],
+        [_read_gray(p) for p in right],
+        (cols, rows),
+        square,
+        names=[f"{a.name} + {b.name}" for a, b in zip(left, right, strict=False)],
+    )
     for text in result.notes:
         note(text)
     prov = provenance([*left, *right])

@@ -13,7 +13,6 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -66,13 +65,6 @@ def detect_chessboard(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray 
         gray, corners[:, None, :].astype(np.float32), (half, half), (-1, -1), criteria
     )
     return corners.reshape(-1, 2).astype(np.float64)
-
-
-def read_gray(path: str | Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        raise InputError("cannot read as an image", path=path)
-    return image
 
 
 def epipolar_distances_px(
@@ -188,36 +180,47 @@ def stereo_calibrate_points(
 
 
 def stereo_calibrate_images(
-    left_paths: Sequence[str | Path],
-    right_paths: Sequence[str | Path],
+    left_images: Sequence[np.ndarray],
+    right_images: Sequence[np.ndarray],
     pattern: tuple[int, int],
     square_mm: float,
+    names: Sequence[str] | None = None,
 ) -> StereoCalibration:
     """Detect the chessboard in each image pair and stereo-calibrate.
 
+    Parameters
+    ----------
+    left_images, right_images : sequence of ndarray (h, w), uint8
+        Grey images, pair for pair; all left images one size, all right images one size.
+    pattern : (int, int)
+        Inner corners per row and per column (OpenCV's pattern size).
+    square_mm : float
+        Square size, mm.
+    names : sequence of str, optional
+        A name per pair, for the notes (e.g. the file names).
+
     Pairs in which either image does not show the whole board are left out (and noted).
     """
-    if len(left_paths) != len(right_paths):
+    if len(left_images) != len(right_images):
         raise InputError(
-            f"{len(left_paths)} left images for {len(right_paths)} right images: give them in pairs"
+            f"{len(left_images)} left images for {len(right_images)} right images: give them in pairs"
         )
+    names = list(names) if names is not None else [f"pair {k}" for k in range(len(left_images))]
     obj = board_points_mm(pattern, square_mm)
     used, lc, rc, notes = [], [], [], []
     left_size = right_size = None
-    for k, (lpath, rpath) in enumerate(zip(left_paths, right_paths, strict=True)):
-        lg, rg = read_gray(lpath), read_gray(rpath)
+    for k, (lg, rg) in enumerate(zip(left_images, right_images, strict=True)):
         sizes = ((lg.shape[1], lg.shape[0]), (rg.shape[1], rg.shape[0]))
         if left_size is None:
             left_size, right_size = sizes
         elif sizes != (left_size, right_size):
             raise InputError(
-                f"image size {sizes} differs from the first pair's {(left_size, right_size)}",
-                path=lpath,
+                f"{names[k]}: image sizes {sizes} differ from the first pair's {(left_size, right_size)}"
             )
         cl, cr = detect_chessboard(lg, pattern), detect_chessboard(rg, pattern)
         if cl is None or cr is None:
             notes.append(
-                f"pair {k} ({Path(lpath).name}, {Path(rpath).name}): board not found, left out"
+                f"{names[k]}: board not found in {'both images' if cl is None and cr is None else 'one image'}, left out"
             )
             continue
         used.append(k)

@@ -48,7 +48,10 @@ def stereo():
     left = sorted(folder.glob("left*.jpg"))
     right = sorted(folder.glob("right*.jpg"))
     assert len(left) == len(right) == 13
-    return stereo_calibrate_images(left, right, PATTERN, SQUARE_MM)
+    images = [[cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in side] for side in (left, right)]
+    return stereo_calibrate_images(
+        images[0], images[1], PATTERN, SQUARE_MM, names=[p.name for p in left]
+    )
 
 
 def square_errors(left, right, calib, method="linear"):
@@ -135,3 +138,16 @@ def test_negative_twin_a_wrong_baseline_is_caught(stereo):
     wrong = dataclasses.replace(stereo.right, T_world_camera=wrong_T.as_matrix())
     err = square_errors(stereo.left, wrong, stereo)
     assert abs(err.mean()) > MAX_ABS_MEAN_ERROR_MM
+
+
+def test_pairs_without_the_board_are_left_out_and_too_few_refused():
+    from metro.errors import DegenerateInputError
+
+    folder = shared_data("opencv-stereo-bouguet")
+    left = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("left*.jpg"))[:4]]
+    right = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("right*.jpg"))[:4]]
+    left[1] = np.full_like(left[1], 128)  # no board in this view
+    calib = stereo_calibrate_images(left, right, PATTERN, SQUARE_MM, names=["a", "b", "c", "d"])
+    assert calib.pairs_used == (0, 2, 3) and calib.notes == ("b: board not found in one image, left out",)
+    with pytest.raises(DegenerateInputError, match=">= 3 board pairs, got 2"):
+        stereo_calibrate_images(left[:3], right[:3], PATTERN, SQUARE_MM)
