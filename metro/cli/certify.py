@@ -129,7 +129,7 @@ def demo(
         cell_file = write_demo_cell(tmp / "cell", seed)
         results = run_certify(cell_file, tmp / "results", force=False,
                               cell_folder_label=str(output / "cell"))
-        stereo_summary = run_stereo_demo(tmp / \"stereo\", seed=seed)
+        stereo_summary = run_stereo_demo(tmp / "stereo", seed=seed)
     meta = results["cell"]["metadata"]
     typer.echo(f"Simulated cell: {results['cell']['description']}; "
                f"{meta['simulated_pixel_noise_px']} px image noise.")
