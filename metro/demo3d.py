@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from metro.calibration3d import calibrate_dlt, image_size_of, verify_cameras
 from metro.io.model_json import save_model
-from metro.io.output import provenance, to_json_text, write_text_atomic
+from metro.io.output import provenance, to_json_text, write_bytes_atomic, write_text_atomic
 from metro.io.points_csv import read_image_points, read_reference
 from metro.points import PointSet
 from metro.sim.stereo_cell import (
@@ -24,9 +25,11 @@ from metro.sim.stereo_cell import (
     stereo_cell,
     true_dlt_camera,
 )
+from metro.sim.targets import render_targets
 from metro.stereo.triangulate import triangulate
 
 STEREO_DEMO_TOLERANCE_MM = 0.25
+TARGET_RADIUS_MM = 3.0
 #: Length-error MPE of the demo: 0.2 mm + L / 1000 (above the noise floor of short pairs).
 STEREO_DEMO_MPE = (0.2, 1000.0)
 REFINES = ("none", "distortion")
@@ -40,6 +43,10 @@ def write_stereo_cell_files(cell, folder: Path, rng: np.random.Generator) -> dic
     for cam, px in zip(cell.cameras, observe(cell, rng), strict=True):
         paths[cam.name] = folder / f"{cam.name}.csv"
         write_text_atomic(paths[cam.name], image_points_csv_text(cell.ids, px, cam))
+    # What the cameras see: the part's targets rendered from the same truth (3 mm discs).
+    for cam in cell.cameras:
+        _, png = cv2.imencode(".png", render_targets(cam, cell.xyz_mm, TARGET_RADIUS_MM, rng))
+        paths[f"{cam.name}_image"] = write_bytes_atomic(folder / f"{cam.name}.png", png.tobytes())
     return paths
 
 

@@ -55,21 +55,30 @@ def render_targets(
     """
     w, h = camera.image_size
     s = supersample
-    canvas = np.full((h * s, w * s), BACKGROUND, dtype=np.float32)
+    image = np.full((h, w), BACKGROUND, dtype=np.float64)
     normals = np.tile([0.0, 0.0, 1.0], (len(centres_mm), 1)) if normals is None else normals
     shift = 4  # cv2.fillPoly fixed-point bits: 1/16 of a high-resolution pixel
     for centre, normal in zip(centres_mm, normals, strict=True):
         px = camera.project(_disc_outline(centre, normal, radius_mm))
-        # camera px -> high-resolution px: the centre of high-res pixel i is at (i + 0.5) / s - 0.5
-        hi = (px + 0.5) * s - 0.5
+        # Render each disc in its own patch: a whole image at s x s would cost s^2 the memory.
+        u0, v0 = np.floor(px.min(axis=0)).astype(int) - 2
+        u1, v1 = np.ceil(px.max(axis=0)).astype(int) + 2
+        u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, w - 1), min(v1, h - 1)
+        if u1 < u0 or v1 < v0:
+            continue  # outside the image
+        patch = np.zeros(((v1 - v0 + 1) * s, (u1 - u0 + 1) * s), dtype=np.float32)
+        # camera px -> patch px: the centre of high-res pixel i is at (i + 0.5) / s - 0.5 + u0
+        hi = (px - [u0, v0] + 0.5) * s - 0.5
         cv2.fillPoly(
-            canvas,
+            patch,
             [np.round(hi * (1 << shift)).astype(np.int32)],
-            FOREGROUND,
+            1.0,
             lineType=cv2.LINE_8,
             shift=shift,
         )
-    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
+        cover = cv2.resize(patch, (u1 - u0 + 1, v1 - v0 + 1), interpolation=cv2.INTER_AREA)
+        region = image[v0 : v1 + 1, u0 : u1 + 1]
+        np.maximum(region, BACKGROUND + (FOREGROUND - BACKGROUND) * cover, out=region)
     image = image + rng.normal(0.0, noise_grey, image.shape)
     return np.clip(np.round(image), 0, 255).astype(np.uint8)
 
