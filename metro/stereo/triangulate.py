@@ -89,19 +89,26 @@ def triangulate_linear(projections: np.ndarray, ideal_px: np.ndarray) -> np.ndar
 
 
 def observed_jacobian(camera: DLTCamera, world_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Projected (distorted) px (n, 2) and d(px)/d(world mm) (n, 2, 3) for one camera."""
+    """Projected (distorted) px (n, 2) and d(px)/d(world mm) (n, 2, 3) for one camera.
+
+    ``d px / d X = K2 D (R[:2] - xn R[2]) / z`` with ``D`` the distortion Jacobian, multiplied
+    out elementwise: batched matmuls of tiny matrices cost several times the arithmetic.
+    """
     R, t = camera.Rt
     cam = world_mm @ R.T + t
-    z = cam[:, 2]
-    xn = cam[:, :2] / z[:, None]
-    dxn_dcam = np.zeros((len(z), 2, 3))
-    dxn_dcam[:, 0, 0] = dxn_dcam[:, 1, 1] = 1 / z
-    dxn_dcam[:, :, 2] = -xn / z[:, None]
+    z = cam[:, 2:3]
+    xn = cam[:, :2] / z
     K = camera.camera_matrix
-    K2 = K[:2, :2]
     xd = distort(xn, camera.distortion)
-    px = xd @ K2.T + K[:2, 2]
-    jac = K2 @ distort_jacobian(xn, camera.distortion) @ dxn_dcam @ R
+    px = np.column_stack([K[0, 0] * xd[:, 0] + K[0, 1] * xd[:, 1] + K[0, 2], K[1, 1] * xd[:, 1] + K[1, 2]])
+    dx = (R[0] - xn[:, 0:1] * R[2]) / z  # d xn / d X, (n, 3)
+    dy = (R[1] - xn[:, 1:2] * R[2]) / z
+    D = distort_jacobian(xn, camera.distortion)
+    jac = np.empty((len(z), 2, 3))
+    dxd = D[:, 0, 0:1] * dx + D[:, 0, 1:2] * dy  # d xd / d X
+    dyd = D[:, 1, 0:1] * dx + D[:, 1, 1:2] * dy
+    jac[:, 0, :] = K[0, 0] * dxd + K[0, 1] * dyd
+    jac[:, 1, :] = K[1, 1] * dyd
     return px, jac
 
 
@@ -193,6 +200,9 @@ def _match(image_points: Sequence[PointSet], names: Sequence[str], allow_unmatch
         )
     rows = []
     for p in image_points:
+        if p.ids == ids:  # the common case: every file lists the same ids in the same order
+            rows.append(np.arange(len(ids)))
+            continue
         index = p.index()  # once per camera: a lookup per id must not rebuild it
         rows.append(np.fromiter((index[i] for i in ids), dtype=np.intp, count=len(ids)))
     return ids, rows, dropped
