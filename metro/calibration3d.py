@@ -16,7 +16,7 @@ from metro.errors import DegenerateInputError, InputError
 from metro.frames import transform_to_dict
 from metro.metrology.deviation import Verification, verify_points
 from metro.points import PointSet, match_ids
-from metro.solvers.dlt import DLTCamera
+from metro.solvers.dlt import DLTCamera, check_in_image
 from metro.stereo.length import ALIGNMENTS, LengthErrors, align_rigid, length_errors
 from metro.stereo.triangulate import Triangulation, triangulate
 
@@ -90,6 +90,12 @@ def calibrate_dlt(
     """
     if image.dim != 2:
         raise InputError(f"image points must be (u, v), got {image.dim} columns", path=image.source)
+    if len(set(image.ids)) != len(image.ids):
+        raise InputError(
+            "an id occurs more than once: a DLT is fitted to one view of one camera "
+            "(split the file by its view/camera columns)",
+            path=image.source,
+        )
     match = match_ids(image, reference, allow_unmatched)
     roles = _roles(reference, match.reference_idx)
     control = roles == "control"
@@ -103,6 +109,9 @@ def calibrate_dlt(
     world = reference.xyz[match.reference_idx]
     px = image.xyz[match.image_idx]
     try:
+        check_in_image(
+            px, image_size, match.ids, "image points"
+        )  # check points too, not only fitted
         model = DLTCamera.fit(
             px[control], world[control], image_size, refine=refine, k3=k3, ids=tuple(ids[control])
         )

@@ -437,3 +437,43 @@ def test_verify_against_the_cad_mesh(files, tmp_path):
         files["cmm"],
     )
     assert r.exit_code == 1 and "not a mesh file" in r.stderr
+
+
+def test_check_point_outside_the_image_and_repeated_ids_are_refused(files, tmp_path, cell):
+    obs = observe(cell, np.random.default_rng(1))[0]
+    ids = np.array(cell.ids)
+    check = int(np.flatnonzero(cell.role_mask("check"))[0])
+    bad = obs.copy()
+    bad[check] = (-3.0, 100.0)
+    img = write_ids(tmp_path / "bad.csv", cell, ids, bad)
+    r = run(
+        "calibrate",
+        "dlt",
+        "--image-points",
+        img,
+        "--reference",
+        files["cmm"],
+        "-o",
+        tmp_path / "m.json",
+    )
+    assert r.exit_code == 1 and f"id '{ids[check]}'" in r.stderr and "bad.csv" in r.stderr
+    two_views = tmp_path / "views.csv"
+    two_views.write_text(
+        "# image_size: 1920x1080\nid,u,v,view\n"
+        + "".join(
+            f"{i},{u!r},{v!r},{view}\n"
+            for view in ("a", "b")
+            for i, (u, v) in zip(ids, obs.tolist(), strict=True)
+        )
+    )
+    r = run(
+        "calibrate",
+        "dlt",
+        "--image-points",
+        two_views,
+        "--reference",
+        files["cmm"],
+        "-o",
+        tmp_path / "m.json",
+    )
+    assert r.exit_code == 1 and "one view of one camera" in r.stderr
