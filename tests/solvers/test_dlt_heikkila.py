@@ -88,3 +88,31 @@ def test_refinement_reaches_opencv_rms(data3d, k3):
         f"heikkila k3={k3}: linear {linear.fit_info.residual_rms:.5f} px, refined {ours:.6f} px, "
         f"OpenCV {cv_rms:.6f} px"
     )
+
+
+@pytest.mark.parametrize("k3", [False, True])
+def test_parameter_std_equals_opencv_std_deviations(data3d, k3):
+    image_px, world_mm = data3d
+    linear = DLTCamera.fit(image_px, world_mm, IMAGE_SIZE)
+    refined = DLTCamera.fit(image_px, world_mm, IMAGE_SIZE, refine="distortion", k3=k3)
+    K0 = linear.camera_matrix.copy()
+    K0[0, 1] = 0.0
+    flags = cv2.CALIB_USE_INTRINSIC_GUESS | (0 if k3 else cv2.CALIB_FIX_K3)
+    _, _, _, _, _, std_intr, std_extr, _ = cv2.calibrateCameraExtended(
+        [world_mm.astype(np.float32)],
+        [image_px.astype(np.float32)],
+        IMAGE_SIZE,
+        K0,
+        np.zeros(5),
+        flags=flags,
+    )
+    n_dist = 5 if k3 else 4
+    ours = np.array(refined.fit_info.extra["param_std"])
+    opencv = np.concatenate(
+        [std_intr.ravel()[: 4 + n_dist], std_extr.ravel()]
+    )  # fx fy cx cy k.. p.. r t
+    # OpenCV orders k1 k2 p1 p2 k3 like metro; rotation-vector and translation std follow.
+    np.testing.assert_allclose(ours, opencv, rtol=1e-3)
+    # Negative twin: (J^T J)^-1 without the a-posteriori variance is far from OpenCV's.
+    unscaled = ours / refined.fit_info.extra["sigma0_px"]
+    assert not np.allclose(unscaled, opencv, rtol=1e-3)
