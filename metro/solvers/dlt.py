@@ -337,6 +337,21 @@ class DLTCamera(Model):
             NaN, mismatched lengths, points outside the image or on both sides of the camera.
         FitError
             Mirrored projection, or refinement that does not converge.
+
+        Examples
+        --------
+        A camera 1000 mm above the origin looking down (f = 800 px), eight corners of a box:
+
+        >>> world = np.array([[x, y, z] for x in (-100, 100) for y in (-80, 80) for z in (0, 50)], float)
+        >>> cam = (world - [0, 0, 1000]) * [1, -1, -1]  # half a turn about x: y and z flip
+        >>> px = 800 * cam[:, :2] / cam[:, 2:] + [320, 240]
+        >>> m = DLTCamera.fit(px, world, (640, 480))
+        >>> np.round(m.camera_matrix, 6) + 0.0
+        array([[800.,   0., 320.],
+               [  0., 800., 240.],
+               [  0.,   0.,   1.]])
+        >>> np.round(m.centre_mm, 6) + 0.0
+        array([   0.,    0., 1000.])
         """
         if refine not in REFINE_CHOICES:
             raise InputError(f"refine must be one of {REFINE_CHOICES}, got {refine!r}")
