@@ -77,10 +77,12 @@ def main() -> None:
         "(ids, checks, reprojection, covariance)"
     )
     print(
-        f"  cv2 is {t_cv / t_metro:.2f}x metro's vectorised time; loop / metro = {t_loop / t_metro:.0f}x"
+        f"  cv2 is {t_cv / t_metro:.2f}x metro's vectorised time; "
+        f"loop / metro = {t_loop / t_metro:.0f}x"
     )
     print(
-        f"  agreement metro vs cv2: median {np.median(diff) * 1e3:.3f} um, max {diff.max() * 1e3:.3f} um "
+        f"  agreement metro vs cv2: median {np.median(diff) * 1e3:.3f} um, "
+        f"max {diff.max() * 1e3:.3f} um "
         "(different linear estimators on noisy points)"
     )
 

@@ -1,4 +1,4 @@
-"""``metro calibrate dlt``, ``metro calibrate stereo``, ``metro triangulate`` and 3-D ``metro verify``."""
+"""3-D commands: ``calibrate dlt``, ``calibrate stereo``, ``triangulate``, 3-D ``verify``."""
 
 from __future__ import annotations
 
@@ -295,8 +295,9 @@ def verify_cameras(
     surface = result.surface_summary()
     if surface is not None:
         typer.echo(
-            f"distance to the CAD surface ({cad.name}), n = {surface['n']}: mean {surface['mean']:+.4f}, "
-            f"RMS {surface['rms']:.4f}, max + {surface['max_pos']:.4f}, max - {surface['max_neg']:+.4f} mm"
+            f"distance to the CAD surface ({cad.name}), n = {surface['n']}: "
+            f"mean {surface['mean']:+.4f}, RMS {surface['rms']:.4f}, "
+            f"max + {surface['max_pos']:.4f}, max - {surface['max_neg']:+.4f} mm"
         )
     if output is not None:
         write_json_atomic(
@@ -429,6 +430,7 @@ def print_stereo_demo(summary: dict, folder) -> None:
         rows,
     )
     typer.echo(
-        f"noise floor of this cell (pixel noise propagated): {summary['noise_floor_rms_mm']:.4f} mm RMS"
+        "noise floor of this cell (pixel noise propagated): "
+        f"{summary['noise_floor_rms_mm']:.4f} mm RMS"
     )
     typer.echo(f"wrote {folder}/ (cell/, models/, verification/, summary.json)")

@@ -51,7 +51,7 @@ def read_mesh_mm(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_mesh(path: str | Path, vertices_mm: np.ndarray, triangles: np.ndarray) -> Path:
-    """Write a binary STL / PLY mesh (open3d's ASCII output keeps 6 digits); normals from the winding."""
+    """Write a binary STL / PLY mesh (open3d's ASCII keeps 6 digits); normals from the winding."""
     o3d = _open3d()
     mesh = o3d.geometry.TriangleMesh(
         o3d.utility.Vector3dVector(np.asarray(vertices_mm, dtype=np.float64)),

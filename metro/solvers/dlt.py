@@ -342,7 +342,8 @@ class DLTCamera(Model):
         --------
         A camera 1000 mm above the origin looking down (f = 800 px), eight corners of a box:
 
-        >>> world = np.array([[x, y, z] for x in (-100, 100) for y in (-80, 80) for z in (0, 50)], float)
+        >>> corners = [(x, y, z) for x in (-100, 100) for y in (-80, 80) for z in (0, 50)]
+        >>> world = np.array(corners, dtype=float)
         >>> cam = (world - [0, 0, 1000]) * [1, -1, -1]  # half a turn about x: y and z flip
         >>> px = 800 * cam[:, :2] / cam[:, 2:] + [320, 240]
         >>> m = DLTCamera.fit(px, world, (640, 480))

@@ -38,7 +38,7 @@ def parse_chessboard(spec: str) -> tuple[int, int, float]:
 
 
 def board_points_mm(pattern: tuple[int, int], square_mm: float) -> np.ndarray:
-    """Inner-corner positions (cols*rows, 3) mm on the board plane z = 0, OpenCV's row-major order."""
+    """Inner-corner positions (cols*rows, 3) mm on the board plane z = 0, OpenCV's order."""
     cols, rows = pattern
     grid = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square_mm
     return np.column_stack([grid, np.zeros(len(grid))])
@@ -163,7 +163,7 @@ def stereo_calibrate_points(
         residual_max=float(np.max(per_view)),
         residual_unit="px",
         extra={
-            "method": "cv2.stereoCalibrateExtended (CALIB_USE_INTRINSIC_GUESS after calibrateCamera)",
+            "method": "cv2.stereoCalibrateExtended (USE_INTRINSIC_GUESS after calibrateCamera)",
             "pairs": n,
             "residual_max_is": "largest per-view RMS (OpenCV gives no per-point residuals)",
             "condition_number_is": "not computed (OpenCV does not report it)",
@@ -203,7 +203,8 @@ def stereo_calibrate_images(
     """
     if len(left_images) != len(right_images):
         raise InputError(
-            f"{len(left_images)} left images for {len(right_images)} right images: give them in pairs"
+            f"{len(left_images)} left images for {len(right_images)} right images: "
+            "give them in pairs"
         )
     names = list(names) if names is not None else [f"pair {k}" for k in range(len(left_images))]
     obj = board_points_mm(pattern, square_mm)
@@ -215,12 +216,14 @@ def stereo_calibrate_images(
             left_size, right_size = sizes
         elif sizes != (left_size, right_size):
             raise InputError(
-                f"{names[k]}: image sizes {sizes} differ from the first pair's {(left_size, right_size)}"
+                f"{names[k]}: image sizes {sizes} differ from the first pair's "
+                f"{(left_size, right_size)}"
             )
         cl, cr = detect_chessboard(lg, pattern), detect_chessboard(rg, pattern)
         if cl is None or cr is None:
             notes.append(
-                f"{names[k]}: board not found in {'both images' if cl is None and cr is None else 'one image'}, left out"
+                f"{names[k]}: board not found in "
+                f"{'both images' if cl is None and cr is None else 'one image'}, left out"
             )
             continue
         used.append(k)

@@ -87,7 +87,8 @@ class LengthErrors:
     def to_dict(self) -> dict:
         limit = None if self.mpe is None else mpe_mm(self.length_mm, *self.mpe)
         return {
-            "definition": "dL = measured distance - CMM distance (VDI/VDE 2634-1 style), MPE = A + L/K",
+            "definition": "dL = measured distance - CMM distance (VDI/VDE 2634-1 style); "
+            "MPE = A + L/K",
             "mpe": None if self.mpe is None else {"A_mm": self.mpe[0], "K": self.mpe[1]},
             "verdict": self.verdict,
             "summary": self.summary(),
@@ -129,7 +130,8 @@ def length_errors(
 
     Examples
     --------
-    >>> e = length_errors(["a", "b"], [[0, 0, 0], [100.1, 0, 0]], [[0, 0, 0], [100, 0, 0]], mpe=(0.05, 1000))
+    >>> measured, cmm = [[0, 0, 0], [100.1, 0, 0]], [[0, 0, 0], [100, 0, 0]]
+    >>> e = length_errors(["a", "b"], measured, cmm, mpe=(0.05, 1000))
     >>> round(float(e.error_mm[0]), 6), e.verdict
     (0.1, 'pass')
     """

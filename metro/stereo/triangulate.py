@@ -49,7 +49,7 @@ def inv_sym3(M: np.ndarray) -> np.ndarray:
 
 
 def depth_normalised(P: np.ndarray) -> np.ndarray:
-    """``P`` scaled so that ``||P[2, :3]|| == 1`` and ``det P[:, :3] > 0``: ``P[2] @ X~`` is depth, mm."""
+    """``P`` scaled to ``||P[2, :3]|| == 1``, ``det P[:, :3] > 0``: ``P[2] @ X~`` is depth, mm."""
     P = np.asarray(P, dtype=np.float64)
     P = P / np.linalg.norm(P[2, :3])
     return -P if np.linalg.det(P[:, :3]) < 0 else P
@@ -100,7 +100,9 @@ def observed_jacobian(camera: DLTCamera, world_mm: np.ndarray) -> tuple[np.ndarr
     xn = cam[:, :2] / z
     K = camera.camera_matrix
     xd = distort(xn, camera.distortion)
-    px = np.column_stack([K[0, 0] * xd[:, 0] + K[0, 1] * xd[:, 1] + K[0, 2], K[1, 1] * xd[:, 1] + K[1, 2]])
+    px = np.column_stack(
+        [K[0, 0] * xd[:, 0] + K[0, 1] * xd[:, 1] + K[0, 2], K[1, 1] * xd[:, 1] + K[1, 2]]
+    )
     dx = (R[0] - xn[:, 0:1] * R[2]) / z  # d xn / d X, (n, 3)
     dy = (R[1] - xn[:, 1:2] * R[2]) / z
     D = distort_jacobian(xn, camera.distortion)
@@ -190,12 +192,14 @@ def _match(image_points: Sequence[PointSet], names: Sequence[str], allow_unmatch
         raise InputError("the cameras have no point id in common: nothing to triangulate")
     if dropped and not allow_unmatched:
         detail = "; ".join(
-            f"camera {name!r} lacks {', '.join(repr(i) for i in miss[:5])}{' ...' if len(miss) > 5 else ''}"
+            f"camera {name!r} lacks {', '.join(repr(i) for i in miss[:5])}"
+            + (" ..." if len(miss) > 5 else "")
             for name, miss in missing.items()
             if miss
         )
         raise InputError(
-            f"point ids do not match across cameras ({len(dropped)} id(s) not seen by every camera): "
+            f"point ids do not match across cameras ({len(dropped)} id(s) not seen by every "
+            "camera): "
             f"{detail} (use --allow-unmatched to triangulate the common ids)"
         )
     rows = []
@@ -289,7 +293,8 @@ def triangulate(
             first = int(np.flatnonzero(depth <= 0)[0])
             raise InputError(
                 f"{int(np.sum(depth <= 0))} point(s) triangulate behind camera {name!r}, first "
-                f"{ids[first]!r} (depth {depth[first]:.4g} mm): mismatched ids or a wrong camera model?"
+                f"{ids[first]!r} (depth {depth[first]:.4g} mm): mismatched ids or a wrong "
+                "camera model?"
             )
     if method == "optimal":
         X = _gauss_newton(cameras, observed, X)

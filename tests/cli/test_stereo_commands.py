@@ -1,4 +1,4 @@
-"""The 3-D CLI: calibrate dlt, triangulate, verify with camera models, calibrate stereo; bad input."""
+"""The 3-D CLI: calibrate dlt, triangulate, verify with cameras, calibrate stereo; bad input."""
 
 import csv
 import json
@@ -240,7 +240,9 @@ def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
     elif case == "no_size":
         img = tmp_path / "nosize.csv"
         img.write_text(
-            "\n".join(l for l in files["left"].read_text().splitlines() if "image_size" not in l)
+            "\n".join(
+                row for row in files["left"].read_text().splitlines() if "image_size" not in row
+            )
         )
     if case in ("ids", "behind", "one_camera"):
         left, _ = calibrate(files, tmp_path, "left", "none")

@@ -11,7 +11,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_committed_cmm_file_is_what_the_code_generates():
-    # Regenerate with: python -c "from metro.sim.stereo_cell import *; open(CMM_FILE,'w').write(cmm_csv_text())"
+    # Regenerate with:
+    # python -c "from metro.sim.stereo_cell import *; open(CMM_FILE,'w').write(cmm_csv_text())"
     assert (REPO / CMM_FILE).read_text() == cmm_csv_text()
 
 

@@ -71,7 +71,8 @@ def test_all_pairs_detected_and_epipolar_geometry_holds(stereo):
     assert s["rms_px"] < 0.3  # OpenCV's own stereo RMS on these pairs
     assert s["epipolar_rms_px"] < 0.3
     print(
-        f"bouguet stereo: RMS {s['rms_px']:.4f} px, baseline {s['baseline_mm']:.3f} mm, epipolar RMS "
+        f"bouguet stereo: RMS {s['rms_px']:.4f} px, baseline {s['baseline_mm']:.3f} mm, "
+        "epipolar RMS "
         f"{s['epipolar_rms_px']:.4f} px, max {s['epipolar_max_px']:.4f} px"
     )
 
@@ -124,7 +125,8 @@ def test_triangulated_square_size_is_30_mm(stereo, method):
     err = square_errors(stereo.left, stereo.right, stereo, method)
     mean, rms, worst = float(err.mean()), float(np.sqrt(np.mean(err**2))), float(np.abs(err).max())
     print(
-        f"bouguet square size ({method}, {len(err)} squares): mean error {mean:+.4f} mm, RMS {rms:.4f} mm, "
+        f"bouguet square size ({method}, {len(err)} squares): mean error {mean:+.4f} mm, "
+        f"RMS {rms:.4f} mm, "
         f"max |error| {worst:.4f} mm"
     )
     assert abs(mean) < MAX_ABS_MEAN_ERROR_MM
@@ -145,9 +147,13 @@ def test_pairs_without_the_board_are_left_out_and_too_few_refused():
 
     folder = shared_data("opencv-stereo-bouguet")
     left = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("left*.jpg"))[:4]]
-    right = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("right*.jpg"))[:4]]
+    right = [
+        cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("right*.jpg"))[:4]
+    ]
     left[1] = np.full_like(left[1], 128)  # no board in this view
     calib = stereo_calibrate_images(left, right, PATTERN, SQUARE_MM, names=["a", "b", "c", "d"])
-    assert calib.pairs_used == (0, 2, 3) and calib.notes == ("b: board not found in one image, left out",)
+    assert calib.pairs_used == (0, 2, 3) and calib.notes == (
+        "b: board not found in one image, left out",
+    )
     with pytest.raises(DegenerateInputError, match=">= 3 board pairs, got 2"):
         stereo_calibrate_images(left[:3], right[:3], PATTERN, SQUARE_MM)
