@@ -157,3 +157,41 @@ def test_pairs_without_the_board_are_left_out_and_too_few_refused():
     )
     with pytest.raises(DegenerateInputError, match=">= 3 board pairs, got 2"):
         stereo_calibrate_images(left[:3], right[:3], PATTERN, SQUARE_MM)
+
+
+def normalised_square_errors(left, right, calib):
+    """Square-size errors divided by their propagated standard deviation (independent corners).
+
+    The corner noise per coordinate is taken as the stereo RMS / sqrt(2) (OpenCV's RMS is of
+    the 2-D reprojection distance).
+    """
+    ids = [str(k) for k in range(PATTERN[0] * PATTERN[1])]
+    sigma_px = calib.rms_px / np.sqrt(2)
+    out = []
+    for cl, cr in zip(calib.left_corners, calib.right_corners, strict=True):
+        tri = triangulate([left, right], [PointSet(ids, cl), PointSet(ids, cr)], sigma_px=sigma_px)
+        X = tri.xyz_mm.reshape(PATTERN[1], PATTERN[0], 3)
+        C = tri.covariance_mm2.reshape(PATTERN[1], PATTERN[0], 3, 3)
+        for axis in (0, 1):
+            d = np.diff(X, axis=axis)
+            n = d / np.linalg.norm(d, axis=2, keepdims=True)
+            Cab = (C[1:] + C[:-1]) if axis == 0 else (C[:, 1:] + C[:, :-1])
+            var = np.einsum("...i,...ij,...j->...", n, Cab, n)
+            out.append(((np.linalg.norm(d, axis=2) - SQUARE_MM) / np.sqrt(var)).ravel())
+    return np.concatenate(out)
+
+
+def test_square_size_errors_are_within_the_propagated_noise(stereo):
+    z = normalised_square_errors(stereo.left, stereo.right, stereo)
+    print(
+        f"bouguet square errors / propagated sigma: RMS {np.sqrt(np.mean(z**2)):.3f}, "
+        f"max {np.abs(z).max():.2f}"
+    )
+    # Errors no larger than the corner noise predicts (neighbouring corners' errors are
+    # correlated, so the RMS comes out below 1), and no square an outlier beyond 4 sigma.
+    assert np.sqrt(np.mean(z**2)) < 1.2 and np.abs(z).max() < 4.0
+    # Negative twin: the 2 %-long baseline puts the squares far outside their noise.
+    T_rl = stereo.right.T_camera_world
+    wrong_T = RigidTransform.from_components(1.02 * T_rl.translation, T_rl.rotation).inv()
+    wrong = dataclasses.replace(stereo.right, T_world_camera=wrong_T.as_matrix())
+    assert np.sqrt(np.mean(normalised_square_errors(stereo.left, wrong, stereo) ** 2)) > 1.2
