@@ -163,34 +163,76 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     return section_dict, verification_dict, model_dict
 
 
+REFINE_LABELS = {"none": "DLT (linear)", "distortion": "DLT + distortion"}
+
+
+def _lengths_contract(lengths) -> dict | None:
+    """LengthErrors in the results.json form (``docs/results-format.md``)."""
+    if lengths is None:
+        return None
+    d = lengths.to_dict()
+    return {
+        "definition": d["definition"], "mpe": d["mpe"], "verdict": d["verdict"],
+        "max_abs_dL_mm": d["summary"]["max_abs_mm"], "rms_dL_mm": d["summary"]["rms_mm"],
+        "failing_pairs": d["failing_pairs"],
+        "pairs": [{"a": p["ids"][0], "b": p["ids"][1], "L_mm": p["length_mm"], "dL_mm": p["error_mm"]}
+                  for p in d["pairs"]],
+    }
+
+
 def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
+    """Calibrate each camera (linear DLT, and refined as the cell file asks), triangulate the
+    check points, verify them per axis and by length error against the CMM."""
+    import shutil
+
     from metro.calibration3d import calibrate_dlt, image_size_of, verify_cameras
 
     st = config.stereo
     tolerance = st.tolerance_mm or config.tolerance_mm
     reference, _ = temperature_corrected(read_reference(st.reference), config)
-    cameras, image_sets, entries = [], [], []
-    for cam in st.cameras:
-        image = read_image_points(cam.image_points)
-        size = cam.image_size or image_size_of(image)
-        cal = calibrate_dlt(image, reference, size, refine=st.refine)
+    images = [read_image_points(cam.image_points) for cam in st.cameras]
+    names = [cam.name for cam in st.cameras]
+    comparison, certified = [], None
+    for refine in dict.fromkeys(["none", st.refine]):  # the dissertation's linear DLT, then ours
+        cals = [calibrate_dlt(image, reference, cam.image_size or image_size_of(image), refine=refine)
+                for cam, image in zip(st.cameras, images, strict=True)]
+        result = verify_cameras([c.model for c in cals], images, reference, tolerance_mm=tolerance,
+                                mpe=st.mpe, alignment=st.alignment, method=st.method,
+                                camera_names=names)
+        stats = result.verification.statistics
+        comparison.append({
+            "model": REFINE_LABELS[refine],
+            "check_rms_px": {n: c.check_rms_px for n, c in zip(names, cals, strict=True)},
+            "axis_rms_mm": {a: v["rms"] for a, v in stats["axes"].items()},
+            "check_rms_mm": stats["radial"]["rms"], "max_radial_mm": stats["radial"]["max"],
+            "length_max_abs_mm": None if result.lengths is None else float(np.abs(result.lengths.error_mm).max()),
+            "verdict": result.verification.verdict,
+            "length_verdict": None if result.lengths is None else result.lengths.verdict,
+        })
+        if refine == st.refine:
+            certified = (cals, result)
+    cals, result = certified
+    entries = []
+    for cam, cal, image in zip(st.cameras, cals, images, strict=True):
         name = f"models/{cam.name}.json"
-        save_model(out / name, cal.model, {**provenance, "camera": cam.name})
-        cameras.append(cal.model)
-        image_sets.append(image)
-        entries.append({"name": cam.name, "model_file": name,
-                        "rms_reprojection_px": cal.model.fit_info.residual_rms,
-                        "check_rms_px": cal.check_rms_px})
-    result = verify_cameras(cameras, image_sets, reference, tolerance_mm=tolerance, mpe=st.mpe,
-                            alignment=st.alignment, method=st.method,
-                            camera_names=[c.name for c in st.cameras])
+        save_model(out / name, cal.model, {**provenance, "camera": cam.name,
+                                            "calibration": cal.summary()})
+        entry = {"name": cam.name, "model_file": name,
+                 "rms_reprojection_px": cal.model.fit_info.residual_rms,
+                 "check_rms_px": cal.check_rms_px,
+                 "image_size": [int(x) for x in cal.model.image_size],
+                 "points": [{"id": pid, "u": float(u), "v": float(v)} for pid, (u, v) in zip(image.ids, image.xyz, strict=True)]}
+        if cam.image is not None:
+            (out / "images").mkdir(exist_ok=True)
+            target = out / "images" / f"{cam.name}{cam.image.suffix}"
+            shutil.copyfile(cam.image, target)
+            entry["image"] = f"images/{target.name}"
+        entries.append(entry)
     verification_dict = result.verification.to_dict()
     write_text_atomic(out / "verification" / "stereo.json", to_json_text(verification_dict))
-    lengths = None
-    if result.lengths is not None:
-        lengths = result.lengths.to_dict()
-    return {"cameras": entries, "alignment": result.alignment, "verification": verification_dict,
-            "lengths": lengths, "notes": list(result.notes)}
+    return {"cameras": entries, "alignment": result.alignment, "method": st.method,
+            "refine": st.refine, "comparison": comparison, "verification": verification_dict,
+            "lengths": _lengths_contract(result.lengths), "notes": list(result.notes)}
 
 
 def _relative(path: Path, folder: Path) -> str:

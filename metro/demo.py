@@ -44,10 +44,39 @@ def write_cell_files(cell, folder: Path) -> dict[str, Path]:
     return paths
 
 
-def write_demo_cell(folder: Path, seed: int = DEMO_SEED) -> Path:
-    """Simulate the demo cell and write its files and cell file into ``folder``; returns the cell file."""
+STEREO_TOLERANCE_MM = 0.25
+STEREO_MPE = (0.2, 1000.0)  # length MPE 0.2 mm + L/1000, above the noise of short pairs
+
+
+def write_demo_cell(folder: Path, seed: int = DEMO_SEED, stereo: bool = True) -> Path:
+    """Simulate the demo cell and write its files and cell file into ``folder``; returns the cell file.
+
+    The 2-D part is the dissertation-like plate cell; with ``stereo`` the 3-D part is the
+    simulated stereo cell (stepped part, two cameras), its files in ``folder/stereo``.
+    """
     cell = simulate_plane_cell(PlaneCellSpec(), np.random.default_rng(seed))
     write_cell_files(cell, folder)
+    stereo_text, stereo_floor = "", None
+    if stereo:
+        from metro.demo3d import noise_floor_rms_mm, write_stereo_cell_files
+        from metro.sim.stereo_cell import stereo_cell
+
+        scell = stereo_cell()
+        write_stereo_cell_files(scell, folder / "stereo", np.random.default_rng(seed + 1))
+        stereo_floor = noise_floor_rms_mm(scell)
+        cams = "".join(
+            f'\n[[stereo.cameras]]\nname = "{c.name}"\nimage_points = "stereo/{c.name}.csv"\n'
+            f'image = "stereo/{c.name}.png"\nimage_size = [{c.image_size[0]}, {c.image_size[1]}]\n'
+            for c in scell.cameras)
+        stereo_text = f'''
+[stereo]
+# two cameras over a stepped part (targets on 4 heights) measured on a CMM
+reference = "stereo/reference.csv"
+refine = "distortion"
+method = "linear"
+tolerance_mm = {STEREO_TOLERANCE_MM}
+mpe = {{ A_mm = {STEREO_MPE[0]}, K = {STEREO_MPE[1]:g} }}
+{cams}'''
     spec = cell.spec
     models = ", ".join(f'"{m}"' for m in DEMO_MODELS)
     text = f'''# metro cell file for the simulated demo cell (written by `metro demo`)
@@ -72,6 +101,7 @@ temperature_C = 20.0
 simulation_seed = {seed}
 simulated_pixel_noise_px = {spec.pixel_noise_px}
 simulated_noise_floor_rms_mm = {cell.noise_floor_rms_mm()!r}
+{"" if stereo_floor is None else f"simulated_stereo_noise_floor_rms_mm = {stereo_floor!r}"}
 
 [reference]
 file = "reference.csv"
@@ -80,7 +110,7 @@ file = "reference.csv"
 image_points = "image_points.csv"
 compare = [{models}]
 certify = "auto"
-
+{stereo_text}
 [verification]
 tolerance_mm = {DEMO_TOLERANCE_MM}
 decision_rule = "simple"

@@ -29,6 +29,18 @@ def _summarise(results: dict, out: Path) -> None:
                    f"deviations {min(U):.4f} .. {max(U):.4f} mm (image noise {u['pixel_sigma_px']:.3f} px, "
                    f"{u['pixel_sigma_source']})")
     if stereo is not None:
+        rows = []
+        for r in stereo["comparison"]:
+            ax = r["axis_rms_mm"]
+            dl = "-" if r["length_max_abs_mm"] is None else f"{r['length_max_abs_mm']:.4f}"
+            rows.append([r["model"], " / ".join(f"{v:.3f}" for v in r["check_rms_px"].values()),
+                         f"{ax['x']:.4f}", f"{ax['y']:.4f}", f"{ax['z']:.4f}", f"{r['check_rms_mm']:.4f}",
+                         f"{r['max_radial_mm']:.4f}", dl,
+                         f"{r['verdict'].upper()} / {str(r['length_verdict']).upper()}"])
+        cams = " / ".join(c["name"] for c in stereo["cameras"])
+        print_table(f"3-D: cameras calibrated, check points triangulated ({stereo['method']}) (mm)",
+                    ["model", f"check px {cams}", "rms X", "rms Y", "rms Z", "rms 3-D", "max",
+                     "max |dL|", "verdict / lengths"], rows)
         s = stereo["verification"]["statistics"]
         rows = [[a, f"{v['mean']:+.4f}", f"{v['std']:.4f}", f"{v['rms']:.4f}", f"{v['max_pos']:+.4f}",
                  f"{v['max_neg']:+.4f}"] for a, v in s["axes"].items()]
@@ -123,21 +135,18 @@ def demo(
     from metro.io.output import OutputDir, check_writable
 
     check_writable(output, force)
-    from metro.demo3d import run_stereo_demo
-
     with OutputDir(output, force) as tmp:
         cell_file = write_demo_cell(tmp / "cell", seed)
         results = run_certify(cell_file, tmp / "results", force=False,
                               cell_folder_label=str(output / "cell"))
-        stereo_summary = run_stereo_demo(tmp / "stereo", seed=seed)
     meta = results["cell"]["metadata"]
     typer.echo(f"Simulated cell: {results['cell']['description']}; "
                f"{meta['simulated_pixel_noise_px']} px image noise.")
     _summarise(results, output / "results")
-    typer.echo(f"noise floor of this cell (from its simulated noise): "
+    typer.echo(f"noise floor of the 2-D cell (from its simulated noise): "
                f"{meta['simulated_noise_floor_rms_mm']:.4f} mm RMS")
+    if "simulated_stereo_noise_floor_rms_mm" in meta:
+        typer.echo(f"noise floor of the 3-D cell (its pixel noise propagated): "
+                   f"{meta['simulated_stereo_noise_floor_rms_mm']:.4f} mm RMS")
     typer.echo(f"the cell's inputs are in {output}/cell/ (cell.toml, image_points.csv, reference.csv): "
                f"try `metro certify {output}/cell/cell.toml`")
-    from metro.cli.stereo import print_stereo_demo
-
-    print_stereo_demo(stereo_summary, output / "stereo")

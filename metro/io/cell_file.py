@@ -21,6 +21,7 @@ class CameraEntry:
     name: str
     image_points: Path
     image_size: tuple[int, int] | None = None
+    image: Path | None = None  # a picture of what the camera saw, for the recording
 
 
 @dataclass(frozen=True)
@@ -194,7 +195,11 @@ def load_cell(path: str | Path) -> CellConfig:
                 r.fail(f"[{where}] image_size", f"expected [width, height] in px, got {size!r}")
             entries.append(CameraEntry(name=r.get(cam, where, "name", str, f"cam{k}"),
                                        image_points=r.file(cam, where, "image_points"),
-                                       image_size=tuple(size) if size else None))
+                                       image_size=tuple(size) if size else None,
+                                       image=r.file(cam, where, "image", required=False)))
+        names = [e.name for e in entries]
+        if len(set(names)) != len(names):
+            r.fail("[stereo] cameras", f"camera names must differ, got {names}")
         mpe = r.get(st, "stereo", "mpe", dict)
         mpe_pair = None
         if mpe is not None:

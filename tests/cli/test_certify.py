@@ -98,10 +98,10 @@ def test_bad_cell_file(demo_cell, tmp_path, old, new, message):
 
 
 def test_bad_points_file_leaves_no_results(demo_cell, tmp_path):
+    import shutil
+
     folder = tmp_path / "cell"
-    folder.mkdir()
-    for f in demo_cell.parent.iterdir():
-        (folder / f.name).write_bytes(f.read_bytes())
+    shutil.copytree(demo_cell.parent, folder)
     (folder / "image_points.csv").write_text("id,u,v\nG00-00,1,oops\n")
     r = runner.invoke(app, ["certify", str(folder / "cell.toml"), "-o", str(tmp_path / "res")])
     assert r.exit_code == 1 and "image_points.csv, line 2" in r.stderr

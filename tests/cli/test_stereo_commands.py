@@ -324,26 +324,27 @@ def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
     assert r.exit_code == 1 and "COLSxROWS:SQUARE_MM" in r.stderr
 
 
-def test_stereo_demo_refined_dlt_reaches_the_noise_floor(tmp_path):
-    from metro.demo3d import run_stereo_demo
+def test_demo_stereo_refined_dlt_reaches_the_noise_floor(tmp_path):
+    from metro.certify import certify
+    from metro.demo import write_demo_cell
+    from metro.io.cell_file import load_cell
 
-    s = run_stereo_demo(tmp_path / "stereo")
-    rows = {r["refine"]: r for r in s["rows"]}
-    floor = s["noise_floor_rms_mm"]
+    config = load_cell(write_demo_cell(tmp_path / "cell"))
+    (tmp_path / "out").mkdir()
+    results = certify(config, tmp_path / "out").results
+    stereo = results["stereo"]
+    rows = {r["model"]: r for r in stereo["comparison"]}
+    floor = results["cell"]["metadata"]["simulated_stereo_noise_floor_rms_mm"]
+    refined, linear = rows["DLT + distortion"], rows["DLT (linear)"]
     # Refined cameras: check-point RMS within 1.2x of the pixel-noise floor, verdicts pass.
-    assert rows["distortion"]["check_rms_mm"] < 1.2 * floor
-    assert rows["distortion"]["verdict"] == rows["distortion"]["length_verdict"] == "pass"
+    assert refined["check_rms_mm"] < 1.2 * floor
+    assert refined["verdict"] == refined["length_verdict"] == "pass"
     # Negative twin: the linear DLT (no distortion) misses the same bound and fails.
-    assert rows["none"]["check_rms_mm"] > 1.2 * floor and rows["none"]["verdict"] == "fail"
-    for name in (
-        "cell/left.csv",
-        "cell/right.csv",
-        "cell/reference.csv",
-        "models/left_distortion.json",
-        "verification/distortion.json",
-        "summary.json",
-    ):
-        assert (tmp_path / "stereo" / name).is_file(), name
+    assert linear["check_rms_mm"] > 1.2 * floor and linear["verdict"] == "fail"
+    assert stereo["verification"]["statistics"]["radial"]["rms"] == refined["check_rms_mm"]
+    for name in ("models/left.json", "models/right.json", "verification/stereo.json",
+                 "images/left.png"):
+        assert (tmp_path / "out" / name).is_file(), name
 
 
 @pytest.mark.realdata
