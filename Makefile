@@ -6,18 +6,19 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-# Debian packages: chromium for the report's browser tests. Installed when missing (as root).
-DEBS := chromium fonts-dejavu-core
+# Debian packages: libusb for open3d (imported by the 3-D CAD checks), chromium for the report's
+# browser tests. Installed when missing (as root).
+DEBS := libusb-1.0-0 chromium fonts-dejavu-core
 
 .PHONY: demo test bench lint clean system-deps
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -e '.[dev,3d]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) system-deps
 	$(BIN)/metro demo --force
 
 system-deps:

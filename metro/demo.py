@@ -81,8 +81,8 @@ mpe = {{ A_mm = {STEREO_MPE[0]}, K = {STEREO_MPE[1]:g} }}
     models = ", ".join(f'"{m}"' for m in DEMO_MODELS)
     text = f'''# metro cell file for the simulated demo cell (written by `metro demo`)
 [cell]
-id = "SIM-CELL-2D"
-description = "Simulated dissertation-like cell: {spec.image_size[0]}x{spec.image_size[1]} camera {spec.height_mm:g} mm above a {spec.plane_size_mm[0]:g} x {spec.plane_size_mm[1]:g} mm plate, k1 = {spec.distortion[0]}"
+id = "SIM-CELL"
+description = "Simulated cell: 2-D like the dissertation's, {spec.image_size[0]}x{spec.image_size[1]} camera {spec.height_mm:g} mm above a {spec.plane_size_mm[0]:g} x {spec.plane_size_mm[1]:g} mm plate, k1 = {spec.distortion[0]}"
 operator = "metro demo"
 
 [artefact]

@@ -140,8 +140,8 @@ def demo(
         results = run_certify(cell_file, tmp / "results", force=False,
                               cell_folder_label=str(output / "cell"))
     meta = results["cell"]["metadata"]
-    typer.echo(f"Simulated cell: {results['cell']['description']}; "
-               f"{meta['simulated_pixel_noise_px']} px image noise.")
+    typer.echo(f"{results['cell']['description']}; {meta['simulated_pixel_noise_px']} px image "
+               "noise. 3-D: two cameras over a stepped part measured on a CMM.")
     _summarise(results, output / "results")
     typer.echo(f"noise floor of the 2-D cell (from its simulated noise): "
                f"{meta['simulated_noise_floor_rms_mm']:.4f} mm RMS")

@@ -19,8 +19,13 @@ def test_demo_certifies_the_simulated_cell(tmp_path):
     floor = results["cell"]["metadata"]["simulated_noise_floor_rms_mm"]
     assert rows["auto -> poly:3"]["check_rms_mm"] <= 1.15 * floor
     for name in ("cell/cell.toml", "cell/image_points.csv", "cell/reference.csv",
-                 "results/models/plane.json", "results/verification/plane.json"):
+                 "results/models/plane.json", "results/verification/plane.json",
+                 "results/report.html", "results/cell.rrd", "results/cell.transform.json"):
         assert (out / name).is_file(), name
+    assert results["stereo"]["verification"]["verdict"] == "pass"
+    report = (out / "results" / "report.html").read_text()
+    assert 'id="comparison"' in report and 'id="stereo-comparison"' in report
+    assert "DLT + distortion" in r.stdout and "lengths: max |dL|" in r.stdout
     # Twice without --force: refused, the first result kept.
     r = runner.invoke(app, ["demo", "-o", str(out)])
     assert r.exit_code == 1 and "--force" in r.stderr
