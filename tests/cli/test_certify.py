@@ -1,6 +1,7 @@
 """metro certify: the cell file, exit codes, decision rules, temperature, atomic results."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -106,3 +107,22 @@ def test_bad_points_file_leaves_no_results(demo_cell, tmp_path):
     r = runner.invoke(app, ["certify", str(folder / "cell.toml"), "-o", str(tmp_path / "res")])
     assert r.exit_code == 1 and "image_points.csv, line 2" in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cell"]
+
+
+def test_the_readme_cell_file_is_valid(demo_cell, tmp_path):
+    """The README's full example is a cell file load_cell accepts (run beside the demo's files)."""
+    import re
+
+    from metro.io.cell_file import load_cell
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", readme, re.S).group(1)
+    path = demo_cell.with_name("readme-example.toml")
+    path.write_text(block)
+    config = load_cell(path)
+    assert config.cell_id == "CELL-7" and config.stereo.mpe == (0.2, 1000.0)
+    assert [c.name for c in config.stereo.cameras] == ["left", "right"]
+    # Twin: the same example with a typo in a table name is refused.
+    path.write_text(block.replace("[uncertainty]", "[uncertanity]"))
+    with pytest.raises(Exception, match="unknown table"):
+        load_cell(path)
