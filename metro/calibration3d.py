@@ -193,6 +193,7 @@ def verify_cameras(
     camera_names: Sequence[str] | None = None,
     context: dict | None = None,
     cad: tuple[np.ndarray, np.ndarray] | None = None,
+    rule: str = "simple",
 ) -> CameraVerification:
     """Triangulate check points seen by every camera and compare them with the CMM.
 
@@ -213,6 +214,10 @@ def verify_cameras(
     cad : (vertices_mm, triangles), optional
         The artefact's CAD mesh in the world frame: the verified points' signed distances to its
         surface are reported too (needs open3d).
+    rule : {"simple", "guard-banded"}
+        Decision rule. Each point's U (k = 2) combines its triangulation covariance (from the
+        pixel noise; the cameras' own calibration uncertainty is not included) with the CMM
+        uncertainty of its reference point, along the worst direction.
     """
     if alignment not in ALIGNMENTS:
         raise InputError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
@@ -261,7 +266,14 @@ def verify_cameras(
             "rigid alignment: the triangulated points were best-fitted to the CMM points "
             "first, which hides any rigid-motion part of the error"
         )
-    verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx)
+    cov = tri.covariance_mm2[match.image_idx[keep]]
+    if reference.sigma is not None:
+        cov = cov + np.einsum("ni,ij->nij", reference.sigma[match.reference_idx[keep]] ** 2, np.eye(3))
+    U = 2.0 * np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
+    ctx["uncertainty"] = ("U (k = 2): triangulation covariance from the pixel noise plus the CMM "
+                          "uncertainty of the check point, worst direction")
+    verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx, rule=rule,
+                                 expanded_uncertainty_mm=U)
     lengths = length_errors(ids, xyz, ref, mpe=mpe) if len(ids) >= 2 else None
     surface = None
     if cad is not None:

@@ -198,7 +198,7 @@ def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
                 for cam, image in zip(st.cameras, images, strict=True)]
         result = verify_cameras([c.model for c in cals], images, reference, tolerance_mm=tolerance,
                                 mpe=st.mpe, alignment=st.alignment, method=st.method,
-                                camera_names=names)
+                                camera_names=names, rule=config.decision_rule)
         stats = result.verification.statistics
         comparison.append({
             "model": REFINE_LABELS[refine],

@@ -57,6 +57,10 @@ def test_guard_band_gives_conditional_zones(demo_cell, tmp_path):
     assert "conditional pass" in decisions and results["verdict"] == "conditional pass"
     assert r.exit_code == 0
     assert "guard-banded" in results["decision"]["statement"]
+    # The 3-D part is judged by the same rule, with U from the triangulation and the CMM.
+    stereo = results["stereo"]["verification"]
+    assert stereo["rule"] == "guard-banded"
+    assert all(p["U_mm"] > 0 and p["decision"] for p in stereo["points"])
 
 
 def test_temperature_correction_scales_the_reference(demo_cell, tmp_path):
