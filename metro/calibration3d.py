@@ -194,6 +194,7 @@ def verify_cameras(
     context: dict | None = None,
     cad: tuple[np.ndarray, np.ndarray] | None = None,
     rule: str = "simple",
+    covariance_by_id: dict[str, np.ndarray] | None = None,
 ) -> CameraVerification:
     """Triangulate check points seen by every camera and compare them with the CMM.
 
@@ -215,9 +216,12 @@ def verify_cameras(
         The artefact's CAD mesh in the world frame: the verified points' signed distances to its
         surface are reported too (needs open3d).
     rule : {"simple", "guard-banded"}
-        Decision rule. Each point's U (k = 2) combines its triangulation covariance (from the
-        pixel noise; the cameras' own calibration uncertainty is not included) with the CMM
-        uncertainty of its reference point, along the worst direction.
+        Decision rule. Each point's U (k = 2) combines the covariance of its measured position
+        with the CMM uncertainty of its reference point, along the worst direction.
+    covariance_by_id : dict, optional
+        Covariance (3, 3) mm^2 of each measured point, e.g. from :func:`monte_carlo_stereo`;
+        default: the triangulation's first-order covariance from the pixel noise alone (the
+        cameras' calibration uncertainty left out).
     """
     if alignment not in ALIGNMENTS:
         raise InputError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
@@ -266,12 +270,17 @@ def verify_cameras(
             "rigid alignment: the triangulated points were best-fitted to the CMM points "
             "first, which hides any rigid-motion part of the error"
         )
-    cov = tri.covariance_mm2[match.image_idx[keep]]
+    if covariance_by_id is not None:
+        cov = np.stack([covariance_by_id[pid] for pid in ids])
+        source = "Monte Carlo over calibration and triangulation"
+    else:
+        cov = tri.covariance_mm2[match.image_idx[keep]]
+        source = "triangulation covariance from the pixel noise"
     if reference.sigma is not None:
         cov = cov + np.einsum("ni,ij->nij", reference.sigma[match.reference_idx[keep]] ** 2, np.eye(3))
     U = 2.0 * np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
-    ctx["uncertainty"] = ("U (k = 2): triangulation covariance from the pixel noise plus the CMM "
-                          "uncertainty of the check point, worst direction")
+    ctx["uncertainty"] = (f"U (k = 2): {source} plus the CMM uncertainty of the check point, "
+                          "worst direction")
     verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx, rule=rule,
                                  expanded_uncertainty_mm=U)
     lengths = length_errors(ids, xyz, ref, mpe=mpe) if len(ids) >= 2 else None
@@ -288,3 +297,80 @@ def verify_cameras(
         notes=tuple(notes),
         surface_mm=surface,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class StereoUncertainty:
+    """Monte Carlo covariance of triangulated points: check points by id, and a grid (mm^2)."""
+
+    ids: tuple[str, ...]
+    covariance_mm2: np.ndarray  # (n, 3, 3), check points in ``ids`` order
+    grid_mm: np.ndarray  # (m, 3)
+    grid_covariance_mm2: np.ndarray  # (m, 3, 3)
+    trials: int
+    sigma_px: float
+
+    @staticmethod
+    def expanded(cov: np.ndarray, k: float = 2.0) -> np.ndarray:
+        """U = k * sqrt(largest eigenvalue): the worst direction, mm."""
+        return k * np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
+
+
+def monte_carlo_stereo(
+    images: Sequence[PointSet],
+    reference: PointSet,
+    image_sizes: Sequence[tuple[int, int]],
+    sigma_px: float,
+    rng: np.random.Generator,
+    trials: int = 200,
+    refine: str = "distortion",
+    method: str = "linear",
+    grid_mm=None,
+) -> StereoUncertainty:
+    """JCGM 101 Monte Carlo over the whole 3-D chain: recalibrate every camera, triangulate.
+
+    Each trial perturbs every camera's image points by ``sigma_px`` and the CMM points by their
+    ``u_x, u_y, u_z`` (one draw shared by all cameras: they were calibrated against the same
+    measurement), recalibrates each camera (:func:`calibrate_dlt`) and triangulates the check
+    points and the grid (whose image points are the nominal cameras' projections, perturbed
+    alike). The covariance over trials includes the cameras' calibration uncertainty, which the
+    triangulation's own first-order covariance leaves out.
+    """
+    if trials < 2:
+        raise InputError(f"Monte Carlo needs at least 2 trials, got {trials}")
+    names = [f"cam{k}" for k in range(len(images))]
+    nominal = [calibrate_dlt(im, reference, size, refine=refine).model
+               for im, size in zip(images, image_sizes, strict=True)]
+    roles = dict(zip(reference.ids, reference.roles or ("control",) * len(reference), strict=True))
+    seen = set.intersection(*(set(im.ids) for im in images))
+    check_ids = tuple(pid for pid in images[0].ids if pid in seen and roles.get(pid) == "check")
+    if not check_ids:
+        raise InputError("no check point is seen by every camera", path=reference.source)
+    grid = np.zeros((0, 3)) if grid_mm is None else np.asarray(grid_mm, dtype=float)
+    grid_ids = tuple(f"grid{k}" for k in range(len(grid)))
+    grid_px = [cam.project(grid) if len(grid) else np.zeros((0, 2)) for cam in nominal]
+    ref_sigma = np.zeros_like(reference.xyz) if reference.sigma is None else reference.sigma
+    out_check = np.empty((trials, len(check_ids), 3))
+    out_grid = np.empty((trials, len(grid), 3))
+    for t in range(trials):
+        ref_t = PointSet(ids=reference.ids, xyz=reference.xyz + rng.normal(size=ref_sigma.shape) * ref_sigma,
+                         roles=reference.roles, source=reference.source)
+        ims_t = [PointSet(ids=im.ids, xyz=im.xyz + rng.normal(0.0, sigma_px, im.xyz.shape), source=im.source)
+                 for im in images]
+        cams = [calibrate_dlt(im, ref_t, size, refine=refine).model
+                for im, size in zip(ims_t, image_sizes, strict=True)]
+        check_sets = [im.subset([im.index()[pid] for pid in check_ids]) for im in ims_t]
+        tri = triangulate(cams, check_sets, method=method, sigma_px=sigma_px, camera_names=names)
+        out_check[t] = tri.xyz_mm
+        if len(grid):
+            grid_sets = [PointSet(ids=grid_ids, xyz=px + rng.normal(0.0, sigma_px, px.shape))
+                         for px in grid_px]
+            out_grid[t] = triangulate(cams, grid_sets, method=method, sigma_px=sigma_px,
+                                      camera_names=names).xyz_mm
+
+    def cov(samples):
+        centred = samples - samples.mean(axis=0)
+        return np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
+
+    return StereoUncertainty(ids=check_ids, covariance_mm2=cov(out_check), grid_mm=grid,
+                             grid_covariance_mm2=cov(out_grid), trials=trials, sigma_px=sigma_px)

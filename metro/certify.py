@@ -29,6 +29,7 @@ from metro.solvers.plane import plane_fitter
 
 COVERAGE_K = 2.0
 GRID_SHAPE = (24, 16)  # uncertainty map: points along x, y of the work area
+GRID_3D_SHAPE = (6, 5, 4)  # uncertainty map of the volume: points along x, y, z
 
 
 @dataclass(frozen=True)
@@ -185,7 +186,7 @@ def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
     check points, verify them per axis and by length error against the CMM."""
     import shutil
 
-    from metro.calibration3d import calibrate_dlt, image_size_of, verify_cameras
+    from metro.calibration3d import calibrate_dlt, image_size_of, monte_carlo_stereo, verify_cameras
 
     st = config.stereo
     tolerance = st.tolerance_mm or config.tolerance_mm
@@ -212,6 +213,19 @@ def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
         if refine == st.refine:
             certified = (cals, result)
     cals, result = certified
+    # Monte Carlo over the whole chain (recalibration included), then judge with that U.
+    sigma_px = config.pixel_sigma_px or result.triangulation.sigma_px
+    ctrl = reference.with_role("control").xyz
+    lo, hi = ctrl.min(axis=0), ctrl.max(axis=0)
+    axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate(GRID_3D_SHAPE)]
+    grid = np.column_stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")])
+    mc = monte_carlo_stereo(images, reference, [c.model.image_size for c in cals], sigma_px,
+                            np.random.default_rng(config.seed), trials=config.trials_3d,
+                            refine=st.refine, method=st.method, grid_mm=grid)
+    result = verify_cameras([c.model for c in cals], images, reference, tolerance_mm=tolerance,
+                            mpe=st.mpe, alignment=st.alignment, method=st.method,
+                            camera_names=names, rule=config.decision_rule,
+                            covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)))
     entries = []
     for cam, cal, image in zip(st.cameras, cals, images, strict=True):
         name = f"models/{cam.name}.json"
@@ -230,8 +244,21 @@ def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
         entries.append(entry)
     verification_dict = result.verification.to_dict()
     write_text_atomic(out / "verification" / "stereo.json", to_json_text(verification_dict))
+    U_grid = mc.expanded(mc.grid_covariance_mm2, COVERAGE_K).reshape(GRID_3D_SHAPE)
+    uncertainty = {
+        "method": "Monte Carlo (JCGM 101): recalibration and triangulation", "trials": mc.trials,
+        "k": COVERAGE_K, "pixel_sigma_px": sigma_px, "seed": config.seed,
+        "points": [{"id": pid, "U_map_mm": float(u)}
+                   for pid, u in zip(mc.ids, mc.expanded(mc.covariance_mm2, COVERAGE_K), strict=True)],
+        "grid": {"x_mm": axes[0].tolist(), "y_mm": axes[1].tolist(), "z_mm": axes[2].tolist(),
+                 "U_mm": U_grid.tolist()},  # U_mm[ix][iy][iz]
+        "statement": ("U (k = 2) of a triangulated point: every trial perturbs the image points of "
+                      "all cameras and the CMM points, recalibrates the cameras and triangulates; "
+                      "a check deviation's U adds the CMM uncertainty of the check point."),
+    }
     return {"cameras": entries, "alignment": result.alignment, "method": st.method,
             "refine": st.refine, "comparison": comparison, "verification": verification_dict,
+            "uncertainty": uncertainty,
             "lengths": _lengths_contract(result.lengths), "notes": list(result.notes)}
 
 

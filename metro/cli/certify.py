@@ -47,6 +47,11 @@ def _summarise(results: dict, out: Path) -> None:
         rows.append(["radial", "-", "-", f"{s['radial']['rms']:.4f}", f"{s['radial']['max']:.4f}", ""])
         print_table(f"3-D: triangulated check points against the CMM, n = {s['n']} (mm)",
                     ["axis", "mean", "std", "rms", "max +", "max -"], rows)
+        u3 = stereo.get("uncertainty")
+        if u3:
+            U = [p["U_map_mm"] for p in u3["points"]]
+            typer.echo(f"uncertainty: {u3['method']}, {u3['trials']} trials, U (k = 2) of the "
+                       f"triangulated check points {min(U):.4f} .. {max(U):.4f} mm")
         lengths = stereo.get("lengths")
         if lengths:
             typer.echo(f"lengths: max |dL| {lengths['max_abs_dL_mm']:.4f} mm over "

@@ -57,6 +57,7 @@ class CellConfig:
     tolerance_mm: float
     decision_rule: str
     trials: int = 2000
+    trials_3d: int = 200
     seed: int = 0
     pixel_sigma_px: float | None = None
     alpha_per_K: float | None = None
@@ -236,6 +237,9 @@ def load_cell(path: str | Path) -> CellConfig:
     trials = r.get(unc, "uncertainty", "trials", int, 2000)
     if trials < 2:
         r.fail("[uncertainty] trials", f"must be >= 2, got {trials}")
+    trials_3d = r.get(unc, "uncertainty", "trials_3d", int, 200)
+    if trials_3d < 2:
+        r.fail("[uncertainty] trials_3d", f"must be >= 2, got {trials_3d}")
     alpha = r.get(artefact, "artefact", "alpha_per_K", float)
     t_art = r.get(artefact, "artefact", "temperature_C", float)
     correct = r.get(unc, "uncertainty", "correct_temperature", bool, False)
@@ -245,7 +249,7 @@ def load_cell(path: str | Path) -> CellConfig:
         path=path.resolve(), cell_id=cell_id,
         description=r.get(cell, "cell", "description", str, ""),
         metadata=metadata, reference=reference, plane=plane, stereo=stereo,
-        tolerance_mm=tolerance, decision_rule=rule, trials=trials,
+        tolerance_mm=tolerance, decision_rule=rule, trials=trials, trials_3d=trials_3d,
         seed=r.get(unc, "uncertainty", "seed", int, 0),
         pixel_sigma_px=r.get(unc, "uncertainty", "pixel_sigma_px", float),
         alpha_per_K=alpha, artefact_temperature_C=t_art,
