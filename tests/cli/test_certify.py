@@ -15,7 +15,12 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def demo_cell(tmp_path_factory):
-    return write_demo_cell(tmp_path_factory.mktemp("cell"))
+    """The demo's cell with fewer Monte Carlo trials: these tests check the job, not U's accuracy."""
+    path = write_demo_cell(tmp_path_factory.mktemp("cell"))
+    text = path.read_text()
+    assert "trials = 2000\n" in text
+    path.write_text(text.replace("trials = 2000\n", "trials = 500\ntrials_3d = 20\n"))
+    return path
 
 
 def edited(cell_file, tmp_path, old, new):
@@ -36,7 +41,8 @@ def test_certify_passes_and_writes_results(demo_cell, tmp_path):
     assert results["report_id"].startswith("MC-")
     assert {i["what"] for i in results["inputs"]} >= {"cell file", "reference (CMM)"}
     unc = results["plane"]["uncertainty"]
-    assert unc["trials"] == 2000 and len(unc["grid"]["U_mm"]) == 16
+    assert unc["trials"] == 500 and len(unc["grid"]["U_mm"]) == 16
+    assert results["stereo"]["uncertainty"]["trials"] == 20
     assert unc["pixel_sigma_px"] == pytest.approx(0.05, rel=0.25)
 
 

@@ -329,7 +329,10 @@ def test_demo_stereo_refined_dlt_reaches_the_noise_floor(tmp_path):
     from metro.demo import write_demo_cell
     from metro.io.cell_file import load_cell
 
-    config = load_cell(write_demo_cell(tmp_path / "cell"))
+    import dataclasses
+
+    # Few Monte Carlo trials: this checks the cameras and verdicts, not the uncertainty.
+    config = dataclasses.replace(load_cell(write_demo_cell(tmp_path / "cell")), trials=200, trials_3d=10)
     (tmp_path / "out").mkdir()
     results = certify(config, tmp_path / "out").results
     stereo = results["stereo"]
