@@ -1,0 +1,411 @@
+"""Camera intrinsics by Zhang's method: a thin wrapper over OpenCV's ``calibrateCamera``.
+
+The fitted :class:`CameraModel` maps camera-frame points (mm, x right, y down, z forward) to
+pixels (px, (0, 0) the centre of the top-left pixel) with OpenCV's lens model, and keeps the
+per-view board poses ``T_camera_board`` it was fitted with.
+
+References
+----------
+Z. Zhang, "A flexible new technique for camera calibration", IEEE TPAMI 22(11), 2000.
+OpenCV ``calib3d``: ``calibrateCameraExtended`` (LM refinement, standard deviations).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import RigidTransform
+
+from metro.errors import DegenerateInputError, FitError, InputError, SchemaError
+from metro.points import as_points
+from metro.solvers.base import FitInfo, Model, check_keys, frozen_array
+
+__all__ = ["CameraModel", "LENS_MODELS", "DEFAULT_LENS", "OUTLIER_RMS_FACTOR"]
+
+# OpenCV flags per lens model, and which coefficients of OpenCV's vector are free.
+LENS_MODELS: dict[str, tuple[int, tuple[str, ...]]] = {
+    "pinhole": (
+        cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
+        (),
+    ),
+    "radial2": (cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST, ("k1", "k2")),
+    "opencv4": (cv2.CALIB_FIX_K3, ("k1", "k2", "p1", "p2")),
+    "opencv5": (0, ("k1", "k2", "p1", "p2", "k3")),
+    "opencv8": (
+        cv2.CALIB_RATIONAL_MODEL,
+        ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
+    ),
+}
+DEFAULT_LENS = "opencv5"
+_DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+
+# A view whose RMS is this many times the median is flagged: at that level it is no longer
+# the same noise (a mis-ordered grid, motion blur, a board that moved), not bad luck.
+OUTLIER_RMS_FACTOR = 3.0
+MIN_VIEWS = 3
+MIN_POINTS_PER_VIEW = 6  # a homography needs 4; 6 leaves residual degrees of freedom
+# |z| below this (relative to the board's extent) counts as planar for OpenCV's initialisation.
+PLANAR_REL_TOL = 1e-9
+
+_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+
+
+def _opencv_flags(lens: str, fix_aspect: bool, fix_principal_point: bool) -> int:
+    if lens not in LENS_MODELS:
+        raise InputError(f"lens model {lens!r} is not one of {', '.join(LENS_MODELS)}")
+    flags = LENS_MODELS[lens][0]
+    if fix_aspect:
+        flags |= cv2.CALIB_FIX_ASPECT_RATIO
+    if fix_principal_point:
+        flags |= cv2.CALIB_FIX_PRINCIPAL_POINT
+    return flags
+
+
+def pose_matrix(rvec, tvec) -> np.ndarray:
+    """4x4 ``T_camera_board`` from OpenCV's Rodrigues vector and translation (mm)."""
+    R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64).reshape(3, 1))
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.asarray(tvec, dtype=np.float64).reshape(3)
+    return T
+
+
+@dataclass(frozen=True, eq=False)
+class CameraModel(Model):
+    """A calibrated camera: pinhole intrinsics plus OpenCV lens distortion.
+
+    ``project`` maps camera-frame points (mm; x right, y down, z forward) to image px, pixel
+    (0, 0) at the centre of the top-left pixel. ``undistort`` maps image px to ideal
+    normalised coordinates (x/z, y/z).
+
+    Parameters
+    ----------
+    lens : str
+        Lens model name, one of :data:`LENS_MODELS`.
+    camera_matrix : ndarray, shape (3, 3)
+        K, px.
+    distortion : ndarray, shape (5,) or (8,)
+        k1 k2 p1 p2 k3 [k4 k5 k6], OpenCV order; coefficients the lens model does not free are 0.
+    image_size : tuple of int
+        (width, height), px.
+    rms_reprojection_px : float
+        sqrt(mean over all points of the squared reprojection distance), px (OpenCV's RMS).
+    view_names : tuple of str
+        The views fitted (``dropped_views`` are not among them).
+    per_view_rms_px : ndarray, shape (n_views,)
+        RMS reprojection distance per view, px.
+    T_camera_board : ndarray, shape (n_views, 4, 4)
+        Pose of the board in each view: maps board mm to camera mm.
+    intrinsics_std : ndarray, shape (4 + len(distortion),)
+        Standard deviations of fx, fy, cx, cy (px) and of each distortion coefficient, from
+        OpenCV's covariance estimate (0 for fixed parameters).
+    flagged_views : tuple of str
+        Views whose RMS exceeds :data:`OUTLIER_RMS_FACTOR` times the median.
+    dropped_views : tuple of str
+        Views removed by ``drop_outliers`` before the final fit.
+    fix_aspect, fix_principal_point : bool
+        Constraints the fit used.
+    fit_info : FitInfo
+        Diagnostics (residuals in px).
+    """
+
+    schema: ClassVar[str] = "metro.camera_model"
+    kind: ClassVar[str] = "camera"
+    version: ClassVar[int] = 1
+
+    lens: str
+    camera_matrix: np.ndarray
+    distortion: np.ndarray
+    image_size: tuple[int, int]
+    rms_reprojection_px: float
+    view_names: tuple[str, ...]
+    per_view_rms_px: np.ndarray
+    T_camera_board: np.ndarray
+    intrinsics_std: np.ndarray
+    flagged_views: tuple[str, ...] = ()
+    dropped_views: tuple[str, ...] = ()
+    fix_aspect: bool = False
+    fix_principal_point: bool = False
+    fit_info: FitInfo | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
+        for name in ("view_names", "flagged_views", "dropped_views"):
+            object.__setattr__(self, name, tuple(str(v) for v in getattr(self, name)))
+        object.__setattr__(self, "rms_reprojection_px", float(self.rms_reprojection_px))
+        if self.camera_matrix.shape != (3, 3):
+            raise SchemaError(f"camera_matrix must be 3x3, got {self.camera_matrix.shape}")
+        if self.distortion.shape not in ((5,), (8,)):
+            raise SchemaError(f"distortion must have 5 or 8 coefficients, got {self.distortion.shape}")
+
+    # -- use ----------------------------------------------------------------------------------
+    @property
+    def fx(self) -> float:
+        return float(self.camera_matrix[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.camera_matrix[1, 1])
+
+    @property
+    def principal_point(self) -> tuple[float, float]:
+        return float(self.camera_matrix[0, 2]), float(self.camera_matrix[1, 2])
+
+    def pose(self, view: str) -> RigidTransform:
+        """``T_camera_board`` of a fitted view."""
+        try:
+            idx = self.view_names.index(view)
+        except ValueError:
+            raise InputError(f"view {view!r} is not one of the fitted views") from None
+        return RigidTransform.from_matrix(self.T_camera_board[idx])
+
+    def project(self, camera_mm) -> np.ndarray:
+        """Project camera-frame points (n, 3) mm to image px (n, 2), with distortion."""
+        pts = as_points(camera_mm, 3, "camera_mm", "mm")
+        if np.any(pts[:, 2] <= 0):
+            raise InputError("camera_mm: a point is not in front of the camera (z <= 0)")
+        out, _ = cv2.projectPoints(
+            pts.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.camera_matrix, self.distortion
+        )
+        return out.reshape(-1, 2)
+
+    def undistort(self, image_px) -> np.ndarray:
+        """Image px (n, 2) -> ideal normalised coordinates (n, 2) (x/z, y/z), no distortion."""
+        pts = as_points(image_px, 2, "image_px", "px")
+        out = cv2.undistortPointsIter(
+            pts.reshape(-1, 1, 2),
+            self.camera_matrix,
+            self.distortion,
+            None,
+            None,
+            (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14),
+        )
+        return out.reshape(-1, 2)
+
+    def describe(self) -> dict:
+        return {
+            "frames": {"T_camera_board": "board mm -> camera mm", "image": "px, (0,0) = centre of top-left pixel"},
+            "units": {"camera_matrix": "px", "distortion": "OpenCV k1 k2 p1 p2 k3 [k4 k5 k6]"},
+            "summary": {
+                "fx_px": self.fx,
+                "fy_px": self.fy,
+                "cx_px": self.principal_point[0],
+                "cy_px": self.principal_point[1],
+                "rms_reprojection_px": self.rms_reprojection_px,
+                "n_views": len(self.view_names),
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CameraModel:
+        check_keys(d, {"schema", "version", "kind", "params", "fit_info"}, f"{cls.schema} file")
+        if d["schema"] != cls.schema or d["kind"] != cls.kind:
+            raise SchemaError(
+                f"expected schema {cls.schema!r} kind {cls.kind!r}, got {d['schema']!r} kind {d['kind']!r}"
+            )
+        if d["version"] != cls.version:
+            raise SchemaError(f"{cls.schema} version {d['version']} is not known (expected {cls.version})")
+        names = {f.name for f in dataclasses.fields(cls)} - {"fit_info"}
+        check_keys(d["params"], names, f"{cls.schema} params")
+        p = dict(d["params"])
+        try:
+            for key in ("camera_matrix", "distortion", "per_view_rms_px", "intrinsics_std"):
+                p[key] = np.array(p[key], dtype=np.float64)
+            p["T_camera_board"] = np.array(p["T_camera_board"], dtype=np.float64).reshape(-1, 4, 4)
+        except (TypeError, ValueError) as exc:
+            raise SchemaError(f"{cls.schema} params are not numeric arrays: {exc}") from None
+        fit_info = None if d["fit_info"] is None else FitInfo.from_dict(d["fit_info"])
+        return cls(**{k: p[k] for k in names}, fit_info=fit_info)
+
+    # -- fitting ------------------------------------------------------------------------------
+    @classmethod
+    def fit(
+        cls,
+        board_mm: Sequence,
+        image_px: Sequence,
+        image_size: tuple[int, int],
+        *,
+        lens: str = DEFAULT_LENS,
+        fix_aspect: bool = False,
+        fix_principal_point: bool = False,
+        view_names: Sequence[str] | None = None,
+        drop_outliers: bool = False,
+    ) -> CameraModel:
+        """Calibrate from several views of a planar board.
+
+        Parameters
+        ----------
+        board_mm : sequence of ndarray, each shape (n_i, 3)
+            Board-frame coordinates (mm) of the points seen in view i (z = 0 for a nominal
+            board; a measured board may deviate slightly from its plane).
+        image_px : sequence of ndarray, each shape (n_i, 2)
+            Their image positions, px.
+        image_size : (int, int)
+            (width, height) px of every image.
+        lens : str
+            One of :data:`LENS_MODELS`; default ``opencv5``.
+        fix_aspect : bool
+            Constrain fx = fy.
+        fix_principal_point : bool
+            Fix the principal point at the image centre ((w - 1) / 2, (h - 1) / 2) px.
+        view_names : sequence of str, optional
+            Names of the views (default ``"0"``, ``"1"``, ...).
+        drop_outliers : bool
+            Refit without the views flagged as outliers (recorded in ``dropped_views``).
+
+        Raises
+        ------
+        DegenerateInputError
+            Fewer than 3 views, or a view with fewer than 6 points.
+        FitError
+            OpenCV could not calibrate (e.g. all views parallel).
+        """
+        flags = _opencv_flags(lens, fix_aspect, fix_principal_point)
+        if len(board_mm) != len(image_px):
+            raise InputError(f"{len(board_mm)} views of board points but {len(image_px)} of image points")
+        names = tuple(str(i) for i in range(len(board_mm))) if view_names is None else tuple(view_names)
+        if len(names) != len(board_mm):
+            raise InputError(f"{len(names)} view names for {len(board_mm)} views")
+        width, height = (int(v) for v in image_size)
+        if width <= 0 or height <= 0:
+            raise InputError(f"image_size must be positive (width, height), got {image_size}")
+        obj, img = [], []
+        for name, b, u in zip(names, board_mm, image_px, strict=True):
+            b = as_points(b, 3, f"board_mm of view {name}", "mm")
+            u = as_points(u, 2, f"image_px of view {name}", "px")
+            if len(b) != len(u):
+                raise InputError(f"view {name}: {len(b)} board points but {len(u)} image points")
+            if len(b) < MIN_POINTS_PER_VIEW:
+                raise DegenerateInputError(
+                    f"view {name} has {len(b)} points; calibration needs at least {MIN_POINTS_PER_VIEW} per view"
+                )
+            obj.append(b)
+            img.append(u)
+        if len(obj) < MIN_VIEWS:
+            raise DegenerateInputError(
+                f"camera calibration needs at least {MIN_VIEWS} views of the board, got {len(obj)}"
+            )
+        model = _calibrate(obj, img, (width, height), flags, lens, names, fix_aspect, fix_principal_point)
+        if drop_outliers and model.flagged_views:
+            keep = [i for i, n in enumerate(names) if n not in model.flagged_views]
+            if len(keep) < MIN_VIEWS:
+                raise DegenerateInputError(
+                    f"dropping the outlier views {', '.join(model.flagged_views)} leaves "
+                    f"{len(keep)} views; need at least {MIN_VIEWS}"
+                )
+            refit = _calibrate(
+                [obj[i] for i in keep],
+                [img[i] for i in keep],
+                (width, height),
+                flags,
+                lens,
+                tuple(names[i] for i in keep),
+                fix_aspect,
+                fix_principal_point,
+            )
+            model = dataclasses.replace(refit, dropped_views=model.flagged_views)
+        return model
+
+
+def _calibrate(obj, img, size, flags, lens, names, fix_aspect, fix_principal_point) -> CameraModel:
+    K0 = np.eye(3)
+    obj32 = [o.astype(np.float32).reshape(-1, 1, 3) for o in obj]
+    img32 = [u.astype(np.float32).reshape(-1, 1, 2) for u in img]
+    extent = max(float(np.ptp(np.vstack(obj)[:, :2], axis=0).max()), 1e-300)
+    planar = all(np.abs(o[:, 2]).max() <= PLANAR_REL_TOL * extent for o in obj)
+    dist0 = np.zeros(8 if flags & cv2.CALIB_RATIONAL_MODEL else 5)
+    try:
+        if not planar:
+            # OpenCV initialises intrinsics only for z = 0 targets: start from the flattened
+            # board, then refine on the measured (slightly non-planar) coordinates.
+            flat = [np.column_stack([o[:, :2], np.zeros(len(o))]).astype(np.float32).reshape(-1, 1, 3) for o in obj]
+            _, K0, dist0, _, _ = cv2.calibrateCamera(flat, img32, size, K0, dist0, flags=flags, criteria=_CRITERIA)
+            flags |= cv2.CALIB_USE_INTRINSIC_GUESS
+        rms, K, dist, rvecs, tvecs, std_intr, _std_extr, per_view = cv2.calibrateCameraExtended(
+            obj32, img32, size, K0.copy(), dist0.copy(), flags=flags, criteria=_CRITERIA
+        )
+    except cv2.error as exc:
+        raise FitError(f"OpenCV could not calibrate the camera: {str(exc).strip().splitlines()[-1]}") from None
+    dist = np.asarray(dist, dtype=np.float64).reshape(-1)
+    n_dist = 8 if flags & cv2.CALIB_RATIONAL_MODEL else 5
+    dist = np.concatenate([dist, np.zeros(max(0, n_dist - len(dist)))])[:n_dist]
+    K = np.asarray(K, dtype=np.float64)
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(dist)) and K[0, 0] > 0 and K[1, 1] > 0):
+        raise FitError("camera calibration diverged (non-finite or negative focal length)")
+    std_intr = np.asarray(std_intr, dtype=np.float64).reshape(-1)
+    intrinsics_std = np.concatenate([std_intr[:4], std_intr[4 : 4 + n_dist]])
+    per_view = np.asarray(per_view, dtype=np.float64).reshape(-1)
+    poses = np.array([pose_matrix(r, t) for r, t in zip(rvecs, tvecs, strict=True)])
+    median = float(np.median(per_view))
+    flagged = tuple(n for n, e in zip(names, per_view, strict=True) if e > OUTLIER_RMS_FACTOR * median)
+
+    residuals = []
+    jac_rows = []
+    n_intr = 4 + n_dist
+    for o, u, r, t in zip(obj, img, rvecs, tvecs, strict=True):
+        proj, jac = cv2.projectPoints(o.reshape(-1, 1, 3), r, t, K, dist)
+        residuals.append(np.linalg.norm(proj.reshape(-1, 2) - u, axis=1))
+        jac_rows.append(jac)
+    residuals = np.concatenate(residuals)
+    free = [True] * 4 + [name in LENS_MODELS[lens][1] for name in _DIST_NAMES[:n_dist]]
+    if fix_principal_point:
+        free[2] = free[3] = False
+    cond, n_params = _condition_number(jac_rows, n_intr, free, fix_aspect)
+    info = FitInfo(
+        n_points=int(len(residuals)),
+        n_params=int(n_params),
+        rank=int(n_params),
+        condition_number=cond,
+        residual_rms=float(np.sqrt(np.mean(residuals**2))),
+        residual_max=float(residuals.max()),
+        residual_unit="px",
+        extra={"n_views": len(names), "opencv_flags": int(flags), "median_view_rms_px": median},
+    )
+    return CameraModel(
+        lens=lens,
+        camera_matrix=K,
+        distortion=dist,
+        image_size=size,
+        rms_reprojection_px=float(rms),
+        view_names=names,
+        per_view_rms_px=per_view,
+        T_camera_board=poses,
+        intrinsics_std=frozen_array(intrinsics_std),
+        flagged_views=flagged,
+        fix_aspect=fix_aspect,
+        fix_principal_point=fix_principal_point,
+        fit_info=info,
+    )
+
+
+def _condition_number(jac_rows, n_intr, free, fix_aspect) -> tuple[float, int]:
+    """Condition number of the column-scaled Jacobian over the free parameters.
+
+    ``projectPoints`` returns per view d(u, v)/d(rvec, tvec, fx, fy, cx, cy, dist...); the
+    intrinsic columns are shared by all views, the pose columns are per view.
+    """
+    n_views = len(jac_rows)
+    intr_cols = [j[:, 6 : 6 + n_intr] for j in jac_rows]
+    blocks = []
+    for v, j in enumerate(jac_rows):
+        pose = np.zeros((j.shape[0], 6 * n_views))
+        pose[:, 6 * v : 6 * v + 6] = j[:, :6]
+        blocks.append(np.hstack([intr_cols[v], pose]))
+    J = np.vstack(blocks)
+    intr = J[:, :n_intr]
+    if fix_aspect:
+        # fx and fy move together: one column.
+        intr = np.column_stack([intr[:, 0] + intr[:, 1], intr[:, 2:]])
+        free = [free[0]] + free[2:]
+    keep = np.concatenate([intr[:, np.array(free, dtype=bool)], J[:, n_intr:]], axis=1)
+    norms = np.linalg.norm(keep, axis=0)
+    norms[norms == 0] = 1.0
+    s = np.linalg.svd(keep / norms, compute_uv=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    return cond, keep.shape[1]
