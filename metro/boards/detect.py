@@ -31,8 +31,11 @@ from metro.errors import InputError
 __all__ = ["Detection", "detect_board", "refine_corners", "REFINEMENTS", "DEFAULT_REFINEMENT"]
 
 FOUND, PARTIAL, NOT_FOUND = "found", "partial", "not_found"
-REFINEMENTS = ("none", "subpix", "subpix-fixed")
-DEFAULT_REFINEMENT = "subpix"
+REFINEMENTS = ("saddle", "subpix", "subpix-fixed", "none")
+# Measured on rendered boards with known truth (6 poses, front light, 640x480, k1 = -0.2):
+# corner RMS saddle 0.042 px, subpix 0.072, subpix-fixed 0.08, none (SB's own) 0.103.
+# tests/boards/test_detect_render.py keeps checking that this default is the most accurate.
+DEFAULT_REFINEMENT = "saddle"
 
 # cornerSubPix half-window as a fraction of the distance to the nearest neighbouring corner:
 # the window must hold the corner's own two edges and none of its neighbours' (blur widens an
@@ -42,6 +45,12 @@ SUBPIX_MIN_HALF_WINDOW = 2
 SUBPIX_MAX_HALF_WINDOW = 8
 FIXED_HALF_WINDOW = 5  # what most code uses: 11 x 11 (Bouguet's toolbox default)
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+# Saddle-point fit: the image is smoothed so the corner's neighbourhood is a smooth saddle
+# (sigma measured on renders; 0.7-1.5 px differ by < 0.002 px), then fitted by a Gaussian-
+# weighted quadratic whose stationary point is the corner.
+SADDLE_SMOOTH_SIGMA_PX = 1.0
+SADDLE_ITERATIONS = 5
+SADDLE_STEP_TOL_PX = 1e-4
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,7 +175,10 @@ def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detec
         return _not_found(board, size, why, method)
     px = corners.reshape(-1, 2).astype(np.float64)
     px = canonical_grid_order(px, *pattern)
-    if refinement != "none":
+    if refinement == "saddle":
+        px = refine_corners_saddle(gray, px, pattern)
+        method += "+saddle"
+    elif refinement != "none":
         px = refine_corners(gray, px, pattern, fixed=refinement == "subpix-fixed")
         method += f"+cornerSubPix({refinement})"
     return Detection(FOUND, board.ids, px, size, method=method, extra={"n_board": board.n_points})
@@ -245,8 +257,7 @@ def refine_corners(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int], f
     if fixed:
         w = np.full(len(start), FIXED_HALF_WINDOW)
     else:
-        spacing = _neighbour_spacing(np.asarray(px, float), *pattern)
-        w = np.clip(np.round(SUBPIX_WINDOW_FRACTION * spacing), SUBPIX_MIN_HALF_WINDOW, SUBPIX_MAX_HALF_WINDOW).astype(int)
+        w = _half_windows(px, pattern)
     for half in np.unique(w):
         sel = np.flatnonzero(w == half)
         # cornerSubPix refines every corner independently, so one call per window size.
@@ -254,6 +265,66 @@ def refine_corners(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int], f
     out = out.reshape(-1, 2).astype(np.float64)
     moved = np.linalg.norm(out - np.asarray(px, float), axis=1) > w
     out[moved] = np.asarray(px, float)[moved]
+    return out
+
+
+def _half_windows(px: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    spacing = _neighbour_spacing(np.asarray(px, float), *pattern)
+    return np.clip(
+        np.round(SUBPIX_WINDOW_FRACTION * spacing), SUBPIX_MIN_HALF_WINDOW, SUBPIX_MAX_HALF_WINDOW
+    ).astype(int)
+
+
+def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    """Refine chessboard corners as the saddle points of the smoothed image.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (h, w), uint8
+    px : ndarray, shape (rows * cols, 2)
+        Corner estimates, px, grid order.
+    pattern : (cols, rows)
+
+    Notes
+    -----
+    Around an X-junction the smoothed intensity is a saddle surface; a quadratic
+    ``f = a x^2 + b xy + c y^2 + d x + e y + g`` fitted by Gaussian-weighted least squares over
+    a window sized as in :func:`refine_corners` has its stationary point at the corner. The fit
+    is re-centred (bilinear resampling) until the step is below 1e-4 px. A corner whose fit is
+    not a saddle (``4ac - b^2 >= 0``) or that leaves its window keeps the detector's value.
+
+    References
+    ----------
+    L. Lucchese, S. K. Mitra, "Using saddle points for subpixel feature detection in camera
+    calibration targets", APCCAS 2002.
+    """
+    g = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), SADDLE_SMOOTH_SIGMA_PX)
+    start = np.asarray(px, dtype=np.float64)
+    out = start.copy()
+    w = _half_windows(start, pattern)
+    for half in np.unique(w):
+        n = 2 * int(half) + 1
+        yy, xx = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
+        xx, yy = xx.ravel(), yy.ravel()
+        weight = np.exp(-(xx**2 + yy**2) / (2 * (half / 1.5) ** 2))
+        design = np.column_stack([xx**2, xx * yy, yy**2, xx, yy, np.ones_like(xx)])
+        solve = np.linalg.pinv(design * weight[:, None]) * weight[None, :]  # (6, n*n)
+        for k in np.flatnonzero(w == half):
+            pos = start[k].copy()
+            ok = True
+            for _ in range(SADDLE_ITERATIONS):
+                patch = cv2.getRectSubPix(g, (n, n), (float(pos[0]), float(pos[1]))).astype(np.float64)
+                a, b, c, d, e, _ = solve @ patch.ravel()
+                det = 4 * a * c - b * b
+                if det >= 0:
+                    ok = False
+                    break
+                step = np.linalg.solve([[2 * a, b], [b, 2 * c]], [-d, -e])
+                pos += step
+                if np.hypot(*step) < SADDLE_STEP_TOL_PX:
+                    break
+            if ok and np.hypot(*(pos - start[k])) <= half:
+                out[k] = pos
     return out
 
 

@@ -122,20 +122,6 @@ class Board:
         """Map id -> row of ``points_mm``."""
         return {pid: idx for idx, pid in enumerate(self.ids)}
 
-    @property
-    def extent_mm(self) -> tuple[float, float, float, float]:
-        """(xmin, ymin, xmax, ymax) of the printed area, mm, board frame (with a margin)."""
-        if self.kind == "charuco":
-            return 0.0, 0.0, self.cols * self.pitch_mm, self.rows * self.pitch_mm
-        xy = nominal_points_mm(self)[:, :2]
-        margin = self.pitch_mm if self.kind != "chessboard" else self.pitch_mm
-        return (
-            float(xy[:, 0].min() - margin),
-            float(xy[:, 1].min() - margin),
-            float(xy[:, 0].max() + margin),
-            float(xy[:, 1].max() + margin),
-        )
-
     def orientation_mark_mm(self) -> tuple[np.ndarray, float]:
         """Centre (x, y) mm and diameter mm of the ``dots`` board's orientation mark.
 
