@@ -152,21 +152,32 @@ def render_board(
     K = np.asarray(camera_matrix, dtype=np.float64)
     dist = np.asarray(distortion, dtype=np.float64).reshape(-1)
     s = int(supersample)
-    # Sub-pixel sample positions: the s x s sample centres of each pixel, symmetric about the
-    # pixel centre, so the box average below is unbiased.
-    offs = (np.arange(s) + 0.5) / s - 0.5
-    us = (np.arange(width)[:, None] + offs[None, :]).reshape(-1)
-    vs = (np.arange(height)[:, None] + offs[None, :]).reshape(-1)
-    uu, vv = np.meshgrid(us, vs)
-    bx, by = _rays_to_board(uu, vv, K, dist, T_camera_board)
-    valid = np.isfinite(bx)
+    # Exact ray casting at every pixel centre (plus a one-pixel border); the sub-pixel samples
+    # interpolate that map bilinearly. The map (undistortion then a homography) is smooth, so
+    # across one pixel the interpolation error is ~1e-5 px, far below what is measured here.
+    gu, gv = np.meshgrid(np.arange(-1, width + 1, dtype=np.float64), np.arange(-1, height + 1, dtype=np.float64))
+    gx, gy = _rays_to_board(gu, gv, K, dist, T_camera_board)
     x0, y0, x1, y1 = paper_extent_mm(board)
-    on_paper = valid & (bx >= x0) & (bx < x1) & (by >= y0) & (by < y1)
-    cover = np.zeros(bx.shape)
-    cover[on_paper] = ink(board, bx[on_paper], by[on_paper])
-    level = np.where(on_paper, light.paper + (light.ink_level - light.paper) * cover, light.background)
-    # Box-filter the samples down to pixels.
-    level = level.reshape(height, s, width, s).mean(axis=(1, 3))
+    # s x s sample centres per pixel, symmetric about the pixel centre: the mean is unbiased.
+    offs = (np.arange(s) + 0.5) / s - 0.5
+    level = np.zeros((height, width))
+    for ov in offs:
+        j0, fy = (1, ov) if ov >= 0 else (0, 1.0 + ov)
+        for ou in offs:
+            i0, fx = (1, ou) if ou >= 0 else (0, 1.0 + ou)
+
+            def sample(grid, i0=i0, j0=j0, fx=fx, fy=fy):
+                top = (1 - fx) * grid[j0 : j0 + height, i0 : i0 + width] + fx * grid[j0 : j0 + height, i0 + 1 : i0 + 1 + width]
+                bot = (1 - fx) * grid[j0 + 1 : j0 + 1 + height, i0 : i0 + width] + fx * grid[j0 + 1 : j0 + 1 + height, i0 + 1 : i0 + 1 + width]
+                return (1 - fy) * top + fy * bot
+
+            bx, by = sample(gx), sample(gy)
+            with np.errstate(invalid="ignore"):
+                on_paper = np.isfinite(bx) & (bx >= x0) & (bx < x1) & (by >= y0) & (by < y1)
+            cover = np.zeros(bx.shape)
+            cover[on_paper] = ink(board, bx[on_paper], by[on_paper])
+            level += np.where(on_paper, light.paper + (light.ink_level - light.paper) * cover, light.background)
+    level /= s * s
 
     u = np.arange(width) - (width - 1) / 2
     v = np.arange(height) - (height - 1) / 2
