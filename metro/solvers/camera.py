@@ -22,6 +22,7 @@ import numpy as np
 from scipy.spatial.transform import RigidTransform
 
 from metro.errors import DegenerateInputError, FitError, InputError, SchemaError
+from metro.io.model_json import register
 from metro.points import as_points
 from metro.solvers.base import FitInfo, Model, check_keys, frozen_array
 
@@ -75,6 +76,7 @@ def pose_matrix(rvec, tvec) -> np.ndarray:
     return T
 
 
+@register
 @dataclass(frozen=True, eq=False)
 class CameraModel(Model):
     """A calibrated camera: pinhole intrinsics plus OpenCV lens distortion.

@@ -20,6 +20,16 @@ from metro.boards.geometry import parse_board
 from metro.io.images import read_image
 from metro.solvers.camera import LENS_MODELS, CameraModel
 
+def shared_data(name: str) -> Path:
+    """A folder of ../shared/data (or $METRO_SHARED_DATA), or skip the test saying why."""
+    root = os.environ.get("METRO_SHARED_DATA")
+    base = Path(root) if root else Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+    path = base / name
+    if not path.is_dir():
+        pytest.skip(f"real data set {name!r} not found at {path} (set METRO_SHARED_DATA)")
+    return path
+
+
 pytestmark = pytest.mark.realdata
 
 TOL_INTRINSICS_REL = 1e-3  # acceptance: focal lengths and principal point within 0.1 %
@@ -28,16 +38,8 @@ BOUGUET_OPENCV4_MAX_RMS_PX = 0.18  # acceptance: images 1-20, --lens opencv4
 INCH_MM = 25.4
 
 
-def shared_data() -> Path:
-    root = os.environ.get("METRO_SHARED_DATA")
-    return Path(root) if root else Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-
-
 def data_dir(name: str) -> Path:
-    d = shared_data() / name
-    if not d.is_dir():
-        pytest.skip(f"real data set {name!r} not found at {d} (set METRO_SHARED_DATA)")
-    return d
+    return shared_data(name)
 
 
 def opencv_direct(obj, img, size, lens):

@@ -1,0 +1,125 @@
+"""``metro board render`` and ``metro board detect``: printable boards, and finding them in images."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from metro.cli.common import handles_errors, note, stdout_is_terminal
+
+app = typer.Typer(help="Calibration boards: print them, find them in images.", no_args_is_help=True)
+
+
+def detect_images(board, paths: list[Path], refinement: str = "saddle"):
+    """Read and detect every image; one status line per image on stderr.
+
+    Returns the detections (in ``paths`` order) and the common image size. Raises
+    :class:`InputError` for an unreadable image or images of different sizes, and when the
+    board is found in none of them.
+    """
+    from metro.boards.detect import detect_board
+    from metro.errors import InputError
+    from metro.io.images import read_image
+
+    if not paths:
+        raise InputError("no images given")
+    detections = []
+    size0 = None
+    iterable = paths
+    if stdout_is_terminal() and len(paths) > 3:
+        from rich.progress import track
+
+        iterable = track(paths, description="detecting", transient=True)
+    for path in iterable:
+        img = read_image(path)
+        size = (img.shape[1], img.shape[0])
+        if size0 is None:
+            size0, first = size, path
+        elif size != size0:
+            raise InputError(
+                f"image is {size[0]}x{size[1]} px but {Path(first).name} is {size0[0]}x{size0[1]}; "
+                "all images of one calibration must have one size",
+                path=path,
+            )
+        det = detect_board(board, img, refinement=refinement)
+        typer.echo(f"{Path(path).name}: {det.summary()}", err=True)
+        detections.append(det)
+    if not any(d.status != "not_found" for d in detections):
+        reasons = sorted({d.reason for d in detections})
+        raise InputError(
+            f"board {board.spec} found in none of the {len(paths)} image(s): {'; '.join(reasons)}"
+        )
+    return detections, size0
+
+
+def load_board(spec: str, reference: Path | None):
+    """The board of ``spec``, with its points from a CMM file when ``reference`` is given."""
+    from metro.boards.geometry import parse_board
+
+    board = parse_board(spec)
+    if reference is not None:
+        from metro.io.points_csv import read_reference
+
+        ref = read_reference(reference)
+        board = board.with_points(ref.ids, ref.xyz, source=str(reference))
+    return board
+
+
+@app.command("detect")
+@handles_errors
+def detect(
+    spec: Annotated[str, typer.Argument(help="Board spec, e.g. chessboard:9x6:30.")],
+    images: Annotated[list[Path], typer.Argument(help="Images to search.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Image points CSV to write (view,id,u,v).")],
+    refinement: Annotated[str, typer.Option("--refinement", help="Chessboard corner refinement: saddle, subpix, subpix-fixed, none.")] = "saddle",
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+) -> None:
+    """Find the board's points in each image and write them, sub-pixel, as view,id,u,v."""
+    from metro.boards.detect import REFINEMENTS
+    from metro.boards.geometry import parse_board
+    from metro.io.output import check_writable, write_text_atomic
+
+    if refinement not in REFINEMENTS:
+        raise typer.BadParameter(f"{refinement!r} is not one of {', '.join(REFINEMENTS)}", param_hint="--refinement")
+    board = parse_board(spec)
+    check_writable(output, force)
+    detections, _ = detect_images(board, images, refinement)
+    lines = [f"# board: {board.spec}", "view,id,u,v"]
+    n_views = 0
+    for path, det in zip(images, detections, strict=True):
+        if det.status == "not_found":
+            continue
+        n_views += 1
+        for pid, (u, v) in zip(det.ids, det.image_px, strict=True):
+            lines.append(f"{Path(path).name},{pid},{float(u)!r},{float(v)!r}")
+    write_text_atomic(output, "\n".join(lines) + "\n", force)
+    typer.echo(f"{board.spec}: points in {n_views} of {len(images)} image(s) -> {output}")
+
+
+@app.command("render")
+@handles_errors
+def render(
+    spec: Annotated[str, typer.Argument(help="Board spec, e.g. chessboard:9x6:30.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="File to write: .svg, .png or .pdf.")],
+    dpi: Annotated[int, typer.Option("--dpi", help="Resolution of a PNG, dots per inch.")] = 300,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+) -> None:
+    """Write a true-scale printable board with its spec and a 100 mm scale bar."""
+    from metro.boards.geometry import parse_board
+    from metro.boards.render import render_printable
+    from metro.io.output import check_writable, write_bytes_atomic
+
+    suffix = output.suffix.lower()
+    if suffix not in (".svg", ".png", ".pdf"):
+        raise typer.BadParameter(f"output must end in .svg, .png or .pdf, got {output.name!r}", param_hint="-o")
+    if dpi < 50 or dpi > 2400:
+        raise typer.BadParameter(f"--dpi must be 50..2400, got {dpi}", param_hint="--dpi")
+    board = parse_board(spec)
+    check_writable(output, force)
+    data, size_mm = render_printable(board, suffix[1:], dpi=dpi)
+    write_bytes_atomic(output, data, force)
+    typer.echo(f"{board.spec}: {size_mm[0]:g} x {size_mm[1]:g} mm sheet -> {output}")
+    if suffix != ".svg":
+        note("print at 100 % (no 'fit to page'), then check the 100 mm scale bar with a rule")

@@ -1,0 +1,145 @@
+"""``metro calibrate camera``: intrinsics by Zhang's method, from board images or point files."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from metro.cli.common import handles_errors, note, print_table
+
+MIN_POINTS_PER_VIEW = 6
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text or "")
+    if not m:
+        raise typer.BadParameter(f"expected WIDTHxHEIGHT in px, e.g. 640x480, got {text!r}", param_hint="--image-size")
+    return int(m.group(1)), int(m.group(2))
+
+
+def views_from_detections(board, names, detections):
+    """(board_mm, image_px, names) of the views with enough points, and notes on the others."""
+    idx = board.index()
+    obj, img, used, skipped = [], [], [], []
+    for name, det in zip(names, detections, strict=True):
+        if det.n < MIN_POINTS_PER_VIEW:
+            skipped.append(f"{name}: {det.summary()}")
+            continue
+        obj.append(board.points_mm[[idx[i] for i in det.ids]])
+        img.append(det.image_px)
+        used.append(name)
+    return obj, img, used, skipped
+
+
+def views_from_files(image_points_path: Path, reference_path: Path):
+    """Views of a ``view,id,u,v`` file matched by id with a reference (board) file."""
+    from metro.errors import InputError
+    from metro.io.points_csv import read_image_points, read_reference
+    from metro.points import match_ids
+
+    pts = read_image_points(image_points_path)
+    ref = read_reference(reference_path)
+    if pts.views is None:
+        raise InputError("has no 'view' column: camera calibration needs several views", path=image_points_path)
+    obj, img, used = [], [], []
+    for view, sub in pts.split_by("views").items():
+        m = match_ids(sub, ref)
+        obj.append(ref.xyz[m.reference_idx])
+        img.append(sub.xyz[m.image_idx])
+        used.append(view)
+    return obj, img, used, pts.metadata, ref.metadata
+
+
+@handles_errors
+def camera(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Camera model JSON to write.")],
+    images: Annotated[list[Path] | None, typer.Argument(help="Board images (with --board).")] = None,
+    board_spec: Annotated[str | None, typer.Option("--board", help="Board spec, e.g. chessboard:9x6:30.")] = None,
+    board_reference: Annotated[Path | None, typer.Option("--board-reference", help="CMM file of the printed board (id,x,y,z): use its points instead of the nominal ones.")] = None,
+    image_points: Annotated[Path | None, typer.Option("--image-points", help="Image points CSV with a view column (view,id,u,v).")] = None,
+    reference: Annotated[Path | None, typer.Option("--reference", help="Board points CSV (id,x,y,z) for --image-points; any declared unit.")] = None,
+    image_size: Annotated[str | None, typer.Option("--image-size", help="WIDTHxHEIGHT px, for --image-points (else the file's '# image_size:' line).")] = None,
+    lens: Annotated[str, typer.Option("--lens", help="pinhole, radial2, opencv4, opencv5 or opencv8.")] = "opencv5",
+    fix_aspect: Annotated[bool, typer.Option("--fix-aspect", help="Constrain fx = fy.")] = False,
+    fix_principal_point: Annotated[bool, typer.Option("--fix-principal-point", help="Fix the principal point at the image centre.")] = False,
+    drop_outliers: Annotated[bool, typer.Option("--drop-outliers", help="Refit without views whose RMS exceeds 3x the median.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+) -> None:
+    """Calibrate a camera (Zhang's method via OpenCV) and write its model JSON."""
+    from metro.io.model_json import save_model
+    from metro.io.output import check_writable, provenance
+    from metro.solvers.camera import LENS_MODELS, CameraModel
+
+    if lens not in LENS_MODELS:
+        raise typer.BadParameter(f"{lens!r} is not one of {', '.join(LENS_MODELS)}", param_hint="--lens")
+    from_images = board_spec is not None or bool(images)
+    from_files = image_points is not None or reference is not None
+    if from_images == from_files:
+        raise typer.BadParameter(
+            "give either --board SPEC IMAGES... or --image-points VIEWS.csv --reference BOARD.csv"
+        )
+    size = _parse_size(image_size) if image_size else None
+    check_writable(output, force)
+    if from_images:
+        if board_spec is None or not images:
+            raise typer.BadParameter("--board SPEC and at least one image are both needed")
+        from metro.cli.board import detect_images, load_board
+
+        board = load_board(board_spec, board_reference)
+        detections, size = detect_images(board, images)
+        names = [Path(p).name for p in images]
+        obj, img, used, skipped = views_from_detections(board, names, detections)
+        inputs = [*images, *([board_reference] if board_reference else [])]
+    else:
+        if image_points is None or reference is None:
+            raise typer.BadParameter("--image-points and --reference are both needed")
+        obj, img, used, meta, _ = views_from_files(image_points, reference)
+        skipped = []
+        if size is None:
+            if "image_size" not in meta:
+                raise typer.BadParameter(
+                    "the image size is needed: give --image-size WxH or a '# image_size: WxH' line",
+                    param_hint="--image-size",
+                )
+            size = _parse_size(meta["image_size"])
+        inputs = [image_points, reference]
+    for text in skipped:
+        note(f"not used: {text}")
+    model: CameraModel = _calibrate_or_explain(
+        obj, img, size, used, lens, fix_aspect, fix_principal_point, drop_outliers
+    )
+    rows = [
+        [name, f"{rms:.4f}", "flagged" if name in model.flagged_views else ""]
+        for name, rms in zip(model.view_names, model.per_view_rms_px, strict=True)
+    ]
+    print_table("Reprojection RMS per view (px)", ["view", "rms", ""], rows)
+    if model.dropped_views:
+        note(f"dropped outlier view(s), refitted without them: {', '.join(model.dropped_views)}")
+    elif model.flagged_views:
+        note(f"view(s) with RMS > 3x the median: {', '.join(model.flagged_views)} (--drop-outliers refits without them)")
+    prov = provenance(inputs)
+    save_model(output, model, prov, force=force)
+    sd = model.intrinsics_std
+    typer.echo(
+        f"camera ({lens}, {len(model.view_names)} views, {model.fit_info.n_points} points): "
+        f"fx {model.fx:.3f} ± {sd[0]:.3f}, fy {model.fy:.3f} ± {sd[1]:.3f}, "
+        f"cx {model.principal_point[0]:.3f} ± {sd[2]:.3f}, cy {model.principal_point[1]:.3f} ± {sd[3]:.3f} px; "
+        f"RMS {model.rms_reprojection_px:.4f} px -> {output}"
+    )
+
+
+def _calibrate_or_explain(obj, img, size, names, lens, fix_aspect, fix_principal_point, drop_outliers):
+    from metro.errors import DegenerateInputError
+    from metro.solvers.camera import MIN_VIEWS, CameraModel
+
+    if len(obj) < MIN_VIEWS:
+        raise DegenerateInputError(
+            f"only {len(obj)} usable view(s) of the board; camera calibration needs at least {MIN_VIEWS}"
+        )
+    return CameraModel.fit(
+        obj, img, size, lens=lens, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
+        view_names=names, drop_outliers=drop_outliers,
+    )

@@ -1,0 +1,172 @@
+"""CLI: board render / detect and calibrate camera, with every bad input of the issue (exit 1)."""
+
+import json
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import RigidTransform, Rotation
+from typer.testing import CliRunner
+
+from metro.boards.geometry import parse_board
+from metro.cli.app import app
+from metro.sim.render import render_board
+
+def shared_data(name: str) -> Path:
+    """A folder of ../shared/data (or $METRO_SHARED_DATA), or skip the test saying why."""
+    root = os.environ.get("METRO_SHARED_DATA")
+    base = Path(root) if root else Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+    path = base / name
+    if not path.is_dir():
+        pytest.skip(f"real data set {name!r} not found at {path} (set METRO_SHARED_DATA)")
+    return path
+
+
+runner = CliRunner()
+K = np.array([[800.0, 0.0, 319.5], [0.0, 800.0, 239.5], [0.0, 0.0, 1.0]])
+DIST = np.array([-0.2, 0.08, 0.0, 0.0, 0.0])
+SPEC = "chessboard:9x6:30"
+
+
+def run(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def rendered_images(tmp_path_factory):
+    """Five rendered views of a 9x6 board, written as PNG."""
+    board = parse_board(SPEC)
+    folder = tmp_path_factory.mktemp("views")
+    paths = []
+    for k, (rx, ry, rz) in enumerate([(0, 0, 0), (25, 0, 5), (-25, 10, 0), (0, 30, -10), (15, -25, 20)]):
+        R = Rotation.from_euler("xyz", [rx, ry, rz], degrees=True)
+        T = RigidTransform.from_components(np.array([0, 0, 700.0]) - R.apply(board.points_mm.mean(0)), R)
+        view = render_board(board, K, DIST, (640, 480), T, np.random.default_rng(k))
+        path = folder / f"view{k}.png"
+        cv2.imwrite(str(path), view.image)
+        paths.append(path)
+    return paths
+
+
+def test_render_formats(tmp_path):
+    for suffix in ("svg", "pdf", "png"):
+        out = tmp_path / f"board.{suffix}"
+        r = run("board", "render", SPEC, "-o", out, "--dpi", 100)
+        assert r.exit_code == 0, r.output
+        assert "chessboard:9x6:30" in r.stdout
+    assert (tmp_path / "board.pdf").read_bytes().startswith(b"%PDF-1.4")
+    assert b"pHYs" in (tmp_path / "board.png").read_bytes()[:64]
+    svg = (tmp_path / "board.svg").read_text()
+    assert 'width="360.0mm"' in svg and "bar = 100 mm" in svg
+    # A 100 dpi PNG is exactly the sheet size at 100 dpi: true scale.
+    img = cv2.imread(str(tmp_path / "board.png"), cv2.IMREAD_GRAYSCALE)
+    assert img.shape == (round(292 / 25.4 * 100), round(360 / 25.4 * 100))
+
+
+def test_rendered_printable_board_is_detected(tmp_path):
+    out = tmp_path / "board.png"
+    assert run("board", "render", SPEC, "-o", out, "--dpi", 100).exit_code == 0
+    r = run("board", "detect", SPEC, out, "-o", tmp_path / "pts.csv")
+    assert r.exit_code == 0, r.output
+    assert "found (54 points)" in r.stderr
+
+
+def test_detect_then_calibrate_from_points_matches_images(rendered_images, tmp_path):
+    pts = tmp_path / "pts.csv"
+    r = run("board", "detect", SPEC, *rendered_images, "-o", pts)
+    assert r.exit_code == 0, r.output
+    lines = pts.read_text().splitlines()
+    assert lines[1] == "view,id,u,v" and len(lines) == 2 + 5 * 54
+    board_csv = tmp_path / "board.csv"
+    b = parse_board(SPEC)
+    board_csv.write_text("id,x,y,z\n" + "".join(f"{i},{float(x)!r},{float(y)!r},{float(z)!r}\n" for i, (x, y, z) in zip(b.ids, b.points_mm, strict=True)))
+    cam_pts = tmp_path / "cam_pts.json"
+    r = run("calibrate", "camera", "--image-points", pts, "--reference", board_csv, "--image-size", "640x480", "-o", cam_pts)
+    assert r.exit_code == 0, r.output
+    cam_img = tmp_path / "cam_img.json"
+    r = run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", cam_img)
+    assert r.exit_code == 0, r.output
+    a, b2 = json.loads(cam_pts.read_text()), json.loads(cam_img.read_text())
+    assert a["schema"] == "metro.camera_model"
+    # the same points by two routes (CSV round trip is exact; OpenCV's LM stops at ~1e-11)
+    np.testing.assert_allclose(a["params"]["camera_matrix"], b2["params"]["camera_matrix"], rtol=1e-9)
+    # and the calibration recovers the simulated camera
+    Kf = np.array(b2["params"]["camera_matrix"])
+    assert abs(Kf[0, 0] - 800) < 4 and abs(Kf[0, 2] - 319.5) < 4, Kf
+    assert b2["params"]["rms_reprojection_px"] < 0.1
+
+
+def test_calibrate_camera_bouguet_cli(tmp_path):
+    d = shared_data("bouguet-calib-example")
+    out = tmp_path / "cam.json"
+    r = run("calibrate", "camera", "--board", "chessboard:13x12:30", *[d / f"Image{i}.tif" for i in range(1, 21)], "--lens", "opencv4", "-o", out)
+    assert r.exit_code == 0, r.output
+    saved = json.loads(out.read_text())
+    assert saved["params"]["rms_reprojection_px"] <= 0.18
+    assert len(saved["provenance"]["inputs"]) == 20
+
+
+def _fails(r, *fragments):
+    assert r.exit_code == 1, (r.exit_code, r.output)
+    assert "Traceback" not in r.output
+    for f in fragments:
+        assert f in r.stderr, r.stderr
+
+
+def test_corrupt_image(rendered_images, tmp_path):
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(rendered_images[0].read_bytes()[:200])
+    out = tmp_path / "cam.json"
+    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images[:3], bad, "-o", out), "broken.png", "not a readable image")
+    assert not out.exists()
+    _fails(run("board", "detect", SPEC, tmp_path / "missing.png", "-o", tmp_path / "p.csv"), "missing.png", "no such image")
+
+
+def test_wrong_board_size_found_in_no_image(rendered_images, tmp_path):
+    out = tmp_path / "cam.json"
+    _fails(run("calibrate", "camera", "--board", "chessboard:8x6:30", *rendered_images, "-o", out), "found in none of the 5 image(s)", "8x6")
+    assert not out.exists()
+
+
+def test_board_in_no_image(tmp_path):
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    _fails(run("board", "detect", SPEC, blank, "-o", tmp_path / "p.csv"), "found in none")
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_fewer_than_three_usable_views(rendered_images, tmp_path):
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    out = tmp_path / "cam.json"
+    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images[:2], blank, "-o", out), "only 2 usable view(s)", "at least 3")
+    assert not out.exists()
+
+
+def test_images_of_different_sizes(rendered_images, tmp_path):
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), cv2.resize(cv2.imread(str(rendered_images[0])), (320, 240)))
+    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images[:3], small, "-o", tmp_path / "c.json"), "small.png", "320x240", "one size")
+
+
+def test_unknown_board_spec(rendered_images, tmp_path):
+    for args in (("board", "detect", "checkers:9x6:30", rendered_images[0], "-o", tmp_path / "p.csv"),
+                 ("calibrate", "camera", "--board", "chessboard:9x6", *rendered_images, "-o", tmp_path / "c.json"),
+                 ("board", "render", "dots:3x3", "-o", tmp_path / "b.svg")):
+        _fails(run(*args), "valid forms", "chessboard:COLSxROWS:SQUARE_MM", "charuco:COLSxROWS:SQUARE_MM:MARKER_MM[:DICT]")
+
+
+def test_usage_errors_exit_2(rendered_images, tmp_path):
+    r = run("calibrate", "camera", "--board", SPEC, *rendered_images, "--lens", "fisheye", "-o", tmp_path / "c.json")
+    assert r.exit_code == 2
+    r = run("board", "render", SPEC, "-o", tmp_path / "b.jpg")
+    assert r.exit_code == 2
+
+
+def test_existing_output_needs_force(rendered_images, tmp_path):
+    out = tmp_path / "p.csv"
+    out.write_text("keep")
+    _fails(run("board", "detect", SPEC, rendered_images[0], "-o", out), "exists", "--force")
+    assert out.read_text() == "keep"
