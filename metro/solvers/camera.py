@@ -220,6 +220,8 @@ class CameraModel(Model):
             for key in ("camera_matrix", "distortion", "per_view_rms_px", "intrinsics_std"):
                 p[key] = np.array(p[key], dtype=np.float64)
             p["T_camera_board"] = np.array(p["T_camera_board"], dtype=np.float64).reshape(-1, 4, 4)
+            for key in ("image_size", "view_names", "flagged_views", "dropped_views"):
+                p[key] = tuple(p[key])
         except (TypeError, ValueError) as exc:
             raise SchemaError(f"{cls.schema} params are not numeric arrays: {exc}") from None
         fit_info = None if d["fit_info"] is None else FitInfo.from_dict(d["fit_info"])

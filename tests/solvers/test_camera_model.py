@@ -1,0 +1,164 @@
+"""CameraModel: exact recovery on noise-free views, noise statistics, constraints, outliers,
+degenerate input, and an exact JSON round trip (with a golden v1 file)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import RigidTransform, Rotation
+
+from metro.boards.geometry import parse_board
+from metro.errors import DegenerateInputError, InputError
+from metro.io.model_json import load_model
+from metro.io.output import to_json_text
+from metro.solvers.camera import CameraModel
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+# Noise-free: OpenCV stores points as float32 (2^-24 relative: ~6e-5 px at u = 1000 px), so
+# "exact" means round-off of that order, not of float64.
+TOL_EXACT_PX = 1e-4
+TOL_EXACT_K_PX = 1e-3
+K_TRUE = np.array([[1200.0, 0.0, 950.0], [0.0, 1195.0, 545.0], [0.0, 0.0, 1.0]])
+DIST_TRUE = np.array([-0.11, 0.05, 0.0008, -0.0004, 0.0])
+SIZE = (1920, 1080)
+BOARD = parse_board("chessboard:11x8:25")
+
+
+def poses(n=8, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        R = Rotation.from_euler("xyz", rng.uniform([-35, -35, -20], [35, 35, 20]), degrees=True)
+        t = np.array([rng.uniform(-60, 60), rng.uniform(-40, 40), rng.uniform(550, 800)])
+        out.append(RigidTransform.from_components(t - R.apply(BOARD.points_mm.mean(0)), R))
+    return out
+
+
+def project(T, K=K_TRUE, dist=DIST_TRUE):
+    import cv2
+
+    cam = T.apply(BOARD.points_mm)
+    px, _ = cv2.projectPoints(cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
+    return px.reshape(-1, 2)
+
+
+def views(noise_px=0.0, seed=1, n=8):
+    rng = np.random.default_rng(seed)
+    Ts = poses(n)
+    img = [project(T) + rng.normal(0, noise_px, (BOARD.n_points, 2)) for T in Ts]
+    return [BOARD.points_mm] * n, img, Ts
+
+
+def test_noise_free_recovers_camera_and_poses():
+    obj, img, Ts = views()
+    m = CameraModel.fit(obj, img, SIZE)
+    np.testing.assert_allclose(m.camera_matrix, K_TRUE, atol=TOL_EXACT_K_PX)
+    np.testing.assert_allclose(m.distortion, DIST_TRUE, atol=1e-4)  # k2, k3 trade off at float32 round-off
+    assert m.rms_reprojection_px < TOL_EXACT_PX
+    for k, T in enumerate(Ts):
+        np.testing.assert_allclose(m.T_camera_board[k], T.as_matrix(), atol=1e-5)
+    assert m.pose("3").as_matrix().shape == (4, 4)
+    # project/undistort agree with the truth
+    cam = Ts[0].apply(BOARD.points_mm)
+    np.testing.assert_allclose(m.project(cam), img[0], atol=10 * TOL_EXACT_PX)
+    np.testing.assert_allclose(m.undistort(img[0]), cam[:, :2] / cam[:, 2:], atol=1e-6)
+
+
+def test_noisy_rms_matches_injected_noise():
+    sigma = 0.1
+    obj, img, _ = views(noise_px=sigma)
+    m = CameraModel.fit(obj, img, SIZE)
+    n, p = m.fit_info.n_points, m.fit_info.n_params
+    expected = sigma * np.sqrt(2 * (n - p / 2) / n)  # E|e|^2 = 2 sigma^2 (1 - params / 2n)
+    assert abs(m.rms_reprojection_px - expected) < 0.05 * expected
+    # the truth lies within a few of OpenCV's standard deviations
+    err = np.abs(np.array([m.fx, m.fy, *m.principal_point]) - [1200, 1195, 950, 545])
+    assert np.all(err < 4 * m.intrinsics_std[:4]), (err, m.intrinsics_std[:4])
+    assert m.flagged_views == ()
+
+
+def test_outlier_view_flagged_and_dropped():
+    obj, img, _ = views(noise_px=0.05)
+    img[2] = img[2] + np.random.default_rng(9).normal(0, 2.0, img[2].shape)
+    m = CameraModel.fit(obj, img, SIZE)
+    assert m.flagged_views == ("2",) and m.dropped_views == ()
+    d = CameraModel.fit(obj, img, SIZE, drop_outliers=True)
+    assert d.dropped_views == ("2",) and "2" not in d.view_names and len(d.view_names) == 7
+    assert d.rms_reprojection_px < 0.3 * m.rms_reprojection_px
+
+
+@pytest.mark.parametrize("lens, n_free", [("pinhole", 0), ("radial2", 2), ("opencv4", 4), ("opencv5", 5), ("opencv8", 8)])
+def test_lens_models_free_only_their_coefficients(lens, n_free):
+    obj, img, _ = views(noise_px=0.05)
+    m = CameraModel.fit(obj, img, SIZE, lens=lens)
+    assert np.count_nonzero(m.distortion) == n_free
+    assert m.fit_info.n_params == 4 + n_free + 6 * 8
+
+
+def test_fix_aspect_and_principal_point():
+    obj, img, _ = views(noise_px=0.05)
+    m = CameraModel.fit(obj, img, SIZE, fix_aspect=True, fix_principal_point=True)
+    assert m.fx == m.fy
+    assert m.principal_point == ((SIZE[0] - 1) / 2, (SIZE[1] - 1) / 2)
+
+
+def test_measured_non_planar_board_is_accepted():
+    """A CMM-measured board is not exactly flat: OpenCV needs an initial guess then."""
+    obj, img, Ts = views()
+    bumpy = BOARD.points_mm + np.column_stack([np.zeros((BOARD.n_points, 2)), 0.02 * np.sin(np.arange(BOARD.n_points))])
+    import cv2
+
+    img = []
+    for T in Ts:
+        px, _ = cv2.projectPoints(T.apply(bumpy).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K_TRUE, DIST_TRUE)
+        img.append(px.reshape(-1, 2))
+    m = CameraModel.fit([bumpy] * 8, img, SIZE)
+    np.testing.assert_allclose(m.camera_matrix, K_TRUE, atol=TOL_EXACT_K_PX)
+    assert m.rms_reprojection_px < TOL_EXACT_PX
+
+
+@pytest.mark.parametrize(
+    "mutate, error, match",
+    [
+        (lambda o, i: (o[:2], i[:2]), DegenerateInputError, "at least 3 views"),
+        (lambda o, i: ([x[:5] for x in o], [x[:5] for x in i]), DegenerateInputError, "view 0 has 5 points"),
+        (lambda o, i: (o, [x[:-1] for x in i]), InputError, "view 0: 88 board points but 87 image points"),
+        (lambda o, i: (o, i[:-1]), InputError, "8 views of board points but 7"),
+        (lambda o, i: (o, [np.full_like(x, np.nan) for x in i]), InputError, "must be finite"),
+    ],
+)
+def test_bad_input(mutate, error, match):
+    obj, img, _ = views()
+    o, i = mutate(obj, img)
+    with pytest.raises(error, match=match):
+        CameraModel.fit(o, i, SIZE)
+
+
+def test_unknown_lens():
+    obj, img, _ = views()
+    with pytest.raises(InputError, match="lens model 'fisheye' is not one of pinhole"):
+        CameraModel.fit(obj, img, SIZE, lens="fisheye")
+
+
+def test_round_trip_exact_and_golden(tmp_path):
+    obj, img, _ = views(noise_px=0.05, n=4)
+    m = CameraModel.fit(obj, img, SIZE, lens="opencv4", view_names=["a", "b", "c", "d"])
+    again = CameraModel.from_dict(json.loads(to_json_text(m.to_dict())))
+    assert again == m
+    assert again.view_names == ("a", "b", "c", "d") and again.image_size == SIZE
+    golden = DATA / "camera_model_v1.json"
+    g = load_model(golden)
+    assert isinstance(g, CameraModel)
+    saved = json.loads(golden.read_text())
+    assert g.to_dict() == {k: v for k, v in saved.items() if k not in ("provenance", "golden")}
+    probe = np.array(saved["golden"]["probe_camera_mm"])
+    assert np.array_equal(g.project(probe), np.array(saved["golden"]["expected_px"]))
+
+
+def test_negative_twin_round_trip_detects_change():
+    obj, img, _ = views(noise_px=0.05, n=4)
+    m = CameraModel.fit(obj, img, SIZE)
+    d = m.to_dict()
+    d["params"]["camera_matrix"][0][0] += 1e-12
+    assert CameraModel.from_dict(d) != m
