@@ -57,7 +57,9 @@ def test_noise_free_recovers_camera_and_poses():
     np.testing.assert_allclose(m.distortion, DIST_TRUE, atol=1e-4)  # k2, k3 trade off at float32 round-off
     assert m.rms_reprojection_px < TOL_EXACT_PX
     for k, T in enumerate(Ts):
-        np.testing.assert_allclose(m.T_camera_board[k], T.as_matrix(), atol=1e-5)
+        # pose errors in mm and radians (float32 round-off of the points again)
+        np.testing.assert_allclose(m.T_camera_board[k][:3, 3], T.translation, atol=1e-3)
+        np.testing.assert_allclose(m.T_camera_board[k][:3, :3], T.rotation.as_matrix(), atol=1e-5)
     assert m.pose("3").as_matrix().shape == (4, 4)
     # project/undistort agree with the truth
     cam = Ts[0].apply(BOARD.points_mm)
