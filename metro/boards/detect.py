@@ -43,6 +43,7 @@ DEFAULT_REFINEMENT = "saddle"
 SUBPIX_WINDOW_FRACTION = 0.35
 SUBPIX_MIN_HALF_WINDOW = 2
 SUBPIX_MAX_HALF_WINDOW = 8
+CHARUCO_WINDOW_FRACTION = 0.15
 FIXED_HALF_WINDOW = 5  # what most code uses: 11 x 11 (Bouguet's toolbox default)
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 # Saddle-point fit: the image is smoothed so the corner's neighbourhood is a smooth saddle
@@ -131,7 +132,8 @@ def detect_board(board: Board, image: np.ndarray, *, refinement: str = DEFAULT_R
     image : ndarray, shape (h, w) or (h, w, 3)
         The image (grey or BGR), uint8 or uint16.
     refinement : str
-        Chessboard corner refinement, one of :data:`REFINEMENTS`.
+        Chessboard corner refinement, one of :data:`REFINEMENTS`; for ChArUco, ``"none"``
+        keeps OpenCV's own corners and anything else refines them as saddle points.
 
     Returns
     -------
@@ -146,7 +148,7 @@ def detect_board(board: Board, image: np.ndarray, *, refinement: str = DEFAULT_R
     if board.kind in ("circles", "acircles"):
         return _detect_circles(board, gray)
     if board.kind == "charuco":
-        return _detect_charuco(board, gray)
+        return _detect_charuco(board, gray, refine=refinement != "none")
     if board.kind == "dots":
         return _detect_dots(board, gray)
     raise InputError(f"no detector for board kind {board.kind!r}")
@@ -275,7 +277,7 @@ def _half_windows(px: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
     ).astype(int)
 
 
-def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int] | None, half_windows: np.ndarray | None = None) -> np.ndarray:
     """Refine chessboard corners as the saddle points of the smoothed image.
 
     Parameters
@@ -283,7 +285,10 @@ def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, 
     gray : ndarray, shape (h, w), uint8
     px : ndarray, shape (rows * cols, 2)
         Corner estimates, px, grid order.
-    pattern : (cols, rows)
+    pattern : (cols, rows) or None
+        Grid shape, to size the windows from the neighbour spacing.
+    half_windows : ndarray of int, shape (n,), optional
+        Window half-sizes (px) instead of those derived from ``pattern``.
 
     Notes
     -----
@@ -301,7 +306,7 @@ def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, 
     g = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), SADDLE_SMOOTH_SIGMA_PX)
     start = np.asarray(px, dtype=np.float64)
     out = start.copy()
-    w = _half_windows(start, pattern)
+    w = _half_windows(start, pattern) if half_windows is None else np.asarray(half_windows, dtype=int)
     for half in np.unique(w):
         n = 2 * int(half) + 1
         yy, xx = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
@@ -329,14 +334,273 @@ def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, 
 
 
 # ---------------------------------------------------------------------------------------------
-# circle grids, ChArUco, dots: filled in below
+# circle grids and dots
+def _blob_detector(min_diameter_px: float, max_diameter_px: float):
+    params = cv2.SimpleBlobDetector_Params()
+    params.filterByColor = True
+    params.blobColor = 0  # dark print on light paper
+    params.filterByArea = True
+    params.minArea = float(np.pi / 4 * min_diameter_px**2)
+    params.maxArea = float(np.pi / 4 * max_diameter_px**2)
+    params.filterByCircularity = True
+    params.minCircularity = 0.6  # a tilted circle is an ellipse; 0.6 allows ~65 degrees of tilt
+    params.filterByConvexity = True
+    params.minConvexity = 0.85
+    params.filterByInertia = True
+    params.minInertiaRatio = 0.25
+    params.minDistBetweenBlobs = max(1.0, 0.5 * min_diameter_px)
+    return cv2.SimpleBlobDetector_create(params)
+
+
+def _blob_sizes(gray: np.ndarray) -> np.ndarray:
+    """Diameters (px) of every dark round blob: how big the board's circles are in this image."""
+    kps = _blob_detector(3.0, 0.5 * min(gray.shape)).detect(gray)
+    return np.array([k.size for k in kps])
+
+
+def refine_blob_centroids(gray: np.ndarray, px: np.ndarray, radius_px: np.ndarray, iterations: int = 3) -> np.ndarray:
+    """Grey-level centroids of dark disks, each in a window of 1.6 radii about its estimate.
+
+    The weight of a pixel is how much darker it is than the paper around the disk (the 90th
+    percentile of the window), so the partly covered pixels on the rim count by their
+    coverage: a sub-pixel estimate of the disk's area centroid, unlike the contour moments of
+    a thresholded blob.
+    """
+    img = gray.astype(np.float64)
+    out = np.asarray(px, dtype=np.float64).copy()
+    h, w = img.shape
+    for k in range(len(out)):
+        half = int(np.ceil(1.6 * radius_px[k])) + 1
+        for _ in range(iterations):
+            cx, cy = out[k]
+            x0, x1 = int(round(cx)) - half, int(round(cx)) + half + 1
+            y0, y1 = int(round(cy)) - half, int(round(cy)) + half + 1
+            if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+                break
+            win = img[y0:y1, x0:x1]
+            yy, xx = np.mgrid[y0:y1, x0:x1]
+            inside = (xx - cx) ** 2 + (yy - cy) ** 2 <= (1.6 * radius_px[k]) ** 2
+            paper = np.percentile(win[inside], 90)
+            weight = np.clip(paper - win, 0, None) * inside
+            total = weight.sum()
+            if total <= 0:
+                break
+            out[k] = [(weight * xx).sum() / total, (weight * yy).sum() / total]
+    return out
+
+
+def _grid_radii(px: np.ndarray, cols: int, rows: int, diameter_per_pitch: float) -> np.ndarray:
+    """Approximate disk radius (px) at each grid point from the local grid spacing."""
+    return 0.5 * diameter_per_pitch * _neighbour_spacing(px, cols, rows)
+
+
 def _detect_circles(board: Board, gray: np.ndarray) -> Detection:
-    raise InputError("circle grid detection is not implemented yet")
+    size = (gray.shape[1], gray.shape[0])
+    cols, rows = board.grid_shape
+    sizes = _blob_sizes(gray)
+    method = "findCirclesGrid"
+    if len(sizes) < board.n_points:
+        return _not_found(board, size, f"{len(sizes)} round dark blobs in the image, the board has {board.n_points}", method)
+    detector = _blob_detector(0.5 * np.median(sizes), 3.0 * np.max(sizes))
+    flags = cv2.CALIB_CB_SYMMETRIC_GRID if board.kind == "circles" else cv2.CALIB_CB_ASYMMETRIC_GRID
+    ok, centres = cv2.findCirclesGrid(gray, (cols, rows), flags=flags | cv2.CALIB_CB_CLUSTERING, blobDetector=detector)
+    if not ok:
+        ok, centres = cv2.findCirclesGrid(gray, (cols, rows), flags=flags, blobDetector=detector)
+    if not ok or centres is None:
+        return _not_found(board, size, f"no {cols}x{rows} {board.kind} grid among the {len(sizes)} blobs (is the board size right?)", method)
+    px = centres.reshape(-1, 2).astype(np.float64)
+    if board.kind == "circles":
+        px = canonical_grid_order(px, cols, rows)
+        blobs = np.array([k.pt for k in detector.detect(gray)])
+        if _grid_continues(px, cols, rows, blobs):
+            return _not_found(board, size, f"the image shows a larger circle grid than {cols}x{rows} (is the board size right?)", method)
+        spacing = _neighbour_spacing(px, cols, rows)
+    else:
+        # OpenCV orders an asymmetric grid to match its own layout, which is the board's.
+        spacing = _acircles_spacing(px, board)
+    radius = 0.5 * (board.feature_mm / board.pitch_mm) * spacing
+    px = refine_blob_centroids(gray, px, radius)
+    return Detection(FOUND, board.ids, px, size, method=method + "+grey-centroid", extra={"n_board": board.n_points})
 
 
-def _detect_charuco(board: Board, gray: np.ndarray) -> Detection:
-    raise InputError("ChArUco detection is not implemented yet")
+def _grid_continues(px: np.ndarray, cols: int, rows: int, blobs: np.ndarray) -> bool:
+    """True if blobs continue the grid beyond one of its edges: a sub-grid of a larger board.
+
+    ``findCirclesGrid`` happily returns a 6x5 block of a 7x5 board; every id would then be
+    wrong. Each edge row/column is extrapolated by one step; if most predicted points have a
+    blob there, the board is larger than the spec says.
+    """
+    if len(blobs) == 0:
+        return False
+    g = px.reshape(rows, cols, 2)
+    edges = [2 * g[0] - g[1], 2 * g[-1] - g[-2], 2 * g[:, 0] - g[:, 1], 2 * g[:, -1] - g[:, -2]]
+    steps = [g[0] - g[1], g[-1] - g[-2], g[:, 0] - g[:, 1], g[:, -1] - g[:, -2]]
+    for pred, step in zip(edges, steps, strict=True):
+        tol = 0.25 * np.linalg.norm(step, axis=1)
+        d = np.min(np.linalg.norm(blobs[None, :, :] - pred[:, None, :], axis=2), axis=1)
+        if np.mean(d < tol) >= 0.8:
+            return True
+    return False
+
+
+def _acircles_spacing(px: np.ndarray, board: Board) -> np.ndarray:
+    """Image distance per board pitch at each point of an asymmetric grid (nearest neighbour)."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(px).query(px, k=2)
+    return d[:, 1] / np.sqrt(2.0)  # nearest neighbours are sqrt(2) pitches apart
 
 
 def _detect_dots(board: Board, gray: np.ndarray) -> Detection:
-    raise InputError("dot grid detection is not implemented yet")
+    size = (gray.shape[1], gray.shape[0])
+    cols, rows = board.grid_shape
+    method = "dots:blobs+findCirclesGrid"
+    kps = _blob_detector(3.0, 0.5 * min(gray.shape)).detect(gray)
+    if len(kps) < board.n_points:
+        return _not_found(board, size, f"{len(kps)} round dark blobs in the image, the board has {board.n_points} dots", method)
+    sizes = np.array([k.size for k in kps])
+    dot_size = float(np.median(np.sort(sizes)[-board.n_points :]))
+    # The mark is half a dot's diameter: split the blobs at 3/4 of the dots' size.
+    grid_detector = _blob_detector(0.75 * dot_size, 2.0 * dot_size)
+    ok, centres = cv2.findCirclesGrid(gray, (cols, rows), flags=cv2.CALIB_CB_SYMMETRIC_GRID, blobDetector=grid_detector)
+    if not ok or centres is None:
+        return _not_found(board, size, f"no {cols}x{rows} dot grid among the {len(kps)} blobs (is the board size right?)", method)
+    px = canonical_grid_order(centres.reshape(-1, 2).astype(np.float64), cols, rows)
+    if _grid_continues(px, cols, rows, np.array([k.pt for k in grid_detector.detect(gray)])):
+        return _not_found(board, size, f"the image shows a larger dot grid than {cols}x{rows} (is the board size right?)", method)
+    marks = np.array([k.pt for k, s in zip(kps, sizes, strict=True) if s < 0.75 * dot_size])
+    if len(marks) == 0:
+        return _not_found(board, size, "the dot grid was found but not its orientation mark", method)
+    px = _order_by_mark(px, cols, rows, marks)
+    if px is None:
+        return _not_found(board, size, "no blob sits where the orientation mark should (first cell)", method)
+    radius = 0.5 * (board.feature_mm / board.pitch_mm) * _neighbour_spacing(px, cols, rows)
+    px = refine_blob_centroids(gray, px, radius)
+    return Detection(FOUND, board.ids, px, size, method=method + "+grey-centroid", extra={"n_board": board.n_points})
+
+
+def _order_by_mark(px: np.ndarray, cols: int, rows: int, marks: np.ndarray) -> np.ndarray | None:
+    """The grid ordering whose first cell holds the orientation mark (None if no cell does)."""
+    g = px.reshape(rows, cols, 2)
+    best, best_d = None, np.inf
+    for flip_r in (False, True):
+        for flip_c in (False, True):
+            h = g[::-1] if flip_r else g
+            h = h[:, ::-1] if flip_c else h
+            for cand in ([h, np.transpose(h, (1, 0, 2))] if rows == cols else [h]):
+                x_axis, y_axis = cand[0, 1] - cand[0, 0], cand[1, 0] - cand[0, 0]
+                if x_axis[0] * y_axis[1] - x_axis[1] * y_axis[0] <= 0:
+                    continue  # mirrored: not the printed side
+                cell = cand[:2, :2].reshape(-1, 2).mean(axis=0)
+                scale = np.linalg.norm(x_axis)
+                d = np.min(np.linalg.norm(marks - cell, axis=1)) / scale
+                if d < best_d:
+                    best, best_d = cand, d
+    if best is None or best_d > 0.25:
+        return None
+    return np.ascontiguousarray(best.reshape(-1, 2))
+
+
+def projected_circle_bias_px(board: Board, camera_matrix, distortion, T_camera_board, n_boundary: int = 256) -> np.ndarray:
+    """Centroid of each projected disk minus the projection of its centre, px, shape (n, 2).
+
+    A circle seen in perspective (and through a distorting lens) is not centred on the image
+    of its centre: the near half is magnified more. This is the bias of any centroid-based
+    circle detector; subtracting it gives the projection of the centre.
+
+    Parameters
+    ----------
+    board : Board
+        A circles, acircles or dots board (disk diameter ``feature_mm``).
+    camera_matrix, distortion : ndarray
+        The camera model (OpenCV K and coefficients).
+    T_camera_board : RigidTransform
+        Board pose.
+    n_boundary : int
+        Boundary samples per circle; the polygon's area centroid is used (error ~ n^-2).
+    """
+    if board.kind not in ("circles", "acircles", "dots"):
+        raise InputError(f"a {board.kind} board has no circles")
+    K = np.asarray(camera_matrix, dtype=np.float64)
+    dist = np.asarray(distortion, dtype=np.float64)
+    r = 0.5 * board.feature_mm
+    t = np.linspace(0.0, 2 * np.pi, n_boundary, endpoint=False)
+    ring = np.column_stack([r * np.cos(t), r * np.sin(t), np.zeros_like(t)])
+    centres = board.points_mm
+    pts = (centres[:, None, :] + ring[None, :, :]).reshape(-1, 3)
+    cam = T_camera_board.apply(np.vstack([pts, centres]))
+    proj, _ = cv2.projectPoints(cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
+    proj = proj.reshape(-1, 2)
+    poly = proj[: len(pts)].reshape(len(centres), n_boundary, 2)
+    centre_px = proj[len(pts) :]
+    x, y = poly[..., 0], poly[..., 1]
+    xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    cross = x * yn - xn * y
+    area = cross.sum(axis=1) / 2
+    cx = ((x + xn) * cross).sum(axis=1) / (6 * area)
+    cy = ((y + yn) * cross).sum(axis=1) / (6 * area)
+    return np.column_stack([cx, cy]) - centre_px
+
+
+def correct_circle_centres(board: Board, detection: Detection, camera_matrix, distortion, iterations: int = 2) -> Detection:
+    """Remove the perspective/distortion bias from detected circle centres, using a camera model.
+
+    The board pose is estimated from the detected centres (``solvePnP``), the bias of each
+    disk at that pose (:func:`projected_circle_bias_px`) is subtracted, and the pose is
+    re-estimated from the corrected centres (the bias is smooth in the pose, so two passes
+    suffice).
+    """
+    from scipy.spatial.transform import RigidTransform
+
+    if detection.status == NOT_FOUND:
+        return detection
+    idx = [board.index()[i] for i in detection.ids]
+    obj = board.points_mm[idx]
+    K = np.asarray(camera_matrix, dtype=np.float64)
+    dist = np.asarray(distortion, dtype=np.float64)
+    px = detection.image_px.copy()
+    for _ in range(iterations):
+        ok, rvec, tvec = cv2.solvePnP(obj, px, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok:
+            raise InputError("could not estimate the board pose to correct the circle centres")
+        R, _ = cv2.Rodrigues(rvec)
+        T = RigidTransform.from_components(tvec.reshape(3), _rotation(R))
+        px = detection.image_px - projected_circle_bias_px(board, K, dist, T)[idx]
+    return Detection(detection.status, detection.ids, px, detection.image_size, detection.reason,
+                     detection.method + "+bias-corrected", dict(detection.extra))
+
+
+def _rotation(R):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R)
+
+
+# ---------------------------------------------------------------------------------------------
+# ChArUco
+def _detect_charuco(board: Board, gray: np.ndarray, refine: bool = True) -> Detection:
+    size = (gray.shape[1], gray.shape[0])
+    method = "CharucoDetector"
+    dic = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, "DICT_" + board.dictionary))
+    cv_board = cv2.aruco.CharucoBoard((board.cols, board.rows), board.pitch_mm, board.feature_mm, dic)
+    detector = cv2.aruco.CharucoDetector(cv_board)
+    corners, ids, marker_corners, marker_ids = detector.detectBoard(gray)
+    n_markers = 0 if marker_ids is None else len(marker_ids)
+    if ids is None or len(ids) == 0:
+        why = f"{n_markers} ArUco marker(s) of {board.dictionary} seen, no ChArUco corner interpolated"
+        return _not_found(board, size, why, method)
+    ids = [str(int(i)) for i in np.asarray(ids).reshape(-1)]
+    px = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+    if refine and len(px) >= 2:
+        # Saddle refinement in a small window: the markers' black borders start ~0.2 squares
+        # from each corner. Measured on renders: corner RMS 0.067 px (OpenCV's own
+        # cornerSubPix) -> 0.022 px with 0.15 of the corner spacing.
+        from scipy.spatial import cKDTree
+
+        spacing = cKDTree(px).query(px, k=2)[0][:, 1]
+        half = np.clip(np.round(CHARUCO_WINDOW_FRACTION * spacing), SUBPIX_MIN_HALF_WINDOW, SUBPIX_MAX_HALF_WINDOW)
+        px = refine_corners_saddle(gray, px, None, half_windows=half.astype(int))
+        method += "+saddle"
+    status = FOUND if len(ids) == board.n_points else PARTIAL
+    reason = "" if status == FOUND else f"{board.n_points - len(ids)} corner(s) not seen"
+    return Detection(status, tuple(ids), px, size, reason=reason, method=method, extra={"n_board": board.n_points, "n_markers": n_markers})
