@@ -1,0 +1,67 @@
+"""The board renderer: deterministic, truth consistent with the camera, lighting variants."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import RigidTransform, Rotation
+
+from metro.boards.geometry import parse_board
+from metro.errors import InputError
+from metro.sim.camera import SimCamera
+from metro.sim.render import render_board
+
+K = np.array([[800.0, 0.0, 319.5], [0.0, 800.0, 239.5], [0.0, 0.0, 1.0]])
+DIST = np.array([-0.2, 0.08, 0.001, -0.0005, 0.0])
+BOARD = parse_board("chessboard:9x6:30")
+T = RigidTransform.from_components(np.array([-120.0, -75.0, 600.0]), Rotation.from_euler("x", 15, degrees=True))
+
+
+def render(seed=0, **kw):
+    return render_board(BOARD, K, DIST, (640, 480), T, np.random.default_rng(seed), **kw)
+
+
+def test_deterministic_from_generator():
+    a, b, c = render(1), render(1), render(2)
+    assert np.array_equal(a.image, b.image)
+    assert not np.array_equal(a.image, c.image)
+
+
+def test_truth_is_the_sim_camera_projection():
+    cam = SimCamera(K, DIST, RigidTransform.identity(), (640, 480))
+    v = render()
+    np.testing.assert_allclose(v.true_px, cam.project(T.apply(BOARD.points_mm)), atol=1e-9)
+    assert v.visible.all()
+
+
+def test_noise_level_matches_request():
+    clean = render(noise_sigma=0.0, shot_noise=0.0, lighting="clean").image.astype(float)
+    noisy = render(noise_sigma=3.0, shot_noise=0.0, lighting="clean").image.astype(float)
+    diff = (noisy - clean)[100:380, 100:540]
+    assert abs(diff.std() - 3.0) < 0.15  # 8-bit rounding adds 1/12 in variance
+
+
+def test_lighting_variants_differ_as_described():
+    front = render(lighting="front", noise_sigma=0, shot_noise=0).image.astype(float)
+    back = render(lighting="back", noise_sigma=0, shot_noise=0).image.astype(float)
+    # back light: bright surround, higher contrast
+    assert back[0:20, 0:20].mean() > 200 > front[0:20, 0:20].mean()
+    assert np.ptp(back) > np.ptp(front)
+    # front light: vignetting darkens the corners relative to the centre of the paper
+    assert front[5, 5] < front[240, 60]
+
+
+def test_supersampling_antialiases_edges():
+    hard = render(supersample=1, blur_sigma_px=0, noise_sigma=0, shot_noise=0, lighting="clean").image
+    soft = render(supersample=4, blur_sigma_px=0, noise_sigma=0, shot_noise=0, lighting="clean").image
+    levels = lambda img: len(np.unique(img))  # noqa: E731
+    assert levels(soft) > 2 * levels(hard)
+
+
+def test_bad_lighting():
+    with pytest.raises(InputError, match="lighting 'disco' is not one of front, back, clean"):
+        render(lighting="disco")
+
+
+def test_points_behind_camera_are_not_visible():
+    behind = RigidTransform.from_components(np.array([0.0, 0.0, -100.0]), Rotation.identity())
+    v = render_board(BOARD, K, DIST, (640, 480), behind, np.random.default_rng(0))
+    assert not v.visible.any()
