@@ -1,0 +1,119 @@
+"""The ``camera`` plane model: undistort with a calibrated camera, then a homography to the plane.
+
+This is the physically right image -> plane map for a pinhole camera with lens distortion
+looking at a plane: once the distortion is removed, a plane maps to the ideal image by a
+homography, exactly. Its residuals at check points should therefore sit at the noise floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from metro.errors import InputError, NotInvertibleError
+from metro.io.model_json import register
+from metro.points import as_points
+from metro.solvers.base import FitInfo
+from metro.solvers.plane import HomographyModel, PlaneModel
+
+__all__ = ["CameraPlaneModel", "camera_plane_fitter"]
+
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+
+
+@register
+@dataclass(frozen=True, eq=False)
+class CameraPlaneModel(PlaneModel):
+    """Image px -> plane mm through a camera model: ``X ~ H undistort(u)``.
+
+    Parameters
+    ----------
+    camera_matrix : ndarray, shape (3, 3)
+        K of the camera, px (fixed, from a camera calibration).
+    distortion : ndarray, shape (5,) or (8,)
+        OpenCV coefficients of the camera (fixed).
+    homography : ndarray, shape (3, 3)
+        Ideal normalised image coordinates (x/z, y/z) -> plane mm, ||H|| = 1 (8 parameters).
+    """
+
+    kind: ClassVar[str] = "camera"
+
+    camera_matrix: np.ndarray
+    distortion: np.ndarray
+    homography: np.ndarray
+    fit_info: FitInfo | None = None
+
+    @property
+    def n_params(self) -> int:
+        return 8  # the camera is calibrated beforehand; only the homography is fitted here
+
+    def undistort(self, image_px) -> np.ndarray:
+        """Image px (n, 2) -> ideal normalised coordinates (n, 2)."""
+        pts = as_points(image_px, 2, "image_px", "px")
+        out = cv2.undistortPointsIter(
+            pts.reshape(-1, 1, 2), self.camera_matrix, self.distortion, None, None, _UNDISTORT_CRITERIA
+        )
+        return out.reshape(-1, 2)
+
+    def apply(self, image_px) -> np.ndarray:
+        return HomographyModel(matrix=self.homography).apply(self.undistort(image_px))
+
+    def inverse(self) -> PlaneModel:
+        raise NotInvertibleError(
+            "the camera plane model's inverse (plane mm -> image px) is not a plane model; "
+            "project plane points with the camera model and the homography's inverse instead"
+        )
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d["units"] = {**d["units"], "homography": "normalised image (x/z, y/z) -> mm"}
+        return d
+
+    @classmethod
+    def fit(cls, image_px, plane_mm, camera_matrix, distortion) -> CameraPlaneModel:
+        """Fit the homography on undistorted points (refined on the distance in plane mm).
+
+        Parameters
+        ----------
+        image_px : array_like, shape (n, 2)
+            Image points, px.
+        plane_mm : array_like, shape (n, 2)
+            Their plane coordinates, mm.
+        camera_matrix, distortion : array_like
+            A calibrated camera (e.g. ``CameraModel.camera_matrix`` / ``.distortion``).
+        """
+        K = np.array(camera_matrix, dtype=np.float64)
+        dist = np.array(distortion, dtype=np.float64).reshape(-1)
+        if K.shape != (3, 3) or dist.shape not in ((4,), (5,), (8,)):
+            raise InputError(
+                f"camera model needs a 3x3 camera_matrix and 4, 5 or 8 distortion coefficients, "
+                f"got {K.shape} and {dist.shape}"
+            )
+        proto = cls(camera_matrix=K, distortion=dist, homography=np.eye(3))
+        xy = proto.undistort(image_px)
+        H = HomographyModel.fit(xy, plane_mm)
+        model = cls(camera_matrix=K, distortion=dist, homography=H.matrix)
+        res = model.residuals_mm(image_px, plane_mm)
+        info = FitInfo(
+            n_points=len(res),
+            n_params=8,
+            rank=H.fit_info.rank,
+            condition_number=H.fit_info.condition_number,
+            residual_rms=float(np.sqrt(np.mean(res**2))),
+            residual_max=float(res.max()),
+            residual_unit="mm",
+            extra={"homography": H.fit_info.extra},
+        )
+        return cls(camera_matrix=K, distortion=dist, homography=H.matrix, fit_info=info)
+
+
+def camera_plane_fitter(camera_matrix, distortion):
+    """A ``fit(image_px, plane_mm)`` for :func:`metro.solvers.select.select_plane_model`."""
+
+    def fit_camera(image_px, plane_mm):
+        return CameraPlaneModel.fit(image_px, plane_mm, camera_matrix, distortion)
+
+    return fit_camera
