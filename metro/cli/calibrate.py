@@ -16,10 +16,13 @@ app = typer.Typer(help="Fit image->world models from image points and reference 
 @app.command("plane")
 @handles_errors
 def plane(
-    image_points: Annotated[Path, typer.Option("--image-points", help="Image points CSV (id,u,v), px.")],
-    reference: Annotated[Path, typer.Option("--reference", help="Reference CSV (id,x,y,z[,role]); rows with role 'check' are never fitted.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Model JSON to write.")],
-    model: Annotated[str, typer.Option("--model", help="linear, affine, quadratic, poly:N (N=1..5), homography or auto.")] = "auto",
+    image_points: Annotated[Path | None, typer.Option("--image-points", help="Image points CSV (id,u,v), px.")] = None,
+    reference: Annotated[Path | None, typer.Option("--reference", help="Reference CSV (id,x,y,z[,role]); rows with role 'check' are never fitted. With --board: the CMM file of the printed board.")] = None,
+    model: Annotated[str, typer.Option("--model", help="linear, affine, quadratic, poly:N (N=1..5), homography, camera (needs --camera) or auto.")] = "auto",
+    board_spec: Annotated[str | None, typer.Option("--board", help="Detect this board in --image instead of reading --image-points.")] = None,
+    image: Annotated[Path | None, typer.Option("--image", help="Board image (with --board).")] = None,
+    camera: Annotated[Path | None, typer.Option("--camera", help="Camera model JSON: enables the 'camera' plane model (auto includes it).")] = None,
     allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Fit on the matched ids when some image ids are not in the reference.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
@@ -32,15 +35,31 @@ def plane(
 
     from metro.errors import InputError
 
-    if model != "auto":
+    from metro.cli.board_plane import plane_inputs_from_board, plane_candidates
+
+    if model not in ("auto", "camera"):
         try:
             plane_fitter(model)  # an unknown spec is a usage error, found before any work
         except InputError as exc:
             raise typer.BadParameter(str(exc), param_hint="--model") from None
+    if model == "camera" and camera is None:
+        raise typer.BadParameter("the camera model needs --camera CAMERA.json", param_hint="--model")
+    if (board_spec is None) == (image_points is None) or (board_spec is not None) != (image is not None):
+        raise typer.BadParameter("give either --image-points and --reference, or --board SPEC --image IMG")
+    if board_spec is None and reference is None:
+        raise typer.BadParameter("--image-points needs --reference", param_hint="--reference")
     check_writable(output, force)
-    image = read_image_points(image_points)
-    ref = read_reference(reference)
-    result = calibrate_plane(image, ref, model=model, allow_unmatched=allow_unmatched)
+    if board_spec is not None:
+        image_set, ref = plane_inputs_from_board(board_spec, image, reference)
+        inputs = [image, *([reference] if reference else [])]
+    else:
+        image_set, ref = read_image_points(image_points), read_reference(reference)
+        inputs = [image_points, reference]
+    fit_model, candidates = plane_candidates(model, camera)
+    if camera is not None:
+        inputs.append(camera)
+    result = calibrate_plane(image_set, ref, model=fit_model, allow_unmatched=allow_unmatched,
+                             **({"candidates": candidates} if candidates else {}))
     for text in result.notes:
         note(text)
     if result.selection is not None:
@@ -52,7 +71,7 @@ def plane(
         print_table(f"Candidates scored on {result.selection.scored_on} (mm)",
                     ["model", "params", "rms", "max", ""], rows)
         typer.echo(f"chosen: {result.selection.reason}")
-    prov = provenance([image_points, reference])
+    prov = provenance(inputs)
     prov["calibration"] = result.summary()
     save_model(output, result.model, prov, force=force)
     info = result.model.fit_info

@@ -170,3 +170,30 @@ def test_existing_output_needs_force(rendered_images, tmp_path):
     out.write_text("keep")
     _fails(run("board", "detect", SPEC, rendered_images[0], "-o", out), "exists", "--force")
     assert out.read_text() == "keep"
+
+
+def test_calibrate_plane_from_board_image_with_camera(rendered_images, tmp_path):
+    cam = tmp_path / "cam.json"
+    assert run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", cam).exit_code == 0
+    out = tmp_path / "plane.json"
+    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[0], "--camera", cam, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert "camera" in r.stdout
+    saved = json.loads(out.read_text())
+    assert saved["schema"] == "metro.plane_model"
+    # the camera model alone; residuals on the board at the detection noise (< 0.05 mm here)
+    out2 = tmp_path / "plane_cam.json"
+    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[1], "--camera", cam, "--model", "camera", "-o", out2)
+    assert r.exit_code == 0, r.output
+    saved = json.loads(out2.read_text())
+    assert saved["kind"] == "camera" and saved["fit_info"]["residual_rms"] < 0.05
+    # negative twin: a homography ignores the lens distortion and fits worse
+    out3 = tmp_path / "plane_h.json"
+    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[1], "--model", "homography", "-o", out3)
+    assert r.exit_code == 0, r.output
+    assert json.loads(out3.read_text())["fit_info"]["residual_rms"] > 2 * saved["fit_info"]["residual_rms"]
+
+
+def test_calibrate_plane_camera_model_needs_camera(rendered_images, tmp_path):
+    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[0], "--model", "camera", "-o", tmp_path / "p.json")
+    assert r.exit_code == 2
