@@ -114,15 +114,29 @@ def as_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
         if not np.issubdtype(img.dtype, np.number):
             raise InputError(f"{name} has non-numeric pixels ({img.dtype})")
         lo, hi = float(np.min(img)), float(np.max(img))
-        img = np.zeros(img.shape, np.uint8) if hi <= lo else ((img - lo) * (255.0 / (hi - lo))).round().astype(np.uint8)
+        img = (
+            np.zeros(img.shape, np.uint8)
+            if hi <= lo
+            else ((img - lo) * (255.0 / (hi - lo))).round().astype(np.uint8)
+        )
     return np.ascontiguousarray(img)
 
 
 def _not_found(board: Board, size, reason: str, method: str) -> Detection:
-    return Detection(NOT_FOUND, (), np.zeros((0, 2)), size, reason=reason, method=method, extra={"n_board": board.n_points})
+    return Detection(
+        NOT_FOUND,
+        (),
+        np.zeros((0, 2)),
+        size,
+        reason=reason,
+        method=method,
+        extra={"n_board": board.n_points},
+    )
 
 
-def detect_board(board: Board, image: np.ndarray, *, refinement: str = DEFAULT_REFINEMENT) -> Detection:
+def detect_board(
+    board: Board, image: np.ndarray, *, refinement: str = DEFAULT_REFINEMENT
+) -> Detection:
     """Detect ``board`` in ``image``.
 
     Parameters
@@ -170,9 +184,8 @@ def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detec
         method = "findChessboardCorners"
     if not ok or corners is None:
         n_found = _count_any_corners(gray)
-        why = (
-            f"no {pattern[0]}x{pattern[1]} inner-corner grid in the image"
-            + (f" (is the board size right? check COLSxROWS counts inner corners)" if n_found else "")
+        why = f"no {pattern[0]}x{pattern[1]} inner-corner grid in the image" + (
+            " (is the board size right? check COLSxROWS counts inner corners)" if n_found else ""
         )
         return _not_found(board, size, why, method)
     px = corners.reshape(-1, 2).astype(np.float64)
@@ -233,7 +246,9 @@ def _neighbour_spacing(px: np.ndarray, cols: int, rows: int) -> np.ndarray:
     return near.reshape(-1)
 
 
-def refine_corners(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int], fixed: bool = False) -> np.ndarray:
+def refine_corners(
+    gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int], fixed: bool = False
+) -> np.ndarray:
     """Refine chessboard corners with ``cornerSubPix``.
 
     Parameters
@@ -263,7 +278,9 @@ def refine_corners(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int], f
     for half in np.unique(w):
         sel = np.flatnonzero(w == half)
         # cornerSubPix refines every corner independently, so one call per window size.
-        out[sel] = cv2.cornerSubPix(gray, start[sel].copy(), (int(half), int(half)), (-1, -1), _SUBPIX_CRITERIA)
+        out[sel] = cv2.cornerSubPix(
+            gray, start[sel].copy(), (int(half), int(half)), (-1, -1), _SUBPIX_CRITERIA
+        )
     out = out.reshape(-1, 2).astype(np.float64)
     moved = np.linalg.norm(out - np.asarray(px, float), axis=1) > w
     out[moved] = np.asarray(px, float)[moved]
@@ -277,7 +294,12 @@ def _half_windows(px: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
     ).astype(int)
 
 
-def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, int] | None, half_windows: np.ndarray | None = None) -> np.ndarray:
+def refine_corners_saddle(
+    gray: np.ndarray,
+    px: np.ndarray,
+    pattern: tuple[int, int] | None,
+    half_windows: np.ndarray | None = None,
+) -> np.ndarray:
     """Refine chessboard corners as the saddle points of the smoothed image.
 
     Parameters
@@ -306,7 +328,11 @@ def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, 
     g = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), SADDLE_SMOOTH_SIGMA_PX)
     start = np.asarray(px, dtype=np.float64)
     out = start.copy()
-    w = _half_windows(start, pattern) if half_windows is None else np.asarray(half_windows, dtype=int)
+    w = (
+        _half_windows(start, pattern)
+        if half_windows is None
+        else np.asarray(half_windows, dtype=int)
+    )
     for half in np.unique(w):
         n = 2 * int(half) + 1
         yy, xx = np.mgrid[-half : half + 1, -half : half + 1].astype(np.float64)
@@ -318,7 +344,9 @@ def refine_corners_saddle(gray: np.ndarray, px: np.ndarray, pattern: tuple[int, 
             pos = start[k].copy()
             ok = True
             for _ in range(SADDLE_ITERATIONS):
-                patch = cv2.getRectSubPix(g, (n, n), (float(pos[0]), float(pos[1]))).astype(np.float64)
+                patch = cv2.getRectSubPix(g, (n, n), (float(pos[0]), float(pos[1]))).astype(
+                    np.float64
+                )
                 a, b, c, d, e, _ = solve @ patch.ravel()
                 det = 4 * a * c - b * b
                 if det >= 0:
@@ -358,7 +386,9 @@ def _blob_sizes(gray: np.ndarray) -> np.ndarray:
     return np.array([k.size for k in kps])
 
 
-def refine_blob_centroids(gray: np.ndarray, px: np.ndarray, radius_px: np.ndarray, iterations: int = 3) -> np.ndarray:
+def refine_blob_centroids(
+    gray: np.ndarray, px: np.ndarray, radius_px: np.ndarray, iterations: int = 3
+) -> np.ndarray:
     """Grey-level centroids of dark disks, each in a window of 1.6 radii about its estimate.
 
     The weight of a pixel is how much darker it is than the paper around the disk (the 90th
@@ -400,27 +430,51 @@ def _detect_circles(board: Board, gray: np.ndarray) -> Detection:
     sizes = _blob_sizes(gray)
     method = "findCirclesGrid"
     if len(sizes) < board.n_points:
-        return _not_found(board, size, f"{len(sizes)} round dark blobs in the image, the board has {board.n_points}", method)
+        return _not_found(
+            board,
+            size,
+            f"{len(sizes)} round dark blobs in the image, the board has {board.n_points}",
+            method,
+        )
     detector = _blob_detector(0.5 * np.median(sizes), 3.0 * np.max(sizes))
     flags = cv2.CALIB_CB_SYMMETRIC_GRID if board.kind == "circles" else cv2.CALIB_CB_ASYMMETRIC_GRID
-    ok, centres = cv2.findCirclesGrid(gray, (cols, rows), flags=flags | cv2.CALIB_CB_CLUSTERING, blobDetector=detector)
+    ok, centres = cv2.findCirclesGrid(
+        gray, (cols, rows), flags=flags | cv2.CALIB_CB_CLUSTERING, blobDetector=detector
+    )
     if not ok:
         ok, centres = cv2.findCirclesGrid(gray, (cols, rows), flags=flags, blobDetector=detector)
     if not ok or centres is None:
-        return _not_found(board, size, f"no {cols}x{rows} {board.kind} grid among the {len(sizes)} blobs (is the board size right?)", method)
+        return _not_found(
+            board,
+            size,
+            f"no {cols}x{rows} {board.kind} grid among the {len(sizes)} blobs (is the board size right?)",
+            method,
+        )
     px = centres.reshape(-1, 2).astype(np.float64)
     if board.kind == "circles":
         px = canonical_grid_order(px, cols, rows)
         blobs = np.array([k.pt for k in detector.detect(gray)])
         if _grid_continues(px, cols, rows, blobs):
-            return _not_found(board, size, f"the image shows a larger circle grid than {cols}x{rows} (is the board size right?)", method)
+            return _not_found(
+                board,
+                size,
+                f"the image shows a larger circle grid than {cols}x{rows} (is the board size right?)",
+                method,
+            )
         spacing = _neighbour_spacing(px, cols, rows)
     else:
         # OpenCV orders an asymmetric grid to match its own layout, which is the board's.
         spacing = _acircles_spacing(px, board)
     radius = 0.5 * (board.feature_mm / board.pitch_mm) * spacing
     px = refine_blob_centroids(gray, px, radius)
-    return Detection(FOUND, board.ids, px, size, method=method + "+grey-centroid", extra={"n_board": board.n_points})
+    return Detection(
+        FOUND,
+        board.ids,
+        px,
+        size,
+        method=method + "+grey-centroid",
+        extra={"n_board": board.n_points},
+    )
 
 
 def _grid_continues(px: np.ndarray, cols: int, rows: int, blobs: np.ndarray) -> bool:
@@ -457,26 +511,54 @@ def _detect_dots(board: Board, gray: np.ndarray) -> Detection:
     method = "dots:blobs+findCirclesGrid"
     kps = _blob_detector(3.0, 0.5 * min(gray.shape)).detect(gray)
     if len(kps) < board.n_points:
-        return _not_found(board, size, f"{len(kps)} round dark blobs in the image, the board has {board.n_points} dots", method)
+        return _not_found(
+            board,
+            size,
+            f"{len(kps)} round dark blobs in the image, the board has {board.n_points} dots",
+            method,
+        )
     sizes = np.array([k.size for k in kps])
     dot_size = float(np.median(np.sort(sizes)[-board.n_points :]))
     # The mark is half a dot's diameter: split the blobs at 3/4 of the dots' size.
     grid_detector = _blob_detector(0.75 * dot_size, 2.0 * dot_size)
-    ok, centres = cv2.findCirclesGrid(gray, (cols, rows), flags=cv2.CALIB_CB_SYMMETRIC_GRID, blobDetector=grid_detector)
+    ok, centres = cv2.findCirclesGrid(
+        gray, (cols, rows), flags=cv2.CALIB_CB_SYMMETRIC_GRID, blobDetector=grid_detector
+    )
     if not ok or centres is None:
-        return _not_found(board, size, f"no {cols}x{rows} dot grid among the {len(kps)} blobs (is the board size right?)", method)
+        return _not_found(
+            board,
+            size,
+            f"no {cols}x{rows} dot grid among the {len(kps)} blobs (is the board size right?)",
+            method,
+        )
     px = canonical_grid_order(centres.reshape(-1, 2).astype(np.float64), cols, rows)
     if _grid_continues(px, cols, rows, np.array([k.pt for k in grid_detector.detect(gray)])):
-        return _not_found(board, size, f"the image shows a larger dot grid than {cols}x{rows} (is the board size right?)", method)
+        return _not_found(
+            board,
+            size,
+            f"the image shows a larger dot grid than {cols}x{rows} (is the board size right?)",
+            method,
+        )
     marks = np.array([k.pt for k, s in zip(kps, sizes, strict=True) if s < 0.75 * dot_size])
     if len(marks) == 0:
-        return _not_found(board, size, "the dot grid was found but not its orientation mark", method)
+        return _not_found(
+            board, size, "the dot grid was found but not its orientation mark", method
+        )
     px = _order_by_mark(px, cols, rows, marks)
     if px is None:
-        return _not_found(board, size, "no blob sits where the orientation mark should (first cell)", method)
+        return _not_found(
+            board, size, "no blob sits where the orientation mark should (first cell)", method
+        )
     radius = 0.5 * (board.feature_mm / board.pitch_mm) * _neighbour_spacing(px, cols, rows)
     px = refine_blob_centroids(gray, px, radius)
-    return Detection(FOUND, board.ids, px, size, method=method + "+grey-centroid", extra={"n_board": board.n_points})
+    return Detection(
+        FOUND,
+        board.ids,
+        px,
+        size,
+        method=method + "+grey-centroid",
+        extra={"n_board": board.n_points},
+    )
 
 
 def _order_by_mark(px: np.ndarray, cols: int, rows: int, marks: np.ndarray) -> np.ndarray | None:
@@ -487,7 +569,7 @@ def _order_by_mark(px: np.ndarray, cols: int, rows: int, marks: np.ndarray) -> n
         for flip_c in (False, True):
             h = g[::-1] if flip_r else g
             h = h[:, ::-1] if flip_c else h
-            for cand in ([h, np.transpose(h, (1, 0, 2))] if rows == cols else [h]):
+            for cand in [h, np.transpose(h, (1, 0, 2))] if rows == cols else [h]:
                 x_axis, y_axis = cand[0, 1] - cand[0, 0], cand[1, 0] - cand[0, 0]
                 if x_axis[0] * y_axis[1] - x_axis[1] * y_axis[0] <= 0:
                     continue  # mirrored: not the printed side
@@ -501,7 +583,9 @@ def _order_by_mark(px: np.ndarray, cols: int, rows: int, marks: np.ndarray) -> n
     return np.ascontiguousarray(best.reshape(-1, 2))
 
 
-def projected_circle_bias_px(board: Board, camera_matrix, distortion, T_camera_board, n_boundary: int = 256) -> np.ndarray:
+def projected_circle_bias_px(
+    board: Board, camera_matrix, distortion, T_camera_board, n_boundary: int = 256
+) -> np.ndarray:
     """Centroid of each projected disk minus the projection of its centre, px, shape (n, 2).
 
     A circle seen in perspective (and through a distorting lens) is not centred on the image
@@ -542,7 +626,9 @@ def projected_circle_bias_px(board: Board, camera_matrix, distortion, T_camera_b
     return np.column_stack([cx, cy]) - centre_px
 
 
-def correct_circle_centres(board: Board, detection: Detection, camera_matrix, distortion, iterations: int = 2) -> Detection:
+def correct_circle_centres(
+    board: Board, detection: Detection, camera_matrix, distortion, iterations: int = 2
+) -> Detection:
     """Remove the perspective/distortion bias from detected circle centres, using a camera model.
 
     The board pose is estimated from the detected centres (``solvePnP``), the bias of each
@@ -566,8 +652,15 @@ def correct_circle_centres(board: Board, detection: Detection, camera_matrix, di
         R, _ = cv2.Rodrigues(rvec)
         T = RigidTransform.from_components(tvec.reshape(3), _rotation(R))
         px = detection.image_px - projected_circle_bias_px(board, K, dist, T)[idx]
-    return Detection(detection.status, detection.ids, px, detection.image_size, detection.reason,
-                     detection.method + "+bias-corrected", dict(detection.extra))
+    return Detection(
+        detection.status,
+        detection.ids,
+        px,
+        detection.image_size,
+        detection.reason,
+        detection.method + "+bias-corrected",
+        dict(detection.extra),
+    )
 
 
 def _rotation(R):
@@ -582,7 +675,9 @@ def _detect_charuco(board: Board, gray: np.ndarray, refine: bool = True) -> Dete
     size = (gray.shape[1], gray.shape[0])
     method = "CharucoDetector"
     dic = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, "DICT_" + board.dictionary))
-    cv_board = cv2.aruco.CharucoBoard((board.cols, board.rows), board.pitch_mm, board.feature_mm, dic)
+    cv_board = cv2.aruco.CharucoBoard(
+        (board.cols, board.rows), board.pitch_mm, board.feature_mm, dic
+    )
     detector = cv2.aruco.CharucoDetector(cv_board)
     corners, ids, marker_corners, marker_ids = detector.detectBoard(gray)
     n_markers = 0 if marker_ids is None else len(marker_ids)
@@ -598,9 +693,21 @@ def _detect_charuco(board: Board, gray: np.ndarray, refine: bool = True) -> Dete
         from scipy.spatial import cKDTree
 
         spacing = cKDTree(px).query(px, k=2)[0][:, 1]
-        half = np.clip(np.round(CHARUCO_WINDOW_FRACTION * spacing), SUBPIX_MIN_HALF_WINDOW, SUBPIX_MAX_HALF_WINDOW)
+        half = np.clip(
+            np.round(CHARUCO_WINDOW_FRACTION * spacing),
+            SUBPIX_MIN_HALF_WINDOW,
+            SUBPIX_MAX_HALF_WINDOW,
+        )
         px = refine_corners_saddle(gray, px, None, half_windows=half.astype(int))
         method += "+saddle"
     status = FOUND if len(ids) == board.n_points else PARTIAL
     reason = "" if status == FOUND else f"{board.n_points - len(ids)} corner(s) not seen"
-    return Detection(status, tuple(ids), px, size, reason=reason, method=method, extra={"n_board": board.n_points, "n_markers": n_markers})
+    return Detection(
+        status,
+        tuple(ids),
+        px,
+        size,
+        reason=reason,
+        method=method,
+        extra={"n_board": board.n_points, "n_markers": n_markers},
+    )

@@ -89,7 +89,7 @@ def _svg(board: Board) -> bytes:
         '<g fill="black" shape-rendering="crispEdges">',
     ]
     out += [f'<rect x="{x!r}" y="{y!r}" width="{a!r}" height="{b!r}"/>' for x, y, a, b in rects]
-    out.append("</g><g fill=\"black\">")
+    out.append('</g><g fill="black">')
     out += [f'<circle cx="{x!r}" cy="{y!r}" r="{r!r}"/>' for x, y, r in circles]
     out.append("</g>")
     out.append(
@@ -144,7 +144,10 @@ def _pdf(board: Board) -> bytes:
     xref = len(out)
     out += b"xref\n0 %d\n0000000000 65535 f \n" % (len(objects) + 1)
     out += b"".join(b"%010d 00000 n \n" % o for o in offsets)
-    out += b"trailer\n<< /Size %d /Root 1 0 R >>\nstartxref\n%d\n%%%%EOF\n" % (len(objects) + 1, xref)
+    out += b"trailer\n<< /Size %d /Root 1 0 R >>\nstartxref\n%d\n%%%%EOF\n" % (
+        len(objects) + 1,
+        xref,
+    )
     return bytes(out)
 
 
@@ -161,16 +164,31 @@ def _png(board: Board, dpi: int) -> bytes:
     level = np.zeros((H, W))
     for ov in offs:
         for ou in offs:
-            u, v = np.meshgrid((np.arange(W) + ou) / px_per_mm - dx, (np.arange(H) + ov) / px_per_mm - dy)
+            u, v = np.meshgrid(
+                (np.arange(W) + ou) / px_per_mm - dx, (np.arange(H) + ov) / px_per_mm - dy
+            )
             level += ink(board, u, v)
     img = np.round(255 * (1 - level / (s * s))).astype(np.uint8)
     rects, _, _, _ = sheet_primitives(board)
     for x, y, a, b in rects[-3:]:  # the scale bar
-        cv2.rectangle(img, (round(x * px_per_mm), round(y * px_per_mm)),
-                      (round((x + a) * px_per_mm) - 1, round((y + b) * px_per_mm) - 1), 0, -1)
+        cv2.rectangle(
+            img,
+            (round(x * px_per_mm), round(y * px_per_mm)),
+            (round((x + a) * px_per_mm) - 1, round((y + b) * px_per_mm) - 1),
+            0,
+            -1,
+        )
     scale = 3.5 * px_per_mm / 22.0
-    cv2.putText(img, _label(board), (round(10 * px_per_mm), round((h - FOOTER_MM + 6.0) * px_per_mm)),
-                cv2.FONT_HERSHEY_SIMPLEX, scale, 0, max(1, round(scale * 1.5)), cv2.LINE_AA)
+    cv2.putText(
+        img,
+        _label(board),
+        (round(10 * px_per_mm), round((h - FOOTER_MM + 6.0) * px_per_mm)),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        scale,
+        0,
+        max(1, round(scale * 1.5)),
+        cv2.LINE_AA,
+    )
     ok, buf = cv2.imencode(".png", img)
     if not ok:
         raise InputError("could not encode the PNG")
@@ -181,7 +199,12 @@ def _with_png_dpi(png: bytes, dpi: int) -> bytes:
     """Insert a pHYs chunk (pixels per metre) after IHDR so printers know the true size."""
     ppm = int(round(dpi / MM_PER_INCH * 1000))
     data = struct.pack(">IIB", ppm, ppm, 1)
-    chunk = struct.pack(">I", len(data)) + b"pHYs" + data + struct.pack(">I", zlib.crc32(b"pHYs" + data))
+    chunk = (
+        struct.pack(">I", len(data))
+        + b"pHYs"
+        + data
+        + struct.pack(">I", zlib.crc32(b"pHYs" + data))
+    )
     ihdr_end = 8 + 8 + 13 + 4
     return png[:ihdr_end] + chunk + png[ihdr_end:]
 

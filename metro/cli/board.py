@@ -72,8 +72,15 @@ def load_board(spec: str, reference: Path | None):
 def detect(
     spec: Annotated[str, typer.Argument(help="Board spec, e.g. chessboard:9x6:30.")],
     images: Annotated[list[Path], typer.Argument(help="Images to search.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Image points CSV to write (view,id,u,v).")],
-    refinement: Annotated[str, typer.Option("--refinement", help="Chessboard corner refinement: saddle, subpix, subpix-fixed, none.")] = "saddle",
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Image points CSV to write (view,id,u,v).")
+    ],
+    refinement: Annotated[
+        str,
+        typer.Option(
+            "--refinement", help="Chessboard corner refinement: saddle, subpix, subpix-fixed, none."
+        ),
+    ] = "saddle",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
     """Find the board's points in each image and write them, sub-pixel, as view,id,u,v."""
@@ -82,7 +89,9 @@ def detect(
     from metro.io.output import check_writable, write_text_atomic
 
     if refinement not in REFINEMENTS:
-        raise typer.BadParameter(f"{refinement!r} is not one of {', '.join(REFINEMENTS)}", param_hint="--refinement")
+        raise typer.BadParameter(
+            f"{refinement!r} is not one of {', '.join(REFINEMENTS)}", param_hint="--refinement"
+        )
     board = parse_board(spec)
     check_writable(output, force)
     detections, _ = detect_images(board, images, refinement)
@@ -102,7 +111,9 @@ def detect(
 @handles_errors
 def render(
     spec: Annotated[str, typer.Argument(help="Board spec, e.g. chessboard:9x6:30.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="File to write: .svg, .png or .pdf.")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="File to write: .svg, .png or .pdf.")
+    ],
     dpi: Annotated[int, typer.Option("--dpi", help="Resolution of a PNG, dots per inch.")] = 300,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
@@ -113,7 +124,9 @@ def render(
 
     suffix = output.suffix.lower()
     if suffix not in (".svg", ".png", ".pdf"):
-        raise typer.BadParameter(f"output must end in .svg, .png or .pdf, got {output.name!r}", param_hint="-o")
+        raise typer.BadParameter(
+            f"output must end in .svg, .png or .pdf, got {output.name!r}", param_hint="-o"
+        )
     if dpi < 50 or dpi > 2400:
         raise typer.BadParameter(f"--dpi must be 50..2400, got {dpi}", param_hint="--dpi")
     board = parse_board(spec)

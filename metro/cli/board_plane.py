@@ -13,8 +13,12 @@ def plane_inputs_from_board(spec: str, image: Path, reference: Path | None):
     board = load_board(spec, reference)
     (det,), _ = detect_images(board, [image])
     image_set = PointSet(ids=det.ids, xyz=det.image_px, source=str(image))
-    ref = PointSet(ids=board.ids, xyz=board.points_mm, roles=("control",) * board.n_points,
-                   source=str(reference) if reference else board.spec)
+    ref = PointSet(
+        ids=board.ids,
+        xyz=board.points_mm,
+        roles=("control",) * board.n_points,
+        source=str(reference) if reference else board.spec,
+    )
     return image_set, ref
 
 

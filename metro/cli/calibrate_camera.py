@@ -16,7 +16,9 @@ MIN_POINTS_PER_VIEW = 6
 def _parse_size(text: str) -> tuple[int, int]:
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text or "")
     if not m:
-        raise typer.BadParameter(f"expected WIDTHxHEIGHT in px, e.g. 640x480, got {text!r}", param_hint="--image-size")
+        raise typer.BadParameter(
+            f"expected WIDTHxHEIGHT in px, e.g. 640x480, got {text!r}", param_hint="--image-size"
+        )
     return int(m.group(1)), int(m.group(2))
 
 
@@ -43,7 +45,9 @@ def views_from_files(image_points_path: Path, reference_path: Path):
     pts = read_image_points(image_points_path)
     ref = read_reference(reference_path)
     if pts.views is None:
-        raise InputError("has no 'view' column: camera calibration needs several views", path=image_points_path)
+        raise InputError(
+            "has no 'view' column: camera calibration needs several views", path=image_points_path
+        )
     obj, img, used = [], [], []
     for view, sub in pts.split_by("views").items():
         m = match_ids(sub, ref)
@@ -56,16 +60,50 @@ def views_from_files(image_points_path: Path, reference_path: Path):
 @handles_errors
 def camera(
     output: Annotated[Path, typer.Option("-o", "--output", help="Camera model JSON to write.")],
-    images: Annotated[list[Path] | None, typer.Argument(help="Board images (with --board).")] = None,
-    board_spec: Annotated[str | None, typer.Option("--board", help="Board spec, e.g. chessboard:9x6:30.")] = None,
-    board_reference: Annotated[Path | None, typer.Option("--board-reference", help="CMM file of the printed board (id,x,y,z): use its points instead of the nominal ones.")] = None,
-    image_points: Annotated[Path | None, typer.Option("--image-points", help="Image points CSV with a view column (view,id,u,v).")] = None,
-    reference: Annotated[Path | None, typer.Option("--reference", help="Board points CSV (id,x,y,z) for --image-points; any declared unit.")] = None,
-    image_size: Annotated[str | None, typer.Option("--image-size", help="WIDTHxHEIGHT px, for --image-points (else the file's '# image_size:' line).")] = None,
-    lens: Annotated[str, typer.Option("--lens", help="pinhole, radial2, opencv4, opencv5 or opencv8.")] = "opencv5",
+    images: Annotated[
+        list[Path] | None, typer.Argument(help="Board images (with --board).")
+    ] = None,
+    board_spec: Annotated[
+        str | None, typer.Option("--board", help="Board spec, e.g. chessboard:9x6:30.")
+    ] = None,
+    board_reference: Annotated[
+        Path | None,
+        typer.Option(
+            "--board-reference",
+            help="CMM file of the printed board (id,x,y,z): use its points instead of the nominal ones.",
+        ),
+    ] = None,
+    image_points: Annotated[
+        Path | None,
+        typer.Option("--image-points", help="Image points CSV with a view column (view,id,u,v)."),
+    ] = None,
+    reference: Annotated[
+        Path | None,
+        typer.Option(
+            "--reference", help="Board points CSV (id,x,y,z) for --image-points; any declared unit."
+        ),
+    ] = None,
+    image_size: Annotated[
+        str | None,
+        typer.Option(
+            "--image-size",
+            help="WIDTHxHEIGHT px, for --image-points (else the file's '# image_size:' line).",
+        ),
+    ] = None,
+    lens: Annotated[
+        str, typer.Option("--lens", help="pinhole, radial2, opencv4, opencv5 or opencv8.")
+    ] = "opencv5",
     fix_aspect: Annotated[bool, typer.Option("--fix-aspect", help="Constrain fx = fy.")] = False,
-    fix_principal_point: Annotated[bool, typer.Option("--fix-principal-point", help="Fix the principal point at the image centre.")] = False,
-    drop_outliers: Annotated[bool, typer.Option("--drop-outliers", help="Refit without views whose RMS exceeds 3x the median.")] = False,
+    fix_principal_point: Annotated[
+        bool,
+        typer.Option("--fix-principal-point", help="Fix the principal point at the image centre."),
+    ] = False,
+    drop_outliers: Annotated[
+        bool,
+        typer.Option(
+            "--drop-outliers", help="Refit without views whose RMS exceeds 3x the median."
+        ),
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
     """Calibrate a camera (Zhang's method via OpenCV) and write its model JSON."""
@@ -74,7 +112,9 @@ def camera(
     from metro.solvers.camera import LENS_MODELS, CameraModel
 
     if lens not in LENS_MODELS:
-        raise typer.BadParameter(f"{lens!r} is not one of {', '.join(LENS_MODELS)}", param_hint="--lens")
+        raise typer.BadParameter(
+            f"{lens!r} is not one of {', '.join(LENS_MODELS)}", param_hint="--lens"
+        )
     from_images = board_spec is not None or bool(images)
     from_files = image_points is not None or reference is not None
     if from_images == from_files:
@@ -119,7 +159,9 @@ def camera(
     if model.dropped_views:
         note(f"dropped outlier view(s), refitted without them: {', '.join(model.dropped_views)}")
     elif model.flagged_views:
-        note(f"view(s) with RMS > 3x the median: {', '.join(model.flagged_views)} (--drop-outliers refits without them)")
+        note(
+            f"view(s) with RMS > 3x the median: {', '.join(model.flagged_views)} (--drop-outliers refits without them)"
+        )
     prov = provenance(inputs)
     save_model(output, model, prov, force=force)
     sd = model.intrinsics_std
@@ -131,7 +173,9 @@ def camera(
     )
 
 
-def _calibrate_or_explain(obj, img, size, names, lens, fix_aspect, fix_principal_point, drop_outliers):
+def _calibrate_or_explain(
+    obj, img, size, names, lens, fix_aspect, fix_principal_point, drop_outliers
+):
     from metro.errors import DegenerateInputError
     from metro.solvers.camera import MIN_VIEWS, CameraModel
 
@@ -140,6 +184,12 @@ def _calibrate_or_explain(obj, img, size, names, lens, fix_aspect, fix_principal
             f"only {len(obj)} usable view(s) of the board; camera calibration needs at least {MIN_VIEWS}"
         )
     return CameraModel.fit(
-        obj, img, size, lens=lens, fix_aspect=fix_aspect, fix_principal_point=fix_principal_point,
-        view_names=names, drop_outliers=drop_outliers,
+        obj,
+        img,
+        size,
+        lens=lens,
+        fix_aspect=fix_aspect,
+        fix_principal_point=fix_principal_point,
+        view_names=names,
+        drop_outliers=drop_outliers,
     )

@@ -155,7 +155,9 @@ def render_board(
     # Exact ray casting at every pixel centre (plus a one-pixel border); the sub-pixel samples
     # interpolate that map bilinearly. The map (undistortion then a homography) is smooth, so
     # across one pixel the interpolation error is ~1e-5 px, far below what is measured here.
-    gu, gv = np.meshgrid(np.arange(-1, width + 1, dtype=np.float64), np.arange(-1, height + 1, dtype=np.float64))
+    gu, gv = np.meshgrid(
+        np.arange(-1, width + 1, dtype=np.float64), np.arange(-1, height + 1, dtype=np.float64)
+    )
     gx, gy = _rays_to_board(gu, gv, K, dist, T_camera_board)
     x0, y0, x1, y1 = paper_extent_mm(board)
     # s x s sample centres per pixel, symmetric about the pixel centre: the mean is unbiased.
@@ -167,8 +169,12 @@ def render_board(
             i0, fx = (1, ou) if ou >= 0 else (0, 1.0 + ou)
 
             def sample(grid, i0=i0, j0=j0, fx=fx, fy=fy):
-                top = (1 - fx) * grid[j0 : j0 + height, i0 : i0 + width] + fx * grid[j0 : j0 + height, i0 + 1 : i0 + 1 + width]
-                bot = (1 - fx) * grid[j0 + 1 : j0 + 1 + height, i0 : i0 + width] + fx * grid[j0 + 1 : j0 + 1 + height, i0 + 1 : i0 + 1 + width]
+                top = (1 - fx) * grid[j0 : j0 + height, i0 : i0 + width] + fx * grid[
+                    j0 : j0 + height, i0 + 1 : i0 + 1 + width
+                ]
+                bot = (1 - fx) * grid[j0 + 1 : j0 + 1 + height, i0 : i0 + width] + fx * grid[
+                    j0 + 1 : j0 + 1 + height, i0 + 1 : i0 + 1 + width
+                ]
                 return (1 - fy) * top + fy * bot
 
             bx, by = sample(gx), sample(gy)
@@ -176,7 +182,9 @@ def render_board(
                 on_paper = np.isfinite(bx) & (bx >= x0) & (bx < x1) & (by >= y0) & (by < y1)
             cover = np.zeros(bx.shape)
             cover[on_paper] = ink(board, bx[on_paper], by[on_paper])
-            level += np.where(on_paper, light.paper + (light.ink_level - light.paper) * cover, light.background)
+            level += np.where(
+                on_paper, light.paper + (light.ink_level - light.paper) * cover, light.background
+            )
     level /= s * s
 
     u = np.arange(width) - (width - 1) / 2
@@ -196,7 +204,9 @@ def render_board(
     in_front = pts_cam[:, 2] > 0
     true_px = np.full((board.n_points, 2), np.nan)
     if in_front.any():
-        proj, _ = cv2.projectPoints(pts_cam[in_front].reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
+        proj, _ = cv2.projectPoints(
+            pts_cam[in_front].reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist
+        )
         true_px[in_front] = proj.reshape(-1, 2)
     inside = in_front & np.all(np.isfinite(true_px), axis=1)
     inside[inside] = (

@@ -144,7 +144,9 @@ class CameraModel(Model):
         if self.camera_matrix.shape != (3, 3):
             raise SchemaError(f"camera_matrix must be 3x3, got {self.camera_matrix.shape}")
         if self.distortion.shape not in ((5,), (8,)):
-            raise SchemaError(f"distortion must have 5 or 8 coefficients, got {self.distortion.shape}")
+            raise SchemaError(
+                f"distortion must have 5 or 8 coefficients, got {self.distortion.shape}"
+            )
 
     # -- use ----------------------------------------------------------------------------------
     @property
@@ -192,7 +194,10 @@ class CameraModel(Model):
 
     def describe(self) -> dict:
         return {
-            "frames": {"T_camera_board": "board mm -> camera mm", "image": "px, (0,0) = centre of top-left pixel"},
+            "frames": {
+                "T_camera_board": "board mm -> camera mm",
+                "image": "px, (0,0) = centre of top-left pixel",
+            },
             "units": {"camera_matrix": "px", "distortion": "OpenCV k1 k2 p1 p2 k3 [k4 k5 k6]"},
             "summary": {
                 "fx_px": self.fx,
@@ -212,7 +217,9 @@ class CameraModel(Model):
                 f"expected schema {cls.schema!r} kind {cls.kind!r}, got {d['schema']!r} kind {d['kind']!r}"
             )
         if d["version"] != cls.version:
-            raise SchemaError(f"{cls.schema} version {d['version']} is not known (expected {cls.version})")
+            raise SchemaError(
+                f"{cls.schema} version {d['version']} is not known (expected {cls.version})"
+            )
         names = {f.name for f in dataclasses.fields(cls)} - {"fit_info"}
         check_keys(d["params"], names, f"{cls.schema} params")
         p = dict(d["params"])
@@ -272,8 +279,12 @@ class CameraModel(Model):
         """
         flags = _opencv_flags(lens, fix_aspect, fix_principal_point)
         if len(board_mm) != len(image_px):
-            raise InputError(f"{len(board_mm)} views of board points but {len(image_px)} of image points")
-        names = tuple(str(i) for i in range(len(board_mm))) if view_names is None else tuple(view_names)
+            raise InputError(
+                f"{len(board_mm)} views of board points but {len(image_px)} of image points"
+            )
+        names = (
+            tuple(str(i) for i in range(len(board_mm))) if view_names is None else tuple(view_names)
+        )
         if len(names) != len(board_mm):
             raise InputError(f"{len(names)} view names for {len(board_mm)} views")
         width, height = (int(v) for v in image_size)
@@ -295,7 +306,9 @@ class CameraModel(Model):
             raise DegenerateInputError(
                 f"camera calibration needs at least {MIN_VIEWS} views of the board, got {len(obj)}"
             )
-        model = _calibrate(obj, img, (width, height), flags, lens, names, fix_aspect, fix_principal_point)
+        model = _calibrate(
+            obj, img, (width, height), flags, lens, names, fix_aspect, fix_principal_point
+        )
         if drop_outliers and model.flagged_views:
             keep = [i for i, n in enumerate(names) if n not in model.flagged_views]
             if len(keep) < MIN_VIEWS:
@@ -328,14 +341,21 @@ def _calibrate(obj, img, size, flags, lens, names, fix_aspect, fix_principal_poi
         if not planar:
             # OpenCV initialises intrinsics only for z = 0 targets: start from the flattened
             # board, then refine on the measured (slightly non-planar) coordinates.
-            flat = [np.column_stack([o[:, :2], np.zeros(len(o))]).astype(np.float32).reshape(-1, 1, 3) for o in obj]
-            _, K0, dist0, _, _ = cv2.calibrateCamera(flat, img32, size, K0, dist0, flags=flags, criteria=_CRITERIA)
+            flat = [
+                np.column_stack([o[:, :2], np.zeros(len(o))]).astype(np.float32).reshape(-1, 1, 3)
+                for o in obj
+            ]
+            _, K0, dist0, _, _ = cv2.calibrateCamera(
+                flat, img32, size, K0, dist0, flags=flags, criteria=_CRITERIA
+            )
             flags |= cv2.CALIB_USE_INTRINSIC_GUESS
         rms, K, dist, rvecs, tvecs, std_intr, _std_extr, per_view = cv2.calibrateCameraExtended(
             obj32, img32, size, K0.copy(), dist0.copy(), flags=flags, criteria=_CRITERIA
         )
     except cv2.error as exc:
-        raise FitError(f"OpenCV could not calibrate the camera: {str(exc).strip().splitlines()[-1]}") from None
+        raise FitError(
+            f"OpenCV could not calibrate the camera: {str(exc).strip().splitlines()[-1]}"
+        ) from None
     dist = np.asarray(dist, dtype=np.float64).reshape(-1)
     n_dist = 8 if flags & cv2.CALIB_RATIONAL_MODEL else 5
     dist = np.concatenate([dist, np.zeros(max(0, n_dist - len(dist)))])[:n_dist]
@@ -347,7 +367,9 @@ def _calibrate(obj, img, size, flags, lens, names, fix_aspect, fix_principal_poi
     per_view = np.asarray(per_view, dtype=np.float64).reshape(-1)
     poses = np.array([pose_matrix(r, t) for r, t in zip(rvecs, tvecs, strict=True)])
     median = float(np.median(per_view))
-    flagged = tuple(n for n, e in zip(names, per_view, strict=True) if e > OUTLIER_RMS_FACTOR * median)
+    flagged = tuple(
+        n for n, e in zip(names, per_view, strict=True) if e > OUTLIER_RMS_FACTOR * median
+    )
 
     residuals = []
     jac_rows = []

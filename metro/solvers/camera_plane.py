@@ -54,7 +54,12 @@ class CameraPlaneModel(PlaneModel):
         """Image px (n, 2) -> ideal normalised coordinates (n, 2)."""
         pts = as_points(image_px, 2, "image_px", "px")
         out = cv2.undistortPointsIter(
-            pts.reshape(-1, 1, 2), self.camera_matrix, self.distortion, None, None, _UNDISTORT_CRITERIA
+            pts.reshape(-1, 1, 2),
+            self.camera_matrix,
+            self.distortion,
+            None,
+            None,
+            _UNDISTORT_CRITERIA,
         )
         return out.reshape(-1, 2)
 

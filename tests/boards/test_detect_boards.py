@@ -16,10 +16,14 @@ POSES = [(600, 0, 0, 3), (700, 20, -15, 10), (800, -30, 10, -5), (900, 10, 35, 2
 # measured clean / front / back RMS px: circles 0.028/0.055/0.031, acircles 0.017/0.028/0.019,
 # dots 0.020/0.036/0.022, ChArUco 0.022/0.026/0.023.
 MAX_RMS_PX = {
-    ("circles:7x5:30", "clean"): 0.045, ("circles:7x5:30", "back"): 0.045,
-    ("acircles:4x11:15", "clean"): 0.03, ("acircles:4x11:15", "back"): 0.03,
-    ("dots:7x5:30:12", "clean"): 0.03, ("dots:7x5:30:12", "back"): 0.035,
-    ("charuco:7x5:30:22", "clean"): 0.035, ("charuco:7x5:30:22", "back"): 0.035,
+    ("circles:7x5:30", "clean"): 0.045,
+    ("circles:7x5:30", "back"): 0.045,
+    ("acircles:4x11:15", "clean"): 0.03,
+    ("acircles:4x11:15", "back"): 0.03,
+    ("dots:7x5:30:12", "clean"): 0.03,
+    ("dots:7x5:30:12", "back"): 0.035,
+    ("charuco:7x5:30:22", "clean"): 0.035,
+    ("charuco:7x5:30:22", "back"): 0.035,
 }
 BIAS_CORRECTED_MAX_RMS_PX = 0.015  # clean renders, circles, with the true camera
 
@@ -38,8 +42,17 @@ def views(spec, lighting):
         board = parse_board(spec)
         noise = 0.0 if lighting == "clean" else 1.5
         _CACHE[(spec, lighting)] = [
-            render_board(board, K, DIST, (640, 480), pose(board, *p), np.random.default_rng(k),
-                         lighting=lighting, noise_sigma=noise, shot_noise=noise)
+            render_board(
+                board,
+                K,
+                DIST,
+                (640, 480),
+                pose(board, *p),
+                np.random.default_rng(k),
+                lighting=lighting,
+                noise_sigma=noise,
+                shot_noise=noise,
+            )
             for k, p in enumerate(POSES)
         ]
     return parse_board(spec), _CACHE[(spec, lighting)]
@@ -90,7 +103,17 @@ def test_dots_ids_follow_the_orientation_mark():
     """Turn the board by 180 degrees: the ids must follow the board, not the image."""
     board = parse_board("dots:7x5:30:12")
     T = pose(board, 600, 10, 0, 180)
-    v = render_board(board, K, DIST, (640, 480), T, np.random.default_rng(3), lighting="clean", noise_sigma=0, shot_noise=0)
+    v = render_board(
+        board,
+        K,
+        DIST,
+        (640, 480),
+        T,
+        np.random.default_rng(3),
+        lighting="clean",
+        noise_sigma=0,
+        shot_noise=0,
+    )
     det = detect_board(board, v.image)
     assert det.status == "found"
     assert rms(det.image_px - v.true_px) < 0.05  # id order matches the truth's, so errors are small
@@ -121,7 +144,9 @@ def test_bias_is_zero_for_a_frontal_circle_at_the_centre():
     T = RigidTransform.from_components(np.array([-30.0, -30.0, 500.0]), Rotation.identity())
     bias = projected_circle_bias_px(board, K, np.zeros(5), T)
     assert np.abs(bias[4]).max() < 1e-9  # the middle circle, on the optical axis
-    assert np.abs(bias).max() < 1e-3  # frontal, no distortion: a circle stays a circle (ellipse-free)
+    assert (
+        np.abs(bias).max() < 1e-3
+    )  # frontal, no distortion: a circle stays a circle (ellipse-free)
 
 
 def test_wrong_size_circles_not_found():

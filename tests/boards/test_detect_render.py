@@ -35,8 +35,15 @@ def renders(board, lighting, noise):
     if key not in _RENDERS:
         _RENDERS[key] = [
             render_board(
-                board, K, DIST, (640, 480), pose(board, *p), np.random.default_rng(k),
-                lighting=lighting, noise_sigma=noise, shot_noise=noise,
+                board,
+                K,
+                DIST,
+                (640, 480),
+                pose(board, *p),
+                np.random.default_rng(k),
+                lighting=lighting,
+                noise_sigma=noise,
+                shot_noise=noise,
             )
             for k, p in enumerate(POSES)
         ]

@@ -14,6 +14,7 @@ from metro.boards.geometry import parse_board
 from metro.cli.app import app
 from metro.sim.render import render_board
 
+
 def shared_data(name: str) -> Path:
     """A folder of ../shared/data (or $METRO_SHARED_DATA), or skip the test saying why."""
     root = os.environ.get("METRO_SHARED_DATA")
@@ -40,9 +41,13 @@ def rendered_images(tmp_path_factory):
     board = parse_board(SPEC)
     folder = tmp_path_factory.mktemp("views")
     paths = []
-    for k, (rx, ry, rz) in enumerate([(0, 0, 0), (25, 0, 5), (-25, 10, 0), (0, 30, -10), (15, -25, 20)]):
+    for k, (rx, ry, rz) in enumerate(
+        [(0, 0, 0), (25, 0, 5), (-25, 10, 0), (0, 30, -10), (15, -25, 20)]
+    ):
         R = Rotation.from_euler("xyz", [rx, ry, rz], degrees=True)
-        T = RigidTransform.from_components(np.array([0, 0, 700.0]) - R.apply(board.points_mm.mean(0)), R)
+        T = RigidTransform.from_components(
+            np.array([0, 0, 700.0]) - R.apply(board.points_mm.mean(0)), R
+        )
         view = render_board(board, K, DIST, (640, 480), T, np.random.default_rng(k))
         path = folder / f"view{k}.png"
         cv2.imwrite(str(path), view.image)
@@ -81,9 +86,26 @@ def test_detect_then_calibrate_from_points_matches_images(rendered_images, tmp_p
     assert lines[1] == "view,id,u,v" and len(lines) == 2 + 5 * 54
     board_csv = tmp_path / "board.csv"
     b = parse_board(SPEC)
-    board_csv.write_text("id,x,y,z\n" + "".join(f"{i},{float(x)!r},{float(y)!r},{float(z)!r}\n" for i, (x, y, z) in zip(b.ids, b.points_mm, strict=True)))
+    board_csv.write_text(
+        "id,x,y,z\n"
+        + "".join(
+            f"{i},{float(x)!r},{float(y)!r},{float(z)!r}\n"
+            for i, (x, y, z) in zip(b.ids, b.points_mm, strict=True)
+        )
+    )
     cam_pts = tmp_path / "cam_pts.json"
-    r = run("calibrate", "camera", "--image-points", pts, "--reference", board_csv, "--image-size", "640x480", "-o", cam_pts)
+    r = run(
+        "calibrate",
+        "camera",
+        "--image-points",
+        pts,
+        "--reference",
+        board_csv,
+        "--image-size",
+        "640x480",
+        "-o",
+        cam_pts,
+    )
     assert r.exit_code == 0, r.output
     cam_img = tmp_path / "cam_img.json"
     r = run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", cam_img)
@@ -91,7 +113,9 @@ def test_detect_then_calibrate_from_points_matches_images(rendered_images, tmp_p
     a, b2 = json.loads(cam_pts.read_text()), json.loads(cam_img.read_text())
     assert a["schema"] == "metro.camera_model"
     # the same points by two routes (CSV round trip is exact; OpenCV's LM stops at ~1e-11)
-    np.testing.assert_allclose(a["params"]["camera_matrix"], b2["params"]["camera_matrix"], rtol=1e-9)
+    np.testing.assert_allclose(
+        a["params"]["camera_matrix"], b2["params"]["camera_matrix"], rtol=1e-9
+    )
     # and the calibration recovers the simulated camera
     Kf = np.array(b2["params"]["camera_matrix"])
     assert abs(Kf[0, 0] - 800) < 4 and abs(Kf[0, 2] - 319.5) < 4, Kf
@@ -101,7 +125,17 @@ def test_detect_then_calibrate_from_points_matches_images(rendered_images, tmp_p
 def test_calibrate_camera_bouguet_cli(tmp_path):
     d = shared_data("bouguet-calib-example")
     out = tmp_path / "cam.json"
-    r = run("calibrate", "camera", "--board", "chessboard:13x12:30", *[d / f"Image{i}.tif" for i in range(1, 21)], "--lens", "opencv4", "-o", out)
+    r = run(
+        "calibrate",
+        "camera",
+        "--board",
+        "chessboard:13x12:30",
+        *[d / f"Image{i}.tif" for i in range(1, 21)],
+        "--lens",
+        "opencv4",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     saved = json.loads(out.read_text())
     assert saved["params"]["rms_reprojection_px"] <= 0.18
@@ -119,14 +153,26 @@ def test_corrupt_image(rendered_images, tmp_path):
     bad = tmp_path / "broken.png"
     bad.write_bytes(rendered_images[0].read_bytes()[:200])
     out = tmp_path / "cam.json"
-    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images[:3], bad, "-o", out), "broken.png", "not a readable image")
+    _fails(
+        run("calibrate", "camera", "--board", SPEC, *rendered_images[:3], bad, "-o", out),
+        "broken.png",
+        "not a readable image",
+    )
     assert not out.exists()
-    _fails(run("board", "detect", SPEC, tmp_path / "missing.png", "-o", tmp_path / "p.csv"), "missing.png", "no such image")
+    _fails(
+        run("board", "detect", SPEC, tmp_path / "missing.png", "-o", tmp_path / "p.csv"),
+        "missing.png",
+        "no such image",
+    )
 
 
 def test_wrong_board_size_found_in_no_image(rendered_images, tmp_path):
     out = tmp_path / "cam.json"
-    _fails(run("calibrate", "camera", "--board", "chessboard:8x6:30", *rendered_images, "-o", out), "found in none of the 5 image(s)", "8x6")
+    _fails(
+        run("calibrate", "camera", "--board", "chessboard:8x6:30", *rendered_images, "-o", out),
+        "found in none of the 5 image(s)",
+        "8x6",
+    )
     assert not out.exists()
 
 
@@ -141,25 +187,68 @@ def test_fewer_than_three_usable_views(rendered_images, tmp_path):
     blank = tmp_path / "blank.png"
     cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
     out = tmp_path / "cam.json"
-    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images[:2], blank, "-o", out), "only 2 usable view(s)", "at least 3")
+    _fails(
+        run("calibrate", "camera", "--board", SPEC, *rendered_images[:2], blank, "-o", out),
+        "only 2 usable view(s)",
+        "at least 3",
+    )
     assert not out.exists()
 
 
 def test_images_of_different_sizes(rendered_images, tmp_path):
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), cv2.resize(cv2.imread(str(rendered_images[0])), (320, 240)))
-    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images[:3], small, "-o", tmp_path / "c.json"), "small.png", "320x240", "one size")
+    _fails(
+        run(
+            "calibrate",
+            "camera",
+            "--board",
+            SPEC,
+            *rendered_images[:3],
+            small,
+            "-o",
+            tmp_path / "c.json",
+        ),
+        "small.png",
+        "320x240",
+        "one size",
+    )
 
 
 def test_unknown_board_spec(rendered_images, tmp_path):
-    for args in (("board", "detect", "checkers:9x6:30", rendered_images[0], "-o", tmp_path / "p.csv"),
-                 ("calibrate", "camera", "--board", "chessboard:9x6", *rendered_images, "-o", tmp_path / "c.json"),
-                 ("board", "render", "dots:3x3", "-o", tmp_path / "b.svg")):
-        _fails(run(*args), "valid forms", "chessboard:COLSxROWS:SQUARE_MM", "charuco:COLSxROWS:SQUARE_MM:MARKER_MM[:DICT]")
+    for args in (
+        ("board", "detect", "checkers:9x6:30", rendered_images[0], "-o", tmp_path / "p.csv"),
+        (
+            "calibrate",
+            "camera",
+            "--board",
+            "chessboard:9x6",
+            *rendered_images,
+            "-o",
+            tmp_path / "c.json",
+        ),
+        ("board", "render", "dots:3x3", "-o", tmp_path / "b.svg"),
+    ):
+        _fails(
+            run(*args),
+            "valid forms",
+            "chessboard:COLSxROWS:SQUARE_MM",
+            "charuco:COLSxROWS:SQUARE_MM:MARKER_MM[:DICT]",
+        )
 
 
 def test_usage_errors_exit_2(rendered_images, tmp_path):
-    r = run("calibrate", "camera", "--board", SPEC, *rendered_images, "--lens", "fisheye", "-o", tmp_path / "c.json")
+    r = run(
+        "calibrate",
+        "camera",
+        "--board",
+        SPEC,
+        *rendered_images,
+        "--lens",
+        "fisheye",
+        "-o",
+        tmp_path / "c.json",
+    )
     assert r.exit_code == 2
     r = run("board", "render", SPEC, "-o", tmp_path / "b.jpg")
     assert r.exit_code == 2
@@ -176,24 +265,73 @@ def test_calibrate_plane_from_board_image_with_camera(rendered_images, tmp_path)
     cam = tmp_path / "cam.json"
     assert run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", cam).exit_code == 0
     out = tmp_path / "plane.json"
-    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[0], "--camera", cam, "-o", out)
+    r = run(
+        "calibrate",
+        "plane",
+        "--board",
+        SPEC,
+        "--image",
+        rendered_images[0],
+        "--camera",
+        cam,
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     assert "camera" in r.stdout
     saved = json.loads(out.read_text())
     assert saved["schema"] == "metro.plane_model"
     # the camera model alone; residuals on the board at the detection noise (< 0.05 mm here)
     out2 = tmp_path / "plane_cam.json"
-    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[1], "--camera", cam, "--model", "camera", "-o", out2)
+    r = run(
+        "calibrate",
+        "plane",
+        "--board",
+        SPEC,
+        "--image",
+        rendered_images[1],
+        "--camera",
+        cam,
+        "--model",
+        "camera",
+        "-o",
+        out2,
+    )
     assert r.exit_code == 0, r.output
     saved = json.loads(out2.read_text())
     assert saved["kind"] == "camera" and saved["fit_info"]["residual_rms"] < 0.05
     # negative twin: a homography ignores the lens distortion and fits worse
     out3 = tmp_path / "plane_h.json"
-    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[1], "--model", "homography", "-o", out3)
+    r = run(
+        "calibrate",
+        "plane",
+        "--board",
+        SPEC,
+        "--image",
+        rendered_images[1],
+        "--model",
+        "homography",
+        "-o",
+        out3,
+    )
     assert r.exit_code == 0, r.output
-    assert json.loads(out3.read_text())["fit_info"]["residual_rms"] > 2 * saved["fit_info"]["residual_rms"]
+    assert (
+        json.loads(out3.read_text())["fit_info"]["residual_rms"]
+        > 2 * saved["fit_info"]["residual_rms"]
+    )
 
 
 def test_calibrate_plane_camera_model_needs_camera(rendered_images, tmp_path):
-    r = run("calibrate", "plane", "--board", SPEC, "--image", rendered_images[0], "--model", "camera", "-o", tmp_path / "p.json")
+    r = run(
+        "calibrate",
+        "plane",
+        "--board",
+        SPEC,
+        "--image",
+        rendered_images[0],
+        "--model",
+        "camera",
+        "-o",
+        tmp_path / "p.json",
+    )
     assert r.exit_code == 2

@@ -12,7 +12,9 @@ from metro.sim.render import render_board
 K = np.array([[800.0, 0.0, 319.5], [0.0, 800.0, 239.5], [0.0, 0.0, 1.0]])
 DIST = np.array([-0.2, 0.08, 0.001, -0.0005, 0.0])
 BOARD = parse_board("chessboard:9x6:30")
-T = RigidTransform.from_components(np.array([-120.0, -75.0, 600.0]), Rotation.from_euler("x", 15, degrees=True))
+T = RigidTransform.from_components(
+    np.array([-120.0, -75.0, 600.0]), Rotation.from_euler("x", 15, degrees=True)
+)
 
 
 def render(seed=0, **kw):
@@ -50,8 +52,12 @@ def test_lighting_variants_differ_as_described():
 
 
 def test_supersampling_antialiases_edges():
-    hard = render(supersample=1, blur_sigma_px=0, noise_sigma=0, shot_noise=0, lighting="clean").image
-    soft = render(supersample=4, blur_sigma_px=0, noise_sigma=0, shot_noise=0, lighting="clean").image
+    hard = render(
+        supersample=1, blur_sigma_px=0, noise_sigma=0, shot_noise=0, lighting="clean"
+    ).image
+    soft = render(
+        supersample=4, blur_sigma_px=0, noise_sigma=0, shot_noise=0, lighting="clean"
+    ).image
     levels = lambda img: len(np.unique(img))  # noqa: E731
     assert levels(soft) > 2 * levels(hard)
 

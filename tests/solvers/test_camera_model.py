@@ -54,7 +54,9 @@ def test_noise_free_recovers_camera_and_poses():
     obj, img, Ts = views()
     m = CameraModel.fit(obj, img, SIZE)
     np.testing.assert_allclose(m.camera_matrix, K_TRUE, atol=TOL_EXACT_K_PX)
-    np.testing.assert_allclose(m.distortion, DIST_TRUE, atol=1e-4)  # k2, k3 trade off at float32 round-off
+    np.testing.assert_allclose(
+        m.distortion, DIST_TRUE, atol=1e-4
+    )  # k2, k3 trade off at float32 round-off
     assert m.rms_reprojection_px < TOL_EXACT_PX
     for k, T in enumerate(Ts):
         # pose errors in mm and radians (float32 round-off of the points again)
@@ -90,7 +92,9 @@ def test_outlier_view_flagged_and_dropped():
     assert d.rms_reprojection_px < 0.3 * m.rms_reprojection_px
 
 
-@pytest.mark.parametrize("lens, n_free", [("pinhole", 0), ("radial2", 2), ("opencv4", 4), ("opencv5", 5), ("opencv8", 8)])
+@pytest.mark.parametrize(
+    "lens, n_free", [("pinhole", 0), ("radial2", 2), ("opencv4", 4), ("opencv5", 5), ("opencv8", 8)]
+)
 def test_lens_models_free_only_their_coefficients(lens, n_free):
     obj, img, _ = views(noise_px=0.05)
     m = CameraModel.fit(obj, img, SIZE, lens=lens)
@@ -108,12 +112,16 @@ def test_fix_aspect_and_principal_point():
 def test_measured_non_planar_board_is_accepted():
     """A CMM-measured board is not exactly flat: OpenCV needs an initial guess then."""
     obj, img, Ts = views()
-    bumpy = BOARD.points_mm + np.column_stack([np.zeros((BOARD.n_points, 2)), 0.02 * np.sin(np.arange(BOARD.n_points))])
+    bumpy = BOARD.points_mm + np.column_stack(
+        [np.zeros((BOARD.n_points, 2)), 0.02 * np.sin(np.arange(BOARD.n_points))]
+    )
     import cv2
 
     img = []
     for T in Ts:
-        px, _ = cv2.projectPoints(T.apply(bumpy).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K_TRUE, DIST_TRUE)
+        px, _ = cv2.projectPoints(
+            T.apply(bumpy).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K_TRUE, DIST_TRUE
+        )
         img.append(px.reshape(-1, 2))
     m = CameraModel.fit([bumpy] * 8, img, SIZE)
     np.testing.assert_allclose(m.camera_matrix, K_TRUE, atol=TOL_EXACT_K_PX)
@@ -124,8 +132,16 @@ def test_measured_non_planar_board_is_accepted():
     "mutate, error, match",
     [
         (lambda o, i: (o[:2], i[:2]), DegenerateInputError, "at least 3 views"),
-        (lambda o, i: ([x[:5] for x in o], [x[:5] for x in i]), DegenerateInputError, "view 0 has 5 points"),
-        (lambda o, i: (o, [x[:-1] for x in i]), InputError, "view 0: 88 board points but 87 image points"),
+        (
+            lambda o, i: ([x[:5] for x in o], [x[:5] for x in i]),
+            DegenerateInputError,
+            "view 0 has 5 points",
+        ),
+        (
+            lambda o, i: (o, [x[:-1] for x in i]),
+            InputError,
+            "view 0: 88 board points but 87 image points",
+        ),
         (lambda o, i: (o, i[:-1]), InputError, "8 views of board points but 7"),
         (lambda o, i: (o, [np.full_like(x, np.nan) for x in i]), InputError, "must be finite"),
     ],

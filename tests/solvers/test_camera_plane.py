@@ -41,8 +41,13 @@ def calibrated_camera(plane_cell_module):
         R = Rotation.from_euler("xyz", rng.uniform([-35, -35, -30], [35, 35, 30]), degrees=True)
         t = np.array([rng.uniform(-150, 150), rng.uniform(-80, 80), rng.uniform(500, 700)])
         T = RigidTransform.from_components(t - R.apply(board.points_mm.mean(0)), R)
-        px, _ = cv2.projectPoints(T.apply(board.points_mm).reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
-                                  cam.camera_matrix, cam.distortion)
+        px, _ = cv2.projectPoints(
+            T.apply(board.points_mm).reshape(-1, 1, 3),
+            np.zeros(3),
+            np.zeros(3),
+            cam.camera_matrix,
+            cam.distortion,
+        )
         obj.append(board.points_mm)
         img.append(px.reshape(-1, 2) + rng.normal(0, 0.05, (board.n_points, 2)))
     return CameraModel.fit(obj, img, cam.image_size)
@@ -57,23 +62,35 @@ def plane_cell_module():
 
 def test_camera_plane_with_true_camera_reaches_floor(plane_cell_module):
     cell = plane_cell_module
-    m = CameraPlaneModel.fit(cell.control.image_px, cell.control.world_cmm_mm[:, :2],
-                             cell.camera.camera_matrix, cell.camera.distortion)
+    m = CameraPlaneModel.fit(
+        cell.control.image_px,
+        cell.control.world_cmm_mm[:, :2],
+        cell.camera.camera_matrix,
+        cell.camera.distortion,
+    )
     assert check_rms(m, cell) <= FLOOR_FACTOR * floor_rms_mm(cell)
 
 
 def test_camera_plane_with_calibrated_camera_reaches_floor(plane_cell_module, calibrated_camera):
     cell = plane_cell_module
-    m = CameraPlaneModel.fit(cell.control.image_px, cell.control.world_cmm_mm[:, :2],
-                             calibrated_camera.camera_matrix, calibrated_camera.distortion)
+    m = CameraPlaneModel.fit(
+        cell.control.image_px,
+        cell.control.world_cmm_mm[:, :2],
+        calibrated_camera.camera_matrix,
+        calibrated_camera.distortion,
+    )
     rms, floor = check_rms(m, cell), floor_rms_mm(cell)
     assert rms <= FLOOR_FACTOR * floor, (rms, floor)
 
 
 def test_negative_twin_camera_without_distortion_misses_floor(plane_cell_module, calibrated_camera):
     cell = plane_cell_module
-    m = CameraPlaneModel.fit(cell.control.image_px, cell.control.world_cmm_mm[:, :2],
-                             calibrated_camera.camera_matrix, np.zeros(5))
+    m = CameraPlaneModel.fit(
+        cell.control.image_px,
+        cell.control.world_cmm_mm[:, :2],
+        calibrated_camera.camera_matrix,
+        np.zeros(5),
+    )
     assert check_rms(m, cell) > FLOOR_FACTOR * floor_rms_mm(cell)
 
 
@@ -81,17 +98,32 @@ def test_auto_with_camera_candidate(plane_cell_module, calibrated_camera):
     cell = plane_cell_module
     from metro.solvers.select import DEFAULT_PLANE_CANDIDATES
 
-    cands = (*DEFAULT_PLANE_CANDIDATES, ("camera", camera_plane_fitter(calibrated_camera.camera_matrix, calibrated_camera.distortion)))
-    sel = select_plane_model(cell.control.image_px, cell.control.world_cmm_mm[:, :2],
-                             cell.check.image_px, cell.check.world_cmm_mm[:, :2], candidates=cands)
+    cands = (
+        *DEFAULT_PLANE_CANDIDATES,
+        (
+            "camera",
+            camera_plane_fitter(calibrated_camera.camera_matrix, calibrated_camera.distortion),
+        ),
+    )
+    sel = select_plane_model(
+        cell.control.image_px,
+        cell.control.world_cmm_mm[:, :2],
+        cell.check.image_px,
+        cell.check.world_cmm_mm[:, :2],
+        candidates=cands,
+    )
     assert "camera" in [c.spec for c in sel.candidates]
     assert check_rms(sel.model, cell) <= FLOOR_FACTOR * floor_rms_mm(cell)
 
 
 def test_round_trip_and_inverse(plane_cell_module):
     cell = plane_cell_module
-    m = CameraPlaneModel.fit(cell.control.image_px, cell.control.world_cmm_mm[:, :2],
-                             cell.camera.camera_matrix, cell.camera.distortion)
+    m = CameraPlaneModel.fit(
+        cell.control.image_px,
+        cell.control.world_cmm_mm[:, :2],
+        cell.camera.camera_matrix,
+        cell.camera.distortion,
+    )
     again = CameraPlaneModel.from_dict(json.loads(to_json_text(m.to_dict())))
     assert again == m
     assert np.array_equal(again.apply(cell.check.image_px), m.apply(cell.check.image_px))

@@ -20,6 +20,7 @@ from metro.boards.geometry import parse_board
 from metro.io.images import read_image
 from metro.solvers.camera import LENS_MODELS, CameraModel
 
+
 def shared_data(name: str) -> Path:
     """A folder of ../shared/data (or $METRO_SHARED_DATA), or skip the test saying why."""
     root = os.environ.get("METRO_SHARED_DATA")
@@ -60,13 +61,19 @@ def disagreement(model: CameraModel, rms_cv, K_cv) -> dict:
     """Relative differences of fx, fy, cx, cy and RMS between metro and OpenCV."""
     ours = [model.fx, model.fy, *model.principal_point]
     theirs = [K_cv[0, 0], K_cv[1, 1], K_cv[0, 2], K_cv[1, 2]]
-    rel = {k: abs(a - b) / abs(b) for k, a, b in zip(("fx", "fy", "cx", "cy"), ours, theirs, strict=True)}
+    rel = {
+        k: abs(a - b) / abs(b)
+        for k, a, b in zip(("fx", "fy", "cx", "cy"), ours, theirs, strict=True)
+    }
     rel["rms"] = abs(model.rms_reprojection_px - rms_cv) / rms_cv
     return rel
 
 
 def agrees(rel: dict) -> bool:
-    return all(rel[k] <= TOL_INTRINSICS_REL for k in ("fx", "fy", "cx", "cy")) and rel["rms"] <= TOL_RMS_REL
+    return (
+        all(rel[k] <= TOL_INTRINSICS_REL for k in ("fx", "fy", "cx", "cy"))
+        and rel["rms"] <= TOL_RMS_REL
+    )
 
 
 # -------------------------------------------------------------------------------- from images
@@ -89,7 +96,11 @@ def stereo_left_detections():
 
 def _views(board, dets):
     used = {k: v for k, v in dets.items() if v.status == "found"}
-    return [board.points_mm] * len(used), [v.image_px for v in used.values()], [str(k) for k in used]
+    return (
+        [board.points_mm] * len(used),
+        [v.image_px for v in used.values()],
+        [str(k) for k in used],
+    )
 
 
 def test_bouguet_every_image_1_to_20_found(bouguet_detections):
@@ -119,8 +130,13 @@ def test_bouguet_opencv4_rms_bound_fails_without_refinement(bouguet_detections):
     """Negative twin: the detector's own corners (no refinement) miss the 0.18 px bound."""
     board, _ = bouguet_detections
     d = data_dir("bouguet-calib-example")
-    raw = [detect_board(board, read_image(d / f"Image{i}.tif"), refinement="none") for i in range(1, 21)]
-    model = CameraModel.fit([board.points_mm] * 20, [r.image_px for r in raw], (640, 480), lens="opencv4")
+    raw = [
+        detect_board(board, read_image(d / f"Image{i}.tif"), refinement="none")
+        for i in range(1, 21)
+    ]
+    model = CameraModel.fit(
+        [board.points_mm] * 20, [r.image_px for r in raw], (640, 480), lens="opencv4"
+    )
     assert model.rms_reprojection_px > BOUGUET_OPENCV4_MAX_RMS_PX
 
 
@@ -134,7 +150,9 @@ def test_bouguet_wrong_lens_model_disagrees(bouguet_detections):
 
 def test_stereo_left_matches_opencv(stereo_left_detections):
     board, dets = stereo_left_detections
-    assert all(d.status == "found" for d in dets.values()), {k: d.summary() for k, d in dets.items()}
+    assert all(d.status == "found" for d in dets.values()), {
+        k: d.summary() for k, d in dets.items()
+    }
     obj, img, names = _views(board, dets)
     model = CameraModel.fit(obj, img, (640, 480), view_names=names)
     rel = disagreement(model, *opencv_direct(obj, img, (640, 480), "opencv5"))
@@ -147,7 +165,8 @@ def test_stereo_left_mislabelled_view_disagrees(stereo_left_detections):
     board, dets = stereo_left_detections
     obj, img, names = _views(board, dets)
     rel_ok = disagreement(
-        CameraModel.fit(obj, img, (640, 480), view_names=names), *opencv_direct(obj, img, (640, 480), "opencv5")
+        CameraModel.fit(obj, img, (640, 480), view_names=names),
+        *opencv_direct(obj, img, (640, 480), "opencv5"),
     )
     assert agrees(rel_ok)
     bad = list(img)
@@ -194,7 +213,9 @@ def test_zhang_points_in_inches_unconverted_change_nothing_but_poses():
     mm = CameraModel.fit([board_mm] * 5, views, (640, 480), lens="radial2")
     inch = CameraModel.fit([board_mm / INCH_MM] * 5, views, (640, 480), lens="radial2")
     np.testing.assert_allclose(mm.camera_matrix, inch.camera_matrix, rtol=1e-6)
-    np.testing.assert_allclose(mm.T_camera_board[:, :3, 3], inch.T_camera_board[:, :3, 3] * INCH_MM, rtol=1e-5)
+    np.testing.assert_allclose(
+        mm.T_camera_board[:, :3, 3], inch.T_camera_board[:, :3, 3] * INCH_MM, rtol=1e-5
+    )
 
 
 def test_zhang_wrong_point_order_disagrees():
@@ -217,5 +238,7 @@ def test_calib1_points_match_opencv():
 
 def test_calib1_wrong_lens_model_disagrees():
     size, obj, img = read_calib1(data_dir("opencv-calib1-dat"))
-    wrong = CameraModel.fit(obj, img, size, lens="pinhole", fix_aspect=True, fix_principal_point=True)
+    wrong = CameraModel.fit(
+        obj, img, size, lens="pinhole", fix_aspect=True, fix_principal_point=True
+    )
     assert not agrees(disagreement(wrong, *opencv_direct(obj, img, size, "opencv4")))
