@@ -335,3 +335,56 @@ def test_calibrate_plane_camera_model_needs_camera(rendered_images, tmp_path):
         tmp_path / "p.json",
     )
     assert r.exit_code == 2
+
+
+def test_calibrate_camera_from_zhang_point_files_in_inches(tmp_path):
+    """Zhang's model points are in inches: the reference file says so and the reader converts."""
+    d = shared_data("zhang-msr")
+    model_in = np.loadtxt(d / "Model.txt").reshape(-1, 2)
+    ref = tmp_path / "zhang_board.csv"
+    ref.write_text(
+        "# units: in\n# source: zhang-msr/Model.txt\nid,x,y,z\n"
+        + "".join(f"{k},{float(x)!r},{float(y)!r},0\n" for k, (x, y) in enumerate(model_in))
+    )
+    pts = tmp_path / "zhang_views.csv"
+    rows = ["# image_size: 640x480", "view,id,u,v"]
+    views = []
+    for i in range(1, 6):
+        uv = np.loadtxt(d / f"data{i}.txt").reshape(-1, 2)
+        views.append(uv)
+        rows += [f"data{i},{k},{float(u)!r},{float(v)!r}" for k, (u, v) in enumerate(uv)]
+    pts.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "cam.json"
+    r = run("calibrate", "camera", "--image-points", pts, "--reference", ref, "--lens", "radial2", "-o", out)
+    assert r.exit_code == 0, r.output
+    saved = json.loads(out.read_text())
+    obj = np.column_stack([model_in * 25.4, np.zeros(len(model_in))]).astype(np.float32)
+    rms, K_cv, *_ = cv2.calibrateCamera(
+        [obj] * 5,
+        [v.astype(np.float32) for v in views],
+        (640, 480),
+        None,
+        None,
+        flags=cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
+    )
+    K = np.array(saved["params"]["camera_matrix"])
+    rel = np.abs(K[[0, 1, 0, 1], [0, 1, 2, 2]] - K_cv[[0, 1, 0, 1], [0, 1, 2, 2]]) / K_cv[[0, 1, 0, 1], [0, 1, 2, 2]]
+    assert rel.max() < 1e-3 and abs(saved["params"]["rms_reprojection_px"] / rms - 1) < 0.02
+    # poses are in mm: the inch -> mm conversion happened (board ~ 0.5 m from the camera)
+    distances = np.linalg.norm(np.array(saved["params"]["T_camera_board"])[:, :3, 3], axis=1)
+    assert np.all((300 < distances) & (distances < 1000)), distances
+    # negative twin: the same file without its unit line gives poses 25.4x too close
+    ref.write_text(ref.read_text().replace("# units: in\n", ""))
+    out2 = tmp_path / "cam_inch.json"
+    assert run("calibrate", "camera", "--image-points", pts, "--reference", ref, "--lens", "radial2", "-o", out2).exit_code == 0
+    d2 = np.linalg.norm(np.array(json.loads(out2.read_text())["params"]["T_camera_board"])[:, :3, 3], axis=1)
+    assert not np.all((300 < d2) & (d2 < 1000))
+
+
+def test_point_files_need_image_size(tmp_path):
+    pts = tmp_path / "v.csv"
+    pts.write_text("view,id,u,v\na,0,1,2\n")
+    ref = tmp_path / "r.csv"
+    ref.write_text("id,x,y,z\n0,0,0,0\n")
+    r = run("calibrate", "camera", "--image-points", pts, "--reference", ref, "-o", tmp_path / "c.json")
+    assert r.exit_code == 2 and "image size" in r.output
