@@ -151,6 +151,12 @@ def camera(
     model: CameraModel = _calibrate_or_explain(
         obj, img, size, used, lens, fix_aspect, fix_principal_point, drop_outliers
     )
+    if from_images and board.kind in ("circles", "acircles", "dots"):
+        # A disk's centroid is not the image of its centre (perspective, distortion): with the
+        # first calibration, remove that bias from every centre and calibrate again.
+        model = refit_with_circle_bias_corrected(
+            board, names, detections, model, size, lens, fix_aspect, fix_principal_point, drop_outliers
+        )
     rows = [
         [name, f"{rms:.4f}", "flagged" if name in model.flagged_views else ""]
         for name, rms in zip(model.view_names, model.per_view_rms_px, strict=True)
@@ -171,6 +177,30 @@ def camera(
         f"cx {model.principal_point[0]:.3f} ± {sd[2]:.3f}, cy {model.principal_point[1]:.3f} ± {sd[3]:.3f} px; "
         f"RMS {model.rms_reprojection_px:.4f} px -> {output}"
     )
+
+
+def refit_with_circle_bias_corrected(
+    board, names, detections, model, size, lens, fix_aspect, fix_principal_point, drop_outliers
+):
+    """Correct circle centres with ``model`` (see :func:`correct_circle_centres`) and refit."""
+    from metro.boards.detect import correct_circle_centres
+
+    fixed = [
+        correct_circle_centres(board, det, model.camera_matrix, model.distortion)
+        if det.n >= MIN_POINTS_PER_VIEW
+        else det
+        for det in detections
+    ]
+    obj, img, used, _ = views_from_detections(board, names, fixed)
+    before = model.rms_reprojection_px
+    model = _calibrate_or_explain(
+        obj, img, size, used, lens, fix_aspect, fix_principal_point, drop_outliers
+    )
+    note(
+        f"circle centres corrected for the projected-circle bias; RMS {before:.4f} -> "
+        f"{model.rms_reprojection_px:.4f} px"
+    )
+    return model
 
 
 def _calibrate_or_explain(

@@ -388,3 +388,27 @@ def test_point_files_need_image_size(tmp_path):
     ref.write_text("id,x,y,z\n0,0,0,0\n")
     r = run("calibrate", "camera", "--image-points", pts, "--reference", ref, "-o", tmp_path / "c.json")
     assert r.exit_code == 2 and "image size" in r.output
+
+
+def test_calibrate_camera_from_circle_grid_corrects_centroid_bias(tmp_path):
+    """Circles: the first calibration corrects every centre's projected-circle bias, then refits.
+
+    Measured on these renders: fx error -0.50 px before the correction, -0.38 px after.
+    """
+    spec = "circles:7x5:30"
+    board = parse_board(spec)
+    rng = np.random.default_rng(5)
+    paths = []
+    for k in range(8):
+        R = Rotation.from_euler("xyz", rng.uniform([-40, -40, -20], [40, 40, 20]), degrees=True)
+        t = np.array([rng.uniform(-30, 30), rng.uniform(-20, 20), rng.uniform(450, 600)])
+        T = RigidTransform.from_components(t - R.apply(board.points_mm.mean(0)), R)
+        v = render_board(board, K, DIST, (640, 480), T, np.random.default_rng(k), lighting="back")
+        paths.append(tmp_path / f"c{k}.png")
+        cv2.imwrite(str(paths[-1]), v.image)
+    out = tmp_path / "cam.json"
+    r = run("calibrate", "camera", "--board", spec, *paths, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert "corrected for the projected-circle bias" in r.stderr
+    Kf = np.array(json.loads(out.read_text())["params"]["camera_matrix"])
+    assert abs(Kf[0, 0] - 800) < 0.45 and abs(Kf[1, 1] - 800) < 0.6, Kf
