@@ -66,13 +66,6 @@ def camera(
     board_spec: Annotated[
         str | None, typer.Option("--board", help="Board spec, e.g. chessboard:9x6:30.")
     ] = None,
-    board_reference: Annotated[
-        Path | None,
-        typer.Option(
-            "--board-reference",
-            help="CMM file of the printed board (id,x,y,z): use its points instead of the nominal ones.",
-        ),
-    ] = None,
     image_points: Annotated[
         Path | None,
         typer.Option("--image-points", help="Image points CSV with a view column (view,id,u,v)."),
@@ -80,7 +73,10 @@ def camera(
     reference: Annotated[
         Path | None,
         typer.Option(
-            "--reference", help="Board points CSV (id,x,y,z) for --image-points; any declared unit."
+            "--reference",
+            help="Board points CSV (id,x,y,z; any declared unit): with --image-points the board "
+            "the views saw; with --board the CMM file of the printed board (its ids), used "
+            "instead of the nominal geometry.",
         ),
     ] = None,
     image_size: Annotated[
@@ -116,7 +112,7 @@ def camera(
             f"{lens!r} is not one of {', '.join(LENS_MODELS)}", param_hint="--lens"
         )
     from_images = board_spec is not None or bool(images)
-    from_files = image_points is not None or reference is not None
+    from_files = image_points is not None
     if from_images == from_files:
         raise typer.BadParameter(
             "give either --board SPEC IMAGES... or --image-points VIEWS.csv --reference BOARD.csv"
@@ -128,11 +124,11 @@ def camera(
             raise typer.BadParameter("--board SPEC and at least one image are both needed")
         from metro.cli.board import detect_images, load_board
 
-        board = load_board(board_spec, board_reference)
+        board = load_board(board_spec, reference)
         detections, size = detect_images(board, images)
         names = [Path(p).name for p in images]
         obj, img, used, skipped = views_from_detections(board, names, detections)
-        inputs = [*images, *([board_reference] if board_reference else [])]
+        inputs = [*images, *([reference] if reference else [])]
     else:
         if image_points is None or reference is None:
             raise typer.BadParameter("--image-points and --reference are both needed")

@@ -412,3 +412,24 @@ def test_calibrate_camera_from_circle_grid_corrects_centroid_bias(tmp_path):
     assert "corrected for the projected-circle bias" in r.stderr
     Kf = np.array(json.loads(out.read_text())["params"]["camera_matrix"])
     assert abs(Kf[0, 0] - 800) < 0.45 and abs(Kf[1, 1] - 800) < 0.6, Kf
+
+
+def test_board_reference_from_cmm_file(rendered_images, tmp_path):
+    """--board with --reference: the printed board's measured points replace the nominal ones."""
+    b = parse_board(SPEC)
+    ref = tmp_path / "printed.csv"
+    scale = 1.01  # the print came out 1 % large
+    ref.write_text(
+        "id,x,y,z\n"
+        + "".join(f"{i},{float(x) * scale!r},{float(y) * scale!r},0\n" for i, (x, y, _) in zip(b.ids, b.points_mm, strict=True))
+    )
+    nominal, measured = tmp_path / "n.json", tmp_path / "m.json"
+    assert run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", nominal).exit_code == 0
+    r = run("calibrate", "camera", "--board", SPEC, *rendered_images, "--reference", ref, "-o", measured)
+    assert r.exit_code == 0, r.output
+    tn = np.array(json.loads(nominal.read_text())["params"]["T_camera_board"])[:, :3, 3]
+    tm = np.array(json.loads(measured.read_text())["params"]["T_camera_board"])[:, :3, 3]
+    np.testing.assert_allclose(tm, tn * scale, rtol=1e-6)  # same intrinsics, poses scale with the board
+    missing = tmp_path / "short.csv"
+    missing.write_text("\n".join(ref.read_text().splitlines()[:-1]) + "\n")
+    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images, "--reference", missing, "-o", tmp_path / "x.json"), "short.csv", "1 of the 54 ids")
