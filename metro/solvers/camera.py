@@ -331,6 +331,18 @@ class CameraModel(Model):
 
 
 def _calibrate(obj, img, size, flags, lens, names, fix_aspect, fix_principal_point) -> CameraModel:
+    # OpenCV's LM sums its normal equations in parallel, in an order that varies from run to
+    # run (results differ by ~1e-8 px). One thread makes a calibration reproducible bit for bit:
+    # the same inputs give the same model file.
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        return _calibrate_serial(obj, img, size, flags, lens, names, fix_aspect, fix_principal_point)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _calibrate_serial(obj, img, size, flags, lens, names, fix_aspect, fix_principal_point):
     K0 = np.eye(3)
     obj32 = [o.astype(np.float32).reshape(-1, 1, 3) for o in obj]
     img32 = [u.astype(np.float32).reshape(-1, 1, 2) for u in img]

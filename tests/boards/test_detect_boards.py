@@ -12,19 +12,11 @@ from metro.sim.render import render_board
 K = np.array([[800.0, 0.0, 319.5], [0.0, 800.0, 239.5], [0.0, 0.0, 1.0]])
 DIST = np.array([-0.2, 0.08, 0.001, -0.0005, 0.0])
 POSES = [(600, 0, 0, 3), (700, 20, -15, 10), (800, -30, 10, -5), (900, 10, 35, 20)]
-# Bounds with ~1.5x margin over what was measured (see the report in the commit/closing note):
-# measured clean / front / back RMS px: circles 0.028/0.055/0.031, acircles 0.017/0.028/0.019,
-# dots 0.020/0.036/0.022, ChArUco 0.022/0.026/0.023.
-MAX_RMS_PX = {
-    ("circles:7x5:30", "clean"): 0.045,
-    ("circles:7x5:30", "back"): 0.045,
-    ("acircles:4x11:15", "clean"): 0.03,
-    ("acircles:4x11:15", "back"): 0.03,
-    ("dots:7x5:30:12", "clean"): 0.03,
-    ("dots:7x5:30:12", "back"): 0.035,
-    ("charuco:7x5:30:22", "clean"): 0.035,
-    ("charuco:7x5:30:22", "back"): 0.035,
-}
+# Bounds with ~1.5x margin over what was measured on these renders (clean / front / back RMS
+# px): circles 0.028 / 0.033 / 0.030, acircles 0.017 / 0.021 / 0.019, dots 0.020 / 0.023 /
+# 0.021, ChArUco 0.022 / 0.026 / 0.023.
+_BOUND = {"circles:7x5:30": 0.045, "acircles:4x11:15": 0.03, "dots:7x5:30:12": 0.035, "charuco:7x5:30:22": 0.04}
+MAX_RMS_PX = {(spec, light): bound for spec, bound in _BOUND.items() for light in ("clean", "front", "back")}
 BIAS_CORRECTED_MAX_RMS_PX = 0.015  # clean renders, circles, with the true camera
 
 

@@ -112,10 +112,9 @@ def test_detect_then_calibrate_from_points_matches_images(rendered_images, tmp_p
     assert r.exit_code == 0, r.output
     a, b2 = json.loads(cam_pts.read_text()), json.loads(cam_img.read_text())
     assert a["schema"] == "metro.camera_model"
-    # the same points by two routes (CSV round trip is exact; OpenCV's LM stops at ~1e-11)
-    np.testing.assert_allclose(
-        a["params"]["camera_matrix"], b2["params"]["camera_matrix"], rtol=1e-9
-    )
+    # the same points by two routes: the CSV round trip is exact and a calibration is
+    # reproducible bit for bit, so the models are identical
+    assert a["params"]["camera_matrix"] == b2["params"]["camera_matrix"]
     # and the calibration recovers the simulated camera
     Kf = np.array(b2["params"]["camera_matrix"])
     assert abs(Kf[0, 0] - 800) < 4 and abs(Kf[0, 2] - 319.5) < 4, Kf

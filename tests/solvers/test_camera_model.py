@@ -180,3 +180,9 @@ def test_negative_twin_round_trip_detects_change():
     d = m.to_dict()
     d["params"]["camera_matrix"][0][0] += 1e-12
     assert CameraModel.from_dict(d) != m
+
+
+def test_calibration_is_reproducible_bit_for_bit():
+    obj, img, _ = views(noise_px=0.1)
+    first = CameraModel.fit(obj, img, SIZE)
+    assert all(CameraModel.fit(obj, img, SIZE) == first for _ in range(5))
