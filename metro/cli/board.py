@@ -81,11 +81,19 @@ def detect(
             "--refinement", help="Chessboard corner refinement: saddle, subpix, subpix-fixed, none."
         ),
     ] = "saddle",
+    camera: Annotated[
+        Path | None,
+        typer.Option(
+            "--camera",
+            help="Camera model JSON: correct circle/dot centres for the projected-circle bias.",
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
     """Find the board's points in each image and write them, sub-pixel, as view,id,u,v."""
     from metro.boards.detect import REFINEMENTS
     from metro.boards.geometry import parse_board
+    from metro.errors import InputError
     from metro.io.output import check_writable, write_text_atomic
 
     if refinement not in REFINEMENTS:
@@ -94,7 +102,27 @@ def detect(
         )
     board = parse_board(spec)
     check_writable(output, force)
-    detections, _ = detect_images(board, images, refinement)
+    cam = None
+    if camera is not None:
+        from metro.io.model_json import load_model
+        from metro.solvers.camera import CameraModel
+
+        cam = load_model(camera)
+        if not isinstance(cam, CameraModel):
+            raise InputError(f"is a {type(cam).__name__} file, not a camera model", path=camera)
+        if board.kind not in ("circles", "acircles", "dots"):
+            note(f"--camera only changes circle and dot centres; a {board.kind} is unaffected")
+    detections, size = detect_images(board, images, refinement)
+    if cam is not None and board.kind in ("circles", "acircles", "dots"):
+        from metro.boards.detect import correct_circle_centres
+
+        if tuple(size) != tuple(cam.image_size):
+            raise InputError(
+                f"the camera model is for {cam.image_size[0]}x{cam.image_size[1]} px images, "
+                f"these are {size[0]}x{size[1]}",
+                path=camera,
+            )
+        detections = [correct_circle_centres(board, d, cam.camera_matrix, cam.distortion) for d in detections]
     lines = [f"# board: {board.spec}", "view,id,u,v"]
     n_views = 0
     for path, det in zip(images, detections, strict=True):

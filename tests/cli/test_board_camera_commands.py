@@ -432,3 +432,43 @@ def test_board_reference_from_cmm_file(rendered_images, tmp_path):
     missing = tmp_path / "short.csv"
     missing.write_text("\n".join(ref.read_text().splitlines()[:-1]) + "\n")
     _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images, "--reference", missing, "-o", tmp_path / "x.json"), "short.csv", "1 of the 54 ids")
+
+
+def test_detect_with_camera_corrects_circle_centres(tmp_path):
+    from metro.io.output import to_json_text
+    from metro.solvers.camera import CameraModel
+
+    board = parse_board("circles:7x5:30")
+    poses = []
+    for rx, ry in ((0, 0), (30, 0), (0, 30), (-25, 20)):
+        R = Rotation.from_euler("xyz", [rx, ry, 5], degrees=True)
+        poses.append(RigidTransform.from_components(np.array([0, 0, 550.0]) - R.apply(board.points_mm.mean(0)), R))
+    truths, paths = [], []
+    for k, T in enumerate(poses):
+        v = render_board(board, K, DIST, (640, 480), T, np.random.default_rng(k), lighting="clean", noise_sigma=0, shot_noise=0)
+        paths.append(tmp_path / f"v{k}.png")
+        cv2.imwrite(str(paths[-1]), v.image)
+        truths.append(v.true_px)
+    # the true camera, as a model file
+    cam = CameraModel.fit([board.points_mm] * 4, truths, (640, 480))
+    cam_path = tmp_path / "cam.json"
+    cam_path.write_text(to_json_text(cam.to_dict()))
+
+    def rms_of(csv_path):
+        rows = [line.split(",") for line in csv_path.read_text().splitlines()[2:]]
+        by_view = {}
+        for view, pid, u, v in rows:
+            by_view.setdefault(view, []).append((int(pid), float(u), float(v)))
+        errs = []
+        for k, path in enumerate(paths):
+            pts = sorted(by_view[path.name])
+            errs.append(np.array([[u, v] for _, u, v in pts]) - truths[k])
+        e = np.vstack(errs)
+        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+    raw, fixed = tmp_path / "raw.csv", tmp_path / "fixed.csv"
+    assert run("board", "detect", "circles:7x5:30", *paths, "-o", raw).exit_code == 0
+    r = run("board", "detect", "circles:7x5:30", *paths, "--camera", cam_path, "-o", fixed)
+    assert r.exit_code == 0, r.output
+    assert rms_of(fixed) < 0.6 * rms_of(raw), (rms_of(fixed), rms_of(raw))
+    _fails(run("board", "detect", "circles:7x5:30", *paths, "--camera", raw, "-o", tmp_path / "x.csv"), "raw.csv")

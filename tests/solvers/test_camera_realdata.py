@@ -242,3 +242,11 @@ def test_calib1_wrong_lens_model_disagrees():
         obj, img, size, lens="pinhole", fix_aspect=True, fix_principal_point=True
     )
     assert not agrees(disagreement(wrong, *opencv_direct(obj, img, size, "opencv4")))
+
+
+def test_bouguet_image23_is_reported_not_found():
+    """SOURCE.md: OpenCV's SB detector does not find the full grid in Image23; say so, and why."""
+    d = data_dir("bouguet-calib-example")
+    det = detect_board(parse_board("chessboard:13x12:30"), read_image(d / "Image23.tif"))
+    assert det.status == "not_found" and "13x12" in det.reason
+    assert det.summary().startswith("not found: ")
