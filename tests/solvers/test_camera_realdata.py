@@ -244,9 +244,19 @@ def test_calib1_wrong_lens_model_disagrees():
     assert not agrees(disagreement(wrong, *opencv_direct(obj, img, size, "opencv4")))
 
 
-def test_bouguet_image23_is_reported_not_found():
-    """SOURCE.md: OpenCV's SB detector does not find the full grid in Image23; say so, and why."""
+def test_bouguet_all_25_flags_image23_and_drops_it():
+    """SOURCE.md: SB misses the grid in Image23; the classic detector (metro's fallback) finds
+    it, but its corners reproject 5x worse than the others': it is flagged as an outlier, and
+    --drop-outliers refits without it."""
     d = data_dir("bouguet-calib-example")
-    det = detect_board(parse_board("chessboard:13x12:30"), read_image(d / "Image23.tif"))
-    assert det.status == "not_found" and "13x12" in det.reason
-    assert det.summary().startswith("not found: ")
+    board = parse_board("chessboard:13x12:30")
+    dets = [detect_board(board, read_image(d / f"Image{i}.tif")) for i in range(1, 26)]
+    assert dets[22].method.startswith("findChessboardCorners+")
+    assert all(x.method.startswith("findChessboardCornersSB") for k, x in enumerate(dets) if k != 22)
+    names = [f"Image{i}" for i in range(1, 26)]
+    obj, img = [board.points_mm] * 25, [x.image_px for x in dets]
+    m = CameraModel.fit(obj, img, (640, 480), lens="opencv4", view_names=names)
+    assert m.flagged_views == ("Image23",)
+    dropped = CameraModel.fit(obj, img, (640, 480), lens="opencv4", view_names=names, drop_outliers=True)
+    assert dropped.dropped_views == ("Image23",) and len(dropped.view_names) == 24
+    assert dropped.rms_reprojection_px <= BOUGUET_OPENCV4_MAX_RMS_PX < m.rms_reprojection_px
