@@ -47,28 +47,33 @@ def main() -> None:
         K = np.array([[f, 0, (size[0] - 1) / 2], [0, f, (size[1] - 1) / 2], [0, 0, 1.0]])
         dist = np.array([-0.15, 0.05, 0, 0, 0])
         images = [
-            render_board(board, K, dist, size, _pose(board, rng, 700), np.random.default_rng(k)).image
+            render_board(
+                board, K, dist, size, _pose(board, rng, 700), np.random.default_rng(k)
+            ).image
             for k in range(3)
         ]
         flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
 
-        def sb():
+        def sb(images=images, flags=flags):
             for img in images:
                 cv2.findChessboardCornersSB(img, (9, 6), flags=flags)
 
-        def classic():
+        def classic(images=images):
             for img in images:
                 ok, c = cv2.findChessboardCorners(img, (9, 6), flags=cv2.CALIB_CB_ADAPTIVE_THRESH)
                 if ok:
                     cv2.cornerSubPix(img, c, (5, 5), (-1, -1), crit)
 
-        def ours():
+        def ours(images=images):
             for img in images:
                 detect_board(board, img)
 
         t_sb, t_cl, t_me = (best_of(fn, 3) / len(images) for fn in (sb, classic, ours))
         label = f"{size[0]}x{size[1]}"
-        print(f"{label:>10} {t_sb * 1e3:>10.1f} {t_cl * 1e3:>15.1f} {t_me * 1e3:>8.1f} {t_me / t_sb:>8.2f}x")
+        print(
+            f"{label:>10} {t_sb * 1e3:>10.1f} {t_cl * 1e3:>15.1f} {t_me * 1e3:>8.1f} "
+            f"{t_me / t_sb:>8.2f}x"
+        )
 
     print()
     print("calibration time [ms] (11x8 board, 0.1 px noise), ratio to bare cv2.calibrateCamera")
@@ -80,13 +85,17 @@ def main() -> None:
         obj, img = [], []
         for _ in range(n):
             T = _pose(big, rng, 650)
-            px, _ = cv2.projectPoints(T.apply(big.points_mm).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
+            px, _ = cv2.projectPoints(
+                T.apply(big.points_mm).reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist
+            )
             obj.append(big.points_mm)
             img.append(px.reshape(-1, 2) + rng.normal(0, 0.1, (big.n_points, 2)))
         o32 = [o.astype(np.float32) for o in obj]
         i32 = [i.astype(np.float32) for i in img]
-        t_cv = best_of(lambda: cv2.calibrateCamera(o32, i32, (1920, 1080), None, None), 3)
-        t_me = best_of(lambda: CameraModel.fit(obj, img, (1920, 1080)), 3)
+        t_cv = best_of(
+            lambda o32=o32, i32=i32: cv2.calibrateCamera(o32, i32, (1920, 1080), None, None), 3
+        )
+        t_me = best_of(lambda obj=obj, img=img: CameraModel.fit(obj, img, (1920, 1080)), 3)
         print(f"{n:>6} {t_cv * 1e3:>9.1f} {t_me / t_cv:>7.2f}x")
 
 

@@ -464,7 +464,8 @@ def _detect_circles(board: Board, gray: np.ndarray) -> Detection:
         return _not_found(
             board,
             size,
-            f"no {cols}x{rows} {board.kind} grid among the {len(sizes)} blobs (is the board size right?)",
+            f"no {cols}x{rows} {board.kind} grid among the {len(sizes)} blobs "
+            "(is the board size right?)",
             method,
         )
     px = centres.reshape(-1, 2).astype(np.float64)
@@ -475,7 +476,8 @@ def _detect_circles(board: Board, gray: np.ndarray) -> Detection:
             return _not_found(
                 board,
                 size,
-                f"the image shows a larger circle grid than {cols}x{rows} (is the board size right?)",
+                f"the image shows a larger circle grid than {cols}x{rows} "
+                "(is the board size right?)",
                 method,
             )
         spacing = _neighbour_spacing(px, cols, rows)
@@ -699,7 +701,10 @@ def _detect_charuco(board: Board, gray: np.ndarray, refine: bool = True) -> Dete
     corners, ids, marker_corners, marker_ids = detector.detectBoard(gray)
     n_markers = 0 if marker_ids is None else len(marker_ids)
     if ids is None or len(ids) == 0:
-        why = f"{n_markers} ArUco marker(s) of {board.dictionary} seen, no ChArUco corner interpolated"
+        why = (
+            f"{n_markers} ArUco marker(s) of {board.dictionary} seen, "
+            "no ChArUco corner interpolated"
+        )
         return _not_found(board, size, why, method)
     ids = [str(int(i)) for i in np.asarray(ids).reshape(-1)]
     px = np.asarray(corners, dtype=np.float64).reshape(-1, 2)

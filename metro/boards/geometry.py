@@ -2,13 +2,11 @@
 
 Pure geometry: no image processing, no I/O. A board is described by a spec string
 
-==========================================  ==========================================================
-``chessboard:COLSxROWS:SQUARE_MM``          inner corners (OpenCV pattern size ``(COLS, ROWS)``)
-``circles:COLSxROWS:PITCH_MM``              symmetric grid of circles, centre spacing ``PITCH_MM``
-``acircles:COLSxROWS:PITCH_MM``             asymmetric grid (OpenCV layout, see :class:`Board`)
-``charuco:COLSxROWS:SQUARE_MM:MARKER_MM[:DICT]``  ChArUco board of COLS x ROWS *squares*
-``dots:COLSxROWS:PITCH_MM:DIAMETER_MM``     plain dot grid with an orientation mark
-==========================================  ==========================================================
+- ``chessboard:COLSxROWS:SQUARE_MM``: inner corners (OpenCV pattern size ``(COLS, ROWS)``)
+- ``circles:COLSxROWS:PITCH_MM``: symmetric grid of circles, centre spacing ``PITCH_MM``
+- ``acircles:COLSxROWS:PITCH_MM``: asymmetric grid (OpenCV layout, see :class:`Board`)
+- ``charuco:COLSxROWS:SQUARE_MM:MARKER_MM[:DICT]``: ChArUco board of COLS x ROWS *squares*
+- ``dots:COLSxROWS:PITCH_MM:DIAMETER_MM``: plain dot grid with an orientation mark
 
 Board frame: x along a row (increasing column), y along a column (increasing row), z = 0 on
 the board, mm. Seen from the front (the printed side) x points right and y down, so z points

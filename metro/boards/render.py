@@ -84,7 +84,8 @@ def _svg(board: Board) -> bytes:
     rects, circles, (w, h), _ = sheet_primitives(board)
     out = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{w!r}mm" height="{h!r}mm" viewBox="0 0 {w!r} {h!r}">',
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{w!r}mm" height="{h!r}mm" '
+        f'viewBox="0 0 {w!r} {h!r}">',
         f'<rect x="0" y="0" width="{w!r}" height="{h!r}" fill="white"/>',
         '<g fill="black" shape-rendering="crispEdges">',
     ]
@@ -93,7 +94,8 @@ def _svg(board: Board) -> bytes:
     out += [f'<circle cx="{x!r}" cy="{y!r}" r="{r!r}"/>' for x, y, r in circles]
     out.append("</g>")
     out.append(
-        f'<text x="{w / 2!r}" y="{h - FOOTER_MM + 6.0!r}" font-family="Helvetica, Arial, sans-serif" '
+        f'<text x="{w / 2!r}" y="{h - FOOTER_MM + 6.0!r}" '
+        'font-family="Helvetica, Arial, sans-serif" '
         f'font-size="3.5" text-anchor="middle">{_label(board)}</text>'
     )
     out.append("</svg>")

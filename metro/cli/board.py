@@ -1,4 +1,4 @@
-"""``metro board render`` and ``metro board detect``: printable boards, and finding them in images."""
+"""``metro board render`` and ``metro board detect``: printable boards, and finding them."""
 
 from __future__ import annotations
 
@@ -122,7 +122,9 @@ def detect(
                 f"these are {size[0]}x{size[1]}",
                 path=camera,
             )
-        detections = [correct_circle_centres(board, d, cam.camera_matrix, cam.distortion) for d in detections]
+        detections = [
+            correct_circle_centres(board, d, cam.camera_matrix, cam.distortion) for d in detections
+        ]
     lines = [f"# board: {board.spec}", "view,id,u,v"]
     n_views = 0
     for path, det in zip(images, detections, strict=True):

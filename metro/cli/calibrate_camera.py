@@ -151,7 +151,15 @@ def camera(
         # A disk's centroid is not the image of its centre (perspective, distortion): with the
         # first calibration, remove that bias from every centre and calibrate again.
         model = refit_with_circle_bias_corrected(
-            board, names, detections, model, size, lens, fix_aspect, fix_principal_point, drop_outliers
+            board,
+            names,
+            detections,
+            model,
+            size,
+            lens,
+            fix_aspect,
+            fix_principal_point,
+            drop_outliers,
         )
     rows = [
         [name, f"{rms:.4f}", "flagged" if name in model.flagged_views else ""]
@@ -162,7 +170,8 @@ def camera(
         note(f"dropped outlier view(s), refitted without them: {', '.join(model.dropped_views)}")
     elif model.flagged_views:
         note(
-            f"view(s) with RMS > 3x the median: {', '.join(model.flagged_views)} (--drop-outliers refits without them)"
+            f"view(s) with RMS > 3x the median: {', '.join(model.flagged_views)} "
+            "(--drop-outliers refits without them)"
         )
     prov = provenance(inputs)
     save_model(output, model, prov, force=force)
@@ -170,7 +179,8 @@ def camera(
     typer.echo(
         f"camera ({lens}, {len(model.view_names)} views, {model.fit_info.n_points} points): "
         f"fx {model.fx:.3f} ± {sd[0]:.3f}, fy {model.fy:.3f} ± {sd[1]:.3f}, "
-        f"cx {model.principal_point[0]:.3f} ± {sd[2]:.3f}, cy {model.principal_point[1]:.3f} ± {sd[3]:.3f} px; "
+        f"cx {model.principal_point[0]:.3f} ± {sd[2]:.3f}, "
+        f"cy {model.principal_point[1]:.3f} ± {sd[3]:.3f} px; "
         f"RMS {model.rms_reprojection_px:.4f} px -> {output}"
     )
 
@@ -207,7 +217,8 @@ def _calibrate_or_explain(
 
     if len(obj) < MIN_VIEWS:
         raise DegenerateInputError(
-            f"only {len(obj)} usable view(s) of the board; camera calibration needs at least {MIN_VIEWS}"
+            f"only {len(obj)} usable view(s) of the board; "
+            f"camera calibration needs at least {MIN_VIEWS}"
         )
     return CameraModel.fit(
         obj,

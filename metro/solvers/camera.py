@@ -214,7 +214,8 @@ class CameraModel(Model):
         check_keys(d, {"schema", "version", "kind", "params", "fit_info"}, f"{cls.schema} file")
         if d["schema"] != cls.schema or d["kind"] != cls.kind:
             raise SchemaError(
-                f"expected schema {cls.schema!r} kind {cls.kind!r}, got {d['schema']!r} kind {d['kind']!r}"
+                f"expected schema {cls.schema!r} kind {cls.kind!r}, "
+                f"got {d['schema']!r} kind {d['kind']!r}"
             )
         if d["version"] != cls.version:
             raise SchemaError(
@@ -298,7 +299,8 @@ class CameraModel(Model):
                 raise InputError(f"view {name}: {len(b)} board points but {len(u)} image points")
             if len(b) < MIN_POINTS_PER_VIEW:
                 raise DegenerateInputError(
-                    f"view {name} has {len(b)} points; calibration needs at least {MIN_POINTS_PER_VIEW} per view"
+                    f"view {name} has {len(b)} points; "
+                    f"calibration needs at least {MIN_POINTS_PER_VIEW} per view"
                 )
             obj.append(b)
             img.append(u)
@@ -337,7 +339,9 @@ def _calibrate(obj, img, size, flags, lens, names, fix_aspect, fix_principal_poi
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        return _calibrate_serial(obj, img, size, flags, lens, names, fix_aspect, fix_principal_point)
+        return _calibrate_serial(
+            obj, img, size, flags, lens, names, fix_aspect, fix_principal_point
+        )
     finally:
         cv2.setNumThreads(threads)
 

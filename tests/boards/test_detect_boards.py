@@ -15,8 +15,15 @@ POSES = [(600, 0, 0, 3), (700, 20, -15, 10), (800, -30, 10, -5), (900, 10, 35, 2
 # Bounds with ~1.5x margin over what was measured on these renders (clean / front / back RMS
 # px): circles 0.028 / 0.033 / 0.030, acircles 0.017 / 0.021 / 0.019, dots 0.020 / 0.023 /
 # 0.021, ChArUco 0.022 / 0.026 / 0.023.
-_BOUND = {"circles:7x5:30": 0.045, "acircles:4x11:15": 0.03, "dots:7x5:30:12": 0.035, "charuco:7x5:30:22": 0.04}
-MAX_RMS_PX = {(spec, light): bound for spec, bound in _BOUND.items() for light in ("clean", "front", "back")}
+_BOUND = {
+    "circles:7x5:30": 0.045,
+    "acircles:4x11:15": 0.03,
+    "dots:7x5:30:12": 0.035,
+    "charuco:7x5:30:22": 0.04,
+}
+MAX_RMS_PX = {
+    (spec, light): bound for spec, bound in _BOUND.items() for light in ("clean", "front", "back")
+}
 BIAS_CORRECTED_MAX_RMS_PX = 0.015  # clean renders, circles, with the true camera
 
 

@@ -354,7 +354,18 @@ def test_calibrate_camera_from_zhang_point_files_in_inches(tmp_path):
         rows += [f"data{i},{k},{float(u)!r},{float(v)!r}" for k, (u, v) in enumerate(uv)]
     pts.write_text("\n".join(rows) + "\n")
     out = tmp_path / "cam.json"
-    r = run("calibrate", "camera", "--image-points", pts, "--reference", ref, "--lens", "radial2", "-o", out)
+    r = run(
+        "calibrate",
+        "camera",
+        "--image-points",
+        pts,
+        "--reference",
+        ref,
+        "--lens",
+        "radial2",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     saved = json.loads(out.read_text())
     obj = np.column_stack([model_in * 25.4, np.zeros(len(model_in))]).astype(np.float32)
@@ -367,7 +378,10 @@ def test_calibrate_camera_from_zhang_point_files_in_inches(tmp_path):
         flags=cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
     )
     K = np.array(saved["params"]["camera_matrix"])
-    rel = np.abs(K[[0, 1, 0, 1], [0, 1, 2, 2]] - K_cv[[0, 1, 0, 1], [0, 1, 2, 2]]) / K_cv[[0, 1, 0, 1], [0, 1, 2, 2]]
+    rel = (
+        np.abs(K[[0, 1, 0, 1], [0, 1, 2, 2]] - K_cv[[0, 1, 0, 1], [0, 1, 2, 2]])
+        / K_cv[[0, 1, 0, 1], [0, 1, 2, 2]]
+    )
     assert rel.max() < 1e-3 and abs(saved["params"]["rms_reprojection_px"] / rms - 1) < 0.02
     # poses are in mm: the inch -> mm conversion happened (board ~ 0.5 m from the camera)
     distances = np.linalg.norm(np.array(saved["params"]["T_camera_board"])[:, :3, 3], axis=1)
@@ -375,8 +389,24 @@ def test_calibrate_camera_from_zhang_point_files_in_inches(tmp_path):
     # negative twin: the same file without its unit line gives poses 25.4x too close
     ref.write_text(ref.read_text().replace("# units: in\n", ""))
     out2 = tmp_path / "cam_inch.json"
-    assert run("calibrate", "camera", "--image-points", pts, "--reference", ref, "--lens", "radial2", "-o", out2).exit_code == 0
-    d2 = np.linalg.norm(np.array(json.loads(out2.read_text())["params"]["T_camera_board"])[:, :3, 3], axis=1)
+    assert (
+        run(
+            "calibrate",
+            "camera",
+            "--image-points",
+            pts,
+            "--reference",
+            ref,
+            "--lens",
+            "radial2",
+            "-o",
+            out2,
+        ).exit_code
+        == 0
+    )
+    d2 = np.linalg.norm(
+        np.array(json.loads(out2.read_text())["params"]["T_camera_board"])[:, :3, 3], axis=1
+    )
     assert not np.all((300 < d2) & (d2 < 1000))
 
 
@@ -385,7 +415,9 @@ def test_point_files_need_image_size(tmp_path):
     pts.write_text("view,id,u,v\na,0,1,2\n")
     ref = tmp_path / "r.csv"
     ref.write_text("id,x,y,z\n0,0,0,0\n")
-    r = run("calibrate", "camera", "--image-points", pts, "--reference", ref, "-o", tmp_path / "c.json")
+    r = run(
+        "calibrate", "camera", "--image-points", pts, "--reference", ref, "-o", tmp_path / "c.json"
+    )
     assert r.exit_code == 2 and "image size" in r.output
 
 
@@ -420,18 +452,41 @@ def test_board_reference_from_cmm_file(rendered_images, tmp_path):
     scale = 1.01  # the print came out 1 % large
     ref.write_text(
         "id,x,y,z\n"
-        + "".join(f"{i},{float(x) * scale!r},{float(y) * scale!r},0\n" for i, (x, y, _) in zip(b.ids, b.points_mm, strict=True))
+        + "".join(
+            f"{i},{float(x) * scale!r},{float(y) * scale!r},0\n"
+            for i, (x, y, _) in zip(b.ids, b.points_mm, strict=True)
+        )
     )
     nominal, measured = tmp_path / "n.json", tmp_path / "m.json"
-    assert run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", nominal).exit_code == 0
-    r = run("calibrate", "camera", "--board", SPEC, *rendered_images, "--reference", ref, "-o", measured)
+    assert (
+        run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", nominal).exit_code == 0
+    )
+    r = run(
+        "calibrate", "camera", "--board", SPEC, *rendered_images, "--reference", ref, "-o", measured
+    )
     assert r.exit_code == 0, r.output
     tn = np.array(json.loads(nominal.read_text())["params"]["T_camera_board"])[:, :3, 3]
     tm = np.array(json.loads(measured.read_text())["params"]["T_camera_board"])[:, :3, 3]
-    np.testing.assert_allclose(tm, tn * scale, rtol=1e-6)  # same intrinsics, poses scale with the board
+    np.testing.assert_allclose(
+        tm, tn * scale, rtol=1e-6
+    )  # same intrinsics, poses scale with the board
     missing = tmp_path / "short.csv"
     missing.write_text("\n".join(ref.read_text().splitlines()[:-1]) + "\n")
-    _fails(run("calibrate", "camera", "--board", SPEC, *rendered_images, "--reference", missing, "-o", tmp_path / "x.json"), "short.csv", "1 of the 54 ids")
+    _fails(
+        run(
+            "calibrate",
+            "camera",
+            "--board",
+            SPEC,
+            *rendered_images,
+            "--reference",
+            missing,
+            "-o",
+            tmp_path / "x.json",
+        ),
+        "short.csv",
+        "1 of the 54 ids",
+    )
 
 
 def test_detect_with_camera_corrects_circle_centres(tmp_path):
@@ -442,10 +497,24 @@ def test_detect_with_camera_corrects_circle_centres(tmp_path):
     poses = []
     for rx, ry in ((0, 0), (30, 0), (0, 30), (-25, 20)):
         R = Rotation.from_euler("xyz", [rx, ry, 5], degrees=True)
-        poses.append(RigidTransform.from_components(np.array([0, 0, 550.0]) - R.apply(board.points_mm.mean(0)), R))
+        poses.append(
+            RigidTransform.from_components(
+                np.array([0, 0, 550.0]) - R.apply(board.points_mm.mean(0)), R
+            )
+        )
     truths, paths = [], []
     for k, T in enumerate(poses):
-        v = render_board(board, K, DIST, (640, 480), T, np.random.default_rng(k), lighting="clean", noise_sigma=0, shot_noise=0)
+        v = render_board(
+            board,
+            K,
+            DIST,
+            (640, 480),
+            T,
+            np.random.default_rng(k),
+            lighting="clean",
+            noise_sigma=0,
+            shot_noise=0,
+        )
         paths.append(tmp_path / f"v{k}.png")
         cv2.imwrite(str(paths[-1]), v.image)
         truths.append(v.true_px)
@@ -471,4 +540,7 @@ def test_detect_with_camera_corrects_circle_centres(tmp_path):
     r = run("board", "detect", "circles:7x5:30", *paths, "--camera", cam_path, "-o", fixed)
     assert r.exit_code == 0, r.output
     assert rms_of(fixed) < 0.6 * rms_of(raw), (rms_of(fixed), rms_of(raw))
-    _fails(run("board", "detect", "circles:7x5:30", *paths, "--camera", raw, "-o", tmp_path / "x.csv"), "raw.csv")
+    _fails(
+        run("board", "detect", "circles:7x5:30", *paths, "--camera", raw, "-o", tmp_path / "x.csv"),
+        "raw.csv",
+    )

@@ -252,11 +252,15 @@ def test_bouguet_all_25_flags_image23_and_drops_it():
     board = parse_board("chessboard:13x12:30")
     dets = [detect_board(board, read_image(d / f"Image{i}.tif")) for i in range(1, 26)]
     assert dets[22].method.startswith("findChessboardCorners+")
-    assert all(x.method.startswith("findChessboardCornersSB") for k, x in enumerate(dets) if k != 22)
+    assert all(
+        x.method.startswith("findChessboardCornersSB") for k, x in enumerate(dets) if k != 22
+    )
     names = [f"Image{i}" for i in range(1, 26)]
     obj, img = [board.points_mm] * 25, [x.image_px for x in dets]
     m = CameraModel.fit(obj, img, (640, 480), lens="opencv4", view_names=names)
     assert m.flagged_views == ("Image23",)
-    dropped = CameraModel.fit(obj, img, (640, 480), lens="opencv4", view_names=names, drop_outliers=True)
+    dropped = CameraModel.fit(
+        obj, img, (640, 480), lens="opencv4", view_names=names, drop_outliers=True
+    )
     assert dropped.dropped_views == ("Image23",) and len(dropped.view_names) == 24
     assert dropped.rms_reprojection_px <= BOUGUET_OPENCV4_MAX_RMS_PX < m.rms_reprojection_px
