@@ -212,7 +212,9 @@ def refit_with_circle_bias_corrected(
 def _calibrate_or_explain(
     obj, img, size, names, lens, fix_aspect, fix_principal_point, drop_outliers
 ):
-    from metro.errors import DegenerateInputError
+    import warnings
+
+    from metro.errors import ConditioningWarning, DegenerateInputError
     from metro.solvers.camera import MIN_VIEWS, CameraModel
 
     if len(obj) < MIN_VIEWS:
@@ -220,13 +222,21 @@ def _calibrate_or_explain(
             f"only {len(obj)} usable view(s) of the board; "
             f"camera calibration needs at least {MIN_VIEWS}"
         )
-    return CameraModel.fit(
-        obj,
-        img,
-        size,
-        lens=lens,
-        fix_aspect=fix_aspect,
-        fix_principal_point=fix_principal_point,
-        view_names=names,
-        drop_outliers=drop_outliers,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConditioningWarning)
+        model = CameraModel.fit(
+            obj,
+            img,
+            size,
+            lens=lens,
+            fix_aspect=fix_aspect,
+            fix_principal_point=fix_principal_point,
+            view_names=names,
+            drop_outliers=drop_outliers,
+        )
+    for w in caught:
+        if issubclass(w.category, ConditioningWarning):
+            note(f"warning: {w.message}")  # a result to report, not a crash
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return model

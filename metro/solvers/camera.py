@@ -13,6 +13,7 @@ OpenCV ``calib3d``: ``calibrateCameraExtended`` (LM refinement, standard deviati
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
@@ -21,7 +22,13 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import RigidTransform
 
-from metro.errors import DegenerateInputError, FitError, InputError, SchemaError
+from metro.errors import (
+    ConditioningWarning,
+    DegenerateInputError,
+    FitError,
+    InputError,
+    SchemaError,
+)
 from metro.io.model_json import register
 from metro.points import as_points
 from metro.solvers.base import FitInfo, Model, check_keys, frozen_array
@@ -52,6 +59,12 @@ MIN_VIEWS = 3
 MIN_POINTS_PER_VIEW = 6  # a homography needs 4; 6 leaves residual degrees of freedom
 # |z| below this (relative to the board's extent) counts as planar for OpenCV's initialisation.
 PLANAR_REL_TOL = 1e-9
+
+# Condition number of the column-scaled Jacobian above which a calibration is reported as poorly
+# determined. Well-posed calibrations measured here: 320-390 (Bouguet, Zhang, OpenCV sample,
+# simulated); nearly parallel views (pure translations) reach ~1e7, and so does the rational
+# opencv8 model on ordinary data (its numerator and denominator terms trade off).
+CONDITION_WARN = 1e5
 
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
 
@@ -398,11 +411,19 @@ def _calibrate_serial(obj, img, size, flags, lens, names, fix_aspect, fix_princi
     free = [True] * 4 + [name in LENS_MODELS[lens][1] for name in _DIST_NAMES[:n_dist]]
     if fix_principal_point:
         free[2] = free[3] = False
-    cond, n_params = _condition_number(jac_rows, n_intr, free, fix_aspect)
+    cond, n_params, rank = _condition_number(jac_rows, n_intr, free, fix_aspect)
+    if cond > CONDITION_WARN:
+        warnings.warn(
+            f"camera calibration is poorly determined (condition number {cond:.2g}): the views "
+            "are too alike (tilt the board more, in different directions) or the lens model "
+            f"{lens!r} has more coefficients than the views determine",
+            ConditioningWarning,
+            stacklevel=3,
+        )
     info = FitInfo(
         n_points=int(len(residuals)),
         n_params=int(n_params),
-        rank=int(n_params),
+        rank=rank,
         condition_number=cond,
         residual_rms=float(np.sqrt(np.mean(residuals**2))),
         residual_max=float(residuals.max()),
@@ -426,8 +447,8 @@ def _calibrate_serial(obj, img, size, flags, lens, names, fix_aspect, fix_princi
     )
 
 
-def _condition_number(jac_rows, n_intr, free, fix_aspect) -> tuple[float, int]:
-    """Condition number of the column-scaled Jacobian over the free parameters.
+def _condition_number(jac_rows, n_intr, free, fix_aspect) -> tuple[float, int, int]:
+    """Condition number, parameter count and numerical rank of the column-scaled Jacobian.
 
     ``projectPoints`` returns per view d(u, v)/d(rvec, tvec, fx, fy, cx, cy, dist...); the
     intrinsic columns are shared by all views, the pose columns are per view.
@@ -450,4 +471,5 @@ def _condition_number(jac_rows, n_intr, free, fix_aspect) -> tuple[float, int]:
     norms[norms == 0] = 1.0
     s = np.linalg.svd(keep / norms, compute_uv=False)
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    return cond, keep.shape[1]
+    rank = int((s > s[0] * max(keep.shape) * np.finfo(float).eps).sum())
+    return cond, keep.shape[1], rank

@@ -544,3 +544,19 @@ def test_detect_with_camera_corrects_circle_centres(tmp_path):
         run("board", "detect", "circles:7x5:30", *paths, "--camera", raw, "-o", tmp_path / "x.csv"),
         "raw.csv",
     )
+
+
+def test_poorly_determined_calibration_is_a_note_not_a_crash(rendered_images, tmp_path):
+    r = run(
+        "calibrate",
+        "camera",
+        "--board",
+        SPEC,
+        *rendered_images,
+        "--lens",
+        "opencv8",
+        "-o",
+        tmp_path / "c.json",
+    )
+    assert r.exit_code == 0, r.output
+    assert "warning: camera calibration is poorly determined" in r.stderr

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import RigidTransform, Rotation
 
 from metro.boards.geometry import parse_board
-from metro.errors import DegenerateInputError, InputError
+from metro.errors import ConditioningWarning, DegenerateInputError, InputError
 from metro.io.model_json import load_model
 from metro.io.output import to_json_text
 from metro.solvers.camera import CameraModel
@@ -97,8 +97,14 @@ def test_outlier_view_flagged_and_dropped():
 )
 def test_lens_models_free_only_their_coefficients(lens, n_free):
     obj, img, _ = views(noise_px=0.05)
-    m = CameraModel.fit(obj, img, SIZE, lens=lens)
+    if lens == "opencv8":
+        # the rational model's numerator and denominator trade off on ordinary views
+        with pytest.warns(ConditioningWarning, match="poorly determined"):
+            m = CameraModel.fit(obj, img, SIZE, lens=lens)
+    else:
+        m = CameraModel.fit(obj, img, SIZE, lens=lens)  # -W error: no warning here
     assert np.count_nonzero(m.distortion) == n_free
+    assert m.fit_info.rank == m.fit_info.n_params
     assert m.fit_info.n_params == 4 + n_free + 6 * 8
 
 
@@ -186,3 +192,20 @@ def test_calibration_is_reproducible_bit_for_bit():
     obj, img, _ = views(noise_px=0.1)
     first = CameraModel.fit(obj, img, SIZE)
     assert all(CameraModel.fit(obj, img, SIZE) == first for _ in range(5))
+
+
+def test_parallel_views_warn_poorly_determined():
+    """Fronto-parallel views do not determine the focal length (Zhang's degenerate case)."""
+    Ts = [
+        RigidTransform.from_components(
+            np.array([x, y, 700.0]) - BOARD.points_mm.mean(0), Rotation.identity()
+        )
+        for x, y in ((0, 0), (50, 10), (-40, 20), (10, -30))
+    ]
+    img = [
+        project(T) + np.random.default_rng(k).normal(0, 0.05, (BOARD.n_points, 2))
+        for k, T in enumerate(Ts)
+    ]
+    with pytest.warns(ConditioningWarning, match="views are too alike"):
+        m = CameraModel.fit([BOARD.points_mm] * 4, img, SIZE)
+    assert m.fit_info.condition_number > 1e5
