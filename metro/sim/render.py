@@ -218,3 +218,37 @@ def render_board(
     image.flags.writeable = False
     true_px.flags.writeable = False
     return RenderedView(image, board.ids, true_px, inside, T_camera_board, float(noise_sigma))
+
+
+def render_board_seen_by(
+    board: Board,
+    camera,
+    T_world_board: RigidTransform,
+    rng: np.random.Generator,
+    **kwargs,
+) -> RenderedView:
+    """Render a board placed in the world (e.g. on a cell's work plane) as ``camera`` sees it.
+
+    Parameters
+    ----------
+    board : Board
+    camera : metro.sim.camera.SimCamera
+        Intrinsics, distortion, image size and pose ``T_world_camera``.
+    T_world_board : RigidTransform
+        Where the board lies: board mm -> world mm. The board's z points into the board (see
+        :mod:`metro.boards.geometry`), so a board lying face up on a plane whose z points up
+        is turned 180 degrees about x.
+    rng : np.random.Generator
+    **kwargs
+        Passed to :func:`render_board` (lighting, noise, blur, supersampling).
+    """
+    T_camera_board = camera.T_world_camera.inv() * T_world_board
+    return render_board(
+        board,
+        camera.camera_matrix,
+        camera.distortion,
+        camera.image_size,
+        T_camera_board,
+        rng,
+        **kwargs,
+    )

@@ -71,3 +71,42 @@ def test_points_behind_camera_are_not_visible():
     behind = RigidTransform.from_components(np.array([0.0, 0.0, -100.0]), Rotation.identity())
     v = render_board(BOARD, K, DIST, (640, 480), behind, np.random.default_rng(0))
     assert not v.visible.any()
+
+
+def test_board_on_the_cell_plane_seen_by_the_cell_camera(plane_cell):
+    """A board lying on the simulated cell's work plane: truth = the cell camera's projection."""
+    from metro.boards.detect import detect_board
+    from metro.sim.render import render_board_seen_by
+
+    board = parse_board("chessboard:13x8:25")
+    # Face up on the plane (world z up): the board's z points into the board, i.e. down, so the
+    # board frame is the world's turned 180 degrees about x (board y runs along world -y).
+    T_world_board = RigidTransform.from_components(
+        np.array([25.0, 200.0, 0.0]), Rotation.from_euler("x", np.pi)
+    )
+    v = render_board_seen_by(
+        board, plane_cell.camera, T_world_board, np.random.default_rng(0), lighting="back"
+    )
+    np.testing.assert_allclose(
+        v.true_px, plane_cell.camera.project(T_world_board.apply(board.points_mm)), atol=1e-9
+    )
+    det = detect_board(board, v.image)
+    assert det.status == "found"
+    err = np.linalg.norm(det.image_px - v.true_px, axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.05
+
+
+def test_board_face_down_reads_mirrored_ids(plane_cell):
+    """Negative twin: the same board with its frame not turned (printed side facing away) is
+    seen mirrored, and the detector's ids then do not match the truth's."""
+    from metro.boards.detect import detect_board
+    from metro.sim.render import render_board_seen_by
+
+    board = parse_board("chessboard:13x8:25")
+    T_world_board = RigidTransform.from_components(np.array([25.0, 25.0, 0.0]), Rotation.identity())
+    v = render_board_seen_by(
+        board, plane_cell.camera, T_world_board, np.random.default_rng(0), lighting="back"
+    )
+    det = detect_board(board, v.image)
+    assert det.status == "found"
+    assert np.linalg.norm(det.image_px - v.true_px, axis=1).max() > 10
