@@ -129,3 +129,18 @@ def test_round_trip_and_inverse(plane_cell_module):
     assert np.array_equal(again.apply(cell.check.image_px), m.apply(cell.check.image_px))
     with pytest.raises(NotInvertibleError, match="not a plane model"):
         m.inverse()
+
+
+def test_golden_v1_loads_and_maps_exactly():
+    from pathlib import Path
+
+    from metro.io.model_json import load_model
+
+    path = Path(__file__).resolve().parents[1] / "data" / "plane_model_camera_v1.json"
+    d = json.loads(path.read_text())
+    model = load_model(path)
+    assert isinstance(model, CameraPlaneModel)
+    assert np.array_equal(
+        model.apply(np.array(d["golden"]["probe_px"])), np.array(d["golden"]["expected_mm"])
+    )
+    assert model.to_dict() == {k: v for k, v in d.items() if k != "golden"}
