@@ -45,6 +45,11 @@ SUBPIX_MIN_HALF_WINDOW = 2
 SUBPIX_MAX_HALF_WINDOW = 8
 CHARUCO_WINDOW_FRACTION = 0.15
 FIXED_HALF_WINDOW = 5  # what most code uses: 11 x 11 (Bouguet's toolbox default)
+# A corner further than this fraction of the local square size (and this many px) from every
+# straight-line prediction by its neighbours is dropped (see grid_outliers).
+GRID_OUTLIER_FRACTION = 0.15
+GRID_OUTLIER_MIN_PX = 1.5
+_CLAHE = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 # Saddle-point fit: the image is smoothed so the corner's neighbourhood is a smooth saddle
 # (sigma measured on renders; 0.7-1.5 px differ by < 0.002 px), then fitted by a Gaussian-
@@ -178,6 +183,14 @@ def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detec
     )
     method = "findChessboardCornersSB"
     if not ok:
+        # Uneven light and low contrast defeat SB's checks; local contrast equalisation (only
+        # to find the grid: refinement runs on the original image) recovers such views, e.g.
+        # Bouguet's Image23, where the classic detector's edge corners are off by ~6 px.
+        ok, corners = cv2.findChessboardCornersSB(
+            _CLAHE.apply(gray), pattern, flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+        )
+        method = "findChessboardCornersSB(CLAHE)"
+    if not ok:
         ok, corners = cv2.findChessboardCorners(
             gray, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
         )
@@ -196,7 +209,57 @@ def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detec
     elif refinement != "none":
         px = refine_corners(gray, px, pattern, fixed=refinement == "subpix-fixed")
         method += f"+cornerSubPix({refinement})"
+    bad = grid_outliers(px, *pattern)
+    if bad.any():
+        keep = ~bad
+        n_bad = int(bad.sum())
+        return Detection(
+            PARTIAL,
+            tuple(np.array(board.ids)[keep]),
+            px[keep],
+            size,
+            reason=f"{n_bad} corner(s) off the grid by more than {GRID_OUTLIER_FRACTION:g} of "
+            "the square size (occlusion, glare, a board edge) were left out",
+            method=method,
+            extra={
+                "n_board": board.n_points,
+                "dropped_ids": [str(i) for i in np.array(board.ids)[bad]],
+            },
+        )
     return Detection(FOUND, board.ids, px, size, method=method, extra={"n_board": board.n_points})
+
+
+def grid_outliers(px: np.ndarray, cols: int, rows: int) -> np.ndarray:
+    """Corners that do not sit where their neighbours along a row or column put them.
+
+    Each corner is predicted from each straight line of two neighbours through it (the
+    midpoint of the two on either side, or the extrapolation of the next two inwards); in a
+    perspective image with moderate distortion at least one prediction is within a small
+    fraction of a square. A corner that no prediction puts within ``GRID_OUTLIER_FRACTION``
+    of the local square size (and ``GRID_OUTLIER_MIN_PX``) was misplaced by the detector.
+
+    Returns
+    -------
+    ndarray of bool, shape (rows * cols,)
+    """
+    g = np.asarray(px, dtype=np.float64).reshape(rows, cols, 2)
+    best = np.full((rows, cols), np.inf)
+
+    def consider(pred: np.ndarray, sl: tuple) -> None:
+        d = np.linalg.norm(g[sl] - pred, axis=-1)
+        best[sl] = np.minimum(best[sl], d)
+
+    if cols >= 3:
+        consider(0.5 * (g[:, :-2] + g[:, 2:]), (slice(None), slice(1, -1)))
+        consider(2 * g[:, 1:-1] - g[:, 2:], (slice(None), slice(0, -2)))
+        consider(2 * g[:, 1:-1] - g[:, :-2], (slice(None), slice(2, None)))
+    if rows >= 3:
+        consider(0.5 * (g[:-2] + g[2:]), (slice(1, -1), slice(None)))
+        consider(2 * g[1:-1] - g[2:], (slice(0, -2), slice(None)))
+        consider(2 * g[1:-1] - g[:-2], (slice(2, None), slice(None)))
+    spacing = _neighbour_spacing(g.reshape(-1, 2), cols, rows).reshape(rows, cols)
+    tol = np.maximum(GRID_OUTLIER_FRACTION * spacing, GRID_OUTLIER_MIN_PX)
+    return (best > tol).reshape(-1)
 
 
 def _count_any_corners(gray: np.ndarray) -> int:

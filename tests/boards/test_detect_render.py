@@ -93,3 +93,14 @@ def test_wrong_board_size_not_found(chessboard):
     assert det.status == "not_found" and "8x6" in det.reason
     blank = np.full((480, 640), 128, np.uint8)
     assert detect_board(chessboard, blank).status == "not_found"
+
+
+def test_grid_outliers_drops_a_misplaced_corner(chessboard):
+    from metro.boards.detect import grid_outliers
+
+    view = renders(chessboard, "clean", 0.0)[3]  # the most tilted pose
+    assert not grid_outliers(view.true_px, 9, 6).any()
+    moved = np.array(view.true_px)
+    moved[9] += [3.0, -2.0]  # an edge corner, as a detector misplaces it at a board edge
+    moved[31] += [0.0, 5.0]  # and an interior one (threshold: 0.15 of the ~25 px square)
+    assert np.flatnonzero(grid_outliers(moved, 9, 6)).tolist() == [9, 31]

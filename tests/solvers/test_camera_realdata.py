@@ -134,9 +134,9 @@ def test_bouguet_opencv4_rms_bound_fails_without_refinement(bouguet_detections):
         detect_board(board, read_image(d / f"Image{i}.tif"), refinement="none")
         for i in range(1, 21)
     ]
-    model = CameraModel.fit(
-        [board.points_mm] * 20, [r.image_px for r in raw], (640, 480), lens="opencv4"
-    )
+    idx = board.index()
+    obj = [board.points_mm[[idx[i] for i in r.ids]] for r in raw]
+    model = CameraModel.fit(obj, [r.image_px for r in raw], (640, 480), lens="opencv4")
     assert model.rms_reprojection_px > BOUGUET_OPENCV4_MAX_RMS_PX
 
 
@@ -244,23 +244,19 @@ def test_calib1_wrong_lens_model_disagrees():
     assert not agrees(disagreement(wrong, *opencv_direct(obj, img, size, "opencv4")))
 
 
-def test_bouguet_all_25_flags_image23_and_drops_it():
-    """SOURCE.md: SB misses the grid in Image23; the classic detector (metro's fallback) finds
-    it, but its corners reproject 5x worse than the others': it is flagged as an outlier, and
-    --drop-outliers refits without it."""
+def test_bouguet_all_25_image23_partial():
+    """SOURCE.md: SB misses the grid in Image23. metro finds it after local contrast
+    equalisation, and leaves out the one corner SB misplaces at the board's edge (~7 px off,
+    where a hand holds the board): partial, 155 of 156, and not an outlier view."""
     d = data_dir("bouguet-calib-example")
     board = parse_board("chessboard:13x12:30")
     dets = [detect_board(board, read_image(d / f"Image{i}.tif")) for i in range(1, 26)]
-    assert dets[22].method.startswith("findChessboardCorners+")
-    assert all(
-        x.method.startswith("findChessboardCornersSB") for k, x in enumerate(dets) if k != 22
-    )
-    names = [f"Image{i}" for i in range(1, 26)]
-    obj, img = [board.points_mm] * 25, [x.image_px for x in dets]
-    m = CameraModel.fit(obj, img, (640, 480), lens="opencv4", view_names=names)
-    assert m.flagged_views == ("Image23",)
-    dropped = CameraModel.fit(
-        obj, img, (640, 480), lens="opencv4", view_names=names, drop_outliers=True
-    )
-    assert dropped.dropped_views == ("Image23",) and len(dropped.view_names) == 24
-    assert dropped.rms_reprojection_px <= BOUGUET_OPENCV4_MAX_RMS_PX < m.rms_reprojection_px
+    assert [x.status for x in dets].count("found") == 24
+    assert dets[22].status == "partial" and dets[22].n == 155
+    assert dets[22].extra["dropped_ids"] == [board.point_id(10, 0)]
+    assert "CLAHE" in dets[22].method
+    idx = board.index()
+    obj = [board.points_mm[[idx[i] for i in x.ids]] for x in dets]
+    m = CameraModel.fit(obj, [x.image_px for x in dets], (640, 480), lens="opencv4")
+    assert m.flagged_views == ()
+    assert m.rms_reprojection_px <= BOUGUET_OPENCV4_MAX_RMS_PX
