@@ -102,7 +102,8 @@ class Detection:
         if self.status == FOUND:
             return f"found ({self.n} points)"
         if self.status == PARTIAL:
-            return f"partial ({self.n} of {self.extra.get('n_board', '?')} points)"
+            why = f": {self.reason}" if self.reason else ""
+            return f"partial ({self.n} of {self.extra.get('n_board', '?')} points){why}"
         return f"not found: {self.reason}"
 
 
