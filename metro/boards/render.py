@@ -12,7 +12,7 @@ import zlib
 import numpy as np
 
 from metro.boards.geometry import Board, nominal_points_mm
-from metro.boards.pattern import charuco_layout, ink, paper_extent_mm
+from metro.boards.pattern import charuco_layout, paper_extent_mm
 from metro.errors import InputError
 
 __all__ = ["render_printable", "sheet_primitives"]
@@ -161,25 +161,42 @@ def _png(board: Board, dpi: int) -> bytes:
     W, H = int(round(w * px_per_mm)), int(round(h * px_per_mm))
     if W * H > 200e6:
         raise InputError(f"a {W}x{H} px PNG is too large; lower --dpi")
-    s = 2  # 2 x 2 samples per pixel: edges anti-aliased to a quarter of a dot
-    offs = (np.arange(s) + 0.5) / s
-    level = np.zeros((H, W))
-    for ov in offs:
-        for ou in offs:
-            u, v = np.meshgrid(
-                (np.arange(W) + ou) / px_per_mm - dx, (np.arange(H) + ov) / px_per_mm - dy
-            )
-            level += ink(board, u, v)
-    img = np.round(255 * (1 - level / (s * s))).astype(np.uint8)
-    rects, _, _, _ = sheet_primitives(board)
-    for x, y, a, b in rects[-3:]:  # the scale bar
-        cv2.rectangle(
-            img,
-            (round(x * px_per_mm), round(y * px_per_mm)),
-            (round((x + a) * px_per_mm) - 1, round((y + b) * px_per_mm) - 1),
-            0,
-            -1,
+    rects, circles, _, _ = sheet_primitives(board)
+    cover = np.zeros((H, W))
+    # Rectangles (squares, marker cells, the scale bar) by their exact area in each pixel:
+    # separable, the overlap of the pixel's column with [x0, x1) times its row's with [y0, y1).
+    for x, y, a, b in rects:
+        c0, c1 = int(np.floor(x * px_per_mm)), int(np.ceil((x + a) * px_per_mm))
+        r0, r1 = int(np.floor(y * px_per_mm)), int(np.ceil((y + b) * px_per_mm))
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, W), min(r1, H)
+        if c1 <= c0 or r1 <= r0:
+            continue
+        cols = np.arange(c0, c1)
+        rows = np.arange(r0, r1)
+        ox = np.clip(
+            np.minimum(cols + 1, (x + a) * px_per_mm) - np.maximum(cols, x * px_per_mm), 0, 1
         )
+        oy = np.clip(
+            np.minimum(rows + 1, (y + b) * px_per_mm) - np.maximum(rows, y * px_per_mm), 0, 1
+        )
+        cover[r0:r1, c0:c1] += oy[:, None] * ox[None, :]
+    # Disks: 8 x 8 samples per pixel over each disk's bounding box (area error < 1/128 px).
+    s = 8
+    offs = (np.arange(s) + 0.5) / s
+    for cx, cy, r in circles:
+        c0, c1 = (
+            max(int(np.floor((cx - r) * px_per_mm)), 0),
+            min(int(np.ceil((cx + r) * px_per_mm)) + 1, W),
+        )
+        r0, r1 = (
+            max(int(np.floor((cy - r) * px_per_mm)), 0),
+            min(int(np.ceil((cy + r) * px_per_mm)) + 1, H),
+        )
+        us = ((np.arange(c0, c1)[:, None] + offs[None, :]).reshape(-1)) / px_per_mm - cx
+        vs = ((np.arange(r0, r1)[:, None] + offs[None, :]).reshape(-1)) / px_per_mm - cy
+        inside = (vs[:, None] ** 2 + us[None, :] ** 2) <= r * r
+        cover[r0:r1, c0:c1] += inside.reshape(r1 - r0, s, c1 - c0, s).mean(axis=(1, 3))
+    img = np.round(255 * (1 - np.clip(cover, 0, 1))).astype(np.uint8)
     scale = 3.5 * px_per_mm / 22.0
     cv2.putText(
         img,

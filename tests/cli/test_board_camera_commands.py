@@ -560,3 +560,33 @@ def test_poorly_determined_calibration_is_a_note_not_a_crash(rendered_images, tm
     )
     assert r.exit_code == 0, r.output
     assert "warning: camera calibration is poorly determined" in r.stderr
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "chessboard:9x6:30",
+        "circles:7x5:30",
+        "acircles:4x11:20",
+        "charuco:5x7:30:22",
+        "dots:7x5:30:12",
+    ],
+)
+def test_printable_png_is_true_scale(spec, tmp_path):
+    """Each board's own print (100 dpi PNG) is detected where its mm geometry says, to 0.1 px:
+    true scale, and pixel (0, 0) is the centre of the top-left pixel."""
+    from metro.boards.render import sheet_primitives
+
+    out, pts = tmp_path / "board.png", tmp_path / "pts.csv"
+    assert run("board", "render", spec, "-o", out, "--dpi", 100).exit_code == 0
+    r = run("board", "detect", spec, out, "-o", pts)
+    assert r.exit_code == 0, r.output
+    board = parse_board(spec)
+    _, _, _, (dx, dy) = sheet_primitives(board)
+    px_per_mm = 100 / 25.4
+    rows = [line.split(",") for line in pts.read_text().splitlines()[2:]]
+    got = np.array([[float(u), float(v)] for _, _, u, v in rows])
+    idx = [board.index()[pid] for _, pid, _, _ in rows]
+    expected = (board.points_mm[idx, :2] + [dx, dy]) * px_per_mm - 0.5
+    assert len(rows) == board.n_points
+    assert np.sqrt(np.mean(np.sum((got - expected) ** 2, axis=1))) < 0.1
