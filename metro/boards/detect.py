@@ -49,6 +49,8 @@ FIXED_HALF_WINDOW = 5  # what most code uses: 11 x 11 (Bouguet's toolbox default
 # straight-line prediction by its neighbours is dropped (see grid_outliers).
 GRID_OUTLIER_FRACTION = 0.15
 GRID_OUTLIER_MIN_PX = 1.5
+# Above this many pixels the grid is first searched on the half-size image.
+PYRAMID_MIN_PIXELS = 1_200_000
 _CLAHE = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 # Saddle-point fit: the image is smoothed so the corner's neighbourhood is a smooth saddle
@@ -179,10 +181,24 @@ def detect_board(
 def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detection:
     size = (gray.shape[1], gray.shape[0])
     pattern = board.grid_shape
-    ok, corners = cv2.findChessboardCornersSB(
-        gray, pattern, flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    )
+    ok, corners = False, None
+    if gray.size > PYRAMID_MIN_PIXELS and refinement != "none":
+        # SB's exhaustive search costs ~1 s on a 1920x1080 image; on the half-size image it is
+        # ~5x faster, and the refinement on the full image lands on the same corners (measured
+        # on 1920x1080 renders: identical RMS to 1e-4 px). Without refinement the half-size
+        # estimate would be coarser, so then the full image is searched.
+        half = cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+        ok, corners = cv2.findChessboardCornersSB(
+            half, pattern, flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+        )
+        if ok:
+            # pixel centres: full-size u = 2 u_half + 0.5
+            corners = corners.astype(np.float64) * 2.0 + 0.5
     method = "findChessboardCornersSB"
+    if not ok:
+        ok, corners = cv2.findChessboardCornersSB(
+            gray, pattern, flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+        )
     if not ok:
         # Uneven light and low contrast defeat SB's checks; local contrast equalisation (only
         # to find the grid: refinement runs on the original image) recovers such views, e.g.

@@ -104,3 +104,27 @@ def test_grid_outliers_drops_a_misplaced_corner(chessboard):
     moved[9] += [3.0, -2.0]  # an edge corner, as a detector misplaces it at a board edge
     moved[31] += [0.0, 5.0]  # and an interior one (threshold: 0.15 of the ~25 px square)
     assert np.flatnonzero(grid_outliers(moved, 9, 6)).tolist() == [9, 31]
+
+
+def test_large_image_half_size_search_keeps_accuracy():
+    """1920x1080: the grid is found on the half-size image, refined on the full one."""
+    import cv2
+
+    from metro.boards.detect import canonical_grid_order, refine_corners_saddle
+
+    board = parse_board("chessboard:9x6:30")
+    K_hd = np.array([[1800.0, 0.0, 959.5], [0.0, 1800.0, 539.5], [0.0, 0.0, 1.0]])
+    view = render_board(
+        board, K_hd, DIST, (1920, 1080), pose(board, 900, -30, 20, 0), np.random.default_rng(1)
+    )
+    det = detect_board(board, view.image)
+    assert det.status == "found"
+    # the same refinement started from a full-size search gives the same corners
+    ok, c = cv2.findChessboardCornersSB(
+        view.image, (9, 6), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    )
+    full = refine_corners_saddle(
+        view.image, canonical_grid_order(c.reshape(-1, 2).astype(float), 9, 6), (9, 6)
+    )
+    assert np.abs(det.image_px - full).max() < 1e-3
+    assert rms(det.image_px - view.true_px) < CHESSBOARD_MAX_RMS_PX
