@@ -451,25 +451,42 @@ def _condition_number(jac_rows, n_intr, free, fix_aspect) -> tuple[float, int, i
     """Condition number, parameter count and numerical rank of the column-scaled Jacobian.
 
     ``projectPoints`` returns per view d(u, v)/d(rvec, tvec, fx, fy, cx, cy, dist...); the
-    intrinsic columns are shared by all views, the pose columns are per view.
+    intrinsic columns are shared by all views, the pose columns are per view. J itself is
+    mostly zeros, so its R factor is built block by block (a QR of each view's pose columns,
+    then one QR of what is left of the intrinsic columns): orthogonal steps, so the singular
+    values of the small square R are exactly those of J.
     """
+    free_mask = np.array(free, dtype=bool)
+    intr_blocks, pose_blocks = [], []
+    for j in jac_rows:
+        intr = j[:, 6 : 6 + n_intr]
+        if fix_aspect:
+            # fx and fy move together: one column.
+            intr = np.column_stack([intr[:, 0] + intr[:, 1], intr[:, 2:]])
+            mask = np.concatenate([[free_mask[0]], free_mask[2:]])
+        else:
+            mask = free_mask
+        intr_blocks.append(intr[:, mask])
+        pose_blocks.append(j[:, :6])
+    k = intr_blocks[0].shape[1]
     n_views = len(jac_rows)
-    intr_cols = [j[:, 6 : 6 + n_intr] for j in jac_rows]
-    blocks = []
-    for v, j in enumerate(jac_rows):
-        pose = np.zeros((j.shape[0], 6 * n_views))
-        pose[:, 6 * v : 6 * v + 6] = j[:, :6]
-        blocks.append(np.hstack([intr_cols[v], pose]))
-    J = np.vstack(blocks)
-    intr = J[:, :n_intr]
-    if fix_aspect:
-        # fx and fy move together: one column.
-        intr = np.column_stack([intr[:, 0] + intr[:, 1], intr[:, 2:]])
-        free = [free[0]] + free[2:]
-    keep = np.concatenate([intr[:, np.array(free, dtype=bool)], J[:, n_intr:]], axis=1)
-    norms = np.linalg.norm(keep, axis=0)
-    norms[norms == 0] = 1.0
-    s = np.linalg.svd(keep / norms, compute_uv=False)
+    n = 6 * n_views + k
+    # column scaling (unit column norms), as for a well-posed comparison of parameters
+    scale_a = np.sqrt(sum(np.sum(a**2, axis=0) for a in intr_blocks))
+    scale_a[scale_a == 0] = 1.0
+    R = np.zeros((n, n))
+    rest = []
+    for v, (a, p) in enumerate(zip(intr_blocks, pose_blocks, strict=True)):
+        sp = np.linalg.norm(p, axis=0)
+        sp[sp == 0] = 1.0
+        q, r = np.linalg.qr(p / sp, mode="complete")
+        qa = q.T @ (a / scale_a)
+        R[6 * v : 6 * v + 6, 6 * v : 6 * v + 6] = r[:6]
+        R[6 * v : 6 * v + 6, 6 * n_views :] = qa[:6]
+        rest.append(qa[6:])
+    R[6 * n_views :, 6 * n_views :] = np.linalg.qr(np.vstack(rest), mode="r")[:k]
+    s = np.linalg.svd(R, compute_uv=False)
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    rank = int((s > s[0] * max(keep.shape) * np.finfo(float).eps).sum())
-    return cond, keep.shape[1], rank
+    n_rows = sum(len(a) for a in intr_blocks)
+    rank = int((s > s[0] * max(n_rows, n) * np.finfo(float).eps).sum())
+    return cond, n, rank
