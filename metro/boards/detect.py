@@ -516,11 +516,6 @@ def refine_blob_centroids(
     return out
 
 
-def _grid_radii(px: np.ndarray, cols: int, rows: int, diameter_per_pitch: float) -> np.ndarray:
-    """Approximate disk radius (px) at each grid point from the local grid spacing."""
-    return 0.5 * diameter_per_pitch * _neighbour_spacing(px, cols, rows)
-
-
 def _detect_circles(board: Board, gray: np.ndarray) -> Detection:
     size = (gray.shape[1], gray.shape[0])
     cols, rows = board.grid_shape

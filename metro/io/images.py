@@ -9,7 +9,7 @@ import numpy as np
 
 from metro.errors import InputError
 
-__all__ = ["read_image", "read_images"]
+__all__ = ["read_image"]
 
 
 def read_image(path: str | Path) -> np.ndarray:
@@ -28,18 +28,3 @@ def read_image(path: str | Path) -> np.ndarray:
     if img is None or img.size == 0:
         raise InputError("not a readable image (corrupt, empty or an unknown format)", path=p)
     return img
-
-
-def read_images(paths) -> list[np.ndarray]:
-    """Read several images and require one image size; the message names the odd one out."""
-    images = [read_image(p) for p in paths]
-    if images:
-        size0 = images[0].shape[::-1]
-        for p, img in zip(paths, images, strict=True):
-            if img.shape[::-1] != size0:
-                raise InputError(
-                    f"image is {img.shape[1]}x{img.shape[0]} px but {Path(paths[0]).name} is "
-                    f"{size0[0]}x{size0[1]}; all images of one calibration must have one size",
-                    path=p,
-                )
-    return images
