@@ -76,7 +76,8 @@ def run_certify(cell_file: Path, output: Path, force: bool, cell_folder_label: s
     from metro.io.output import OutputDir
 
     config = load_cell(cell_file)
-    with OutputDir(output, force) as tmp, _progress() as step:
+    inputs = [path for path, _ in config.input_files()]
+    with OutputDir(output, force, inputs=inputs) as tmp, _progress() as step:
         result = certify(config, tmp, progress=step, cell_folder_label=cell_folder_label)
         step("writing the report and the recording")
         _write_extras(result.results, tmp)
@@ -137,9 +138,8 @@ def demo(
 ) -> None:
     """Certify the simulated cell that ships with metro: the whole job, no hardware needed."""
     from metro.demo import write_demo_cell
-    from metro.io.output import OutputDir, check_writable
+    from metro.io.output import OutputDir
 
-    check_writable(output, force)
     with OutputDir(output, force) as tmp:
         cell_file = write_demo_cell(tmp / "cell", seed)
         results = run_certify(cell_file, tmp / "results", force=False,

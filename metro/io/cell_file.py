@@ -6,6 +6,8 @@ table/key (TOML syntax errors also the line). See the README for a full example.
 
 from __future__ import annotations
 
+import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +16,22 @@ from typing import Any
 from metro.errors import InputError
 
 RULES = ("simple", "guard-banded")
+MAX_TRIALS = 100_000  # beyond this the Monte Carlo's arrays outgrow a workstation's memory
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
+# Camera names become file names (models/<name>.json): keep them to safe characters.
+CAMERA_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+RESERVED_NAMES = ("plane", "stereo", "results")
+
+# The keys each table may hold: a typo (tolerence_mm) must not be ignored silently.
+KNOWN_KEYS = {
+    "cell": {"id", "description", "operator", "location", "robot", "customer"},
+    "reference": {"file"},
+    "plane": {"image_points", "compare", "certify", "tolerance_mm"},
+    "stereo": {"cameras", "reference", "refine", "method", "tolerance_mm", "mpe", "alignment"},
+    "stereo.cameras": {"name", "image_points", "image_size", "image"},
+    "verification": {"tolerance_mm", "decision_rule"},
+    "uncertainty": {"trials", "trials_3d", "seed", "pixel_sigma_px", "correct_temperature"},
+}
 
 
 @dataclass(frozen=True)
@@ -95,6 +113,22 @@ class _Reader:
             return None
         if not isinstance(value, dict):
             self.fail(f"[{name}]", "must be a table")
+        self.check_keys(value, name, name)
+        return value
+
+    def check_keys(self, table: dict, kind: str, where: str) -> None:
+        allowed = KNOWN_KEYS.get(kind)
+        if allowed is None:
+            return
+        unknown = sorted(set(table) - allowed)
+        if unknown:
+            self.fail(f"[{where}] {unknown[0]}", f"unknown key (expected one of: {', '.join(sorted(allowed))})")
+
+    def number(self, table, tname, key, default=None, required=False, positive=False):
+        """A finite float (optionally > 0)."""
+        value = self.get(table, tname, key, float, default, required)
+        if value is not None and (not math.isfinite(value) or (positive and value <= 0)):
+            self.fail(f"[{tname}] {key}", f"must be a finite number{' > 0' if positive else ''}, got {value}")
         return value
 
     def get(self, table: dict | None, tname: str, key: str, kind, default=None, required=False):
@@ -116,6 +150,8 @@ class _Reader:
         if value is None:
             return None
         path = (self.folder / value).resolve() if not Path(value).is_absolute() else Path(value)
+        if path.is_dir():
+            self.fail(f"[{tname}] {key}", f"{value} is a folder; expected a file")
         if not path.is_file():
             self.fail(f"[{tname}] {key}", f"file not found: {value} (paths are relative to the cell file)")
         return path
@@ -177,7 +213,7 @@ def load_cell(path: str | Path) -> CellConfig:
         plane = PlaneSection(
             image_points=r.file(pt, "plane", "image_points"),
             compare=tuple(compare), certify=certify_spec,
-            tolerance_mm=r.get(pt, "plane", "tolerance_mm", float),
+            tolerance_mm=r.number(pt, "plane", "tolerance_mm", positive=True),
         )
 
     stereo = None
@@ -191,13 +227,20 @@ def load_cell(path: str | Path) -> CellConfig:
             where = f"stereo.cameras[{k}]"
             if not isinstance(cam, dict):
                 r.fail(f"[{where}]", "must be a table")
+            r.check_keys(cam, "stereo.cameras", where)
             size = r.get(cam, where, "image_size", list)
             if size is not None and (len(size) != 2 or not all(isinstance(s, int) and s > 0 for s in size)):
                 r.fail(f"[{where}] image_size", f"expected [width, height] in px, got {size!r}")
-            entries.append(CameraEntry(name=r.get(cam, where, "name", str, f"cam{k}"),
-                                       image_points=r.file(cam, where, "image_points"),
-                                       image_size=tuple(size) if size else None,
-                                       image=r.file(cam, where, "image", required=False)))
+            name = r.get(cam, where, "name", str, f"cam{k}")
+            if not CAMERA_NAME.fullmatch(name) or name in RESERVED_NAMES:
+                r.fail(f"[{where}] name", f"{name!r} cannot name a camera: use letters, digits, "
+                       f"'_', '-', '.' (not starting with '.' or '-'), not {', '.join(RESERVED_NAMES)}")
+            image = r.file(cam, where, "image", required=False)
+            if image is not None and image.suffix.lower() not in IMAGE_SUFFIXES:
+                r.fail(f"[{where}] image", f"{image.name} is not an image "
+                       f"(expected {', '.join(IMAGE_SUFFIXES)})")
+            entries.append(CameraEntry(name=name, image_points=r.file(cam, where, "image_points"),
+                                       image_size=tuple(size) if size else None, image=image))
         names = [e.name for e in entries]
         if len(set(names)) != len(names):
             r.fail("[stereo] cameras", f"camera names must differ, got {names}")
@@ -221,27 +264,24 @@ def load_cell(path: str | Path) -> CellConfig:
         if alignment not in ("none", "rigid"):
             r.fail("[stereo] alignment", f"expected none or rigid, got {alignment!r}")
         stereo = StereoSection(cameras=tuple(entries), reference=stereo_ref, refine=refine,
-                               method=method, tolerance_mm=r.get(st, "stereo", "tolerance_mm", float),
+                               method=method, tolerance_mm=r.number(st, "stereo", "tolerance_mm", positive=True),
                                mpe=mpe_pair, alignment=alignment)
     if plane is None and stereo is None:
         r.fail("[plane] / [stereo]", "a cell file needs at least one of them")
 
     ver = r.table("verification", required=True)
-    tolerance = r.get(ver, "verification", "tolerance_mm", float, required=True)
-    if not tolerance > 0:
-        r.fail("[verification] tolerance_mm", f"must be > 0, got {tolerance}")
+    tolerance = r.number(ver, "verification", "tolerance_mm", required=True, positive=True)
     rule = r.get(ver, "verification", "decision_rule", str, "simple")
     if rule not in RULES:
         r.fail("[verification] decision_rule", f"expected one of {', '.join(RULES)}, got {rule!r}")
     unc = r.table("uncertainty")
     trials = r.get(unc, "uncertainty", "trials", int, 2000)
-    if trials < 2:
-        r.fail("[uncertainty] trials", f"must be >= 2, got {trials}")
     trials_3d = r.get(unc, "uncertainty", "trials_3d", int, 200)
-    if trials_3d < 2:
-        r.fail("[uncertainty] trials_3d", f"must be >= 2, got {trials_3d}")
-    alpha = r.get(artefact, "artefact", "alpha_per_K", float)
-    t_art = r.get(artefact, "artefact", "temperature_C", float)
+    for key, value in (("trials", trials), ("trials_3d", trials_3d)):
+        if not 2 <= value <= MAX_TRIALS:
+            r.fail(f"[uncertainty] {key}", f"must be 2 .. {MAX_TRIALS}, got {value}")
+    alpha = r.number(artefact, "artefact", "alpha_per_K")
+    t_art = r.number(artefact, "artefact", "temperature_C")
     correct = r.get(unc, "uncertainty", "correct_temperature", bool, False)
     if correct and (alpha is None or t_art is None):
         r.fail("[uncertainty] correct_temperature", "needs [artefact] alpha_per_K and temperature_C")
@@ -251,8 +291,8 @@ def load_cell(path: str | Path) -> CellConfig:
         metadata=metadata, reference=reference, plane=plane, stereo=stereo,
         tolerance_mm=tolerance, decision_rule=rule, trials=trials, trials_3d=trials_3d,
         seed=r.get(unc, "uncertainty", "seed", int, 0),
-        pixel_sigma_px=r.get(unc, "uncertainty", "pixel_sigma_px", float),
+        pixel_sigma_px=r.number(unc, "uncertainty", "pixel_sigma_px", positive=True),
         alpha_per_K=alpha, artefact_temperature_C=t_art,
-        reference_temperature_C=r.get(cmm, "cmm", "temperature_C", float, 20.0),
+        reference_temperature_C=r.number(cmm, "cmm", "temperature_C", 20.0),
         correct_temperature=correct, raw=data,
     )

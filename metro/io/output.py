@@ -21,15 +21,29 @@ from pathlib import Path
 import numpy as np
 
 import metro
-from metro.errors import OutputExistsError
+from metro.errors import MetroError, OutputExistsError
+
+# Every results folder metro writes holds this file: --force replaces only folders that have it.
+OUTPUT_MARKER = ".metro-output"
 
 
 def check_writable(path: str | Path, force: bool) -> Path:
-    """Raise :class:`OutputExistsError` if ``path`` exists and ``force`` is false."""
+    """Raise :class:`OutputExistsError` if ``path`` exists and ``force`` is false.
+
+    Even with ``force`` only a regular file is replaced: never a folder, a device or a pipe.
+    """
     path = Path(path)
-    if path.exists() and not force:
-        raise OutputExistsError(f"{path} exists; use --force to overwrite it")
+    if path.exists() or path.is_symlink():
+        if not force:
+            raise OutputExistsError(f"{path} exists; use --force to overwrite it")
+        if not path.is_file():
+            raise OutputExistsError(f"{path} exists and is not a regular file; not replacing it")
     return path
+
+
+def _write_error(path: Path, exc: OSError) -> MetroError:
+    # Name the user's path, not the temp file beside it.
+    return MetroError(f"cannot write {path}: {exc.strerror or exc}")
 
 
 def _umask() -> int:
@@ -45,37 +59,27 @@ def _publish_mode(path: str | Path, directory: bool = False) -> None:
 
 def write_text_atomic(path: str | Path, text: str, force: bool = False) -> Path:
     """Write ``text`` to ``path`` via a temp file in the same folder and an atomic rename."""
-    path = check_writable(path, force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        _publish_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_bytes_atomic(path, text.encode("utf-8"), force)
 
 
 def write_bytes_atomic(path: str | Path, data: bytes, force: bool = False) -> Path:
     """Binary twin of :func:`write_text_atomic`."""
     path = check_writable(path, force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         _publish_mode(tmp)
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    except OSError as exc:
+        raise _write_error(path, exc) from None
+    finally:
+        if tmp is not None and Path(tmp).exists():
+            Path(tmp).unlink()
     return path
 
 
@@ -133,22 +137,41 @@ def provenance(inputs: Sequence[str | Path] = (), argv: Sequence[str] | None = N
 class OutputDir:
     """Build a results folder in a temp sibling and move it into place only on success.
 
+    An existing folder is replaced (with ``force``) only if metro wrote it — it holds
+    :data:`OUTPUT_MARKER` — or it is empty, and never if it holds one of the ``inputs``.
+
     >>> import tempfile, pathlib
     >>> root = pathlib.Path(tempfile.mkdtemp())
     >>> with OutputDir(root / "out", force=False) as tmp:
     ...     _ = (tmp / "a.txt").write_text("x")
     >>> sorted(p.name for p in (root / "out").iterdir())
-    ['a.txt']
+    ['.metro-output', 'a.txt']
     """
 
-    def __init__(self, path: str | Path, force: bool):
-        self.path = check_writable(path, force)
+    def __init__(self, path: str | Path, force: bool, inputs: Sequence[str | Path] = ()):
+        self.path = Path(os.path.abspath(path))  # "." has no name to make a sibling from
         self.tmp: Path | None = None
+        for item in inputs:
+            item = Path(os.path.abspath(item))
+            if item == self.path or self.path in item.parents:
+                raise OutputExistsError(f"{path} holds the input {item}; choose another output folder")
+        if self.path.exists() or self.path.is_symlink():
+            if not force:
+                raise OutputExistsError(f"{path} exists; use --force to replace it")
+            if not self.path.is_dir() or self.path.is_symlink():
+                raise OutputExistsError(f"{path} exists and is not a folder; not replacing it")
+            if any(self.path.iterdir()) and not (self.path / OUTPUT_MARKER).is_file():
+                raise OutputExistsError(
+                    f"{path} is a folder metro did not write; not replacing it (even with --force)")
 
     def __enter__(self) -> Path:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        except OSError as exc:
+            raise _write_error(self.path, exc) from None
         _publish_mode(self.tmp, directory=True)
+        (self.tmp / OUTPUT_MARKER).write_text(f"written by metro {metro.__version__}\n")
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -156,10 +179,9 @@ class OutputDir:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return
-        if self.path.exists():  # --force was given: replace the old folder as a whole
-            old = self.path.with_name(f".{self.path.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            self.path.rename(old)
+        if self.path.exists():  # --force was given, and the folder is metro's: replace it whole
+            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old.", dir=self.path.parent))
+            self.path.rename(old / "previous")
             self.tmp.rename(self.path)
             shutil.rmtree(old, ignore_errors=True)
         else:

@@ -95,6 +95,15 @@ BAD_CELLS = [
     ('certify = "auto"', 'certify = "cubic"', "unknown plane model 'cubic'"),
     ("[cell]", "[cel]\n[cell]", "[cel]: unknown table"),
     ("[cell]", "[cell\n", "not valid TOML"),
+    ("tolerance_mm = 0.1", "tolerence_mm = 0.1", "[verification] tolerence_mm: unknown key"),
+    ('name = "left"', 'name = "../../../pwned"', "cannot name a camera"),
+    ('name = "left"', 'name = "plane"', "cannot name a camera"),
+    ('name = "right"', 'name = "left"', "camera names must differ"),
+    ('image = "stereo/left.png"', 'image = "reference.csv"', "reference.csv is not an image"),
+    ('image = "stereo/left.png"', 'image = "stereo"', "stereo is a folder; expected a file"),
+    ("seed = 0", "seed = 0\npixel_sigma_px = -1", "pixel_sigma_px: must be a finite number > 0"),
+    ("trials = 500", "trials = 100000000", "trials: must be 2 .. 100000"),
+    ("tolerance_mm = 0.1", "tolerance_mm = inf", "must be a finite number > 0"),
 ]
 
 
@@ -106,6 +115,18 @@ def test_bad_cell_file(demo_cell, tmp_path, old, new, message):
     assert r.exit_code == 1, r.output
     assert message in r.stderr and str(cell) in r.stderr
     assert "Traceback" not in r.output and not out.exists()
+
+
+def test_force_never_replaces_the_inputs(demo_cell, tmp_path):
+    import shutil
+
+    folder = tmp_path / "cell"
+    shutil.copytree(demo_cell.parent, folder)
+    (folder / "notes.txt").write_text("mine")
+    for out in (folder, tmp_path):
+        r = runner.invoke(app, ["certify", str(folder / "cell.toml"), "-o", str(out), "--force"])
+        assert r.exit_code == 1 and "holds the input" in r.stderr
+    assert (folder / "notes.txt").read_text() == "mine" and (folder / "cell.toml").is_file()
 
 
 def test_bad_points_file_leaves_no_results(demo_cell, tmp_path):
