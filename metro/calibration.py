@@ -32,6 +32,7 @@ class PlaneCalibration:
         return {
             "model": self.model.spec,
             "control_points": len(self.control_ids),
+            "control_ids": list(self.control_ids),  # lets `metro verify` skip what the fit saw
             "check_points_held_out": len(self.check_ids),
             "unmatched_image_ids": list(self.unmatched_image_ids),
             "selection": None if self.selection is None else self.selection.to_dict(),
@@ -124,30 +125,44 @@ class CheckRows:
     reference_mm: np.ndarray
     reference_sigma_mm: np.ndarray | None
     notes: tuple[str, ...]
+    held_out: bool = True
 
 
-def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = False) -> CheckRows:
+def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = False,
+               fitted_ids=None) -> CheckRows:
     """Pair image and reference points by id and keep the ones a verification may judge.
 
     If the reference marks any point ``check``, only those are kept (control points were seen by
-    the fit, so their deviations are optimistic); otherwise every matched point is.
+    the fit, so their deviations are optimistic); otherwise every matched point is. Ids in
+    ``fitted_ids`` (the points the model was fitted on, as its file records) are never kept.
+    ``held_out`` says whether every kept point is known to be unseen by the fit.
     """
     match = match_ids(image, reference, allow_unmatched)
     notes = []
     roles = np.array([reference.roles[i] if reference.roles else "control" for i in match.reference_idx])
     keep = np.ones(len(match.ids), dtype=bool)
-    if reference.roles and "check" in reference.roles:
+    has_check = bool(reference.roles and "check" in reference.roles)
+    if has_check:
         keep = roles == "check"
         if (~keep).any():
             notes.append(f"{int((~keep).sum())} control point(s) skipped: the fit saw them")
-    else:
-        notes.append("the reference marks no 'check' points: verifying at every matched point")
+    if fitted_ids is not None:
+        fitted = set(fitted_ids)
+        seen = keep & np.array([pid in fitted for pid in match.ids], dtype=bool)
+        if seen.any():
+            notes.append(f"{int(seen.sum())} point(s) skipped: the model file says the fit used them")
+            keep &= ~seen
+    if not has_check and fitted_ids is None:
+        notes.append("the reference marks no 'check' points and the model does not say which "
+                     "points it was fitted on: verifying at every matched point (not held out)")
     if match.unmatched_image:
         notes.append(f"{len(match.unmatched_image)} image id(s) not in the reference were skipped")
     if not keep.any():
-        raise InputError("no check point of the reference has an image point", path=image.source)
+        raise InputError("no point left to verify: every matched point is a control point or was "
+                         "used by the fit", path=image.source)
     ref_idx = match.reference_idx[keep]
     return CheckRows(
+        held_out=has_check or fitted_ids is not None,
         ids=tuple(np.array(match.ids, dtype=object)[keep]),
         image_px=image.xyz[match.image_idx[keep]],
         reference_mm=reference.xyz[ref_idx],
@@ -159,19 +174,20 @@ def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = Fal
 def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
                  tolerance_mm: float | None = None, allow_unmatched: bool = False,
                  context: dict | None = None, rule: str = "simple",
-                 expanded_uncertainty_mm=None) -> tuple[Verification, tuple[str, ...]]:
+                 expanded_uncertainty_mm=None, fitted_ids=None) -> tuple[Verification, tuple[str, ...]]:
     """Map check image points with ``model`` and compare them with the reference (x, y, mm).
 
     ``expanded_uncertainty_mm`` (one U per verified point, in the order of :func:`check_rows`)
-    is needed by the guard-banded rule.
+    is needed by the guard-banded rule. ``fitted_ids``: see :func:`check_rows`.
 
     Returns
     -------
     (Verification, notes)
     """
-    rows = check_rows(image, reference, allow_unmatched)
+    rows = check_rows(image, reference, allow_unmatched, fitted_ids)
     measured = model.apply(rows.image_px)
-    ctx = {"model": model.spec, "points_verified": len(rows.ids), **(context or {})}
+    ctx = {"model": model.spec, "points_verified": len(rows.ids), "held_out": rows.held_out,
+           **(context or {})}
     verification = verify_points(rows.ids, measured, rows.reference_mm[:, :2], tolerance_mm,
                                  context=ctx, rule=rule, expanded_uncertainty_mm=expanded_uncertainty_mm)
     return verification, rows.notes

@@ -124,13 +124,14 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     # U of a deviation: the cell's measurement and the CMM reference, both uncertain.
     cov_dev = cov_check + ref_sigma[:, None, None] ** 2 * np.eye(2)
     U_dev = COVERAGE_K * np.sqrt(np.linalg.eigvalsh(cov_dev)[:, -1])
-    verification, notes = verify_plane(model, image, reference, tolerance, rule=config.decision_rule,
-                                       expanded_uncertainty_mm=U_dev,
-                                       context={"model_file": "models/plane.json",
-                                                "notes": list(certified.notes)})
     prov = {**provenance, "calibration": certified.summary()}
     model_dict = {**model.to_dict(), "provenance": prov}
     save_model(out / "models" / "plane.json", model, prov)
+    verification, notes = verify_plane(model, image, reference, tolerance, rule=config.decision_rule,
+                                       expanded_uncertainty_mm=U_dev, fitted_ids=ctrl_ids,
+                                       context={"model_file": "models/plane.json",
+                                                "model_sha256": sha256_file(out / "models" / "plane.json"),
+                                                "notes": list(certified.notes)})
     verification_dict = verification.to_dict()
     write_text_atomic(out / "verification" / "plane.json", to_json_text(verification_dict))
     U_grid = mc.expanded_mm[n_check:].reshape(GRID_SHAPE[1], GRID_SHAPE[0])

@@ -39,8 +39,23 @@ def handles_errors(func: Callable) -> Callable:
         except KeyboardInterrupt:
             typer.echo("interrupted; nothing was written", err=True)
             raise typer.Exit(130) from None
+        except (typer.Exit, typer.Abort, typer.BadParameter, typer.exceptions.TyperException):
+            raise  # Typer's own exits and usage errors (exit 2) reach Typer untouched
+        except MemoryError:
+            fail("out of memory: reduce the problem (points, trials) and try again")
+        except Exception as exc:  # last resort: a bug must still not greet the user with a traceback
+            fail(f"internal error, please report it: {type(exc).__name__}: {exc}")
 
     return wrapper
+
+
+def positive_finite(value: float | None) -> float | None:
+    """Option callback: a finite number > 0 (else a usage error, exit 2)."""
+    import math
+
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise typer.BadParameter(f"must be a finite number > 0, got {value}")
+    return value
 
 
 def stdout_is_terminal() -> bool:

@@ -7,7 +7,13 @@ from typing import Annotated
 
 import typer
 
-from metro.cli.common import EXIT_OUT_OF_TOLERANCE, handles_errors, note, print_verification
+from metro.cli.common import (
+    EXIT_OUT_OF_TOLERANCE,
+    handles_errors,
+    note,
+    positive_finite,
+    print_verification,
+)
 
 
 @handles_errors
@@ -17,7 +23,11 @@ def apply(
     output: Annotated[Path, typer.Option("-o", "--output", help="CSV to write: id,x,y in mm.")],
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
-    """Map image points to the plane: writes id,x,y (mm), same ids and order, full precision."""
+    """Map image points to the plane: writes id,x,y (mm), same ids and order, full precision.
+
+    A `view` or `camera` column of the input is carried over, in front, so ids stay unique.
+    """
+    from metro.errors import InputError
     from metro.io.model_json import load_model
     from metro.io.output import check_writable, write_points_csv
     from metro.io.points_csv import read_image_points
@@ -26,11 +36,13 @@ def apply(
     check_writable(output, force)
     model = load_model(model_file)
     if not isinstance(model, PlaneModel):
-        raise typer.BadParameter(f"{model_file} is a {model.kind} model; apply takes a plane model")
+        raise InputError(f"a {model.kind} model; apply takes a plane model (metro calibrate plane); "
+                         "for camera models use metro triangulate", path=model_file)
     image = read_image_points(image_points)
     xy = model.apply(image.xyz)
-    # Exactly `id,x,y` and nothing else: users script against this file.
-    write_points_csv(output, image.ids, xy, ["x", "y"], force=force)
+    # Exactly `id,x,y` (after any view/camera columns) and nothing else: users script against it.
+    labels = {name: getattr(image, name + "s") for name in ("view", "camera") if getattr(image, name + "s")}
+    write_points_csv(output, image.ids, xy, ["x", "y"], force=force, labels=labels)
     typer.echo(f"mapped {len(image)} points with {model.spec} -> {output}")
 
 
@@ -39,14 +51,14 @@ def verify(
     model_files: Annotated[list[Path], typer.Argument(metavar="MODEL.json...", help="A plane model, or two or more camera models (metro calibrate dlt / stereo).")],
     image_points: Annotated[list[Path], typer.Option("--image-points", help="Check image points CSV (id,u,v), px; one per camera model, in the same order.")],
     reference: Annotated[Path, typer.Option("--reference", help="Reference CSV with the true positions (mm).")],
-    tolerance: Annotated[float | None, typer.Option("--tolerance", help="Radial tolerance, mm: pass when every check point is within it.", min=0.0)] = None,
+    tolerance: Annotated[float | None, typer.Option("--tolerance", help="Radial tolerance, mm: pass when every check point is within it.", callback=positive_finite)] = None,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Verification JSON to write.")] = None,
     allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Skip image ids that the reference lacks.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
     mpe: Annotated[str | None, typer.Option("--mpe", help="Camera models: length-error MPE A_MM,K (A + L/K).")] = None,
     alignment: Annotated[str, typer.Option("--alignment", help="Camera models: none (CMM frame) or rigid (best fit first; hides rigid errors).")] = "none",
     method: Annotated[str, typer.Option("--method", help="Camera models: triangulation linear or optimal.")] = "linear",
-    sigma_px: Annotated[float | None, typer.Option("--sigma-px", help="Camera models: image point noise, px.", min=0.0)] = None,
+    sigma_px: Annotated[float | None, typer.Option("--sigma-px", help="Camera models: image point noise, px.", callback=positive_finite)] = None,
     cad: Annotated[Path | None, typer.Option("--cad", help="Camera models: the artefact's CAD mesh (STL/PLY, mm, world frame) for point-to-surface deviation (needs open3d).")] = None,
 ) -> None:
     """Verify a model at check points it never saw; exit 3 when out of tolerance.
@@ -72,11 +84,18 @@ def verify(
     model_file, image_points = model_files[0], image_points[0]
     if output is not None:
         check_writable(output, force)
+    from metro.io.model_json import read_json
+    from metro.io.output import sha256_file
+
     model = first
     image = read_image_points(image_points)
     ref = read_reference(reference)
-    verification, notes = verify_plane(model, image, ref, tolerance, allow_unmatched,
-                                       context={"model_file": str(model_file)})
+    # The model file records the ids it was fitted on: those are never verified.
+    calibration = (read_json(model_file).get("provenance") or {}).get("calibration") or {}
+    fitted_ids = calibration.get("control_ids")
+    verification, notes = verify_plane(
+        model, image, ref, tolerance, allow_unmatched, fitted_ids=fitted_ids,
+        context={"model_file": str(model_file), "model_sha256": sha256_file(model_file)})
     for text in notes:
         note(text)
     print_verification(verification)

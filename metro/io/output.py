@@ -104,15 +104,20 @@ def write_json_atomic(path: str | Path, obj: dict, force: bool = False) -> Path:
 
 def write_points_csv(path: str | Path, ids: Sequence[str], values: np.ndarray,
                      columns: Sequence[str], force: bool = False,
-                     comments: Sequence[str] = ()) -> Path:
-    """Write ``id,<columns>`` rows at full precision (repr floats), ids in the given order."""
+                     comments: Sequence[str] = (), labels: dict | None = None) -> Path:
+    """Write ``[label columns,]id,<columns>`` rows at full precision (repr floats), in order.
+
+    ``labels`` maps extra text column names (``view``, ``camera``) to one value per row.
+    """
+    labels = labels or {}
     buf = io.StringIO()
     for line in comments:
         buf.write(f"# {line}\n")
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["id", *columns])
-    for pid, row in zip(ids, np.asarray(values, dtype=np.float64), strict=True):
-        writer.writerow([pid, *(repr(float(v)) for v in row)])
+    writer.writerow([*labels, "id", *columns])
+    rows = zip(*labels.values(), ids, np.asarray(values, dtype=np.float64), strict=True)
+    for *label_values, pid, row in rows:
+        writer.writerow([*label_values, pid, *(repr(float(v)) for v in row)])
     return write_text_atomic(path, buf.getvalue(), force)
 
 

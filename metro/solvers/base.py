@@ -98,6 +98,20 @@ class Model:
             value = getattr(self, f.name)
             if isinstance(value, np.ndarray | list) and f.name != "fit_info":
                 object.__setattr__(self, f.name, frozen_array(value))
+        self._check()
+
+    def _check(self) -> None:
+        """Subclasses raise :class:`SchemaError` for parameters no fit could produce."""
+
+    def _require(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """Field ``name`` as a finite float array of ``shape``, or :class:`SchemaError`."""
+        value = getattr(self, name)
+        if not isinstance(value, np.ndarray) or value.shape != shape or value.dtype.kind != "f":
+            got = getattr(value, "shape", type(value).__name__)
+            raise SchemaError(f"{self.kind} model: {name} must be {shape} numbers, got {got}")
+        if not np.isfinite(value).all():
+            raise SchemaError(f"{self.kind} model: {name} has a non-finite value")
+        return value
 
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
@@ -149,8 +163,15 @@ class Model:
         names = {f.name for f in dataclasses.fields(cls)} - {"fit_info"}
         check_keys(d["params"], names, f"{cls.schema} params")
         params = {k: d["params"][k] for k in names}
-        for f in dataclasses.fields(cls):
-            if f.name in params and isinstance(params[f.name], list):
-                params[f.name] = np.array(params[f.name], dtype=np.float64)
-        fit_info = None if d["fit_info"] is None else FitInfo.from_dict(d["fit_info"])
-        return cls(**params, fit_info=fit_info)
+        try:
+            for f in dataclasses.fields(cls):
+                if f.name in params and isinstance(params[f.name], list):
+                    params[f.name] = np.array(params[f.name], dtype=np.float64)
+            fit_info = None if d["fit_info"] is None else FitInfo.from_dict(d["fit_info"])
+            model = cls(**params, fit_info=fit_info)
+        except (TypeError, ValueError) as exc:  # e.g. a string where a number belongs
+            raise SchemaError(f"{cls.schema} {cls.kind}: bad parameters ({exc})") from None
+        spec = d.get("spec")
+        if spec is not None and hasattr(model, "spec") and spec != model.spec:
+            raise SchemaError(f"the file says spec {spec!r} but its parameters are a {model.spec}")
+        return model

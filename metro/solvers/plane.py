@@ -27,7 +27,14 @@ from typing import ClassVar
 import numpy as np
 from scipy.optimize import least_squares
 
-from metro.errors import ConditioningWarning, DegenerateInputError, FitError, InputError, NotInvertibleError
+from metro.errors import (
+    ConditioningWarning,
+    DegenerateInputError,
+    FitError,
+    InputError,
+    NotInvertibleError,
+    SchemaError,
+)
 from metro.io.model_json import register
 from metro.points import as_points
 from metro.solvers.base import FitInfo, Model
@@ -167,6 +174,10 @@ class _MatrixModel(PlaneModel):
     translation: np.ndarray  # (2,)
     fit_info: FitInfo | None = None
 
+    def _check(self) -> None:
+        self._require("matrix", (2, 2))
+        self._require("translation", (2,))
+
     def apply(self, image_px) -> np.ndarray:
         image_px = as_points(image_px, 2, "image_px", "px")
         return image_px @ self.matrix.T + self.translation
@@ -281,6 +292,16 @@ class PolynomialModel(PlaneModel):
     coefficients: np.ndarray  # (n_terms, 2) mm
     fit_info: FitInfo | None = None
 
+    def _check(self) -> None:
+        if not (isinstance(self.degree, int | np.integer) and not isinstance(self.degree, bool)
+                and 1 <= self.degree <= self.MAX_DEGREE):
+            raise SchemaError(f"poly model: degree must be 1..{self.MAX_DEGREE}, got {self.degree!r}")
+        self._require("input_offset", (2,))
+        if not (isinstance(self.input_scale, float | int) and np.isfinite(self.input_scale)
+                and self.input_scale > 0):
+            raise SchemaError(f"poly model: input_scale must be a number > 0, got {self.input_scale!r}")
+        self._require("coefficients", (len(monomial_exponents(int(self.degree))), 2))
+
     @property
     def spec(self) -> str:
         return "quadratic" if self.degree == 2 else f"poly:{self.degree}"
@@ -347,6 +368,10 @@ class HomographyModel(PlaneModel):
 
     matrix: np.ndarray  # (3, 3)
     fit_info: FitInfo | None = None
+
+    def _check(self) -> None:
+        if not self._require("matrix", (3, 3)).any():
+            raise SchemaError("homography model: the matrix is all zeros")
 
     @property
     def n_params(self) -> int:

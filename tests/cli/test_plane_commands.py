@@ -163,3 +163,45 @@ def test_real_entry_point_prints_no_traceback(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 1
     assert "Traceback" not in proc.stderr and proc.stderr.startswith("error: ")
+
+
+def test_verify_never_judges_points_the_fit_used(tmp_path):
+    """A reference without roles: verify skips the ids the model file says it was fitted on."""
+    img, ref, model = tmp_path / "img.csv", tmp_path / "ref.csv", tmp_path / "m.json"
+    img.write_text(IMAGE_OK)
+    ref.write_text(REF_OK)
+    assert run("calibrate", "plane", "--image-points", img, "--reference", ref, "--model", "affine",
+               "-o", model).exit_code == 0
+    r = run("verify", model, "--image-points", img, "--reference", ref, "--tolerance", "1")
+    assert r.exit_code == 1 and "no point left to verify" in r.stderr
+    # New points (not in the fit) are verified, and the verification says they were held out.
+    new_img = tmp_path / "new.csv"
+    new_img.write_text("id,u,v\nq1,500,500\nq2,700,300\n")
+    new_ref = tmp_path / "newref.csv"
+    new_ref.write_text("id,x,y,z\nq1,100,-100,0\nq2,140,-60,0\n")
+    out = tmp_path / "v.json"
+    r = run("verify", model, "--image-points", new_img, "--reference", new_ref, "--tolerance", "1", "-o", out)
+    assert r.exit_code == 0, r.output
+    v = json.loads(out.read_text())
+    assert v["context"]["held_out"] is True and v["statistics"]["n"] == 2
+    import hashlib
+
+    assert v["context"]["model_sha256"] == hashlib.sha256(model.read_bytes()).hexdigest()
+
+
+def test_apply_keeps_the_view_column(tmp_path, cell_files):
+    model = tmp_path / "m.json"
+    run("calibrate", "plane", "--image-points", cell_files["image_points"], "--reference",
+        cell_files["reference"], "--model", "affine", "-o", model)
+    pts = tmp_path / "views.csv"
+    pts.write_text("view,id,u,v\n1,a,100,100\n2,a,200,200\n")
+    out = tmp_path / "o.csv"
+    assert run("apply", model, "--image-points", pts, "-o", out).exit_code == 0
+    rows = out.read_text().splitlines()
+    assert rows[0] == "view,id,x,y" and rows[1].startswith("1,a,") and rows[2].startswith("2,a,")
+
+
+@pytest.mark.parametrize("value", ["-0.1", "0", "nan", "inf"])
+def test_tolerance_must_be_positive_and_finite(tmp_path, value):
+    r = run("verify", "m.json", "--image-points", "a.csv", "--reference", "b.csv", "--tolerance", value)
+    assert r.exit_code == 2 and "must be a finite number > 0" in r.output
