@@ -98,8 +98,9 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
     if unseen:
         notes.append(f"{len(unseen)} reference point(s) have no image point (not seen, or held "
                      f"out): {', '.join(unseen[:10])}{' ...' if len(unseen) > 10 else ''}")
-    if check_ids and model != "auto":
-        notes.append(f"{len(check_ids)} check point(s) in the image file were held out of the fit")
+    if check_ids:
+        notes.append(f"{len(check_ids)} check point(s) in the image file were held out of the fit"
+                     + (": they score the candidates" if model == "auto" else ""))
     selection = None
     if model == "auto":
         selection = select_plane_model(

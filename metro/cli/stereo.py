@@ -335,12 +335,12 @@ def calibrate_stereo(
     board: Annotated[
         str,
         typer.Option(
-            "--board", help="Chessboard inner corners and square: COLSxROWS:SQUARE_MM, e.g. 9x6:30."
+            "--board", help="Chessboard: chessboard:COLSxROWS:SQUARE_MM (inner corners), e.g. chessboard:9x6:30."
         ),
     ],
     left: Annotated[
         list[Path],
-        typer.Option("--left", help="Left images (repeat, or a glob expanded by the shell)."),
+        typer.Option("--left", help="Left images: repeat --left for each image."),
     ],
     right: Annotated[
         list[Path], typer.Option("--right", help="Right images, pair for pair with --left.")

@@ -24,13 +24,16 @@ from metro.solvers.dlt import DLTCamera
 
 
 def parse_chessboard(spec: str) -> tuple[int, int, float]:
-    """``"9x6:30"`` -> (9 inner corners per row, 6 rows, 30.0 mm squares)."""
-    m = re.fullmatch(r"\s*(\d+)\s*x\s*(\d+)\s*:\s*([0-9.eE+-]+)\s*(mm)?\s*", spec or "")
+    """``"chessboard:9x6:30"`` or ``"9x6:30"`` -> (9 inner corners per row, 6 rows, 30.0 mm).
+
+    The ``chessboard:`` prefix is the board spec of ``metro board`` (see metro.boards).
+    """
+    m = re.fullmatch(r"\s*(?:chessboard:)?\s*(\d+)\s*x\s*(\d+)\s*:\s*([0-9.eE+-]+)\s*(mm)?\s*", spec or "")
     try:
         cols, rows, square = int(m.group(1)), int(m.group(2)), float(m.group(3))
     except (AttributeError, ValueError):
         raise InputError(
-            f"board must be COLSxROWS:SQUARE_MM (inner corners, e.g. 9x6:30), got {spec!r}"
+            f"board must be chessboard:COLSxROWS:SQUARE_MM (inner corners, e.g. chessboard:9x6:30), got {spec!r}"
         ) from None
     if cols < 2 or rows < 2 or not square > 0:
         raise InputError(f"board needs >= 2 x 2 inner corners and a square > 0 mm, got {spec!r}")
