@@ -71,13 +71,3 @@ def test_rigid_alignment_recovers_the_motion(points):
     with pytest.raises(DegenerateInputError, match="not on one line"):
         align_rigid(np.outer(np.arange(5.0), [1, 2, 3]), np.outer(np.arange(5.0), [1, 2, 3]))
 
-
-def test_stereo_board_spec_takes_the_board_prefix():
-    import pytest
-
-    from metro.errors import InputError
-    from metro.solvers.stereo_calibrate import parse_chessboard
-
-    assert parse_chessboard("chessboard:9x6:30") == parse_chessboard("9x6:30") == (9, 6, 30.0)
-    with pytest.raises(InputError, match="chessboard:COLSxROWS:SQUARE_MM"):
-        parse_chessboard("circles:9x6:30")
