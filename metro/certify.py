@@ -79,14 +79,64 @@ def _comparison_row(name: str, model, verification) -> dict:
     }
 
 
+def _calibrate_camera(section, out: Path, provenance: dict) -> tuple[object, dict]:
+    """Zhang calibration of the plane camera from its board images (detected by metro.boards)."""
+    from metro.boards.detect import detect_board
+    from metro.boards.geometry import parse_board
+    from metro.errors import InputError
+    from metro.io.images import read_image
+    from metro.solvers.camera import CameraModel
+
+    board = parse_board(section.board)
+    index = {pid: k for k, pid in enumerate(board.ids)}
+    obj, img, names, views, size = [], [], [], [], None
+    for path in section.images:
+        gray = read_image(path)
+        h, w = gray.shape[:2]
+        if size is not None and size != (w, h):
+            raise InputError(f"image is {w}x{h}, the others {size[0]}x{size[1]}", path=path)
+        size = (w, h)
+        det = detect_board(board, gray)
+        views.append({"image": path.name, "detection": det.summary()})
+        if det.n >= 6:
+            obj.append(board.points_mm[[index[i] for i in det.ids]])
+            img.append(det.image_px)
+            names.append(path.name)
+    camera = CameraModel.fit(obj, img, size, lens=section.lens, view_names=names)
+    save_model(out / "models" / "camera.json", camera, {**provenance, "board": section.board,
+                                                         "views": views})
+    return camera, {"board": section.board, "lens": section.lens, "views": views,
+                    "model_file": "models/camera.json",
+                    "rms_reprojection_px": camera.rms_reprojection_px}
+
+
+def _plane_fitter(spec: str, camera):
+    """The fit function of a model spec; ``camera`` needs the calibrated camera."""
+    if spec == "camera":
+        from metro.solvers.camera_plane import camera_plane_fitter
+
+        return camera_plane_fitter(camera.camera_matrix, camera.distortion)
+    return plane_fitter(spec)
+
+
 def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.random.Generator,
                    provenance: dict) -> tuple[dict, dict, object]:
+    from metro.solvers.select import DEFAULT_PLANE_CANDIDATES
+
     section = config.plane
     tolerance = section.tolerance_mm or config.tolerance_mm
     image = read_image_points(section.image_points)
+    camera, camera_info = (None, None)
+    candidates = DEFAULT_PLANE_CANDIDATES
+    if section.camera is not None:
+        camera, camera_info = _calibrate_camera(section.camera, out, provenance)
+        candidates = (*DEFAULT_PLANE_CANDIDATES, ("camera", _plane_fitter("camera", camera)))
     comparison, certified = [], None
     for name in dict.fromkeys([*section.compare, section.certify]):  # keep order, no repeats
-        cal = calibrate_plane(image, reference, model=name)
+        if name == "camera":  # one candidate: selection with it alone is a plain fit
+            cal = calibrate_plane(image, reference, model="auto", candidates=(candidates[-1],))
+        else:
+            cal = calibrate_plane(image, reference, model=name, candidates=candidates)
         verification, _ = verify_plane(cal.model, image, reference, tolerance)
         if name in section.compare:
             comparison.append(_comparison_row(name, cal.model, verification))
@@ -108,13 +158,13 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
         sigma_source = "estimated from the fit residuals (includes any model error)"
     rows = check_rows(image, reference)
     # Work area: the control points' extent; the map is evaluated on a grid over it, located in
-    # the image by the same model family fitted the other way (plane mm -> image px).
+    # the image by a cubic fitted the other way (plane mm -> image px: only to place the grid).
     lo, hi = ctrl_ref[:, :2].min(axis=0), ctrl_ref[:, :2].max(axis=0)
     gx = np.linspace(lo[0], hi[0], GRID_SHAPE[0])
     gy = np.linspace(lo[1], hi[1], GRID_SHAPE[1])
     grid_mm = np.column_stack([a.ravel() for a in np.meshgrid(gx, gy)])
-    fit = plane_fitter(model.spec)
-    grid_px = fit(ctrl_ref[:, :2], ctrl_img).apply(grid_mm)
+    grid_px = plane_fitter("poly:3")(ctrl_ref[:, :2], ctrl_img).apply(grid_mm)
+    fit = _plane_fitter(model.spec, camera)
     mc = monte_carlo(fit, ctrl_img, ctrl_ref[:, :2], sigma_px, ctrl_sigma,
                      np.vstack([rows.image_px, grid_px]), rng, trials=config.trials, k=COVERAGE_K)
     n_check = len(rows.ids)
@@ -142,6 +192,7 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
         "comparison": comparison,
         "selection": certified.selection.to_dict() if certified.selection else None,
         "model_file": "models/plane.json",
+        "camera": camera_info,
         "model": model_dict,
         "verification": verification_dict,
         "control_points": [{"id": pid, "u": float(u[0]), "v": float(u[1]), "x": float(x[0]), "y": float(x[1])}
@@ -157,7 +208,9 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
             "statement": ("U (k = 2) of each deviation combines the cell's measurement (Monte Carlo "
                           "over image noise of the control and check points and the CMM "
                           "uncertainty of the control points) with the CMM uncertainty of the check "
-                          "point; the map shows U of a position the cell measures."),
+                          "point; the map shows U of a position the cell measures."
+                          + (" The camera model's intrinsics are held fixed in the trials."
+                             if model.spec == "camera" else "")),
         },
         "work_area": {"x_mm": [float(lo[0]), float(hi[0])], "y_mm": [float(lo[1]), float(hi[1])]},
         "notes": list(certified.notes) + list(notes),

@@ -16,7 +16,36 @@ from metro.sim.plane_cell import PlaneCellSpec, simulate_plane_cell
 
 DEMO_SEED = 2019  # the dissertation's year; any fixed seed makes the demo reproducible
 DEMO_TOLERANCE_MM = 0.1
-DEMO_MODELS = ("linear", "affine", "homography", "quadratic", "poly:3", "poly:4", "poly:5", "auto")
+DEMO_MODELS = ("linear", "affine", "homography", "quadratic", "poly:3", "poly:4", "poly:5", "camera",
+               "auto")
+DEMO_BOARD = "chessboard:11x8:20"
+# Board poses for the camera calibration: (tilt about x, tilt about y, yaw) rad and the board
+# centre's offset from the plate centre (mm, z up). Chosen so the whole board stays in view.
+DEMO_BOARD_POSES = ((0.0, 0.0, 0.0, 0, 0, 0), (0.4, 0.0, 0.2, -60, 0, 60),
+                    (-0.4, 0.0, -0.2, 60, 0, 60), (0.0, -0.4, -0.3, 0, 30, 80))
+
+
+def write_camera_views(cell, folder: Path, rng: np.random.Generator) -> list[Path]:
+    """Render the calibration board at a few poses as the cell's camera sees it (PNG files)."""
+    import cv2
+    from scipy.spatial.transform import RigidTransform, Rotation
+
+    from metro.boards.geometry import parse_board
+    from metro.io.output import write_bytes_atomic
+    from metro.sim.render import render_board_seen_by
+
+    board = parse_board(DEMO_BOARD)
+    half = board.points_mm.max(axis=0) / 2
+    face_up = Rotation.from_euler("x", np.pi)  # the board's z points into it (metro.boards)
+    centre = np.array([cell.spec.plane_size_mm[0] / 2, cell.spec.plane_size_mm[1] / 2, 0.0])
+    paths = []
+    for k, (ax, ay, az, dx, dy, dz) in enumerate(DEMO_BOARD_POSES, start=1):
+        R = Rotation.from_euler("z", az) * Rotation.from_euler("xy", [ax, ay]) * face_up
+        T_world_board = RigidTransform.from_components(centre + [dx, dy, dz] - R.apply(half), R)
+        view = render_board_seen_by(board, cell.camera, T_world_board, rng, supersample=2)
+        ok, png = cv2.imencode(".png", view.image)
+        paths.append(write_bytes_atomic(folder / f"view{k}.png", png.tobytes()))
+    return paths
 
 
 def write_cell_files(cell, folder: Path) -> dict[str, Path]:
@@ -56,6 +85,8 @@ def write_demo_cell(folder: Path, seed: int = DEMO_SEED, stereo: bool = True) ->
     """
     cell = simulate_plane_cell(PlaneCellSpec(), np.random.default_rng(seed))
     write_cell_files(cell, folder)
+    views = write_camera_views(cell, folder / "camera", np.random.default_rng(seed + 2))
+    view_list = ", ".join(f'"camera/{p.name}"' for p in views)
     stereo_text, stereo_floor = "", None
     if stereo:
         from metro.demo3d import noise_floor_rms_mm, write_stereo_cell_files
@@ -110,6 +141,8 @@ file = "reference.csv"
 image_points = "image_points.csv"
 compare = [{models}]
 certify = "auto"
+# the camera, calibrated (Zhang) from rendered views of a board: the `camera` model competes
+camera = {{ board = "{DEMO_BOARD}", images = [{view_list}], lens = "opencv5" }}
 {stereo_text}
 [verification]
 tolerance_mm = {DEMO_TOLERANCE_MM}

@@ -26,7 +26,8 @@ RESERVED_NAMES = ("plane", "stereo", "results")
 KNOWN_KEYS = {
     "cell": {"id", "description", "operator", "location", "robot", "customer"},
     "reference": {"file"},
-    "plane": {"image_points", "compare", "certify", "tolerance_mm"},
+    "plane": {"image_points", "compare", "certify", "tolerance_mm", "camera"},
+    "plane.camera": {"board", "images", "lens"},
     "stereo": {"cameras", "reference", "refine", "method", "tolerance_mm", "mpe", "alignment"},
     "stereo.cameras": {"name", "image_points", "image_size", "image"},
     "verification": {"tolerance_mm", "decision_rule"},
@@ -43,11 +44,21 @@ class CameraEntry:
 
 
 @dataclass(frozen=True)
+class CameraSection:
+    """Board images of the plane camera: calibrated (Zhang) so the ``camera`` plane model can compete."""
+
+    board: str
+    images: tuple[Path, ...]
+    lens: str = "opencv5"
+
+
+@dataclass(frozen=True)
 class PlaneSection:
     image_points: Path
     compare: tuple[str, ...] = ("linear", "quadratic", "auto")
     certify: str = "auto"
     tolerance_mm: float | None = None
+    camera: CameraSection | None = None
 
 
 @dataclass(frozen=True)
@@ -91,6 +102,8 @@ class CellConfig:
             files.append((self.reference, "reference (CMM)"))
         if self.plane:
             files.append((self.plane.image_points, "plane image points"))
+            if self.plane.camera:
+                files += [(p, "board image (camera calibration)") for p in self.plane.camera.images]
         if self.stereo:
             if self.stereo.reference and self.stereo.reference != self.reference:
                 files.append((self.stereo.reference, "3-D reference (CMM)"))
@@ -203,9 +216,28 @@ def load_cell(path: str | Path) -> CellConfig:
             r.fail("[plane] compare", "expected a list of model names")
         from metro.solvers.plane import plane_fitter
 
+        camera = None
+        ct = r.get(pt, "plane", "camera", dict)
+        if ct is not None:
+            r.check_keys(ct, "plane.camera", "plane.camera")
+            spec = r.get(ct, "plane.camera", "board", str, required=True)
+            from metro.boards.geometry import parse_board
+
+            try:
+                parse_board(spec)
+            except InputError as exc:
+                r.fail("[plane.camera] board", exc.reason)
+            names = r.get(ct, "plane.camera", "images", list, required=True)
+            if len(names) < 3 or not all(isinstance(n, str) for n in names):
+                r.fail("[plane.camera] images", "expected a list of at least 3 image files")
+            images = tuple(r.file({"images": n}, "plane.camera", "images") for n in names)
+            camera = CameraSection(board=spec, images=images,
+                                   lens=r.get(ct, "plane.camera", "lens", str, "opencv5"))
         certify_spec = r.get(pt, "plane", "certify", str, "auto")
         for spec in [*compare, certify_spec]:
-            if spec != "auto":
+            if spec == "camera" and camera is None:
+                r.fail("[plane] compare/certify", "model 'camera' needs a [plane.camera] table")
+            if spec not in ("auto", "camera"):
                 try:
                     plane_fitter(spec)
                 except InputError as exc:
@@ -213,7 +245,7 @@ def load_cell(path: str | Path) -> CellConfig:
         plane = PlaneSection(
             image_points=r.file(pt, "plane", "image_points"),
             compare=tuple(compare), certify=certify_spec,
-            tolerance_mm=r.number(pt, "plane", "tolerance_mm", positive=True),
+            tolerance_mm=r.number(pt, "plane", "tolerance_mm", positive=True), camera=camera,
         )
 
     stereo = None

@@ -157,3 +157,18 @@ def test_the_readme_cell_file_is_valid(demo_cell, tmp_path):
     path.write_text(block.replace("[uncertainty]", "[uncertanity]"))
     with pytest.raises(Exception, match="unknown table"):
         load_cell(path)
+
+
+def test_camera_model_needs_its_board_images(demo_cell, tmp_path):
+    import re
+
+    text = demo_cell.read_text()
+    assert re.search(r"^camera = \{.*\}$", text, re.M)
+    no_camera = demo_cell.with_name("no-camera.toml")
+    no_camera.write_text(re.sub(r"^camera = \{.*\}$", "", text, flags=re.M))
+    r = runner.invoke(app, ["certify", str(no_camera), "-o", str(tmp_path / "a")])
+    assert r.exit_code == 1 and "model 'camera' needs a [plane.camera] table" in r.stderr
+    bad_board = demo_cell.with_name("bad-board.toml")
+    bad_board.write_text(text.replace('board = "chessboard:11x8:20"', 'board = "chessboard:11x8"'))
+    r = runner.invoke(app, ["certify", str(bad_board), "-o", str(tmp_path / "b")])
+    assert r.exit_code == 1 and "[plane.camera] board" in r.stderr and "chessboard:COLSxROWS:SQUARE_MM" in r.stderr

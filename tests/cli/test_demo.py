@@ -11,13 +11,19 @@ def test_demo_certifies_the_simulated_cell(tmp_path):
     out = tmp_path / "demo"
     r = runner.invoke(app, ["demo", "-o", str(out)])
     assert r.exit_code == 0, r.output
-    assert "auto -> poly:3" in r.stdout and "certified model: poly:3" in r.stdout
+    # The camera calibrated from the rendered board views makes the physical model win.
+    assert "auto -> camera" in r.stdout and "certified model: camera" in r.stdout
     assert "VERDICT: PASS" in r.stdout
     results = json.loads((out / "results" / "results.json").read_text())
     rows = {row["model"]: row for row in results["plane"]["comparison"]}
     assert rows["quadratic"]["verdict"] == "fail"
     floor = results["cell"]["metadata"]["simulated_noise_floor_rms_mm"]
-    assert rows["auto -> poly:3"]["check_rms_mm"] <= 1.15 * floor
+    assert rows["auto -> camera"]["check_rms_mm"] <= 1.15 * floor
+    assert rows["poly:3"]["check_rms_mm"] <= 1.15 * floor
+    assert rows["quadratic"]["check_rms_mm"] >= 4 * rows["auto -> camera"]["check_rms_mm"]
+    views = results["plane"]["camera"]["views"]
+    assert len(views) == 4 and all(v["detection"].startswith("found") for v in views)
+    assert results["plane"]["camera"]["rms_reprojection_px"] < 0.05
     for name in ("cell/cell.toml", "cell/image_points.csv", "cell/reference.csv",
                  "results/models/plane.json", "results/verification/plane.json",
                  "results/report.html", "results/cell.rrd", "results/cell.transform.json"):
