@@ -10,25 +10,15 @@ Jacobian's condition number) against bare ``cv2.calibrateCamera``, for 5 to 40 v
 
 from __future__ import annotations
 
-import time
-
 import cv2
 import numpy as np
 from scipy.spatial.transform import RigidTransform, Rotation
 
+from bench.timing import best_of
 from metro.boards.detect import detect_board
 from metro.boards.geometry import parse_board
 from metro.sim.render import render_board
 from metro.solvers.camera import CameraModel
-
-
-def best_of(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def _pose(board, rng, distance):

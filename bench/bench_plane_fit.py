@@ -8,21 +8,11 @@ seven candidates (with check points, so no cross-validation).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from bench.timing import best_of
 from metro.solvers.plane import plane_fitter
 from metro.solvers.select import select_plane_model
-
-
-def best_of(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:

@@ -10,11 +10,11 @@ undistortion, reprojection errors and covariances) is timed too, so the cost of 
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import cv2
 import numpy as np
 
+from bench.timing import best_of
 from metro.points import PointSet
 from metro.sim.stereo_cell import stereo_cell, true_dlt_camera
 from metro.stereo.triangulate import depth_normalised, triangulate, triangulate_linear
@@ -22,14 +22,6 @@ from metro.stereo.triangulate import depth_normalised, triangulate, triangulate_
 N_POINTS = 1_000_000
 N_LOOP = 20_000
 
-
-def best_of(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:

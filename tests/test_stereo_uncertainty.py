@@ -27,7 +27,7 @@ def test_monte_carlo_matches_the_scatter_of_real_repeats():
         ref = PointSet(ids=cell.ids, xyz=cell.xyz_mm + rng.normal(0, CMM_SIGMA_MM, cell.xyz_mm.shape),
                        roles=cell.roles)
         sets = _sets(cell, observe(cell, rng))
-        cams = [calibrate_dlt(s, ref, size, refine="distortion").model for s, size in zip(sets, sizes)]
+        cams = [calibrate_dlt(s, ref, size, refine="distortion").model for s, size in zip(sets, sizes, strict=True)]
         repeats.append(triangulate(cams, sets, sigma_px=cell.sigma_px).xyz_mm[check])
     empirical = np.std(np.array(repeats), axis=0, ddof=1)  # (n_check, 3)
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from metro.errors import InputError
+from metro.io.text import read_text
 
 RULES = ("simple", "guard-banded")
 MAX_TRIALS = 100_000  # beyond this the Monte Carlo's arrays outgrow a workstation's memory
@@ -173,12 +174,7 @@ class _Reader:
 def load_cell(path: str | Path) -> CellConfig:
     """Read and validate a cell file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read the cell file: {exc}", path=path) from None
+    text = read_text(path, "cell file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

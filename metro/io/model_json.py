@@ -8,6 +8,7 @@ from pathlib import Path
 
 from metro.errors import InputError, SchemaError
 from metro.io.output import write_json_atomic
+from metro.io.text import read_text
 
 # (schema, kind) -> from_dict. Model modules register themselves on import (see _load_registry).
 _READERS: dict[tuple[str, str], Callable] = {}
@@ -36,12 +37,7 @@ def save_model(path: str | Path, model, provenance: dict, force: bool = False) -
 
 def read_json(path: str | Path) -> dict:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read file: {exc}", path=path) from None
+    text = read_text(path, "JSON file")
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:

@@ -151,7 +151,8 @@ class Model:
         return {}
 
     @classmethod
-    def from_dict(cls, d: dict) -> Model:
+    def check_header(cls, d: dict) -> set[str]:
+        """Check schema, kind, version and the presence of every parameter; return their names."""
         check_keys(d, {"schema", "version", "kind", "params", "fit_info"}, f"{cls.schema} file")
         if d["schema"] != cls.schema or d["kind"] != cls.kind:
             raise SchemaError(
@@ -162,6 +163,11 @@ class Model:
             raise SchemaError(f"{cls.schema} version {d['version']} is not known (expected {cls.version})")
         names = {f.name for f in dataclasses.fields(cls)} - {"fit_info"}
         check_keys(d["params"], names, f"{cls.schema} params")
+        return names
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Model:
+        names = cls.check_header(d)
         params = {k: d["params"][k] for k in names}
         try:
             for f in dataclasses.fields(cls):

@@ -31,7 +31,7 @@ from metro.errors import (
 )
 from metro.io.model_json import register
 from metro.points import as_points
-from metro.solvers.base import FitInfo, Model, check_keys, frozen_array
+from metro.solvers.base import FitInfo, Model, frozen_array
 
 __all__ = ["CameraModel", "LENS_MODELS", "DEFAULT_LENS", "OUTLIER_RMS_FACTOR"]
 
@@ -224,18 +224,7 @@ class CameraModel(Model):
 
     @classmethod
     def from_dict(cls, d: dict) -> CameraModel:
-        check_keys(d, {"schema", "version", "kind", "params", "fit_info"}, f"{cls.schema} file")
-        if d["schema"] != cls.schema or d["kind"] != cls.kind:
-            raise SchemaError(
-                f"expected schema {cls.schema!r} kind {cls.kind!r}, "
-                f"got {d['schema']!r} kind {d['kind']!r}"
-            )
-        if d["version"] != cls.version:
-            raise SchemaError(
-                f"{cls.schema} version {d['version']} is not known (expected {cls.version})"
-            )
-        names = {f.name for f in dataclasses.fields(cls)} - {"fit_info"}
-        check_keys(d["params"], names, f"{cls.schema} params")
+        names = cls.check_header(d)
         p = dict(d["params"])
         try:
             for key in ("camera_matrix", "distortion", "per_view_rms_px", "intrinsics_std"):
