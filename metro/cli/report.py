@@ -73,7 +73,7 @@ def export(
         read_json(model_file), None if verification is None else read_json(verification),
         model_sha256=sha256_file(model_file),
         verification_sha256=None if verification is None else sha256_file(verification),
-        force=force)
+        force=force, model_path=model_file, verification_path=verification)
     write_json_atomic(output, doc, force=force)
     if doc["forced"]:
         note(f"FORCED export: {doc['forced_reason']}; readers refuse this file unless told to")

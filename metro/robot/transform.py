@@ -103,16 +103,115 @@ def validity_region(reference_mm: np.ndarray, frame: str) -> dict:
     }
 
 
-def _verified_reference(verification: dict) -> np.ndarray:
-    try:
-        return np.array([p["reference_mm"] for p in verification["points"]], dtype=np.float64)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"verification has no usable per-point reference_mm: {exc}") from None
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _check_verification_structure(ver: Any, path: str | Path | None) -> None:
+    """Refuse, naming the file, a verification dict whose structure export relies on is wrong."""
+    if not isinstance(ver, dict):
+        raise InputError(f"not a metro.verification file (a JSON {type(ver).__name__}, "
+                         "expected an object)", path=path)
+    if ver.get("schema") != "metro.verification":
+        raise InputError(f"not a metro.verification file (schema {ver.get('schema')!r})",
+                         path=path)
+
+    def bad(what: str) -> InputError:
+        return InputError(f"verification file is inconsistent: {what}", path=path)
+
+    points = ver.get("points")
+    if not isinstance(points, list) or not points:
+        raise bad("'points' must be a non-empty list of points")
+    for k, pt in enumerate(points):
+        if not isinstance(pt, dict):
+            raise bad(f"points[{k}] must be an object, got {type(pt).__name__}")
+        ref = pt.get("reference_mm")
+        if (not isinstance(ref, list) or len(ref) not in (2, 3)
+                or not all(_is_number(v) and np.isfinite(v) for v in ref)):
+            raise bad(f"points[{k}].reference_mm must be 2 or 3 finite numbers, got {ref!r}")
+        if not (_is_number(pt.get("radial_mm")) and np.isfinite(pt["radial_mm"])
+                and pt["radial_mm"] >= 0):
+            raise bad(f"points[{k}].radial_mm must be a finite number >= 0, "
+                      f"got {pt.get('radial_mm')!r}")
+    if len({len(pt["reference_mm"]) for pt in points}) != 1:
+        raise bad("the points' reference_mm do not all have the same dimension")
+    stats = ver.get("statistics")
+    if not isinstance(stats, dict) or not isinstance(stats.get("radial", {}), dict):
+        raise bad("'statistics' must be an object (with 'n' and 'radial')")
+    for key, kind in (("failing_ids", list), ("context", dict), ("provenance", dict)):
+        if ver.get(key) is not None and not isinstance(ver[key], kind):
+            raise bad(f"{key!r} must be a{'n object' if kind is dict else ' list'}, "
+                      f"got {type(ver[key]).__name__}")
+
+
+def _check_pass_is_earned(ver: dict, path: str | Path | None) -> None:
+    """Recompute a ``pass`` from the points instead of trusting the verdict field."""
+    def bad(what: str) -> InputError:
+        return InputError(f"verification file is inconsistent: verdict 'pass' but {what}",
+                          path=path)
+
+    def ids(points: list) -> str:
+        names = [str(p.get("id", f"#{k}")) for k, p in points]
+        return ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+
+    tol = ver.get("tolerance_mm")
+    if not (_is_number(tol) and np.isfinite(tol) and tol > 0):
+        raise bad(f"tolerance_mm is {tol!r} (must be a finite number > 0)")
+    points = list(enumerate(ver["points"]))
+    rule = ver.get("rule", "simple")
+    if rule == "simple":
+        over = [(k, p) for k, p in points if not p["radial_mm"] <= tol]
+        if over:
+            raise bad(f"radial_mm > tolerance {tol} mm at {ids(over)}")
+    elif rule == "guard-banded":
+        no_u = [(k, p) for k, p in points
+                if not (_is_number(p.get("U_mm")) and np.isfinite(p["U_mm"]) and p["U_mm"] >= 0)]
+        if no_u:
+            raise bad(f"rule 'guard-banded' needs a finite U_mm >= 0 at every point; "
+                      f"missing or invalid at {ids(no_u)}")
+        over = [(k, p) for k, p in points if not p["radial_mm"] + p["U_mm"] <= tol]
+        if over:
+            raise bad(f"radial_mm + U_mm > tolerance {tol} mm at {ids(over)}")
+    else:
+        raise bad(f"its rule is {rule!r} (expected 'simple' or 'guard-banded')")
+    undecided = [(k, p) for k, p in points if p.get("decision", "pass") != "pass"
+                 or p.get("within_tolerance", True) is False]
+    if rule == "guard-banded":
+        undecided += [(k, p) for k, p in points if "decision" not in p]
+    if undecided:
+        raise bad(f"the points {ids(undecided)} are not decided 'pass'")
+    if ver.get("failing_ids"):
+        raise bad(f"failing_ids is not empty ({', '.join(map(str, ver['failing_ids'][:5]))})")
+    n = ver["statistics"].get("n")
+    if n != len(points):
+        raise bad(f"statistics.n is {n!r} but there are {len(points)} points")
+
+
+def _names_the_model(ver: dict, model_sha256: str) -> bool:
+    """True when the verification's context or provenance records this model file's sha256."""
+    if (ver.get("context") or {}).get("model_sha256") == model_sha256:
+        return True
+    inputs = (ver.get("provenance") or {}).get("inputs")
+    return isinstance(inputs, list) and any(
+        isinstance(i, dict) and i.get("sha256") == model_sha256 for i in inputs)
+
+
+def _verified_frame(model_dict: dict) -> tuple[str, int | None]:
+    """The frame (and dimension, None = as given) the model's check points are judged in."""
+    frames = model_dict.get("frames") or {}
+    if model_dict.get("schema") == "metro.plane_model":
+        return frames.get("to", "plane"), 2
+    if frames.get("to") == "image":
+        # a camera maps world -> image; it is verified by triangulating in its world frame
+        return frames.get("from", "world"), 3
+    return frames.get("to", "world"), None
 
 
 def export_transform(model_dict: dict, verification_dict: dict | None, *,
                      model_sha256: str | None = None, verification_sha256: str | None = None,
-                     force: bool = False, created_utc: str | None = None) -> dict:
+                     force: bool = False, created_utc: str | None = None,
+                     model_path: str | Path | None = None,
+                     verification_path: str | Path | None = None) -> dict:
     """Build the verified-transform document for a model and its verification.
 
     Parameters
@@ -121,12 +220,19 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
         A model's ``to_dict()`` (as in a model JSON file; its ``provenance`` is kept).
     verification_dict : dict or None
         The model's ``metro.verification`` dict; None when there is none.
-    model_sha256, verification_sha256 : str, optional
-        sha256 of the files they were read from, recorded for traceability.
+    model_sha256 : str, optional
+        sha256 of the model file's bytes. When given, the verification must record it (in
+        ``context.model_sha256`` or in ``provenance.inputs[*].sha256``), else it is of another
+        model (or the model changed since) and export is refused unless ``force``.
+    verification_sha256 : str, optional
+        sha256 of the verification file, recorded for traceability.
     force : bool
-        Export even though the verification is missing or did not pass; recorded in the file.
+        Export even though the verification is missing, did not pass, is of another model file
+        or was not held out of the fit; recorded in the file.
     created_utc : str, optional
         ISO time to stamp (default: now).
+    model_path, verification_path : str or Path, optional
+        The files the dicts came from, named in error messages.
 
     Returns
     -------
@@ -136,28 +242,44 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
     Raises
     ------
     UnverifiedTransformError
-        The verification is missing or its verdict is not ``pass`` and ``force`` is false.
+        The verification is missing, its verdict is not ``pass``, it does not record
+        ``model_sha256``, or its ``context.held_out`` is false, and ``force`` is false.
     InputError
-        The model is not a metro model, or the verification does not fit it.
+        The model is not a metro model, the verification is malformed, does not fit the model
+        (spec, dimension), or says ``pass`` where its own points, tolerance, failing ids or
+        statistics say otherwise ("verification file is inconsistent"); ``force`` does not
+        override these.
     """
     from metro.io.model_json import model_from_dict
 
-    model_from_dict(model_dict)  # proves the model is one metro can load back
-    problem = None
+    model_from_dict(model_dict, path=model_path)  # proves the model is one metro can load back
+    problems = []
     if verification_dict is None:
-        problem = "the model has no verification"
-    elif verification_dict.get("schema") != "metro.verification":
-        raise InputError("not a metro.verification dict "
-                         f"(schema {verification_dict.get('schema')!r})")
-    elif verification_dict.get("verdict") != PASS:
-        problem = f"the verification's verdict is {verification_dict.get('verdict')!r}, not 'pass'"
-    if verification_dict is not None:
+        problems.append("the model has no verification")
+    else:
+        ver = verification_dict
+        _check_verification_structure(ver, verification_path)
+        if ver.get("verdict") != PASS:
+            problems.append(f"the verification's verdict is {ver.get('verdict')!r}, not 'pass'")
+        else:
+            _check_pass_is_earned(ver, verification_path)
+        context = ver.get("context") or {}
         # a verification names the model it checked (metro verify records its spec)
-        checked = (verification_dict.get("context") or {}).get("model")
+        checked = context.get("model")
         spec = model_dict.get("spec")
         if checked is not None and spec is not None and checked != spec:
             raise InputError(f"the verification is of model {checked!r}, not of this {spec!r} "
-                             "model: give the verification of the model being exported")
+                             "model: give the verification of the model being exported",
+                             path=verification_path)
+        if model_sha256 is not None and not _names_the_model(ver, model_sha256):
+            problems.append("the verification is of another model (or the model was changed "
+                            f"since): it records no sha256 equal to the model file's "
+                            f"({model_sha256[:12]}...)")
+        if "held_out" in context and context["held_out"] is not True:
+            problems.append("the verification's points were used in the fit (context.held_out "
+                            f"is {context['held_out']!r}): it does not prove accuracy on "
+                            "points the fit did not see")
+    problem = "; ".join(problems) or None
     if problem is not None and not force:
         raise UnverifiedTransformError(f"refusing to export: {problem}; use --force to export "
                                        "anyway (the file then records that it was forced)")
@@ -165,20 +287,20 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
     region = None
     verification = None
     if verification_dict is not None:
-        ref = _verified_reference(verification_dict)
-        # Plane models map to 2-D plane mm; other models (3-D) are checked by their own shape.
-        out_dim = 2 if model_dict.get("schema") == "metro.plane_model" else ref.shape[-1]
-        if ref.ndim != 2 or ref.shape[1] != out_dim or len(ref) == 0:
-            raise InputError(f"the verification's points have shape {ref.shape} but the model "
-                             f"maps to {out_dim}-D: it is not this model's verification")
-        region = validity_region(ref, frames.get("to", "world"))
-        stats = verification_dict.get("statistics", {})
+        ref = np.array([p["reference_mm"] for p in verification_dict["points"]], dtype=np.float64)
+        frame, out_dim = _verified_frame(model_dict)
+        if out_dim is not None and ref.shape[1] != out_dim:
+            raise InputError(f"the verification's points are {ref.shape[1]}-D but the model "
+                             f"maps to {out_dim}-D {frame}: it is not this model's verification",
+                             path=verification_path)
+        region = validity_region(ref, frame)
+        stats = verification_dict["statistics"]
         verification = {
             "verdict": verification_dict.get("verdict"),
             "n_points": len(ref),
             "radial_rms_mm": stats.get("radial", {}).get("rms"),
             "radial_max_mm": stats.get("radial", {}).get("max"),
-            "failing_ids": verification_dict.get("failing_ids", []),
+            "failing_ids": verification_dict.get("failing_ids") or [],
             "sha256": verification_sha256,
         }
     doc: dict[str, Any] = {

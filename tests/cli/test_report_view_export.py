@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from metro.cli.app import app
-from metro.io.output import write_json_atomic
+from metro.io.output import sha256_file, write_json_atomic
 from metro.robot.transform import load_verified_transform
 
 runner = CliRunner()
@@ -79,13 +79,16 @@ def test_view_writes_a_recording(results_dir, tmp_path):
 
 @pytest.fixture
 def model_and_verification_files(results_dir, results_2d, tmp_path):
+    model = results_dir / "models" / "plane.json"
     ver = tmp_path / "verification.json"
-    write_json_atomic(ver, results_2d["plane"]["verification"])
-    failed = copy.deepcopy(results_2d["plane"]["verification"])
+    verification = results_2d["plane"]["verification"]
+    verification["context"]["model_sha256"] = sha256_file(model)  # as metro verify records it
+    write_json_atomic(ver, verification)
+    failed = copy.deepcopy(verification)
     failed["verdict"] = "fail"
     bad = tmp_path / "failed.json"
     write_json_atomic(bad, failed)
-    return results_dir / "models" / "plane.json", ver, bad
+    return model, ver, bad
 
 
 def test_export_a_passing_model(model_and_verification_files, tmp_path):
@@ -145,3 +148,111 @@ def test_report_with_previous_shows_the_drift(results_dir, tmp_path, results_2d)
 def test_report_previous_without_results_is_exit_1(results_dir, tmp_path):
     r = run("report", results_dir, "-o", tmp_path / "r.html", "--previous", tmp_path)
     assert r.exit_code == 1 and "results.json" in r.output
+
+
+def _edited(path, tmp_path, edit, name="edited.json"):
+    doc = json.loads(path.read_text())
+    edit(doc)
+    out = tmp_path / name
+    out.write_text(json.dumps(doc))
+    return out
+
+
+def _refused(r, out, *words):
+    assert r.exit_code == 1, r.output
+    lines = [line for line in r.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:"), r.output
+    assert "Traceback" not in r.output and not out.exists()
+    for w in words:
+        assert w in r.output, r.output
+
+
+def test_export_refuses_a_verification_of_another_model_file(model_and_verification_files,
+                                                             tmp_path):
+    model, ver, _ = model_and_verification_files
+    other = _edited(ver, tmp_path, lambda d: d["context"].update(model_sha256="0" * 64))
+    out = tmp_path / "t.json"
+    _refused(run("export", model, "--verification", other, "-o", out), out,
+             "of another model (or the model was changed since)")
+    # the model changed after it was verified: same refusal
+    changed = tmp_path / "changed.json"
+    changed.write_text(model.read_text() + "\n")
+    _refused(run("export", changed, "--verification", ver, "-o", out), out, "of another model")
+    # --force exports it and says why
+    r = run("export", changed, "--verification", ver, "-o", out, "--force")
+    assert r.exit_code == 0 and "FORCED" in r.output
+    assert "of another model" in json.loads(out.read_text())["forced_reason"]
+
+
+def test_export_accepts_the_model_named_in_provenance_inputs(model_and_verification_files,
+                                                             tmp_path):
+    model, ver, _ = model_and_verification_files
+
+    def via_provenance(d):
+        del d["context"]["model_sha256"]
+        d["provenance"] = {"inputs": [{"path": str(model), "sha256": sha256_file(model)}]}
+
+    r = run("export", model, "--verification", _edited(ver, tmp_path, via_provenance),
+            "-o", tmp_path / "t.json")
+    assert r.exit_code == 0, r.output
+    # negative twin: provenance of other files only
+    def other_inputs(d):
+        via_provenance(d)
+        d["provenance"]["inputs"][0]["sha256"] = "f" * 64
+
+    out = tmp_path / "t2.json"
+    _refused(run("export", model, "--verification", _edited(ver, tmp_path, other_inputs, "o.json"),
+                 "-o", out), out, "of another model")
+
+
+def test_export_refuses_points_used_in_the_fit(model_and_verification_files, tmp_path):
+    model, ver, _ = model_and_verification_files
+    out = tmp_path / "t.json"
+    used = _edited(ver, tmp_path, lambda d: d["context"].update(held_out=False))
+    _refused(run("export", model, "--verification", used, "-o", out), out, "used in the fit")
+    held = _edited(ver, tmp_path, lambda d: d["context"].update(held_out=True), "held.json")
+    assert run("export", model, "--verification", held, "-o", out).exit_code == 0
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda d: d.update(tolerance_mm=None), ["inconsistent", "tolerance_mm"]),
+    (lambda d: d.update(tolerance_mm=float("nan")), ["inconsistent", "tolerance_mm"]),
+    (lambda d: d.update(tolerance_mm=-0.1), ["inconsistent", "tolerance_mm"]),
+    (lambda d: d.update(tolerance_mm="0.1"), ["inconsistent", "tolerance_mm"]),
+    (lambda d: d["points"][3].update(radial_mm=5.0), ["inconsistent", "radial_mm > tolerance"]),
+    (lambda d: d.update(failing_ids=["C000"]), ["inconsistent", "failing_ids"]),
+    (lambda d: d["statistics"].update(n=1), ["inconsistent", "statistics.n"]),
+    (lambda d: d["points"].pop(), ["inconsistent", "statistics.n"]),
+    (lambda d: d.update(points="x"), ["inconsistent", "'points'"]),
+    (lambda d: d.update(points=["x"]), ["inconsistent", "points[0]"]),
+    (lambda d: d.update(statistics="x"), ["inconsistent", "'statistics'"]),
+    (lambda d: d.update(context="x"), ["inconsistent", "'context'"]),
+    (lambda d: d.update(rule="lenient"), ["inconsistent", "'lenient'"]),
+    (lambda d: d.update(schema="metro.plane_model"),
+     ["not a metro.verification file (schema 'metro.plane_model')"]),
+])
+def test_export_rechecks_the_verdict_and_names_the_file(model_and_verification_files, tmp_path,
+                                                         edit, words):
+    model, ver, _ = model_and_verification_files
+    bad = _edited(ver, tmp_path, edit)
+    out = tmp_path / "t.json"
+    _refused(run("export", model, "--verification", bad, "-o", out), out, f"{bad}: ", *words)
+    assert "string indices" not in run("export", model, "--verification", bad, "-o", out,
+                                       "--force").output
+
+
+def test_export_of_a_json_array_names_the_file(model_and_verification_files, tmp_path):
+    model, _, _ = model_and_verification_files
+    bad = tmp_path / "v.json"
+    bad.write_text("[1, 2]")
+    out = tmp_path / "t.json"
+    _refused(run("export", model, "--verification", bad, "-o", out), out,
+             f"{bad}: not a metro.verification file")
+    _refused(run("export", bad, "--verification", bad, "-o", out), out, f"{bad}: not a metro model")
+
+
+def test_export_prints_the_frame_of_the_verified_points(model_and_verification_files, tmp_path):
+    model, ver, _ = model_and_verification_files
+    r = run("export", model, "--verification", ver, "-o", tmp_path / "t.json")
+    assert r.exit_code == 0 and "verified in plane box (" in r.output
+

@@ -216,3 +216,91 @@ def test_validity_uses_the_hull_not_only_the_box(tmp_path, model_and_verificatio
     corner = np.array(region["bounding_box"]["min"]) + 1e-6
     assert not any(np.allclose(v, region["bounding_box"]["min"]) for v in hull)
     assert vt.inside_validity_region([hull.mean(axis=0), corner]).tolist() == [True, False]
+
+
+def _with(ver: dict, **context) -> dict:
+    v = copy.deepcopy(ver)
+    v["context"].update(context)
+    return v
+
+
+def test_model_sha256_must_be_recorded_by_the_verification(model_and_verification):
+    model_d, ver_d = model_and_verification
+    sha = "ab" * 32
+    doc = export_transform(model_d, _with(ver_d, model_sha256=sha), model_sha256=sha)
+    assert doc["forced"] is False and doc["model_sha256"] == sha
+    v = copy.deepcopy(ver_d)
+    v["provenance"] = {"inputs": [{"path": "m.json", "sha256": sha}]}
+    assert export_transform(model_d, v, model_sha256=sha)["forced"] is False
+    with pytest.raises(UnverifiedTransformError, match="of another model"):
+        export_transform(model_d, _with(ver_d, model_sha256="cd" * 32), model_sha256=sha)
+    with pytest.raises(UnverifiedTransformError, match="of another model"):
+        export_transform(model_d, ver_d, model_sha256=sha)  # records nothing
+    forced = export_transform(model_d, ver_d, model_sha256=sha, force=True)
+    assert forced["forced"] and "of another model" in forced["forced_reason"]
+    # without a model sha256 to compare (dicts from memory) there is nothing to check
+    assert export_transform(model_d, ver_d)["forced"] is False
+
+
+def test_held_out_false_is_refused_true_is_accepted(model_and_verification):
+    model_d, ver_d = model_and_verification
+    with pytest.raises(UnverifiedTransformError, match="used in the fit"):
+        export_transform(model_d, _with(ver_d, held_out=False))
+    assert export_transform(model_d, _with(ver_d, held_out=True))["forced"] is False
+    forced = export_transform(model_d, _with(ver_d, held_out=False), force=True)
+    assert forced["forced"] and "held_out" in forced["forced_reason"]
+
+
+def _guard_banded(ver: dict, U: float) -> dict:
+    v = copy.deepcopy(ver)
+    v["rule"] = "guard-banded"
+    for p in v["points"]:
+        p["U_mm"] = U
+        p["decision"] = "pass"
+    return v
+
+
+def test_guard_banded_pass_is_rechecked_with_U(model_and_verification):
+    model_d, ver_d = model_and_verification
+    tol = ver_d["tolerance_mm"]
+    worst = max(p["radial_mm"] for p in ver_d["points"])
+    ok = _guard_banded(ver_d, (tol - worst) / 2)
+    assert export_transform(model_d, ok)["verdict"] == "pass"
+    too_big = _guard_banded(ver_d, tol - worst + 1e-3)
+    with pytest.raises(InputError, match=r"inconsistent: .*radial_mm \+ U_mm > tolerance"):
+        export_transform(model_d, too_big)
+    conditional = copy.deepcopy(ok)
+    conditional["points"][0]["decision"] = "conditional pass"
+    with pytest.raises(InputError, match="not decided 'pass'"):
+        export_transform(model_d, conditional)
+    no_u = copy.deepcopy(ok)
+    del no_u["points"][1]["U_mm"]
+    with pytest.raises(InputError, match="needs a finite U_mm"):
+        export_transform(model_d, no_u)
+    # an inconsistent pass is refused even with force: the file contradicts itself
+    with pytest.raises(InputError, match="inconsistent"):
+        export_transform(model_d, too_big, force=True)
+
+
+def _dlt_model_dict() -> dict:
+    from metro.solvers.dlt import DLTCamera
+
+    rng = np.random.default_rng(0)
+    world = rng.uniform([-100, -100, 0], [100, 100, 80], (20, 3))
+    K = np.array([[800.0, 0, 320], [0, 800, 240], [0, 0, 1]])
+    cam = world + [0.0, 0.0, 900.0]
+    image = (cam @ K.T)[:, :2] / cam[:, 2:]
+    return DLTCamera.fit(image, world, (640, 480)).to_dict()
+
+
+def test_camera_model_is_verified_in_its_world_frame(results_3d, model_and_verification):
+    model_d = _dlt_model_dict()
+    assert model_d["frames"] == {"from": "world", "to": "image"}
+    ver = results_3d["stereo"]["verification"]
+    ver["context"] = {}
+    doc = export_transform(model_d, ver)
+    assert doc["validity_region"]["frame"] == "world"  # not "image": the points are world mm
+    assert len(doc["validity_region"]["bounding_box"]["min"]) == 3
+    # negative twin: a 2-D (plane) verification is not a camera's
+    with pytest.raises(InputError, match="not this model's verification"):
+        export_transform(model_d, model_and_verification[1] | {"context": {}})
