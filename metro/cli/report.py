@@ -15,9 +15,9 @@ from metro.cli.common import handles_errors, note
 @handles_errors
 def report(
     results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="The folder metro certify wrote (with results.json).")],
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="HTML file to write [default: RESULTS_DIR/report.html].")] = None,
-    previous: Annotated[Path | None, typer.Option("--previous", metavar="OLD_RESULTS_DIR", help="An earlier certification of the cell: adds how far the new transform moves points against it.")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing report.")] = False,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="HTML file to write.", show_default="RESULTS_DIR/report.html")] = None,
+    previous: Annotated[Path | None, typer.Option("--previous", metavar="OLD_RESULTS_DIR", help="An earlier certification folder of the cell: adds how far the new transform moves points against it.", show_default="none")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing report.", show_default="off")] = False,
 ) -> None:
     """Rebuild the self-contained HTML certification report from saved results."""
     from metro.io.output import check_writable, write_text_atomic
@@ -38,9 +38,9 @@ def report(
 @handles_errors
 def view(
     results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="The folder metro certify wrote (with results.json).")],
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="rerun recording to write [default: RESULTS_DIR/cell.rrd].")] = None,
-    spawn: Annotated[bool, typer.Option("--spawn", help="Open the recording in the rerun viewer.")] = False,
-    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing recording.")] = False,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="The rerun recording to write.", show_default="RESULTS_DIR/cell.rrd")] = None,
+    spawn: Annotated[bool, typer.Option("--spawn", help="Open the recording in the rerun viewer.", show_default="off")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing recording.", show_default="off")] = False,
 ) -> None:
     """Write a rerun recording of the cell: cameras, images, CMM points, deviation arrows."""
     from metro.io.output import check_writable
@@ -59,9 +59,9 @@ def view(
 @handles_errors
 def export(
     model_file: Annotated[Path, typer.Argument(metavar="MODEL.json", help="A model written by metro.")],
-    verification: Annotated[Path | None, typer.Option("--verification", help="The model's verification JSON (metro verify -o).")] = None,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Verified-transform file to write, e.g. cell.transform.json.")] = Path("cell.transform.json"),
-    force: Annotated[bool, typer.Option("--force", help="Export even if the verification is missing or failed (recorded in the file, which readers then refuse by default); also overwrites.")] = False,
+    verification: Annotated[Path | None, typer.Option("--verification", help="The model's verification JSON (metro verify -o); it must record this model file's sha256.", show_default="none, so export refuses")] = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Verified-transform file to write.")] = Path("cell.transform.json"),
+    force: Annotated[bool, typer.Option("--force", help="Export even if the verification is missing, failed, is of another model file or was not held out (recorded in the file, which readers then refuse by default); also overwrites.", show_default="off")] = False,
 ) -> None:
     """Export a verified transform for the robot runtime; refuses an unverified model (exit 1)."""
     from metro.io.model_json import read_json

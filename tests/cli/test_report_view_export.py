@@ -256,3 +256,9 @@ def test_export_prints_the_frame_of_the_verified_points(model_and_verification_f
     r = run("export", model, "--verification", ver, "-o", tmp_path / "t.json")
     assert r.exit_code == 0 and "verified in plane box (" in r.output
 
+
+def test_help_has_no_space_before_a_full_stop_and_says_defaults():
+    for command in ("report", "view", "export"):
+        text = run(command, "--help").output
+        assert " ." not in text.replace("-o", ""), text
+        assert "[default:" in text
