@@ -25,7 +25,6 @@ its labels. rerun is imported inside the functions so ``metro --help`` stays fas
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from pathlib import Path
@@ -85,14 +84,26 @@ def _log_deviations(rec, path: str, ids, ref, dev, ok, scale: float) -> None:
 
 def _camera_info(entry: dict, base_dir: Path) -> dict:
     """K, image size and T_world_camera of a camera: from its results entry, else its model file."""
+    from metro.errors import SchemaError
+    from metro.io.model_json import read_json
+    from metro.report.render import CAMERA
+
     info = {k: entry.get(k) for k in ("camera_matrix", "image_size", "T_world_camera")}
     model_file = entry.get("model_file")
     if model_file and any(v is None for v in info.values()) and (base_dir / model_file).is_file():
-        model = json.loads((base_dir / model_file).read_text(encoding="utf-8"))
-        params = model.get("params", {})
+        path = base_dir / model_file
+        model = read_json(path)
+        params = model.get("params") if isinstance(model, dict) else None
+        if not isinstance(params, dict):
+            raise InputError("not a metro camera model file (expected a JSON object with "
+                             "params)", path=path)
         for k in info:
             if info[k] is None:
                 info[k] = model.get(k, params.get(k))
+        try:  # what the results entry lacked, the model file must give in the same form
+            CAMERA.check(info, "camera")
+        except SchemaError as exc:
+            raise InputError(str(exc), path=path) from None
     return info
 
 

@@ -119,3 +119,28 @@ def test_camera_read_from_its_model_file(results_3d, results_3d_dir, tmp_path):
         recorded_columns(path, "/world/camera_left", "Transform3D:translation"),
         [np.array(T)[:3, 3]], rtol=1e-6)
     assert "Pinhole:image_from_camera" in recorded_entities(path)["/world/camera_left/image"]
+
+
+@pytest.mark.parametrize("content, message", [
+    ("[1]", "not a metro camera model file"),
+    ("{", "not valid JSON"),
+    (json.dumps({"params": {"camera_matrix": "K", "T_world_camera": [[1.0]]}}),
+     "camera.camera_matrix: expected a list of 3"),
+])
+def test_a_broken_camera_model_file_is_named(results_3d, results_3d_dir, tmp_path, content,
+                                            message):
+    import shutil
+
+    from metro.errors import InputError
+
+    folder = tmp_path / "res"
+    shutil.copytree(results_3d_dir, folder)
+    cam = results_3d["stereo"]["cameras"][0]
+    for key in ("T_world_camera", "camera_matrix", "image_size"):
+        cam.pop(key)
+    (folder / "models").mkdir(exist_ok=True)
+    (folder / cam["model_file"]).write_text(content)
+    with pytest.raises(InputError, match=message) as err:
+        record(results_3d, folder, tmp_path / "cell.rrd")
+    assert str(folder / cam["model_file"]) in str(err.value)
+    assert not (tmp_path / "cell.rrd").exists()

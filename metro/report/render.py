@@ -136,7 +136,13 @@ def _transform_section(results: dict, base_dir: Path) -> dict | None:
         info["stated_sha256"] = export.get("sha256")
         path = base_dir / str(export.get("file"))
         if path.is_file():
-            doc = json.loads(path.read_text(encoding="utf-8"))
+            from metro.errors import InputError
+            from metro.io.model_json import read_json
+
+            doc = read_json(path)
+            if not isinstance(doc, dict) or not isinstance(doc.get("model", {}), dict):
+                raise InputError("not a metro.verified_transform file (expected a JSON object "
+                                 "with a model)", path=path)
             info["doc"] = doc
             info["model"] = doc.get("model", info["model"])
             info["hash_ok"] = content_sha256(doc) == doc.get("sha256")
@@ -167,15 +173,252 @@ def _temperature(results: dict) -> dict | None:
     return out
 
 
+# --- the structure of results.json the report and the recording rely on --------------------
+#
+# A small schema: each spec checks one value and names where it is (``plane.verification.
+# points[3].radial_mm``) and what was expected. Keys not listed are allowed (and ignored).
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return f"a string ({value!r:.40})"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+class _Spec:
+    what = "a value"
+
+    def check(self, value: Any, where: str) -> None:
+        if not self.ok(value):
+            raise SchemaError(f"{where}: expected {self.what}, got {_kind(value)}")
+
+    def ok(self, value: Any) -> bool:
+        return True
+
+
+class _Num(_Spec):
+    what = "a number"
+
+    def ok(self, value):
+        return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+class _Int(_Spec):
+    what = "an integer"
+
+    def ok(self, value):
+        return isinstance(value, int) and not isinstance(value, bool)
+
+
+class _Type(_Spec):
+    def __init__(self, types: tuple, what: str):
+        self.types, self.what = types, what
+
+    def ok(self, value):
+        return isinstance(value, self.types) and not (isinstance(value, bool)
+                                                      and bool not in self.types)
+
+
+class _Opt(_Spec):
+    """``spec`` or null."""
+
+    def __init__(self, spec: _Spec):
+        self.spec = spec
+        self.what = f"{spec.what} or null"
+
+    def check(self, value, where):
+        if value is not None:
+            try:
+                self.spec.check(value, where)
+            except SchemaError as exc:
+                if str(exc).startswith(f"{where}: expected "):  # this level failed: say "or null"
+                    raise SchemaError(f"{where}: expected {self.what}, "
+                                      f"got {_kind(value)}") from None
+                raise
+
+
+class _List(_Spec):
+    def __init__(self, item: _Spec, min_len: int = 0, max_len: int | None = None):
+        self.item, self.min_len, self.max_len = item, min_len, max_len
+        size = (f" of {min_len}" if max_len == min_len else
+                f" of {min_len} to {max_len}" if max_len is not None else
+                " (non-empty)" if min_len == 1 else f" of at least {min_len}" if min_len else "")
+        self.what = f"a list{size}" + ("" if type(item) is _Spec else f", each {item.what}")
+
+    def check(self, value, where):
+        if not isinstance(value, list) or len(value) < self.min_len or (
+                self.max_len is not None and len(value) > self.max_len):
+            raise SchemaError(f"{where}: expected {self.what}, got {_kind(value)}")
+        for k, v in enumerate(value):
+            self.item.check(v, f"{where}[{k}]")
+
+
+class _Map(_Spec):
+    """An object with any keys, every value ``spec``."""
+
+    def __init__(self, value: _Spec):
+        self.value = value
+        self.what = "an object"
+
+    def check(self, value, where):
+        if not isinstance(value, dict):
+            raise SchemaError(f"{where}: expected {self.what}, got {_kind(value)}")
+        for k, v in value.items():
+            self.value.check(v, f"{where}.{k}")
+
+
+class _Obj(_Spec):
+    """An object with ``required`` keys (present, matching) and ``optional`` ones (if present)."""
+
+    what = "an object"
+
+    def __init__(self, required: dict | None = None, optional: dict | None = None):
+        self.required, self.optional = required or {}, optional or {}
+
+    def check(self, value, where):
+        if not isinstance(value, dict):
+            raise SchemaError(f"{where}: expected {self.what}, got {_kind(value)}")
+        missing = [k for k in self.required if k not in value]
+        if missing:
+            raise SchemaError(f"{where}: missing key(s) {', '.join(missing)}")
+        for k, spec in (self.required | self.optional).items():
+            if k in value:
+                spec.check(value[k], f"{where}.{k}" if where else k)
+
+
+ANY, NUM, INT = _Spec(), _Num(), _Int()
+STR = _Type((str,), "a string")
+BOOL = _Type((bool,), "true or false")
+ID = _Type((str, int), "a string or an integer (an id)")
+NUMS = _List(NUM)
+XY = _List(NUM, 2, 3)
+MATRIX_3 = _List(_List(NUM, 3, 3), 3, 3)
+MATRIX_4 = _List(_List(NUM, 4, 4), 4, 4)
+
+
+class _Pose(_Spec):
+    what = "a rigid transform ({\"matrix\": 4x4}) or a 4x4 matrix"
+
+    def check(self, value, where):
+        (MATRIX_4 if isinstance(value, list) else _Obj({"matrix": MATRIX_4})).check(value, where)
+
+
+VERIFICATION = _Obj(
+    required={
+        "points": _List(_Obj(
+            required={"id": ID, "reference_mm": XY, "measured_mm": XY,
+                      "deviation_mm": _Map(NUM), "radial_mm": NUM},
+            optional={"U_mm": _Opt(NUM), "decision": _Opt(STR), "within_tolerance": _Opt(BOOL)}),
+            min_len=1),
+        "statistics": _Obj(required={
+            "n": INT,
+            "axes": _Map(_Obj(required={k: NUM for k in ("mean", "std", "rms", "max_pos",
+                                                         "max_neg")})),
+            "radial": _Obj(required={"rms": NUM, "max": NUM, "p95": NUM})}),
+    },
+    optional={"tolerance_mm": _Opt(NUM), "verdict": _Opt(STR)})
+GRID_U = _Obj(required={"x_mm": _List(NUM, 1), "y_mm": _List(NUM, 1),
+                        "U_mm": _List(_List(_Opt(NUM)), 1)})
+GRID_SHIFT = _Obj(required={"x_mm": _List(NUM, 1), "y_mm": _List(NUM, 1),
+                            "shift_mm": _List(_List(_Opt(NUM)), 1)})
+WORK_AREA = _Obj(required={"x_mm": _List(NUM, 2, 2), "y_mm": _List(NUM, 2, 2)})
+MODEL = _Obj(optional={"params": _Map(ANY), "frames": _Opt(_Map(ANY)), "units": _Opt(_Map(ANY))})
+PLANE = _Obj(
+    required={"verification": VERIFICATION},
+    optional={
+        "model": _Opt(MODEL), "model_file": _Opt(STR), "notes": _Opt(_List(ANY)),
+        "comparison": _Opt(_List(_Obj(
+            required={"max_pos_mm": _List(NUM, 2), "max_neg_mm": _List(NUM, 2)},
+            optional={"check_rms_mm": _Opt(NUM), "max_radial_mm": _Opt(NUM)}))),
+        "control_points": _Opt(_List(_Obj(required={"id": ID, "x": NUM, "y": NUM},
+                                          optional={"u": NUM, "v": NUM, "z": NUM}))),
+        "residuals_per_view": _Opt(_List(_Obj(required={"view": ANY, "rms_px": NUM}))),
+        "uncertainty": _Opt(_Obj(optional={"k": _Opt(NUM), "pixel_sigma_px": _Opt(NUM),
+                                           "grid": _Opt(GRID_U)})),
+        "work_area": _Opt(WORK_AREA),
+    })
+CAMERA = _Obj(optional={
+    "name": ANY, "model_file": _Opt(STR), "rms_reprojection_px": _Opt(NUM),
+    "camera_matrix": _Opt(MATRIX_3), "image_size": _Opt(_List(NUM, 2, 2)),
+    "T_world_camera": _Opt(_Pose()), "image": _Opt(STR),
+    "points": _Opt(_List(_Obj(required={"id": ID, "u": NUM, "v": NUM})))})
+STEREO = _Obj(
+    required={"verification": VERIFICATION, "cameras": _List(CAMERA)},
+    optional={
+        "lengths": _Opt(_Obj(optional={
+            "pairs": _Opt(_List(_Obj(required={"a": ID, "b": ID, "L_mm": NUM, "dL_mm": NUM}))),
+            "mpe": _Opt(_Obj(required={"A_mm": NUM, "K": NUM})),
+            "max_abs_dL_mm": _Opt(NUM)})),
+        "comparison": _Opt(_List(_Obj(
+            required={"axis_rms_mm": _Map(_Opt(NUM))},
+            optional={"check_rms_px": _Map(_Opt(NUM)), "check_rms_mm": _Opt(NUM),
+                      "max_radial_mm": _Opt(NUM), "length_max_abs_mm": _Opt(NUM)}))),
+    })
+RESULTS = _Obj(optional={
+    "command_line": _Opt(_List(ANY)),
+    "cell": _Opt(_Obj(optional={"metadata": _Opt(_Map(ANY))})),
+    "inputs": _Opt(_List(_Map(ANY))),
+    "decision": _Opt(_Obj(optional={"rule": _Opt(STR), "tolerance_mm": _Opt(NUM)})),
+    "verdict": _Opt(STR),
+    "temperature": _Opt(_Obj(optional={"artefact_C": _Opt(NUM), "alpha_per_K": _Opt(NUM),
+                                       "reference_C": _Opt(NUM)})),
+    "plane": _Opt(PLANE),
+    "stereo": _Opt(STEREO),
+    "drift": _Opt(_Obj(optional={"grid": _Opt(GRID_SHIFT), "rms_mm": _Opt(NUM),
+                                 "max_mm": _Opt(NUM)})),
+    "export": _Opt(_Obj(optional={"file": _Opt(STR), "sha256": _Opt(STR),
+                                  "refused": _Opt(STR)})),
+})
+
+
+def _check_verification_shapes(ver: dict, where: str) -> None:
+    pts = ver["points"]
+    dims = {len(p["reference_mm"]) for p in pts} | {len(p["measured_mm"]) for p in pts}
+    axes = {tuple(p["deviation_mm"]) for p in pts}
+    if len(dims) != 1 or len(axes) != 1 or len(next(iter(axes))) != next(iter(dims)):
+        raise SchemaError(f"{where}.points: expected every point with the same 2 or 3 axes in "
+                          "reference_mm, measured_mm and deviation_mm")
+
+
+def _check_grid(grid: dict | None, values: str, where: str) -> None:
+    if grid and (len(grid[values]) != len(grid["y_mm"])
+                 or any(len(row) != len(grid["x_mm"]) for row in grid[values])):
+        raise SchemaError(f"{where}.{values}: expected len(y_mm) rows of len(x_mm) values")
+
+
 def check_results(results: dict) -> None:
-    """Raise :class:`SchemaError` unless ``results`` is a version-1 ``metro.certification`` dict."""
+    """Raise :class:`SchemaError` unless ``results`` is a version-1 ``metro.certification`` dict.
+
+    Besides schema and version, the structure the report and the recording read
+    (``docs/results-format.md``) is checked up front: the message names the key path and what
+    was expected there.
+    """
     if not isinstance(results, dict):
-        raise SchemaError(f"results must be a JSON object, got {type(results).__name__}")
+        raise SchemaError(f"results must be a JSON object, got {_kind(results)}")
     if results.get("schema") != SCHEMA:
         raise SchemaError(f"not a {SCHEMA} results dict (schema {results.get('schema')!r})")
     if results.get("version") != VERSION:
         raise SchemaError(f"{SCHEMA} version {results.get('version')} is not known "
                           f"(expected {VERSION})")
+    RESULTS.check(results, "")
+    for section in ("plane", "stereo"):
+        if results.get(section):
+            _check_verification_shapes(results[section]["verification"],
+                                       f"{section}.verification")
+    if results.get("plane"):
+        _check_grid((results["plane"].get("uncertainty") or {}).get("grid"), "U_mm",
+                    "plane.uncertainty.grid")
+    if results.get("drift"):
+        _check_grid(results["drift"].get("grid"), "shift_mm", "drift.grid")
 
 
 def load_results(results_dir: str | Path) -> dict:
@@ -280,7 +523,7 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
                 [p["L_mm"] for p in lengths["pairs"]], [p["dL_mm"] for p in lengths["pairs"]],
                 lengths["mpe"]["A_mm"], lengths["mpe"]["K"],
                 [f"{p['a']}-{p['b']}" for p in lengths["pairs"]])
-            if lengths and lengths.get("pairs") else None,
+            if lengths and lengths.get("pairs") and lengths.get("mpe") else None,
         }
     drift = results.get("drift")
     if drift:

@@ -262,3 +262,77 @@ def test_help_has_no_space_before_a_full_stop_and_says_defaults():
         text = run(command, "--help").output
         assert " ." not in text.replace("-o", ""), text
         assert "[default:" in text
+
+
+# --- malformed results.json ----------------------------------------------------------------
+
+def _break(results_dir, edit):
+    path = results_dir / "results.json"
+    doc = json.loads(path.read_text())
+    edit(doc)
+    path.write_text(json.dumps(doc))
+    return path
+
+
+MALFORMED = [
+    (lambda d: d.update(plane="x"), "plane: expected an object or null, got a string"),
+    (lambda d: d.update(plane=[]), "plane: expected an object or null, got a list"),
+    (lambda d: d.update(stereo={"cameras": "x", "verification": d["plane"]["verification"]}),
+     "stereo.cameras: expected a list"),
+    (lambda d: d["plane"].pop("verification"), "plane: missing key(s) verification"),
+    (lambda d: d["plane"]["verification"].update(points="x"),
+     "plane.verification.points: expected a list (non-empty)"),
+    (lambda d: d["plane"]["verification"]["points"][2].update(radial_mm="0.1"),
+     "plane.verification.points[2].radial_mm: expected a number"),
+    (lambda d: d["plane"]["verification"]["points"][0].pop("reference_mm"),
+     "plane.verification.points[0]: missing key(s) reference_mm"),
+    (lambda d: d["plane"]["verification"]["statistics"].update(radial=None),
+     "plane.verification.statistics.radial: expected an object"),
+    (lambda d: d["plane"].update(work_area={"x_mm": [0], "y_mm": [0, 1]}),
+     "plane.work_area.x_mm: expected a list of 2"),
+    (lambda d: d["plane"].update(control_points=[{"id": "a"}]),
+     "plane.control_points[0]: missing key(s) x, y"),
+    (lambda d: d.update(cell="CELL-7"), "cell: expected an object or null"),
+    (lambda d: d.update(verdict=["pass"]), "verdict: expected a string or null"),
+    (lambda d: d.update(temperature={"artefact_C": "warm"}),
+     "temperature.artefact_C: expected a number or null"),
+    (lambda d: d.update(export={"file": 3}), "export.file: expected a string or null"),
+]
+
+
+@pytest.mark.parametrize("command", ["report", "view"])
+@pytest.mark.parametrize("edit, message", MALFORMED)
+def test_malformed_results_give_one_error_line_naming_the_file(results_dir, tmp_path, command,
+                                                               edit, message):
+    if command == "view":
+        pytest.importorskip("rerun")
+    path = _break(results_dir, edit)
+    out = tmp_path / ("r.html" if command == "report" else "r.rrd")
+    r = run(command, results_dir, "-o", out)
+    _refused(r, out, f"{path}: {message}")
+
+
+def test_well_formed_results_pass_the_structure_check(results_dir, results_3d_dir, tmp_path):
+    # the negative twin: what certify writes (2-D and 3-D) is accepted, nulls included
+    assert run("report", results_dir, "-o", tmp_path / "a.html").exit_code == 0
+    assert run("report", results_3d_dir, "-o", tmp_path / "b.html").exit_code == 0
+    _break(results_dir, lambda d: d.update(temperature=None, cell=None, decision=None))
+    assert run("report", results_dir, "-o", tmp_path / "c.html").exit_code == 0
+
+
+def test_stereo_lengths_without_an_mpe_are_reported(results_3d_dir, tmp_path):
+    folder = tmp_path / "r3"
+    shutil.copytree(results_3d_dir, folder)
+    _break(folder, lambda d: d["stereo"]["lengths"].update(mpe=None))
+    r = run("report", folder, "-o", tmp_path / "r.html")
+    assert r.exit_code == 0, r.output
+
+
+def test_a_broken_exported_transform_is_named_not_a_traceback(results_dir, tmp_path):
+    _break(results_dir, lambda d: d.update(export={"file": "cell.transform.json", "sha256": "x"}))
+    (results_dir / "cell.transform.json").write_text("[")
+    out = tmp_path / "r.html"
+    _refused(run("report", results_dir, "-o", out), out,
+             f"{results_dir / 'cell.transform.json'}, line 1: not valid JSON")
+    (results_dir / "cell.transform.json").write_text("[]")
+    _refused(run("report", results_dir, "-o", out), out, "not a metro.verified_transform file")
