@@ -27,7 +27,8 @@ def report(
     check_writable(output, force)
     results = load_results(results_dir)
     if previous is not None:
-        results["drift"] = drift_against(results, previous)  # the report's copy; results.json stays
+        results["drift"] = drift_against(results, previous, results_dir)
+        # (the report's copy: results.json itself is not changed)
         typer.echo(f"drift against {previous}: {results['drift']['rms_mm']:.4f} mm RMS, "
                    f"{results['drift']['max_mm']:.4f} mm max over the work area")
     write_text_atomic(output, render_report(results, results_dir), force=force)

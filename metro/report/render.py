@@ -444,34 +444,42 @@ def load_results(results_dir: str | Path) -> dict:
     return results
 
 
-def drift_against(results: dict, previous_dir: str | Path) -> dict:
+def drift_against(results: dict, previous_dir: str | Path,
+                  results_dir: str | Path | None = None) -> dict:
     """The ``drift`` section for ``results`` against the certification in ``previous_dir``.
 
     Both results must have a plane section; the shift is computed by
-    :func:`metro.metrology.drift.plane_drift` over the new work area.
+    :func:`metro.metrology.drift.plane_drift` over the new work area. ``results_dir`` (the
+    new results' folder) only names the new results.json in error messages.
 
     Raises
     ------
     InputError
-        Either results has no plane model, or the new one has no control points / work area.
+        Either results has no plane model (the message names the one that lacks it), or the
+        new one has no control points / work area.
     """
     from metro.errors import InputError
     from metro.io.model_json import model_from_dict
     from metro.metrology.drift import plane_drift
 
+    new_path = None if results_dir is None else Path(results_dir) / "results.json"
+    old_path = Path(previous_dir) / "results.json"
     previous = load_results(previous_dir)
     new_plane, old_plane = results.get("plane"), previous.get("plane")
-    if not new_plane or not old_plane:
-        raise InputError("drift needs a plane section in both the new and the previous results",
-                         path=Path(previous_dir) / "results.json")
+    for plane, path, which in ((new_plane, new_path, "new"), (old_plane, old_path, "previous")):
+        if not plane or not plane.get("model"):
+            raise InputError(f"drift needs a plane section with its model in both results; the "
+                             f"{which} results have none", path=path)
     control = new_plane.get("control_points") or []
-    if len(control) < 3 or not new_plane.get("work_area"):
-        raise InputError("the new results have no control points or work area to compare over")
-    drift = plane_drift(model_from_dict(new_plane["model"]), model_from_dict(old_plane["model"]),
+    if (len(control) < 3 or not new_plane.get("work_area")
+            or not all("u" in p and "v" in p for p in control)):
+        raise InputError("the new results have no control points (with u, v) or work area to "
+                         "compare over", path=new_path)
+    drift = plane_drift(model_from_dict(new_plane["model"], path=new_path),
+                        model_from_dict(old_plane["model"], path=old_path),
                         [[p["u"], p["v"]] for p in control], [[p["x"], p["y"]] for p in control],
                         new_plane["work_area"])
-    return {"previous": str(Path(previous_dir) / "results.json"),
-            "previous_report_id": previous.get("report_id"), **drift}
+    return {"previous": str(old_path), "previous_report_id": previous.get("report_id"), **drift}
 
 
 def build_context(results: dict, base_dir: str | Path) -> dict:

@@ -328,6 +328,24 @@ def test_stereo_lengths_without_an_mpe_are_reported(results_3d_dir, tmp_path):
     assert r.exit_code == 0, r.output
 
 
+def test_previous_without_a_plane_blames_the_right_folder(results_dir, tmp_path):
+    old = tmp_path / "old"
+    shutil.copytree(results_dir, old)
+    _break(old, lambda d: d.update(plane=None))
+    out = tmp_path / "r.html"
+    _refused(run("report", results_dir, "-o", out, "--previous", old), out,
+             f"{old / 'results.json'}: ", "the previous results have none")
+    # and the other way round: the new results lack it
+    _break(old, lambda d: None)
+    new = tmp_path / "new"
+    shutil.copytree(results_dir, new)
+    _break(new, lambda d: d.update(plane=None, stereo=None))
+    shutil.rmtree(old)
+    shutil.copytree(results_dir, old)
+    _refused(run("report", new, "-o", out, "--previous", old), out,
+             f"{new / 'results.json'}: ", "the new results have none")
+
+
 def test_a_broken_exported_transform_is_named_not_a_traceback(results_dir, tmp_path):
     _break(results_dir, lambda d: d.update(export={"file": "cell.transform.json", "sha256": "x"}))
     (results_dir / "cell.transform.json").write_text("[")
