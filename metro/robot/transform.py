@@ -19,9 +19,12 @@ careless edits; it is not a signature (anyone can recompute it).
 
 Forced exports
 --------------
-``export_transform(..., force=True)`` writes a file for a model whose verification is missing or
-did not pass, and records that: ``"forced": true`` and ``"forced_reason"``. The reader refuses
-such files unless the caller passes ``allow_forced=True``.
+``export_transform(..., force=True)`` writes a file for a model whose verification is missing,
+did not pass, does not record the model file's sha256 (``model_sha256``) or says its points were
+not held out of the fit, and records that: ``"forced": true`` and ``"forced_reason"``. The reader
+refuses such files unless the caller passes ``allow_forced=True``. A verification that is
+malformed, of another model spec or dimension, or whose ``pass`` its own points contradict is
+refused even with ``force``.
 """
 
 from __future__ import annotations
@@ -253,6 +256,10 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
     from metro.io.model_json import model_from_dict
 
     model_from_dict(model_dict, path=model_path)  # proves the model is one metro can load back
+    for key in ("frames", "units"):
+        if model_dict.get(key) is not None and not isinstance(model_dict[key], dict):
+            raise InputError(f"the model's {key!r} must be an object, got "
+                             f"{type(model_dict[key]).__name__}", path=model_path)
     problems = []
     if verification_dict is None:
         problems.append("the model has no verification")

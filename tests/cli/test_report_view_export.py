@@ -251,6 +251,15 @@ def test_export_of_a_json_array_names_the_file(model_and_verification_files, tmp
     _refused(run("export", bad, "--verification", bad, "-o", out), out, f"{bad}: not a metro model")
 
 
+def test_export_model_with_malformed_frames_names_the_model_file(model_and_verification_files,
+                                                                 tmp_path):
+    model, ver, _ = model_and_verification_files
+    bad = _edited(model, tmp_path, lambda d: d.update(frames="x"), "model.json")
+    out = tmp_path / "t.json"
+    _refused(run("export", bad, "--verification", ver, "-o", out, "--force"), out,
+             f"{bad}: the model's 'frames' must be an object")
+
+
 def test_export_prints_the_frame_of_the_verified_points(model_and_verification_files, tmp_path):
     model, ver, _ = model_and_verification_files
     r = run("export", model, "--verification", ver, "-o", tmp_path / "t.json")
