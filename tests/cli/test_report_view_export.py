@@ -363,3 +363,32 @@ def test_a_broken_exported_transform_is_named_not_a_traceback(results_dir, tmp_p
              f"{results_dir / 'cell.transform.json'}, line 1: not valid JSON")
     (results_dir / "cell.transform.json").write_text("[]")
     _refused(run("report", results_dir, "-o", out), out, "not a metro.verified_transform file")
+
+
+def test_verify_then_export_end_to_end(plane_cell, tmp_path):
+    # metro verify -o records the model file's sha256 (provenance.inputs): export accepts it;
+    # the verification of another model (here: quadratic) is refused for the poly model.
+    from metro.demo import write_cell_files
+
+    files = write_cell_files(plane_cell, tmp_path / "cell")
+    pts, ref = files["image_points"], files["reference"]
+    models = {}
+    for spec in ("poly:3", "quadratic"):
+        models[spec] = tmp_path / f"{spec.replace(':', '')}.json"
+        assert run("calibrate", "plane", "--image-points", pts, "--reference", ref, "--model",
+                   spec, "-o", models[spec]).exit_code == 0
+    ver = tmp_path / "v.json"
+    assert run("verify", models["poly:3"], "--image-points", pts, "--reference", ref,
+               "--tolerance", "0.15", "-o", ver).exit_code == 0
+    out = tmp_path / "t.json"
+    r = run("export", models["poly:3"], "--verification", ver, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert load_verified_transform(out).document["model_sha256"] == sha256_file(models["poly:3"])
+    out2 = tmp_path / "t2.json"
+    r = run("export", models["quadratic"], "--verification", ver, "-o", out2)
+    assert r.exit_code == 1 and not out2.exists() and "not of this 'quadratic'" in r.output
+    # same spec, but the model was refitted / edited after it was verified
+    changed = _edited(models["poly:3"], tmp_path, lambda d: d["params"]["coefficients"][0]
+                      .__setitem__(0, d["params"]["coefficients"][0][0] + 1e-3), "p3b.json")
+    _refused(run("export", changed, "--verification", ver, "-o", out2), out2,
+             "of another model (or the model was changed since)")
