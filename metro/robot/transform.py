@@ -288,8 +288,10 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
                             "points the fit did not see")
     problem = "; ".join(problems) or None
     if problem is not None and not force:
-        raise UnverifiedTransformError(f"refusing to export: {problem}; use --force to export "
-                                       "anyway (the file then records that it was forced)")
+        blamed = verification_path if verification_dict is not None else model_path
+        where = "" if blamed is None else f"{blamed}: "
+        raise UnverifiedTransformError(f"{where}refusing to export: {problem}; use --force to "
+                                       "export anyway (the file then records that it was forced)")
     frames = model_dict.get("frames") or {}
     region = None
     verification = None

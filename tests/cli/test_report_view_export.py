@@ -111,7 +111,7 @@ def test_export_refuses_a_failed_verification(model_and_verification_files, tmp_
 def test_export_refuses_a_missing_verification(model_and_verification_files, tmp_path):
     model, _, _ = model_and_verification_files
     r = run("export", model, "-o", tmp_path / "t.json")
-    assert r.exit_code == 1 and "no verification" in r.output
+    assert r.exit_code == 1 and "no verification" in r.output and f"{model}: refusing" in r.output
 
 
 def test_forced_export_is_written_and_says_so(model_and_verification_files, tmp_path):
@@ -209,7 +209,8 @@ def test_export_refuses_points_used_in_the_fit(model_and_verification_files, tmp
     model, ver, _ = model_and_verification_files
     out = tmp_path / "t.json"
     used = _edited(ver, tmp_path, lambda d: d["context"].update(held_out=False))
-    _refused(run("export", model, "--verification", used, "-o", out), out, "used in the fit")
+    _refused(run("export", model, "--verification", used, "-o", out), out, f"{used}: refusing",
+             "used in the fit")
     held = _edited(ver, tmp_path, lambda d: d["context"].update(held_out=True), "held.json")
     assert run("export", model, "--verification", held, "-o", out).exit_code == 0
 
