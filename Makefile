@@ -4,21 +4,27 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+BASE   := $(VENV)/.installed-base
+FULL   := $(VENV)/.installed-test
 
-# Debian packages: libusb for open3d (imported by the 3-D CAD checks), chromium for the report's
-# browser tests. Installed when missing (as root).
+# Debian packages the tests need: libusb for open3d (the 3-D CAD checks), chromium for the
+# report's browser tests. Installed when missing (as root).
 DEBS := libusb-1.0-0 chromium fonts-dejavu-core
 
 .PHONY: demo test bench lint clean system-deps
 
-$(STAMP): pyproject.toml
+# The demo needs metro's own dependencies only; the tests add pytest and friends and open3d.
+$(BASE): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,3d]'
-	touch $(STAMP)
+	$(BIN)/pip install --quiet -e .
+	touch $(BASE)
 
-demo: $(STAMP) system-deps
+$(FULL): $(BASE)
+	$(BIN)/pip install --quiet -e '.[dev,3d]'
+	touch $(FULL)
+
+demo: $(BASE)
 	$(BIN)/metro demo --force
 
 system-deps:
@@ -28,13 +34,13 @@ system-deps:
 	  else echo "missing Debian packages:$$missing (run as root, or: sudo apt-get install$$missing)"; fi; \
 	fi
 
-test: $(STAMP) system-deps
+test: $(FULL) system-deps
 	$(BIN)/python -m pytest metro tests
 
-bench: $(STAMP)
+bench: $(FULL)
 	$(BIN)/python -m bench
 
-lint: $(STAMP)
+lint: $(FULL)
 	$(BIN)/ruff check metro tests bench
 
 clean:

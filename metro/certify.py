@@ -384,6 +384,7 @@ def _export(model_dict: dict, verification_dict: dict, out: Path) -> dict | None
     if verification_dict["verdict"] != "pass":
         return {"file": None, "sha256": None,
                 "refused": f"verdict {verification_dict['verdict']!r}: only a passed transform is exported"}
-    doc = export_transform(model_dict, verification_dict)
+    doc = export_transform(model_dict, verification_dict,
+                           model_sha256=sha256_file(out / "models" / "plane.json"))
     write_text_atomic(out / "cell.transform.json", to_json_text(doc))
     return {"file": "cell.transform.json", "sha256": doc["sha256"]}
