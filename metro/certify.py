@@ -358,11 +358,18 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         if stereo["lengths"] is not None and stereo["lengths"].get("verdict"):
             verdicts.append(stereo["lengths"]["verdict"])
     verdict = overall_verdict(verdicts)
+    # The CMM files' own "# key: value" lines (artefact serial, CMM, temperature) are traceability.
+    metadata = dict(config.metadata)
+    for label, path in (("reference", config.reference),
+                        ("stereo_reference", config.stereo.reference if config.stereo else None)):
+        if path is not None and (label == "reference" or path != config.reference):
+            for key, value in read_reference(path).metadata.items():
+                metadata.setdefault(f"{label}_{key}", value)
     results = {
         "schema": "metro.certification", "version": 1, "report_id": report_id,
         "created_utc": provenance["created_utc"], "metro_version": metro.__version__,
         "command_line": provenance["command_line"],
-        "cell": {"id": config.cell_id, "description": config.description, "metadata": config.metadata,
+        "cell": {"id": config.cell_id, "description": config.description, "metadata": metadata,
                  "folder": cell_folder_label or str(folder)},
         "inputs": inputs,
         "decision": {"rule": config.decision_rule,

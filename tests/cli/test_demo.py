@@ -29,6 +29,8 @@ def test_demo_certifies_the_simulated_cell(tmp_path):
                  "results/report.html", "results/cell.rrd", "results/cell.transform.json"):
         assert (out / name).is_file(), name
     assert results["stereo"]["verification"]["verdict"] == "pass"
+    # The CMM file's "# artefact: ..." line reaches the report's traceability section.
+    assert results["cell"]["metadata"]["reference_artefact"] == "SIM-PLATE-350x225"
     report = (out / "results" / "report.html").read_text()
     assert 'id="comparison"' in report and 'id="stereo-comparison"' in report
     assert "DLT + distortion" in r.stdout and "lengths: max |dL|" in r.stdout
