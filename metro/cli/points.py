@@ -79,6 +79,12 @@ def verify(
         verify_cameras(model_files, image_points, reference, tolerance, output, allow_unmatched, force,
                        mpe, alignment, method, sigma_px, cad)
         return
+    camera_only = {"--mpe": mpe is not None, "--alignment": alignment != "none", "--cad": cad is not None,
+                   "--method": method != "linear", "--sigma-px": sigma_px is not None}
+    given = [name for name, used in camera_only.items() if used]
+    if given:
+        raise typer.BadParameter(f"{', '.join(given)} apply to camera models only; "
+                                 f"{model_files[0]} is a plane model")
     if len(model_files) != 1 or len(image_points) != 1:
         raise InputError("a plane model is verified with one model file and one --image-points file")
     model_file, image_points = model_files[0], image_points[0]

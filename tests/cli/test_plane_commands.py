@@ -205,3 +205,12 @@ def test_apply_keeps_the_view_column(tmp_path, cell_files):
 def test_tolerance_must_be_positive_and_finite(tmp_path, value):
     r = run("verify", "m.json", "--image-points", "a.csv", "--reference", "b.csv", "--tolerance", value)
     assert r.exit_code == 2 and "must be a finite number > 0" in r.output
+
+
+def test_camera_only_options_are_refused_for_a_plane_model(cell_files, tmp_path):
+    model = tmp_path / "m.json"
+    run("calibrate", "plane", "--image-points", cell_files["image_points"], "--reference",
+        cell_files["reference"], "--model", "affine", "-o", model)
+    r = run("verify", model, "--image-points", cell_files["image_points"], "--reference",
+            cell_files["reference"], "--mpe", "0.2,1000")
+    assert r.exit_code == 2 and "--mpe apply to camera models only" in r.output
