@@ -1,4 +1,8 @@
-"""Monte Carlo uncertainty: 2000 trials of a plane fit, against one plain fit in the same run."""
+"""Monte Carlo uncertainty: 2000 trials of a plane fit, against one plain fit in the same run.
+
+Polynomial, affine, homography and camera models run all trials at once (vectorised); the
+linear (similarity) model refits trial by trial.
+"""
 
 from __future__ import annotations
 

@@ -26,8 +26,10 @@ import numpy as np
 
 from metro.errors import InputError
 from metro.points import as_points
+from metro.solvers.camera_plane import CameraPlaneModel
 from metro.solvers.plane import (
     AffineModel,
+    HomographyModel,
     LinearModel,
     PlaneModel,
     PolynomialModel,
@@ -176,12 +178,69 @@ def monte_carlo(fit: Callable[[np.ndarray, np.ndarray], PlaneModel], control_ima
     if isinstance(template, PolynomialModel | AffineModel):
         degree = template.degree if isinstance(template, PolynomialModel) else 1
         mapped = _mc_polynomial(degree, ctrl + d_ctrl, plane + d_plane, pts + d_pts)
+    elif isinstance(template, HomographyModel):
+        mapped = _mc_homography(ctrl + d_ctrl, plane + d_plane, pts + d_pts)
+    elif isinstance(template, CameraPlaneModel):
+        # The camera is fixed: undistort every trial's points in one call, then the homographies.
+        def ideal(px):
+            return template.undistort(px.reshape(-1, 2)).reshape(px.shape)
+
+        mapped = _mc_homography(ideal(ctrl + d_ctrl), plane + d_plane, ideal(pts + d_pts))
     else:
         mapped = np.stack([fit(ctrl + d_ctrl[t], plane + d_plane[t]).apply(pts + d_pts[t])
                            for t in range(trials)])
     centred = mapped - mapped.mean(axis=0)
     cov = np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
     return MappedUncertainty(covariance_mm2=cov, k=k, method="Monte Carlo (JCGM 101)", trials=trials)
+
+
+def _project(h: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Homographies h (T, 9) applied to points uv (T, n, 2)."""
+    H = h.reshape(-1, 3, 3)
+    w = np.einsum("tij,tnj->tni", H[:, :, :2], uv) + H[:, None, :, 2]
+    return w[..., :2] / w[..., 2:3]
+
+
+def _mc_homography(ctrl: np.ndarray, plane: np.ndarray, pts: np.ndarray,
+                   iterations: int = 30) -> np.ndarray:
+    """Fit and map every trial at once with the estimator of :meth:`HomographyModel.fit`.
+
+    Normalised DLT per trial (batched SVD), then Gauss-Newton on the distances in plane mm with
+    H[2, 2] fixed to 1 (the same least-squares optimum the per-trial Levenberg-Marquardt finds).
+    """
+    T, n, _ = ctrl.shape
+    off_i, s_i = similarity_normalization(ctrl[0])
+    off_p, s_p = similarity_normalization(plane[0])
+    u = (ctrl - off_i) * s_i
+    p = (plane - off_p) * s_p
+    zeros, ones = np.zeros((T, n)), np.ones((T, n))
+    ax = np.stack([-u[..., 0], -u[..., 1], -ones, zeros, zeros, zeros,
+                   p[..., 0] * u[..., 0], p[..., 0] * u[..., 1], p[..., 0]], axis=-1)
+    ay = np.stack([zeros, zeros, zeros, -u[..., 0], -u[..., 1], -ones,
+                   p[..., 1] * u[..., 0], p[..., 1] * u[..., 1], p[..., 1]], axis=-1)
+    _, _, vt = np.linalg.svd(np.concatenate([ax, ay], axis=1), full_matrices=False)
+    h = vt[:, -1, :]
+    h = h / h[:, 8:9]
+    x1 = np.concatenate([u, ones[..., None]], axis=-1)  # (T, n, 3)
+    for _ in range(iterations):
+        w = np.einsum("tnj,tij->tni", x1, h.reshape(T, 3, 3))
+        r = (w[..., :2] / w[..., 2:3] - p).reshape(T, 2 * n)
+        J = np.zeros((T, n, 2, 8))
+        J[:, :, 0, 0:3] = x1 / w[..., 2:3]
+        J[:, :, 1, 3:6] = x1 / w[..., 2:3]
+        J[:, :, 0, 6:8] = -x1[..., :2] * (w[..., 0:1] / w[..., 2:3] ** 2)
+        J[:, :, 1, 6:8] = -x1[..., :2] * (w[..., 1:2] / w[..., 2:3] ** 2)
+        J = J.reshape(T, 2 * n, 8)
+        step = np.linalg.solve(np.einsum("tki,tkj->tij", J, J),
+                               -np.einsum("tki,tk->ti", J, r)[..., None])[..., 0]
+        h[:, :8] += step
+        if np.abs(step).max() < 1e-13:
+            break
+    # Undo the normalisations: H = Tp^-1 Hn Ti, then map the points.
+    Ti = np.array([[s_i, 0, -s_i * off_i[0]], [0, s_i, -s_i * off_i[1]], [0, 0, 1]])
+    Tp_inv = np.array([[1 / s_p, 0, off_p[0]], [0, 1 / s_p, off_p[1]], [0, 0, 1]])
+    H = Tp_inv @ h.reshape(T, 3, 3) @ Ti
+    return _project(H.reshape(T, 9), pts)
 
 
 def _mc_polynomial(degree: int, ctrl: np.ndarray, plane: np.ndarray, pts: np.ndarray) -> np.ndarray:

@@ -65,8 +65,7 @@ def test_monte_carlo_is_reproducible(plane_cell):
     assert np.array_equal(a.covariance_mm2, b.covariance_mm2)
 
 
-def test_monte_carlo_loop_path_matches_linear_propagation(plane_cell):
-    """Homography has no vectorised path; the per-trial loop is checked at small cost."""
+def test_monte_carlo_of_a_homography_matches_linear_propagation(plane_cell):
     fit = plane_fitter("affine")
     pts = plane_cell.check.image_px[:5]
     mc = monte_carlo(lambda i, p: plane_fitter("homography")(i, p), *control(plane_cell),
@@ -81,3 +80,28 @@ def test_needs_trials(plane_cell):
     with pytest.raises(InputError, match="at least 2 trials"):
         monte_carlo(plane_fitter("affine"), *control(plane_cell), SIGMA_PX, SIGMA_CMM,
                     plane_cell.check.image_px[:2], np.random.default_rng(0), trials=1)
+
+
+@pytest.mark.parametrize("spec", ["homography", "camera"])
+def test_batched_homography_trials_equal_per_trial_fits(plane_cell, spec):
+    """The vectorised path finds the same least-squares optimum as fitting each trial alone."""
+    from metro.metrology.uncertainty import _mc_homography
+    from metro.solvers.camera_plane import camera_plane_fitter
+
+    cam = plane_cell.camera
+    fit = (camera_plane_fitter(cam.camera_matrix, cam.distortion) if spec == "camera"
+           else plane_fitter("homography"))
+    ctrl, plane = control(plane_cell)
+    pts = plane_cell.check.image_px[:20]
+    rng = np.random.default_rng(3)
+    T = 6
+    d_ctrl, d_plane = rng.normal(0, 0.05, (T, *ctrl.shape)), rng.normal(0, 0.02, (T, *plane.shape))
+    per_trial = np.stack([fit(ctrl + d_ctrl[t], plane + d_plane[t]).apply(pts) for t in range(T)])
+    model = fit(ctrl, plane)
+    ideal = (lambda px: model.undistort(px.reshape(-1, 2)).reshape(px.shape)) if spec == "camera" else (lambda px: px)
+    batched = _mc_homography(ideal(ctrl + d_ctrl), plane + d_plane, ideal(np.broadcast_to(pts, (T, *pts.shape))))
+    # Both stop at float precision of the same optimum; LM's ftol leaves a few nm.
+    assert np.abs(batched - per_trial).max() < 1e-7
+    # Twin: without the Gauss-Newton refinement (DLT only) the trials differ at the um level.
+    dlt_only = _mc_homography(ideal(ctrl + d_ctrl), plane + d_plane, ideal(np.broadcast_to(pts, (T, *pts.shape))), iterations=0)
+    assert np.abs(dlt_only - per_trial).max() > 1e-5
