@@ -36,9 +36,12 @@ def solve_sym3(M: np.ndarray, r: np.ndarray) -> np.ndarray:
     A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
     det = a * A00 + b * A01 + c * A02
     x = np.empty_like(r)
-    x[:, 0] = (A00 * r[:, 0] + A01 * r[:, 1] + A02 * r[:, 2]) / det
-    x[:, 1] = (A01 * r[:, 0] + A11 * r[:, 1] + A12 * r[:, 2]) / det
-    x[:, 2] = (A02 * r[:, 0] + A12 * r[:, 1] + A22 * r[:, 2]) / det
+    # A singular system (e.g. the same camera twice) gives inf/nan here, which the callers turn
+    # into a DegenerateInputError naming the point; numpy's own warnings would only add noise.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x[:, 0] = (A00 * r[:, 0] + A01 * r[:, 1] + A02 * r[:, 2]) / det
+        x[:, 1] = (A01 * r[:, 0] + A11 * r[:, 1] + A12 * r[:, 2]) / det
+        x[:, 2] = (A02 * r[:, 0] + A12 * r[:, 1] + A22 * r[:, 2]) / det
     return x
 
 

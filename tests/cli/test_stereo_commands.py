@@ -483,3 +483,12 @@ def test_check_point_outside_the_image_and_repeated_ids_are_refused(files, tmp_p
         tmp_path / "m.json",
     )
     assert r.exit_code == 1 and "one view of one camera" in r.stderr
+
+
+def test_the_same_camera_twice_is_refused_cleanly(files, tmp_path):
+    model, _ = calibrate(files, tmp_path, "left")
+    r = run("triangulate", "--camera", model, "--image-points", files["left"], "--camera", model,
+            "--image-points", files["left"], "-o", tmp_path / "xyz.csv")
+    assert r.exit_code == 1 and "rays are parallel" in r.stderr
+    assert "Warning" not in r.output and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "xyz.csv").exists()
