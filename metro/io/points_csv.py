@@ -166,6 +166,11 @@ def read_image_points(path: str | Path) -> PointSet:
     """
     table = _read_table(path)
     table.require(("id", "u", "v"), "image points")
+    for key in UNIT_KEYS:  # image points are pixels; a file that says otherwise is the wrong file
+        unit = table.metadata.get(key, "px").strip().lower()
+        if unit not in ("px", "pixel", "pixels"):
+            raise InputError(f"image points are in px, but the file declares '# {key}: {unit}' "
+                             "(is this a reference file?)", path=table.path)
     ids = table.strings("id")
     views, cameras = _optional(table, "view"), _optional(table, "camera")
     for (line, _), pid in zip(table.rows, ids, strict=True):

@@ -83,3 +83,9 @@ def test_not_utf8(write):
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match=r"nope.csv: file not found"):
         read_reference(tmp_path / "nope.csv")
+
+
+def test_image_points_must_be_pixels(write):
+    assert read_image_points(write("a.csv", "# units: px\nid,u,v\na,1,2\n")).ids == ("a",)
+    with pytest.raises(InputError, match="image points are in px, but the file declares '# units: m'"):
+        read_image_points(write("b.csv", "# units: m\nid,u,v\na,1,2\n"))
