@@ -1,9 +1,9 @@
 """``metro certify``: calibrate, verify, quantify uncertainty and decide, for one cell file.
 
 Writes into a results folder: ``results.json`` (``docs/results-format.md``), the model and
-verification files, and — where their modules are present — ``report.html``, ``cell.rrd`` and
-the exported transform ``cell.transform.json``. Everything is computed first and written into a
-temporary folder that replaces the output folder only when all of it succeeded.
+verification files and, when the plane passes, the exported transform ``cell.transform.json``
+(the CLI adds ``report.html`` and ``cell.rrd``). Everything is written into a temporary folder
+that replaces the output folder only when all of it succeeded.
 """
 
 from __future__ import annotations
@@ -382,12 +382,10 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
     return Certification(results=results, verdict=verdict)
 
 
-def _export(model_dict: dict, verification_dict: dict, out: Path) -> dict | None:
+def _export(model_dict: dict, verification_dict: dict, out: Path) -> dict:
     """Export the verified plane transform for the robot runtime; none when it did not pass."""
-    try:
-        from metro.robot.transform import export_transform
-    except ModuleNotFoundError:
-        return None
+    from metro.robot.transform import export_transform
+
     if verification_dict["verdict"] != "pass":
         return {"file": None, "sha256": None,
                 "refused": f"verdict {verification_dict['verdict']!r}: only a passed transform is exported"}

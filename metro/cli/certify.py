@@ -97,19 +97,12 @@ def _progress():
 
 
 def _write_extras(results: dict, folder: Path) -> None:
-    """The report and the recording, where their modules are installed."""
-    try:
-        from metro.report.render import render_report
-    except ModuleNotFoundError:
-        render_report = None
-    if render_report is not None:
-        from metro.io.output import write_text_atomic
+    """The report and the recording, made from the results like `metro report` / `metro view`."""
+    from metro.io.output import write_text_atomic
+    from metro.report.render import render_report
+    from metro.viz import record
 
-        write_text_atomic(folder / "report.html", render_report(results, folder))
-    try:
-        from metro.viz import record
-    except ModuleNotFoundError:
-        return
+    write_text_atomic(folder / "report.html", render_report(results, folder))
     record(results, folder, folder / "cell.rrd")
 
 
