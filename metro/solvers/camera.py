@@ -69,6 +69,18 @@ CONDITION_WARN = 1e5
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
 
 
+# Iterate OpenCV's undistortion to float precision, not to its default 5 steps.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+
+
+def undistort_px(camera_matrix, distortion, image_px) -> np.ndarray:
+    """Image px (n, 2) -> ideal normalised coordinates (n, 2) (x/z, y/z) through K and distortion."""
+    pts = as_points(image_px, 2, "image_px", "px")
+    out = cv2.undistortPointsIter(pts.reshape(-1, 1, 2), camera_matrix, distortion, None, None,
+                                  _UNDISTORT_CRITERIA)
+    return out.reshape(-1, 2)
+
+
 def _opencv_flags(lens: str, fix_aspect: bool, fix_principal_point: bool) -> int:
     if lens not in LENS_MODELS:
         raise InputError(f"lens model {lens!r} is not one of {', '.join(LENS_MODELS)}")
@@ -194,16 +206,7 @@ class CameraModel(Model):
 
     def undistort(self, image_px) -> np.ndarray:
         """Image px (n, 2) -> ideal normalised coordinates (n, 2) (x/z, y/z), no distortion."""
-        pts = as_points(image_px, 2, "image_px", "px")
-        out = cv2.undistortPointsIter(
-            pts.reshape(-1, 1, 2),
-            self.camera_matrix,
-            self.distortion,
-            None,
-            None,
-            (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14),
-        )
-        return out.reshape(-1, 2)
+        return undistort_px(self.camera_matrix, self.distortion, image_px)
 
     def describe(self) -> dict:
         return {

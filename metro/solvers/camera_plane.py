@@ -10,18 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-import cv2
 import numpy as np
 
 from metro.errors import InputError, NotInvertibleError
 from metro.io.model_json import register
-from metro.points import as_points
 from metro.solvers.base import FitInfo
+from metro.solvers.camera import undistort_px
 from metro.solvers.plane import HomographyModel, PlaneModel
 
 __all__ = ["CameraPlaneModel", "camera_plane_fitter"]
-
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14)
 
 
 @register
@@ -52,16 +49,7 @@ class CameraPlaneModel(PlaneModel):
 
     def undistort(self, image_px) -> np.ndarray:
         """Image px (n, 2) -> ideal normalised coordinates (n, 2)."""
-        pts = as_points(image_px, 2, "image_px", "px")
-        out = cv2.undistortPointsIter(
-            pts.reshape(-1, 1, 2),
-            self.camera_matrix,
-            self.distortion,
-            None,
-            None,
-            _UNDISTORT_CRITERIA,
-        )
-        return out.reshape(-1, 2)
+        return undistort_px(self.camera_matrix, self.distortion, image_px)
 
     def apply(self, image_px) -> np.ndarray:
         return HomographyModel(matrix=self.homography).apply(self.undistort(image_px))
