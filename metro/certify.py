@@ -235,7 +235,7 @@ def _lengths_contract(lengths) -> dict | None:
     }
 
 
-def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
+def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenance: dict) -> dict:
     """Calibrate each camera (linear DLT, and refined as the cell file asks), triangulate the
     check points, verify them per axis and by length error against the CMM."""
     import shutil
@@ -244,7 +244,6 @@ def _stereo_section(config: CellConfig, out: Path, provenance: dict) -> dict:
 
     st = config.stereo
     tolerance = st.tolerance_mm or config.tolerance_mm
-    reference, _ = temperature_corrected(read_reference(st.reference), config)
     images = [read_image_points(cam.image_points) for cam in st.cameras]
     names = [cam.name for cam in st.cameras]
     comparison, certified = [], None
@@ -344,27 +343,31 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
                   "inputs": [{"path": i["path"], "sha256": i["sha256"]} for i in inputs]}
     verdicts, temperature = [], None
     plane = stereo = export = None
+    # Each CMM file is read once: its points feed the sections, its "# key: value" lines the
+    # traceability (artefact serial, CMM, temperature).
+    metadata = dict(config.metadata)
+    references: dict[Path, PointSet] = {}
+    for label, path in (("reference", config.reference),
+                        ("stereo_reference", config.stereo.reference if config.stereo else None)):
+        if path is not None and path not in references:
+            references[path] = read_reference(path)
+            for key, value in references[path].metadata.items():
+                metadata.setdefault(f"{label}_{key}", value)
     if config.plane is not None:
         step(f"2-D: fitting and verifying {len(config.plane.compare)} plane models, "
              f"{config.trials} Monte Carlo trials")
-        reference, temperature = temperature_corrected(read_reference(config.reference), config)
+        reference, temperature = temperature_corrected(references[config.reference], config)
         plane, plane_verification, plane_model = _plane_section(config, reference, out, rng, provenance)
         verdicts.append(plane_verification["verdict"])
         export = _export(plane_model, plane_verification, out)
     if config.stereo is not None:
         step(f"3-D: calibrating {len(config.stereo.cameras)} cameras, triangulating check points")
-        stereo = _stereo_section(config, out, provenance)
+        reference, _ = temperature_corrected(references[config.stereo.reference], config)
+        stereo = _stereo_section(config, reference, out, provenance)
         verdicts.append(stereo["verification"]["verdict"])
         if stereo["lengths"] is not None and stereo["lengths"].get("verdict"):
             verdicts.append(stereo["lengths"]["verdict"])
     verdict = overall_verdict(verdicts)
-    # The CMM files' own "# key: value" lines (artefact serial, CMM, temperature) are traceability.
-    metadata = dict(config.metadata)
-    for label, path in (("reference", config.reference),
-                        ("stereo_reference", config.stereo.reference if config.stereo else None)):
-        if path is not None and (label == "reference" or path != config.reference):
-            for key, value in read_reference(path).metadata.items():
-                metadata.setdefault(f"{label}_{key}", value)
     results = {
         "schema": "metro.certification", "version": 1, "report_id": report_id,
         "created_utc": provenance["created_utc"], "metro_version": metro.__version__,
