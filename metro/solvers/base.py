@@ -59,6 +59,23 @@ class FitInfo:
         return dataclasses.asdict(self)
 
     @classmethod
+    def from_residuals(cls, residuals, unit: str, *, n_params: int, rank: int,
+                       condition_number: float, extra: dict | None = None,
+                       n_points: int | None = None) -> FitInfo:
+        """Diagnostics with RMS and max taken from per-point residual distances (in ``unit``)."""
+        residuals = np.asarray(residuals, dtype=np.float64)
+        return cls(
+            n_points=int(len(residuals) if n_points is None else n_points),
+            n_params=int(n_params),
+            rank=rank,
+            condition_number=condition_number,
+            residual_rms=float(np.sqrt(np.mean(residuals**2))),
+            residual_max=float(residuals.max()),
+            residual_unit=unit,
+            extra=extra or {},
+        )
+
+    @classmethod
     def from_dict(cls, d: dict) -> FitInfo:
         check_keys(d, {f.name for f in dataclasses.fields(cls)}, "fit_info")
         return cls(**d)

@@ -412,14 +412,8 @@ def _calibrate_serial(obj, img, size, flags, lens, names, fix_aspect, fix_princi
             ConditioningWarning,
             stacklevel=3,
         )
-    info = FitInfo(
-        n_points=int(len(residuals)),
-        n_params=int(n_params),
-        rank=rank,
-        condition_number=cond,
-        residual_rms=float(np.sqrt(np.mean(residuals**2))),
-        residual_max=float(residuals.max()),
-        residual_unit="px",
+    info = FitInfo.from_residuals(
+        residuals, "px", n_params=n_params, rank=rank, condition_number=cond,
         extra={"n_views": len(names), "opencv_flags": int(flags), "median_view_rms_px": median},
     )
     return CameraModel(

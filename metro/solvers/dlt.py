@@ -395,17 +395,16 @@ class DLTCamera(Model):
             "ids": list(ids) if ids is not None else None,
             "residuals_px": residuals.tolist(),
         }
-        info = FitInfo(
-            n_points=len(image_px),
+        info = FitInfo.from_residuals(
+            residuals,
+            "px",
             n_params=n_params,
             rank=lin["rank"] if refine == "none" else n_params,
             condition_number=lin["condition_number"]
             if refine == "none"
             else extra["jacobian_condition_number"],
-            residual_rms=float(np.sqrt(np.mean(residuals**2))),
-            residual_max=float(residuals.max()),
-            residual_unit="px",
             extra=extra,
+            n_points=len(image_px),
         )
         return cls(
             camera_matrix=K,

@@ -79,16 +79,8 @@ def _fit_info(model: PlaneModel, image_px, plane_mm, design: np.ndarray | None, 
         cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     else:
         rank, cond = n_params, float("nan")
-    return FitInfo(
-        n_points=len(image_px),
-        n_params=n_params,
-        rank=rank,
-        condition_number=cond,
-        residual_rms=float(np.sqrt(np.mean(res**2))),
-        residual_max=float(res.max()),
-        residual_unit="mm",
-        extra=extra or {},
-    )
+    return FitInfo.from_residuals(res, "mm", n_params=n_params, rank=rank, condition_number=cond,
+                                  extra=extra, n_points=len(image_px))
 
 
 def _prepare(image_px, plane_mm, min_points: int, spec: str):
