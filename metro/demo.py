@@ -17,7 +17,7 @@ from metro.sim.plane_cell import PlaneCellSpec, simulate_plane_cell
 DEMO_SEED = 2019  # the dissertation's year; any fixed seed makes the demo reproducible
 DEMO_TOLERANCE_MM = 0.1
 DEMO_MODELS = ("linear", "affine", "homography", "quadratic", "poly:3", "poly:4", "poly:5", "camera",
-               "auto")
+               "tsai", "auto")
 DEMO_BOARD = "chessboard:11x8:20"
 # Board poses for the camera calibration: (tilt about x, tilt about y, yaw) rad and the board
 # centre's offset from the plate centre (mm, z up). Chosen so the whole board stays in view.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from metro import __version__
-from metro.cli import board, calibrate, calibrate_camera, certify, points, report
+from metro.cli import board, calibrate, calibrate_camera, calibrate_tsai, certify, points, report
 from metro.cli import stereo  # 3-D commands (issue 4)
 
 app = typer.Typer(
@@ -20,6 +20,7 @@ calibrate.app.command("stereo")(stereo.calibrate_stereo)
 app.add_typer(calibrate.app, name="calibrate")
 app.command("triangulate")(stereo.triangulate)
 calibrate.app.command("camera")(calibrate_camera.camera)
+calibrate.app.command("tsai")(calibrate_tsai.tsai)
 app.add_typer(board.app, name="board")
 app.command("apply")(points.apply)
 app.command("verify")(points.verify)

@@ -19,7 +19,7 @@ def plane(
     output: Annotated[Path, typer.Option("-o", "--output", help="Model JSON to write.")],
     image_points: Annotated[Path | None, typer.Option("--image-points", help="Image points CSV (id,u,v), px.")] = None,
     reference: Annotated[Path | None, typer.Option("--reference", help="Reference CSV (id,x,y,z[,role]); rows with role 'check' are never fitted. With --board: the CMM file of the printed board.")] = None,
-    model: Annotated[str, typer.Option("--model", help="linear, affine, quadratic, poly:N (N=1..5), homography, camera (needs --camera) or auto.")] = "auto",
+    model: Annotated[str, typer.Option("--model", help="linear, affine, quadratic, poly:N (N=1..5), homography, tsai (Tsai's coplanar calibration), camera (needs --camera) or auto.")] = "auto",
     board_spec: Annotated[str | None, typer.Option("--board", help="Detect this board in --image instead of reading --image-points.")] = None,
     image: Annotated[Path | None, typer.Option("--image", help="Board image (with --board).")] = None,
     camera: Annotated[Path | None, typer.Option("--camera", help="Camera model JSON: enables the 'camera' plane model (auto includes it).")] = None,

@@ -24,7 +24,7 @@ def _load_registry() -> None:
     # Importing the model modules registers their classes; done lazily so `metro --help` is fast.
     import metro.solvers.plane  # noqa: F401
     for optional in ("metro.solvers.camera", "metro.solvers.camera_plane", "metro.solvers.dlt",
-                     "metro.solvers.tsai"):
+                     "metro.solvers.tsai", "metro.solvers.tsai_plane"):
         try:
             __import__(optional)
         except ModuleNotFoundError as exc:

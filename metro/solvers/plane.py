@@ -437,7 +437,7 @@ class HomographyModel(PlaneModel):
         return cls(matrix=H, fit_info=_fit_info(model, image_px, plane_mm, design, 8, extra))
 
 
-PLANE_SPECS = ("linear", "affine", "quadratic", "poly:N (N = 1..5)", "homography", "auto")
+PLANE_SPECS = ("linear", "affine", "quadratic", "poly:N (N = 1..5)", "homography", "tsai", "auto")
 
 
 def plane_fitter(spec: str):
@@ -453,6 +453,10 @@ def plane_fitter(spec: str):
         return AffineModel.fit
     if key == "homography":
         return HomographyModel.fit
+    if key == "tsai":
+        from metro.solvers.tsai_plane import TsaiPlaneModel  # imports this module
+
+        return TsaiPlaneModel.fit
     if key == "quadratic" or key.startswith("poly:"):
         degree_text = "2" if key == "quadratic" else key.split(":", 1)[1]
         if not degree_text.isdigit() or not 1 <= int(degree_text) <= PolynomialModel.MAX_DEGREE:

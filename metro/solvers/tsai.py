@@ -528,13 +528,21 @@ class TsaiModel(Model):
                      Nfx=sensor.Nfx, dx=sensor.dx, dy=sensor.dy, dpx=sensor.dpx, dpy=sensor.dpy,
                      image_size=size)
         model = cls(**proto, **start)
-        model, basic_info = _refine(model, image_px, world_mm, ("f_mm", "Tz", "kappa1"))
+        try:
+            model, basic_info = _refine(model, image_px, world_mm, ("f_mm", "Tz", "kappa1"),
+                                        final=optimise == "basic")
+        except DegenerateInputError as exc:
+            if optimise == "basic":
+                raise
+            # With Cx, Cy held at a poor start, the f-Tz valley can run off to infinity; the
+            # full optimisation, which frees them, starts from the linear estimate instead.
+            basic_info = {"skipped": exc.reason}
         stages = {"basic": basic_info}
         if optimise == "full":
             free = ("rotation", "Tx", "Ty", "Tz", "f_mm", "kappa1", "Cx", "Cy")
             if not coplanar:
                 free = (*free, "sx")
-            model, stages["full"] = _refine(model, image_px, world_mm, free)
+            model, stages["full"] = _refine(model, image_px, world_mm, free, final=True)
         if model.f_mm <= 0:
             raise FitError(f"Tsai calibration ended with f = {model.f_mm:.6g} mm <= 0")
         residuals = (model.sensor_residuals_mm if objective == "sensor" else model.residuals_px)(
@@ -752,13 +760,13 @@ def _start_vector(model: TsaiModel, free) -> np.ndarray:
     return np.array(out)
 
 
-def _refine(model: TsaiModel, image_px, world_mm, free) -> tuple[TsaiModel, dict]:
+def _refine(model: TsaiModel, image_px, world_mm, free, final: bool) -> tuple[TsaiModel, dict]:
     """Non-linear least squares of the model's objective over the parameters ``free``.
 
     The rotation is a rotation-vector increment on the start (no gimbal lock); residuals are the
     x and y components, so the sum of their squares is the objective itself. Tolerances are at
     float precision: the f-Tz-Cx-Cy valley is flat, and a loose stop leaves the fit short of
-    its minimum.
+    its minimum. Only the ``final`` stage warns of poor conditioning.
     """
     R0 = model.R.copy()
     pc_z = lambda m: m.camera_mm(world_mm)[:, 2]  # noqa: E731
@@ -787,6 +795,16 @@ def _refine(model: TsaiModel, image_px, world_mm, free) -> tuple[TsaiModel, dict
     if not np.all(np.isfinite(sol.x)) or not np.all(np.isfinite(sol.fun)):
         raise FitError(f"Tsai refinement of {', '.join(free)} diverged")
     fitted = _with(model, free, sol.x, R0)
+    if fitted.f_mm < 0 and fitted.coplanar:
+        # For a target at z = 0 the third column of R is free, so (f, r7, r8, Tz) and
+        # (-f, -r7, -r8, -Tz) project identically: where the f-Tz valley is flat (a target
+        # nearly parallel to the image plane) the search can end on the mirror solution.
+        flip = np.array([[1, 1, -1], [1, 1, -1], [-1, -1, 1]])
+        fitted = dataclasses.replace(fitted, f_mm=-fitted.f_mm, R=fitted.R * flip,
+                                     T=fitted.T * [1, 1, -1])
+    if np.any(fitted.camera_mm(world_mm)[:, 2] <= 0):
+        raise FitError(f"Tsai refinement of {', '.join(free)} put target points behind the "
+                       "camera (the f-Tz valley is too flat: give the target more tilt or depth)")
     J = sol.jac / np.where(np.linalg.norm(sol.jac, axis=0) > 0, np.linalg.norm(sol.jac, axis=0), 1)
     s = np.linalg.svd(J, compute_uv=False)
     rank = int((s > s[0] * max(J.shape) * np.finfo(float).eps).sum())
@@ -797,7 +815,7 @@ def _refine(model: TsaiModel, image_px, world_mm, free) -> tuple[TsaiModel, dict
             f"{cond:.2g}): f and Tz cannot be separated when the target is (nearly) parallel to "
             "the image plane or too far for perspective to show; tilt a coplanar target by 30 "
             "degrees or more, give a non-coplanar one more depth")
-    if cond > REFINE_CONDITION_WARN:
+    if cond > REFINE_CONDITION_WARN and final:
         warnings.warn(f"Tsai calibration is poorly determined (condition number {cond:.2g} over "
                       f"{', '.join(free)}): give the target more tilt or depth",
                       ConditioningWarning, stacklevel=4)

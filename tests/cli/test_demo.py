@@ -21,6 +21,11 @@ def test_demo_certifies_the_simulated_cell(tmp_path):
     assert rows["auto -> camera"]["check_rms_mm"] <= 1.15 * floor
     assert rows["poly:3"]["check_rms_mm"] <= 1.15 * floor
     assert rows["quadratic"]["check_rms_mm"] >= 4 * rows["auto -> camera"]["check_rms_mm"]
+    # Tsai's method (the dissertation compared it) beside metro's best: measured 0.0349 mm vs
+    # the camera's 0.0342 and the quadratic's 0.285 (floor 0.0333)
+    assert rows["tsai"]["check_rms_mm"] <= 1.05 * rows["auto -> camera"]["check_rms_mm"]
+    assert rows["quadratic"]["check_rms_mm"] >= 8 * rows["tsai"]["check_rms_mm"]
+    assert rows["tsai"]["verdict"] == "pass" and rows["tsai"]["n_params"] == 10
     views = results["plane"]["camera"]["views"]
     assert len(views) == 4 and all(v["detection"].startswith("found") for v in views)
     assert results["plane"]["camera"]["rms_reprojection_px"] < 0.05
