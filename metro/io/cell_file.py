@@ -230,6 +230,10 @@ def load_cell(path: str | Path) -> CellConfig:
             camera = CameraSection(board=spec, images=images,
                                    lens=r.get(ct, "plane.camera", "lens", str, "opencv5"))
         certify_spec = r.get(pt, "plane", "certify", str, "auto")
+        if certify_spec == "tsai":
+            r.fail("[plane] certify", "'tsai' competes in compare lists only: the uncertainty "
+                   "would refit Tsai's calibration in every Monte Carlo trial, and a view nearly "
+                   "parallel to the plane leaves some refits undetermined (docs/tsai.md)")
         for spec in [*compare, certify_spec]:
             if spec == "camera" and camera is None:
                 r.fail("[plane] compare/certify", "model 'camera' needs a [plane.camera] table")

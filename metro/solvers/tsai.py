@@ -482,7 +482,8 @@ class TsaiModel(Model):
     # -- fitting ------------------------------------------------------------------------------
     @classmethod
     def fit(cls, image_px, world_mm, sensor: TsaiSensor, *, coplanar: bool | None = None,
-            optimise: str = "basic", objective: str = "sensor") -> TsaiModel:
+            optimise: str = "basic", objective: str = "sensor",
+            start_depth_scale: float = 1.0) -> TsaiModel:
         """Calibrate by Tsai's two stages, then (``optimise="full"``) refine every parameter.
 
         Parameters
@@ -497,6 +498,12 @@ class TsaiModel(Model):
             Default: coplanar when every z is 0.
         optimise : {"basic", "full"}
         objective : {"sensor", "pixel"}
+        start_depth_scale : float
+            Multiplies the linear estimates of f and Tz together before the non-linear stages.
+            Along this direction (the f-Tz valley) the projection of a target far from the
+            camera hardly changes; when the target is nearly parallel to the image plane the
+            linear estimate can sit too close (points behind the camera), and a start farther
+            along the valley reaches the minimum. 1 is Tsai's method.
 
         Raises
         ------
@@ -523,7 +530,11 @@ class TsaiModel(Model):
                 f"at least {need} points, got {len(image_px)}")
         size = sensor.image_size or (int(np.ceil(image_px[:, 0].max() + 1)),
                                      int(np.ceil(image_px[:, 1].max() + 1)))
+        if not (np.isfinite(start_depth_scale) and start_depth_scale > 0):
+            raise InputError(f"start_depth_scale must be > 0, got {start_depth_scale!r}")
         start = _radial_alignment(image_px, world_mm, sensor, coplanar)
+        start["f_mm"] *= start_depth_scale
+        start["T"] = start["T"] * [1.0, 1.0, start_depth_scale]
         proto = dict(coplanar=coplanar, optimise=optimise, objective=objective, Ncx=sensor.Ncx,
                      Nfx=sensor.Nfx, dx=sensor.dx, dy=sensor.dy, dpx=sensor.dpx, dpy=sensor.dpy,
                      image_size=size)

@@ -15,6 +15,9 @@ Choices a plane fit has to make for Tsai's method, stated once:
   As Willson's FAQ (3.3) advises, the plane points are offset so the origin lies outside the
   target, at the first of its four diagonal corners (one target extent out) that calibrates;
   ``offset_mm`` records it and ``apply`` takes it off again.
+- A nearly fronto-parallel view leaves f and Tz poorly separated; a fit that fails from Tsai's
+  linear start is retried from starts farther along the f-Tz valley
+  (:data:`START_DEPTH_SCALES`).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from metro.errors import DegenerateInputError, NotInvertibleError, SchemaError
+from metro.errors import DegenerateInputError, FitError, NotInvertibleError, SchemaError
 from metro.io.model_json import register
 from metro.solvers.base import FitInfo
 from metro.solvers.plane import PlaneModel, _prepare
@@ -33,6 +36,10 @@ from metro.solvers.tsai import TsaiModel, TsaiSensor
 __all__ = ["TsaiPlaneModel", "PIXEL_SIZE_MM"]
 
 PIXEL_SIZE_MM = 0.005
+# Starts along the f-Tz valley tried in turn (see TsaiModel.fit): a camera looking nearly
+# straight down at the plane (the dissertation's cell) leaves Tsai's linear f, Tz poorly
+# determined; on the demo cell, 3 of 60 noise draws need a start farther along the valley.
+START_DEPTH_SCALES = (1.0, 3.0, 10.0)
 
 
 @register
@@ -108,17 +115,18 @@ class TsaiPlaneModel(PlaneModel):
         lo, hi = plane_mm.min(axis=0), plane_mm.max(axis=0)
         extent = hi - lo
         reasons = []
-        for corner in ((lo - extent), (np.array([hi[0], lo[1]]) + [1, -1] * extent),
-                       (hi + extent), (np.array([lo[0], hi[1]]) + [-1, 1] * extent)):
+        corners = ((lo - extent), (np.array([hi[0], lo[1]]) + [1, -1] * extent),
+                   (hi + extent), (np.array([lo[0], hi[1]]) + [-1, 1] * extent))
+        attempts = [(corner, scale) for scale in START_DEPTH_SCALES for corner in corners]
+        for corner, scale in attempts:
             offset = -corner
             world = np.column_stack([plane_mm + offset, np.zeros(len(plane_mm))])
             try:
-                model = TsaiModel.fit(image_px, world, sensor, coplanar=True, optimise="full")
+                model = TsaiModel.fit(image_px, world, sensor, coplanar=True, optimise="full",
+                                      start_depth_scale=scale)
                 break
-            except DegenerateInputError as exc:
-                if "Ty ~ 0" not in exc.reason:
-                    raise
-                reasons.append(exc.reason)
+            except (DegenerateInputError, FitError) as exc:
+                reasons.append(str(exc))
         else:
             raise DegenerateInputError(f"tsai: no world origin off the target works: {reasons[0]}")
         proto = cls(camera=model.params_dict(), offset_mm=offset)

@@ -233,3 +233,15 @@ def test_existing_output_needs_force(tmp_path):
     out.write_text("keep me")
     r = runner.invoke(app, args(img, ref, sensor, out))
     assert r.exit_code == 1 and "--force" in r.stderr and out.read_text() == "keep me"
+
+
+def test_cell_file_compares_tsai_but_does_not_certify_it(tmp_path):
+    from metro.demo import write_demo_cell
+    from metro.errors import InputError
+    from metro.io.cell_file import load_cell
+
+    path = write_demo_cell(tmp_path, stereo=False)
+    assert '"tsai"' in path.read_text() and "tsai" in load_cell(path).plane.compare
+    path.write_text(path.read_text().replace('certify = "auto"', 'certify = "tsai"'))
+    with pytest.raises(InputError, match="compare lists only"):
+        load_cell(path)

@@ -292,3 +292,11 @@ def test_bad_modes_and_shapes():
         TsaiModel.fit(image, world[:80], SENSOR)
     with pytest.raises(InputError, match="world_mm"):
         TsaiModel.fit(image, world[:, :2], SENSOR)
+
+
+def test_start_farther_along_the_valley_reaches_the_same_minimum():
+    truth, world, image = data(True)
+    fit = TsaiModel.fit(image, world, SENSOR, optimise="full", start_depth_scale=3.0)
+    np.testing.assert_allclose(params(fit), params(truth), rtol=TOL_EXACT_REL, atol=1e-7)
+    with pytest.raises(InputError, match="start_depth_scale must be > 0"):
+        TsaiModel.fit(image, world, SENSOR, start_depth_scale=0.0)
