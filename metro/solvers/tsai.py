@@ -71,10 +71,13 @@ OBJECTIVES = ("sensor", "pixel")
 # Fewest points (Willson's FAQ): basic coplanar 5, basic non-coplanar 7, fully optimised 11.
 MIN_POINTS = {("coplanar", "basic"): 5, ("noncoplanar", "basic"): 7,
               ("coplanar", "full"): 11, ("noncoplanar", "full"): 11}
-# |z| below this fraction of the target's extent counts as z = 0 (a coplanar target).
-PLANAR_Z_RTOL = 1e-9
-# Smallest / largest singular value of the centred target below which it spans no volume.
-FLAT_RTOL = 1e-6
+# |z| below this fraction of the target's extent counts as z = 0 (a coplanar target): a plate
+# measured on a CMM is not exactly flat (0.02 mm noise over 350 mm is 6e-5).
+PLANAR_Z_RTOL = 1e-3
+# Smallest / largest singular value of the centred target below which it spans no volume: the
+# radial alignment's 7 unknowns need depth (Willson's sample: 40 mm over 180 mm, 0.2).
+FLAT_RTOL = 1e-2
+COLLINEAR_RTOL = 1e-6
 # |Ty| below this fraction of the target's size: the radial alignment divides by Ty, and below
 # 1 % the closed-form rotation is dominated by the noise (see tests/solvers/test_tsai.py).
 TY_MIN_REL = 0.01
@@ -604,7 +607,7 @@ def _check_target(world_mm: np.ndarray, coplanar: bool | None) -> bool:
                             "coplanar calibration"))
     if coplanar and len(world_mm) >= 3:
         s2 = np.linalg.svd(centred[:, :2], compute_uv=False)
-        if s2[0] == 0 or s2[-1] / s2[0] < FLAT_RTOL:
+        if s2[0] == 0 or s2[-1] / s2[0] < COLLINEAR_RTOL:
             raise DegenerateInputError("the target points are collinear: Tsai's calibration "
                                        "needs a 2-D spread on the plane")
     return bool(coplanar)

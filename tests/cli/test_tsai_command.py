@@ -129,119 +129,29 @@ def test_calibrate_plane_model_tsai(tmp_path, plane_cell):
     assert r.stdout.startswith("tsai: fitted on") and load_model(out).spec == "tsai"
 
 
-# -- the hostile-input catalogue: Tsai's entries --------------------------------------------------
-HOSTILE_SENSORS = [
-    ("not toml", "Ncx = = 3\n", "not valid TOML"),
-    ("missing key", SENSOR_TOML.replace("dy = 0.023\n", ""), "missing key(s) dy"),
-    ("unknown key", SENSOR_TOML + "focal = 8\n", "line 10: focal: unknown key"),
-    ("text value", SENSOR_TOML.replace("dx = 0.023", 'dx = "0.023"'),
-     "line 4: dx: expected a finite number"),
-    ("zero pixel", SENSOR_TOML.replace("dx = 0.023", "dx = 0"), "line 4: dx: must be > 0"),
-    ("nan centre", SENSOR_TOML.replace("Cx = 258.0", "Cx = nan"),
-     "line 6: Cx: expected a finite number"),
-    ("inconsistent dpx", SENSOR_TOML + "dpx = 0.03\n",
-     "line 10: dpx: 0.03 disagrees with dx * Ncx / Nfx"),
-    ("bad image size", SENSOR_TOML.replace("[576, 384]", "[576]"),
-     "line 9: image_size: expected [width, height]"),
-    ("negative sx", SENSOR_TOML.replace("sx = 1.0", "sx = -1.0"), "line 8: sx: must be > 0"),
-    ("binary", b"\x00\xff\xfe", "not UTF-8 text"),
-]
+# Tsai's bad inputs (sensor files, degenerate point sets, usage errors, existing outputs,
+# certify = "tsai") are rows of the hostile-input catalogue: tests/hostile/cases_tsai.py.
 
 
-@pytest.mark.parametrize("label,text,message", HOSTILE_SENSORS, ids=[h[0] for h in HOSTILE_SENSORS])
-def test_hostile_sensor_files(tmp_path, label, text, message):
-    from tests.solvers.test_tsai import data
+def test_the_catalogues_valid_run_calibrates(tmp_path, plane_cell):
+    # twin of tests/hostile/cases_tsai.py: its valid inputs (a CMM-measured plate, z ~ 0, and
+    # its sensor file) calibrate, so each row fails for the one thing it breaks
+    from metro.demo import write_cell_files
+    from tests.hostile.cases_tsai import SENSOR
 
-    truth, world, image = data(True)
-    img, ref = write_points(tmp_path, world, image)
+    files = write_cell_files(plane_cell, tmp_path)
     sensor = tmp_path / "sensor.toml"
-    (sensor.write_bytes if isinstance(text, bytes) else sensor.write_text)(text)
-    out = tmp_path / "t.json"
-    r = runner.invoke(app, args(img, ref, sensor, out))
-    assert r.exit_code == 1, r.output
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and str(sensor) in lines[0]
-    assert message in lines[0]
-    assert not out.exists()
+    sensor.write_text(SENSOR)
+    r = runner.invoke(app, args(files["image_points"], files["reference"], sensor,
+                                tmp_path / "t.json"))
+    assert r.exit_code == 0, r.output
+    assert load_model(tmp_path / "t.json").coplanar
 
 
-def _synthetic(kind):
-    from tests.solvers.test_tsai import data, grid, truth_model
-
-    if kind == "volume as plane":
-        truth, world, image = data(False)
-        return world, image
-    if kind == "parallel target":
-        world = grid()
-        return world, truth_model(angles=(0.0, 0.0, 0.3)).apply(world)
-    if kind == "origin on the axis":
-        world = grid() - [60.0, 60.0, 0.0]
-        return world, truth_model(T=(0.0, 0.0, 520.0)).apply(world)
-    if kind == "too few":
-        truth, world, image = data(True)
-        return world[[0, 8, 40, 72]], image[[0, 8, 40, 72]]
-    if kind == "mirrored volume":
-        truth, world, image = data(False)
-        return world, image * [-1, 1] + [640, 0]
-    raise AssertionError(kind)
-
-
-HOSTILE_POINTS = [
-    ("volume as plane", ["--optimise", "basic"], None),
-    ("parallel target", [], "parallel to the image plane"),
-    ("origin on the axis", [], "Ty ~ 0"),
-    ("too few", [], "needs at least 5 points, got 4"),
-    ("mirrored volume", [], "handedness"),
-]
-
-
-@pytest.mark.parametrize("kind,extra,message", HOSTILE_POINTS, ids=[h[0] for h in HOSTILE_POINTS])
-def test_hostile_point_sets(tmp_path, kind, extra, message):
-    world, image = _synthetic(kind)
-    img, ref = write_points(tmp_path, world, image)
-    sensor = tmp_path / "sensor.toml"
-    # the synthetic camera's constants, the centre at the truth (so Ty ~ 0 is exact)
-    sensor.write_text("Ncx = 640\nNfx = 640\ndx = 0.01\ndy = 0.01\nCx = 323.5\nCy = 236.25\n")
-    out = tmp_path / "t.json"
-    r = runner.invoke(app, args(img, ref, sensor, out, *extra))
-    if message is None:  # a volume is calibrated as non-coplanar (auto): not hostile
-        assert r.exit_code == 0, r.output
-        return
-    assert r.exit_code == 1, r.output
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and str(img) in lines[0]
-    assert message in lines[0]
-    assert not out.exists()
-
-
-@pytest.mark.parametrize("option,value", [("--optimise", "everything"), ("--objective", "mm")])
-def test_usage_errors(tmp_path, option, value):
-    out = tmp_path / "t.json"
-    r = runner.invoke(app, ["calibrate", "tsai", "--image-points", "a.csv", "--reference",
-                            "b.csv", "--sensor", "s.toml", "-o", str(out), option, value])
-    assert r.exit_code == 2 and not out.exists()
-
-
-def test_existing_output_needs_force(tmp_path):
-    from tests.solvers.test_tsai import data
-
-    truth, world, image = data(True)
-    img, ref = write_points(tmp_path, world, image)
-    sensor = tmp_path / "sensor.toml"
-    sensor.write_text("Ncx = 640\nNfx = 640\ndx = 0.01\ndy = 0.01\nCx = 320\nCy = 240\n")
-    out = tmp_path / "t.json"
-    out.write_text("keep me")
-    r = runner.invoke(app, args(img, ref, sensor, out))
-    assert r.exit_code == 1 and "--force" in r.stderr and out.read_text() == "keep me"
-
-
-def test_cell_file_compares_tsai_but_does_not_certify_it(tmp_path):
+def test_the_demo_cell_file_compares_tsai(tmp_path):
+    # (certify = "tsai" is refused: tests/hostile/cases_tsai.py, row certify-tsai)
     from metro.demo import write_demo_cell
-    from metro.errors import InputError
     from metro.io.cell_file import load_cell
 
     path = write_demo_cell(tmp_path, stereo=False)
-    assert '"tsai"' in path.read_text() and "tsai" in load_cell(path).plane.compare
-    path.write_text(path.read_text().replace('certify = "auto"', 'certify = "tsai"'))
-    with pytest.raises(InputError, match="compare lists only"):
-        load_cell(path)
+    assert "tsai" in load_cell(path).plane.compare
