@@ -18,6 +18,7 @@ import numpy as np
 
 import metro
 from metro.calibration import calibrate_plane, check_rows, verify_plane
+from metro.certificate import certificate_section
 from metro.io.cell_file import CellConfig
 from metro.io.model_json import save_model
 from metro.io.output import sha256_file, to_json_text, write_text_atomic
@@ -368,6 +369,9 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         if stereo["lengths"] is not None and stereo["lengths"].get("verdict"):
             verdicts.append(stereo["lengths"]["verdict"])
     verdict = overall_verdict(verdicts)
+    decision = {"rule": config.decision_rule,
+                "statement": (plane or stereo)["verification"]["decision_rule"],
+                "tolerance_mm": config.tolerance_mm}
     results = {
         "schema": "metro.certification", "version": 1, "report_id": report_id,
         "created_utc": provenance["created_utc"], "metro_version": metro.__version__,
@@ -375,9 +379,8 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         "cell": {"id": config.cell_id, "description": config.description, "metadata": metadata,
                  "folder": cell_folder_label or str(folder)},
         "inputs": inputs,
-        "decision": {"rule": config.decision_rule,
-                     "statement": (plane or stereo)["verification"]["decision_rule"],
-                     "tolerance_mm": config.tolerance_mm},
+        "decision": decision,
+        "certificate": certificate_section(config, created, metadata, plane, stereo, decision),
         "verdict": verdict, "temperature": temperature,
         "plane": plane, "stereo": stereo, "drift": None, "export": export,
     }

@@ -7,6 +7,7 @@ with control/check roles, and a cell file — then certifies that cell with the 
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -98,6 +99,7 @@ def write_demo_cell(folder: Path, seed: int = DEMO_SEED, stereo: bool = True) ->
         cams = "".join(
             f'\n[[stereo.cameras]]\nname = "{c.name}"\nimage_points = "stereo/{c.name}.csv"\n'
             f'image = "stereo/{c.name}.png"\nimage_size = [{c.image_size[0]}, {c.image_size[1]}]\n'
+            f'serial = "SIM-CAM-{c.name}"\n'
             for c in scell.cameras)
         stereo_text = f'''
 [stereo]
@@ -115,6 +117,27 @@ mpe = {{ A_mm = {STEREO_MPE[0]}, K = {STEREO_MPE[1]:g} }}
 id = "SIM-CELL"
 description = "Simulated cell: 2-D like the dissertation's, {spec.image_size[0]}x{spec.image_size[1]} camera {spec.height_mm:g} mm above a {spec.plane_size_mm[0]:g} x {spec.plane_size_mm[1]:g} mm plate, k1 = {spec.distortion[0]}"
 operator = "metro demo"
+robot = "simulated 6-axis arm"
+robot_serial = "SIM-ARM-0001"
+
+[laboratory]
+name = "metro demo laboratory (simulated)"
+address = "none: the cell is simulated"
+
+[customer]
+name = "metro user (demo)"
+
+[certificate]
+calibration_date = {datetime.now(UTC).date().isoformat()}
+revision = 0
+approver = "metro demo"
+approver_role = "simulated approver"
+procedure = "metro certify on the simulated cell"
+recalibration_interval_months = 12
+
+[environment]
+ambient_temperature_C = 20.0
+relative_humidity_percent = 45
 
 [artefact]
 serial = "SIM-PLATE-350x225"
@@ -139,6 +162,8 @@ file = "reference.csv"
 
 [plane]
 image_points = "image_points.csv"
+camera_serial = "SIM-CAM-2D"
+lens_serial = "SIM-LENS-2D"
 compare = [{models}]
 certify = "auto"
 # the camera, calibrated (Zhang) from rendered views of a board: the `camera` model competes

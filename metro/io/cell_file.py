@@ -1,11 +1,14 @@
 """The cell file (TOML): everything ``metro certify`` needs to certify one cell.
 
-Paths in the file are relative to the file's folder. Every rejection names the file and the
-table/key (TOML syntax errors also the line). See the README for a full example.
+Paths in the file are relative to the file's folder. Every rejection names the file, the line
+(where the key or table is found in the text) and the table/key. See the README for a full
+example and ``docs/certificate.md`` for the keys that fill the certificate.
 """
 
 from __future__ import annotations
 
+import calendar
+import datetime as dt
 import math
 import re
 import tomllib
@@ -25,15 +28,37 @@ RESERVED_NAMES = ("plane", "stereo", "results")
 
 # The keys each table may hold: a typo (tolerence_mm) must not be ignored silently.
 KNOWN_KEYS = {
-    "cell": {"id", "description", "operator", "location", "robot", "customer"},
+    "cell": {"id", "description", "operator", "location", "robot", "robot_serial", "customer"},
+    "artefact": {"serial", "certificate", "material", "description", "alpha_per_K",
+                 "temperature_C"},
+    "cmm": {"model", "serial", "mpe", "temperature_C", "certificate", "traceability"},
     "reference": {"file"},
-    "plane": {"image_points", "compare", "certify", "tolerance_mm", "camera"},
+    "plane": {"image_points", "compare", "certify", "tolerance_mm", "camera", "camera_serial",
+              "lens_serial"},
     "plane.camera": {"board", "images", "lens"},
     "stereo": {"cameras", "reference", "refine", "method", "tolerance_mm", "mpe", "alignment"},
-    "stereo.cameras": {"name", "image_points", "image_size", "image"},
+    "stereo.cameras": {"name", "image_points", "image_size", "image", "serial", "lens_serial"},
     "verification": {"tolerance_mm", "decision_rule"},
     "uncertainty": {"trials", "trials_3d", "seed", "pixel_sigma_px", "correct_temperature"},
+    # the certificate (ISO/IEC 17025 7.8): docs/certificate.md
+    "laboratory": {"name", "address", "accreditation"},
+    "customer": {"name", "address", "order"},
+    "certificate": {"calibration_date", "revision", "approver", "approver_role", "procedure",
+                    "recalibration_interval_months"},
+    "environment": {"ambient_temperature_C", "relative_humidity_percent", "pressure_hPa",
+                    "illuminance_lux", "notes"},
 }
+# Text keys of the certificate tables (the two numbers and the date are checked on their own).
+CERTIFICATE_TEXT_KEYS = {
+    "laboratory": ("name", "address", "accreditation"),
+    "customer": ("name", "address", "order"),
+    "certificate": ("approver", "approver_role", "procedure"),
+    "environment": ("notes",),
+}
+ENVIRONMENT_NUMBERS = {"ambient_temperature_C": (-50.0, 100.0),
+                       "relative_humidity_percent": (0.0, 100.0),
+                       "pressure_hPa": (300.0, 1200.0), "illuminance_lux": (0.0, 1e6)}
+MAX_RECALIBRATION_MONTHS = 120
 
 
 @dataclass(frozen=True)
@@ -42,6 +67,8 @@ class CameraEntry:
     image_points: Path
     image_size: tuple[int, int] | None = None
     image: Path | None = None  # a picture of what the camera saw, for the recording
+    serial: str | None = None  # camera body serial number, for the certificate
+    lens_serial: str | None = None
 
 
 @dataclass(frozen=True)
@@ -60,6 +87,8 @@ class PlaneSection:
     certify: str = "auto"
     tolerance_mm: float | None = None
     camera: CameraSection | None = None
+    camera_serial: str | None = None  # the plane camera's body and lens, for the certificate
+    lens_serial: str | None = None
 
 
 @dataclass(frozen=True)
@@ -94,6 +123,7 @@ class CellConfig:
     artefact_temperature_C: float | None = None
     reference_temperature_C: float = 20.0
     correct_temperature: bool = False
+    certificate: CertificateFields | None = None
     raw: dict = field(default_factory=dict)
 
     def input_files(self) -> list[tuple[Path, str]]:
@@ -112,12 +142,89 @@ class CellConfig:
         return files
 
 
+@dataclass(frozen=True)
+class CertificateFields:
+    """What the cell file says for the certificate (ISO/IEC 17025 7.8); ``docs/certificate.md``.
+
+    Text values are as written (the report escapes them); absent ones are None.
+    """
+
+    laboratory: dict[str, str]
+    customer: dict[str, str]
+    approver: str | None = None
+    approver_role: str | None = None
+    procedure: str | None = None
+    revision: int = 0
+    calibration_date: dt.date | None = None
+    recalibration_interval_months: int | None = None
+    environment: dict[str, Any] = field(default_factory=dict)
+    robot_serial: str | None = None
+
+    def recalibration_due(self) -> dt.date | None:
+        """The calibration date plus the interval (the day clipped to the month's last)."""
+        if self.calibration_date is None or self.recalibration_interval_months is None:
+            return None
+        return add_months(self.calibration_date, self.recalibration_interval_months)
+
+
+def add_months(day: dt.date, months: int) -> dt.date:
+    """``day`` ``months`` calendar months later; 31 Jan + 1 month is 28 (29) Feb.
+
+    Examples
+    --------
+    >>> add_months(dt.date(2026, 1, 31), 1), add_months(dt.date(2026, 12, 14), 12)
+    (datetime.date(2026, 2, 28), datetime.date(2027, 12, 14))
+    """
+    index = day.month - 1 + months
+    year, month = day.year + index // 12, index % 12 + 1
+    last = calendar.monthrange(year, month)[1]
+    return day.replace(year=year, month=month, day=min(day.day, last))
+
+
+_HEADER = re.compile(r"\s*(\[\[?)\s*([A-Za-z0-9_.\-\" ]+?)\s*\]\]?\s*(#.*)?$")
+
+
+def _line_of(text: str, where: str) -> int | None:
+    """The 1-based line of ``[table] key`` (or ``[table]``) in the TOML ``text``, if found.
+
+    ``where`` is how :class:`_Reader` names a place: ``[stereo.cameras[1]] image``; an array
+    of tables is counted by its headers, and a table written inline (``camera = {...}``) is
+    found at its key in the parent table.
+    """
+    m = re.fullmatch(r"\[([^\]\[]+(?:\[\d+\])?)\](?:\s+(\S+))?", where.split(" / ")[0].strip())
+    if not m:
+        return None
+    table, key = m.group(1), m.group(2)
+    lines = text.splitlines()
+    current, counts, table_line, key_line = "", {}, None, None
+    key_re = re.compile(rf"\s*\"?{re.escape(key)}\"?\s*=") if key else None
+    for number, line in enumerate(lines, start=1):
+        h = _HEADER.match(line)
+        if h:
+            name = h.group(2).replace('"', "").replace(" ", "")
+            if h.group(1) == "[[":
+                counts[name] = counts.get(name, -1) + 1
+                name = f"{name}[{counts[name]}]"
+            current = name
+            if current == table and table_line is None:
+                table_line = number
+            continue
+        if current == table and key_re is not None and key_re.match(line) and key_line is None:
+            key_line = number
+    if key_line or table_line:
+        return key_line or table_line
+    if "." in table:  # an inline table: its key in the parent
+        parent, _, child = table.rpartition(".")
+        return _line_of(text, f"[{parent}] {child}")
+    return None
+
+
 class _Reader:
-    def __init__(self, path: Path, data: dict):
-        self.path, self.data, self.folder = path, data, path.parent
+    def __init__(self, path: Path, data: dict, text: str = ""):
+        self.path, self.data, self.folder, self.text = path, data, path.parent, text
 
     def fail(self, where: str, message: str):
-        raise InputError(f"{where}: {message}", path=self.path)
+        raise InputError(f"{where}: {message}", path=self.path, line=_line_of(self.text, where))
 
     def table(self, name: str, required: bool = False) -> dict | None:
         value = self.data.get(name)
@@ -159,6 +266,30 @@ class _Reader:
             self.fail(f"[{tname}] {key}", f"expected {names}, got {value!r}")
         return value
 
+    def text_value(self, table: dict | None, tname: str, key: str) -> str | None:
+        """A non-empty string (serials, names, addresses), or None when absent."""
+        value = self.get(table, tname, key, str)
+        if value is not None and not value.strip():
+            self.fail(f"[{tname}] {key}", "must not be empty (leave the key out instead)")
+        return value
+
+    def date(self, table: dict | None, tname: str, key: str) -> dt.date | None:
+        """A calendar date: a TOML date (2026-12-14) or the same as a string; not in the future."""
+        if table is None or key not in table:
+            return None
+        value = table[key]
+        if isinstance(value, dt.datetime) or not isinstance(value, dt.date | str):
+            self.fail(f"[{tname}] {key}", f"expected a date YYYY-MM-DD, got {value!r}")
+        if isinstance(value, str):
+            try:
+                value = dt.date.fromisoformat(value.strip())
+            except ValueError:
+                self.fail(f"[{tname}] {key}", f"expected a date YYYY-MM-DD, got {value!r}")
+        if value > dt.datetime.now(dt.UTC).date():
+            self.fail(f"[{tname}] {key}", f"{value.isoformat()} is in the future: the date of "
+                      "calibration is when the cell was measured, on or before the date of issue")
+        return value
+
     def file(self, table: dict | None, tname: str, key: str, required=True) -> Path | None:
         value = self.get(table, tname, key, str, required=required)
         if value is None:
@@ -179,9 +310,9 @@ def load_cell(path: str | Path) -> CellConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML: {exc}", path=path) from None
-    r = _Reader(path, data)
+    r = _Reader(path, data, text)
     known = {"cell", "artefact", "cmm", "reference", "plane", "stereo", "verification", "uncertainty",
-             "metadata"}
+             "metadata", "laboratory", "customer", "certificate", "environment"}
     unknown = sorted(set(data) - known)
     if unknown:
         r.fail(f"[{unknown[0]}]", f"unknown table (expected one of: {', '.join(sorted(known))})")
@@ -189,7 +320,7 @@ def load_cell(path: str | Path) -> CellConfig:
     cell_id = r.get(cell, "cell", "id", str, required=True)
     artefact, cmm = r.table("artefact"), r.table("cmm")
     metadata: dict[str, Any] = {}
-    for key in ("operator", "location", "robot", "customer"):
+    for key in ("operator", "location", "robot", "robot_serial", "customer"):
         if cell and key in cell:
             metadata[key] = str(cell[key])
     for key, value in (artefact or {}).items():
@@ -246,6 +377,8 @@ def load_cell(path: str | Path) -> CellConfig:
             image_points=r.file(pt, "plane", "image_points"),
             compare=tuple(compare), certify=certify_spec,
             tolerance_mm=r.number(pt, "plane", "tolerance_mm", positive=True), camera=camera,
+            camera_serial=r.text_value(pt, "plane", "camera_serial"),
+            lens_serial=r.text_value(pt, "plane", "lens_serial"),
         )
 
     stereo = None
@@ -272,7 +405,9 @@ def load_cell(path: str | Path) -> CellConfig:
                 r.fail(f"[{where}] image", f"{image.name} is not an image "
                        f"(expected {', '.join(IMAGE_SUFFIXES)})")
             entries.append(CameraEntry(name=name, image_points=r.file(cam, where, "image_points"),
-                                       image_size=tuple(size) if size else None, image=image))
+                                       image_size=tuple(size) if size else None, image=image,
+                                       serial=r.text_value(cam, where, "serial"),
+                                       lens_serial=r.text_value(cam, where, "lens_serial")))
         names = [e.name for e in entries]
         if len(set(names)) != len(names):
             r.fail("[stereo] cameras", f"camera names must differ, got {names}")
@@ -326,5 +461,44 @@ def load_cell(path: str | Path) -> CellConfig:
         pixel_sigma_px=r.number(unc, "uncertainty", "pixel_sigma_px", positive=True),
         alpha_per_K=alpha, artefact_temperature_C=t_art,
         reference_temperature_C=r.number(cmm, "cmm", "temperature_C", 20.0),
-        correct_temperature=correct, raw=data,
+        correct_temperature=correct, certificate=_certificate_fields(r, cell), raw=data,
     )
+
+
+def _certificate_fields(r: _Reader, cell: dict) -> CertificateFields:
+    """The [laboratory], [customer], [certificate] and [environment] tables, validated."""
+    tables = {name: r.table(name) or {} for name in CERTIFICATE_TEXT_KEYS}
+    text = {name: {k: r.text_value(t, name, k) for k in CERTIFICATE_TEXT_KEYS[name] if k in t}
+            for name, t in tables.items()}
+    customer = text["customer"]
+    if "customer" in cell:
+        if "name" in customer:
+            r.fail("[cell] customer", "the customer is also named in [customer] name: keep one")
+        customer["name"] = r.text_value(cell, "cell", "customer")
+    cert = tables["certificate"]
+    revision = r.get(cert, "certificate", "revision", int, 0)
+    if revision < 0:
+        r.fail("[certificate] revision", f"must be 0 or more, got {revision}")
+    interval = r.get(cert, "certificate", "recalibration_interval_months", int)
+    if interval is not None and not 1 <= interval <= MAX_RECALIBRATION_MONTHS:
+        r.fail("[certificate] recalibration_interval_months",
+               f"must be 1 .. {MAX_RECALIBRATION_MONTHS} months, got {interval}")
+    day = r.date(cert, "certificate", "calibration_date")
+    if interval is not None and day is None:
+        r.fail("[certificate] recalibration_interval_months",
+               "needs [certificate] calibration_date to count the interval from")
+    environment: dict[str, Any] = {}
+    for key, (lo, hi) in ENVIRONMENT_NUMBERS.items():
+        value = r.number(tables["environment"], "environment", key)
+        if value is not None and not lo <= value <= hi:
+            r.fail(f"[environment] {key}", f"must be {lo:g} .. {hi:g}, got {value:g}")
+        if value is not None:
+            environment[key] = value
+    environment.update(text["environment"])
+    return CertificateFields(
+        laboratory=text["laboratory"], customer=customer,
+        approver=text["certificate"].get("approver"),
+        approver_role=text["certificate"].get("approver_role"),
+        procedure=text["certificate"].get("procedure"), revision=revision,
+        calibration_date=day, recalibration_interval_months=interval, environment=environment,
+        robot_serial=r.text_value(cell, "cell", "robot_serial"))

@@ -21,6 +21,7 @@ from markupsafe import Markup
 
 from metro.errors import SchemaError
 from metro.report import plots
+from metro.report.labels import label, label_value
 
 SCHEMA = "metro.certification"
 VERSION = 1
@@ -363,12 +364,29 @@ STEREO = _Obj(
             optional={"check_rms_px": _Map(_Opt(NUM)), "check_rms_mm": _Opt(NUM),
                       "max_radial_mm": _Opt(NUM), "length_max_abs_mm": _Opt(NUM)}))),
     })
+TEXT = _Opt(STR)
+CERTIFICATE = _Obj(optional={
+    "laboratory": _Opt(_Map(TEXT)), "customer": _Opt(_Map(TEXT)),
+    "items": _Opt(_List(_Obj(required={"item": STR, "identification": TEXT}))),
+    "calibration_date": TEXT, "issue_date": TEXT, "recalibration_due": TEXT,
+    "revision": _Opt(INT), "procedure": TEXT, "method": _Opt(_List(STR)),
+    "approver": _Opt(_Obj(optional={"name": TEXT, "role": TEXT})),
+    "environment": _Opt(_Map(ANY)), "statements": _Opt(_List(STR)),
+    "results": _Opt(_List(_Obj(required={"title": STR},
+                               optional={"max_mm": _Opt(NUM), "U_max_mm": _Opt(NUM),
+                                         "tolerance_mm": _Opt(NUM), "k": _Opt(NUM),
+                                         "coverage_probability": _Opt(NUM)}))),
+    "traceability": _Opt(_Obj(optional={"statement": TEXT})),
+    "decision_rule": _Opt(_Obj(optional={"rule": TEXT, "statement": TEXT})),
+    "missing": _Opt(_List(STR)),
+})
 RESULTS = _Obj(optional={
     "command_line": _Opt(_List(ANY)),
     "cell": _Opt(_Obj(optional={"metadata": _Opt(_Map(ANY))})),
     "inputs": _Opt(_List(_Map(ANY))),
     "decision": _Opt(_Obj(optional={"rule": _Opt(STR), "tolerance_mm": _Opt(NUM)})),
     "verdict": _Opt(STR),
+    "certificate": _Opt(CERTIFICATE),
     "temperature": _Opt(_Obj(optional={"artefact_C": _Opt(NUM), "alpha_per_K": _Opt(NUM),
                                        "reference_C": _Opt(NUM)})),
     "plane": _Opt(PLANE),
@@ -494,6 +512,7 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
         "decision": decision,
         "verdict_class": VERDICT_CLASS.get(results.get("verdict"), "cond"),
         "temperature": _temperature(results),
+        "certificate": results.get("certificate"),
         "plane": None, "stereo": None, "drift": None,
     }
     plane = results.get("plane")
@@ -553,6 +572,8 @@ def _environment():
     env.filters["css_string"] = css_string
     env.filters["mm"] = _mm
     env.filters["signed"] = _signed
+    env.filters["label"] = label
+    env.filters["label_value"] = label_value
     return env
 
 
