@@ -68,6 +68,13 @@ def tsai(
             "the image)."
         ),
     )] = None,
+    world_camera_out: Annotated[Path | None, typer.Option(
+        "--world-camera-out",
+        help=(
+            "Also write the camera posed in the world frame (metro.dlt_camera, method tsai), "
+            "for triangulate and 3-D verify."
+        ),
+    )] = None,
     allow_unmatched: Annotated[bool, typer.Option(
         "--allow-unmatched",
         help="Fit on the matched ids when some image ids are not in the reference.",
@@ -91,12 +98,13 @@ def tsai(
     if objective not in OBJECTIVES:
         raise typer.BadParameter(f"expected one of {', '.join(OBJECTIVES)}, got {objective!r}",
                                  param_hint="--objective")
-    if camera_out is not None and camera_out.resolve() == output.resolve():
-        raise typer.BadParameter("--camera-out must differ from --output",
+    outputs = [p.resolve() for p in (output, camera_out, world_camera_out) if p is not None]
+    if len(set(outputs)) != len(outputs):
+        raise typer.BadParameter("--output, --camera-out and --world-camera-out must differ",
                                  param_hint="--camera-out")
-    check_writable(output, force)
-    if camera_out is not None:
-        check_writable(camera_out, force)
+    for path in (output, camera_out, world_camera_out):
+        if path is not None:
+            check_writable(path, force)
     constants = read_sensor(sensor)
     image_set, ref = read_image_points(image_points), read_reference(reference)
     result = calibrate_tsai(image_set, ref, constants, optimise=optimise, objective=objective,
@@ -104,15 +112,18 @@ def tsai(
     model = result.model
     for text in result.notes:
         note(text)
-    camera = approximation = None
+    camera = world_camera = approximation = None
     if camera_out is not None:
         camera, approximation = model.to_camera(result.control_px, result.control_mm)
+    if world_camera_out is not None:
+        world_camera, approximation = model.to_world_camera(result.control_px, result.control_mm)
     prov = provenance([image_points, reference, sensor])
     prov["calibration"] = result.summary()
     save_model(output, model, prov, force=force)
-    if camera is not None:
-        save_model(camera_out, camera, {**prov, "converted_from": str(output),
-                                        "approximation_px": approximation}, force=force)
+    for path, converted in ((camera_out, camera), (world_camera_out, world_camera)):
+        if converted is not None:
+            save_model(path, converted, {**prov, "converted_from": str(output),
+                                         "approximation_px": approximation}, force=force)
     summary = model.describe()["summary"]
     info = model.fit_info
     kind = "coplanar" if model.coplanar else "non-coplanar"
@@ -132,8 +143,9 @@ def tsai(
                     ["error", "unit", "mean", "stddev", "max", "sse"],
                     _statistics_rows(result.check_statistics))
     typer.echo(f"-> {output}")
-    if camera is not None:
-        typer.echo(f"camera model (OpenCV distortion fitted to kappa1 over the "
-                   f"{camera.image_size[0]}x{camera.image_size[1]} image: max "
-                   f"{approximation['max_px']:.4f} px, RMS {approximation['rms_px']:.4f} px) "
-                   f"-> {camera_out}")
+    if approximation is not None:
+        w, h = model.image_size
+        written = " and ".join(str(p) for p in (camera_out, world_camera_out) if p is not None)
+        typer.echo(f"camera model (OpenCV distortion fitted to kappa1 over the {w}x{h} image: "
+                   f"max {approximation['max_px']:.4f} px, RMS {approximation['rms_px']:.4f} px) "
+                   f"-> {written}")

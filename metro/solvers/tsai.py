@@ -396,23 +396,16 @@ class TsaiModel(Model):
         out["normalized_calibration_error"] = {"mean": n["mean"], "stddev": n["stddev"]}
         return out
 
-    def to_camera(self, image_px, world_mm, grid: int = 41):
-        """metro's :class:`~metro.solvers.camera.CameraModel` approximating this model.
+    def opencv_intrinsics(self, grid: int = 41) -> tuple[np.ndarray, np.ndarray, dict]:
+        """K, OpenCV distortion (k1 k2 p1 p2 k3) and the approximation error over the image.
 
         K is exact (``fx = f sx / dpx``, ``fy = f / dpy``, principal point Cx, Cy). Tsai's
         distortion maps distorted to undistorted; OpenCV's goes the other way, so its radial
         k1, k2, k3 are fitted (linear least squares, weighted to pixels) to Tsai's exact inverse
-        over a ``grid`` x ``grid`` lattice of the whole image. The pose is one view, ``"tsai"``;
-        ``rms_reprojection_px`` is the camera's own, at the calibration points ``image_px`` (n, 2)
-        px / ``world_mm`` (n, 3) mm. ``intrinsics_std`` is 0: OpenCV estimated nothing here.
-
-        Returns
-        -------
-        (CameraModel, dict)
-            The camera and the approximation error over the image: RMS and max distance (px)
-            between Tsai's projection and the camera's, at the lattice points.
+        over a ``grid`` x ``grid`` lattice of the whole image; p1 = p2 = 0. The error dict holds
+        the RMS and max distance (px) between where Tsai's model and OpenCV's put each lattice
+        point.
         """
-        from metro.solvers.camera import CameraModel
         from metro.solvers.lens import distort
 
         fx, fy = self.f_mm * self.sx / self.dpx, self.f_mm / self.dpy
@@ -432,30 +425,72 @@ class TsaiModel(Model):
                                  (distorted[:, 1] - ideal[:, 1]) * fy])
         k = np.zeros(3) if self.kappa1 == 0 else np.linalg.lstsq(design, target, rcond=None)[0]
         dist = np.array([k[0], k[1], 0.0, 0.0, k[2]])
-        approx = distort(ideal, dist) * [fx, fy] + [self.Cx, self.Cy]
-        err = np.linalg.norm(approx - lattice_px, axis=1)
-        pose = np.eye(4)
-        pose[:3, :3], pose[:3, 3] = self.R, self.T
-        image_px = as_points(image_px, 2, "image_px", "px")
-        kwargs = dict(lens="opencv5", camera_matrix=K, distortion=dist, image_size=self.image_size,
-                      view_names=("tsai",), T_camera_board=pose[None], intrinsics_std=np.zeros(9))
-        proto = CameraModel(rms_reprojection_px=0.0, per_view_rms_px=np.zeros(1), **kwargs)
-        reproj = np.linalg.norm(proto.project(self.camera_mm(world_mm)) - image_px, axis=1)
-        rms = float(np.sqrt(np.mean(reproj**2)))
-        info = FitInfo.from_residuals(reproj, "px", n_params=self.n_params, rank=self.n_params,
-                                      condition_number=float("nan") if self.fit_info is None
-                                      else self.fit_info.condition_number,
-                                      extra={"converted_from": "tsai",
-                                             "approximation_px": None})
-        approximation_holder = info.extra
+        err = np.linalg.norm(distort(ideal, dist) * [fx, fy] + [self.Cx, self.Cy] - lattice_px,
+                             axis=1)
         approximation = {"rms_px": float(np.sqrt(np.mean(err**2))), "max_px": float(err.max()),
                          "grid": [grid, grid], "over": f"the whole {w}x{h} image",
                          "distortion": "OpenCV k1 k2 p1 p2 k3 (p1 = p2 = 0) fitted to "
                                        "Tsai's kappa1"}
-        approximation_holder["approximation_px"] = approximation
+        return K, dist, approximation
+
+    def _converted_info(self, projected_px, image_px, approximation: dict) -> FitInfo:
+        reproj = np.linalg.norm(projected_px - as_points(image_px, 2, "image_px", "px"), axis=1)
+        return FitInfo.from_residuals(
+            reproj, "px", n_params=self.n_params, rank=self.n_params,
+            condition_number=float("nan") if self.fit_info is None
+            else self.fit_info.condition_number,
+            extra={"converted_from": "tsai", "approximation_px": approximation})
+
+    def to_camera(self, image_px, world_mm, grid: int = 41):
+        """metro's :class:`~metro.solvers.camera.CameraModel` approximating this model.
+
+        Intrinsics from :meth:`opencv_intrinsics`; the pose is one view, ``"tsai"``;
+        ``rms_reprojection_px`` is the camera's own, at the calibration points ``image_px`` (n, 2)
+        px / ``world_mm`` (n, 3) mm. ``intrinsics_std`` is 0: OpenCV estimated nothing here.
+        For ``calibrate plane --model camera``.
+
+        Returns
+        -------
+        (CameraModel, dict)
+            The camera and the approximation error over the image (px).
+        """
+        from metro.solvers.camera import CameraModel
+
+        K, dist, approximation = self.opencv_intrinsics(grid)
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = self.R, self.T
+        kwargs = dict(lens="opencv5", camera_matrix=K, distortion=dist, image_size=self.image_size,
+                      view_names=("tsai",), T_camera_board=pose[None], intrinsics_std=np.zeros(9))
+        proto = CameraModel(rms_reprojection_px=0.0, per_view_rms_px=np.zeros(1), **kwargs)
+        info = self._converted_info(proto.project(self.camera_mm(world_mm)), image_px,
+                                    approximation)
+        rms = info.residual_rms
         camera = CameraModel(rms_reprojection_px=rms, per_view_rms_px=np.array([rms]),
                              fit_info=info, **kwargs)
         return camera, approximation
+
+    def to_world_camera(self, image_px, world_mm, grid: int = 41):
+        """The same camera posed in the world frame: a ``metro.dlt_camera`` (method ``tsai``).
+
+        For ``metro triangulate`` and 3-D ``metro verify`` with other cameras calibrated in the
+        same world frame. Intrinsics from :meth:`opencv_intrinsics`.
+
+        Returns
+        -------
+        (DLTCamera, dict)
+            The camera and the approximation error over the image (px).
+        """
+        from metro.solvers.dlt import DLTCamera
+
+        K, dist, approximation = self.opencv_intrinsics(grid)
+        T_world_camera = np.eye(4)
+        T_world_camera[:3, :3], T_world_camera[:3, 3] = self.R.T, -self.R.T @ self.T
+        kwargs = dict(camera_matrix=K, distortion=dist, T_world_camera=T_world_camera,
+                      image_size=np.array(self.image_size, dtype=np.float64), method="tsai")
+        proto = DLTCamera(**kwargs)
+        info = self._converted_info(proto.project(as_points(world_mm, 3, "world_mm", "mm")),
+                                    image_px, approximation)
+        return DLTCamera(**kwargs, fit_info=info), approximation
 
     def describe(self) -> dict:
         rx, ry, rz = np.degrees(self.rpy_rad)

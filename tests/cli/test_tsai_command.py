@@ -155,3 +155,35 @@ def test_the_demo_cell_file_compares_tsai(tmp_path):
 
     path = write_demo_cell(tmp_path, stereo=False)
     assert "tsai" in load_cell(path).plane.compare
+
+
+def test_two_tsai_cameras_triangulate(tmp_path):
+    # two synthetic cameras, each calibrated by Tsai's method on the same non-coplanar target,
+    # exported as world cameras and triangulated by metro triangulate: the conversion chain
+    from tests.solvers.test_tsai import data
+
+    sensor = tmp_path / "sensor.toml"
+    sensor.write_text("Ncx = 640\nNfx = 640\ndx = 0.01\ndy = 0.01\nCx = 320\nCy = 240\n"
+                      "image_size = [640, 480]\n")
+    cams, world = [], None
+    for name, T in (("left", (-60.0, -45.0, 520.0)), ("right", (-20.0, -45.0, 540.0))):
+        folder = tmp_path / name
+        folder.mkdir()
+        truth, world, image = data(False, T=T)
+        img, ref = write_points(folder, world, image)
+        cam = folder / "camera.json"
+        r = runner.invoke(app, args(img, ref, sensor, folder / "tsai.json", "--optimise", "full",
+                                    "--world-camera-out", str(cam)))
+        assert r.exit_code == 0, r.output
+        cams.append((cam, img))
+    out = tmp_path / "xyz.csv"
+    r = runner.invoke(app, ["triangulate", "--camera", str(cams[0][0]), "--image-points",
+                            str(cams[0][1]), "--camera", str(cams[1][0]), "--image-points",
+                            str(cams[1][1]), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    rows = [line.split(",") for line in out.read_text().splitlines()
+            if line and not line.startswith(("#", "id,"))]
+    by_id = {r[0]: [float(v) for v in r[1:4]] for r in rows}
+    got = np.array([by_id[f"p{k:03d}"] for k in range(len(world))])
+    # noise-free views: what is left is the OpenCV approximation of kappa1 (< 0.01 px)
+    assert np.abs(got - world).max() < 0.01
