@@ -143,6 +143,7 @@ class CameraVerification:
     alignment: str
     notes: tuple[str, ...] = ()
     surface_mm: np.ndarray | None = None  # signed point-to-CAD distances of the verified points
+    frame_alignment: dict | None = None  # alignment="control": the transform and its residuals
 
     def surface_summary(self) -> dict | None:
         if self.surface_mm is None:
@@ -161,6 +162,7 @@ class CameraVerification:
         return {
             **self.verification.to_dict(),
             "alignment": self.alignment,
+            "frame_alignment": self.frame_alignment,
             "length_errors": None if self.lengths is None else self.lengths.to_dict(),
             "triangulation": {
                 "method": self.triangulation.method,
@@ -186,7 +188,7 @@ def verify_cameras(
     reference: PointSet,
     tolerance_mm: float | None = None,
     mpe: tuple[float, float] | None = None,
-    alignment: str = "none",
+    alignment: str = "auto",
     method: str = "linear",
     sigma_px: float | None = None,
     allow_unmatched: bool = False,
@@ -195,6 +197,7 @@ def verify_cameras(
     cad: tuple[np.ndarray, np.ndarray] | None = None,
     rule: str = "simple",
     covariance_by_id: dict[str, np.ndarray] | None = None,
+    covariance_source: str = "Monte Carlo over calibration and triangulation",
 ) -> CameraVerification:
     """Triangulate check points seen by every camera and compare them with the CMM.
 
@@ -208,10 +211,15 @@ def verify_cameras(
         Radial tolerance per point (simple acceptance).
     mpe : (A_mm, K), optional
         Length-error MPE ``A + L/K`` for every pair of verified points.
-    alignment : {"none", "rigid"}
+    alignment : {"auto", "none", "rigid", "control"}
         ``none``: the cameras are calibrated in the CMM frame, nothing is hidden. ``rigid``: the
         triangulated points are first moved onto the CMM points by a best-fit rigid transform,
         which hides the part of the error that is a rigid motion (reported as such).
+        ``control``: for cameras in their own frame (a pair calibrated from board images), a
+        rigid transform fitted on the triangulated *control* points only takes them into the
+        CMM frame; the check points are judged after it (the transform and its residuals at
+        the control points are in ``frame_alignment``). ``auto`` (default): ``none`` for cameras
+        in the CMM frame (``world_frame == "world"``), ``control`` otherwise.
     cad : (vertices_mm, triangles), optional
         The artefact's CAD mesh in the world frame: the verified points' signed distances to its
         surface are reported too (needs open3d).
@@ -222,9 +230,12 @@ def verify_cameras(
         Covariance (3, 3) mm^2 of each measured point, e.g. from :func:`monte_carlo_stereo`;
         default: the triangulation's first-order covariance from the pixel noise alone (the
         cameras' calibration uncertainty left out).
+    covariance_source : str
+        What ``covariance_by_id`` is, for the uncertainty statement.
     """
-    if alignment not in ALIGNMENTS:
-        raise InputError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
+    if alignment not in (*ALIGNMENTS, "auto"):
+        raise InputError(f"alignment must be one of auto, {', '.join(ALIGNMENTS)}, "
+                         f"got {alignment!r}")
     tri = triangulate(
         cameras,
         image_sets,
@@ -243,11 +254,19 @@ def verify_cameras(
             f"{len(match.unmatched_image)} triangulated id(s) not in the reference were skipped"
         )
     roles = _roles(reference, match.reference_idx)
+    alignment = resolve_alignment(alignment, tri.frame)
     keep = np.ones(len(match.ids), dtype=bool)
+    if alignment == "control" and not (reference.roles is not None and "check" in roles):
+        raise InputError(
+            f"the cameras are in frame {tri.frame}: they are aligned to the CMM frame on control "
+            "points and verified on check points, but no check point of the reference is seen "
+            "by every camera (mark some points 'check')", path=reference.source)
     if reference.roles is not None and "check" in reference.roles:
         keep = roles == "check"
         if (~keep).any():
-            notes.append(f"{int((~keep).sum())} control point(s) skipped: the calibration saw them")
+            used_by = ("the alignment to the CMM frame used them" if alignment == "control"
+                       else "the calibration saw them")
+            notes.append(f"{int((~keep).sum())} control point(s) skipped: {used_by}")
     else:
         notes.append("the reference marks no 'check' points: verifying at every matched point")
     if not keep.any():
@@ -263,18 +282,32 @@ def verify_cameras(
         "alignment": alignment,
         **(context or {}),
     }
+    rotation = np.eye(3)
+    frame_alignment = None
     if alignment == "rigid":
         T, xyz = align_rigid(xyz, ref)
+        rotation = T.rotation.as_matrix()
         ctx["T_world_measured"] = transform_to_dict(T, "world", "measured")
         notes.append(
             "rigid alignment: the triangulated points were best-fitted to the CMM points "
             "first, which hides any rigid-motion part of the error"
         )
+    elif alignment == "control":
+        control = roles == "control"
+        frame_alignment = align_on_control(
+            tri.frame, tuple(np.array(match.ids, dtype=object)[control]),
+            tri.xyz_mm[match.image_idx[control]], reference.xyz[match.reference_idx[control]],
+            reference.source)
+        T = frame_alignment.pop("transform")
+        xyz, rotation = T.apply(xyz), T.rotation.as_matrix()
+        ctx["frame_alignment"] = frame_alignment
+        notes.append(frame_alignment["statement"])
     if covariance_by_id is not None:
         cov = np.stack([covariance_by_id[pid] for pid in ids])
-        source = "Monte Carlo over calibration and triangulation"
+        source = covariance_source
     else:
-        cov = tri.covariance_mm2[match.image_idx[keep]]
+        # the triangulation's covariance is in the cameras' frame: rotate it with the points
+        cov = rotation @ tri.covariance_mm2[match.image_idx[keep]] @ rotation.T
         source = "triangulation covariance from the pixel noise"
     if reference.sigma is not None:
         cov = cov + np.einsum("ni,ij->nij", reference.sigma[match.reference_idx[keep]] ** 2, np.eye(3))
@@ -296,7 +329,57 @@ def verify_cameras(
         alignment=alignment,
         notes=tuple(notes),
         surface_mm=surface,
+        frame_alignment=frame_alignment,
     )
+
+
+def resolve_alignment(alignment: str, frame: str) -> str:
+    """``auto`` -> ``none`` for cameras in the CMM frame, ``control`` for cameras in their own.
+
+    Refuses ``none`` for cameras that are not in the CMM frame: their points would be compared
+    with CMM coordinates in another frame, and every deviation would be the frames' offset.
+    """
+    if alignment == "auto":
+        return "none" if frame == "world" else "control"
+    if alignment == "none" and frame != "world":
+        raise InputError(
+            f"the cameras are in frame {frame} (calibrated from board images), not the CMM frame: "
+            "they must be aligned to it (alignment control, the default: a rigid transform fitted "
+            "on the control points, verified on the check points)")
+    return alignment
+
+
+def align_on_control(frame: str, ids: Sequence[str], measured_mm: np.ndarray,
+                     reference_mm: np.ndarray, source=None) -> dict:
+    """The rigid transform ``T_world_<frame>`` fitted on control points, with its residuals.
+
+    Returns a dict with ``transform`` (a ``RigidTransform``), its JSON form, the number of
+    control points, their residual RMS and max (mm, after alignment), the worst id, and a
+    sentence saying what was done.
+    """
+    if len(ids) < 3:
+        raise DegenerateInputError(
+            f"the cameras are in frame {frame}: aligning them to the CMM frame needs 3 or more "
+            f"control points seen by every camera, got {len(ids)}", path=source)
+    try:
+        T, aligned = align_rigid(measured_mm, reference_mm)
+    except DegenerateInputError as exc:
+        raise DegenerateInputError(f"aligning frame {frame} to the CMM frame: {exc.reason}",
+                                   path=source) from None
+    residual = np.linalg.norm(aligned - reference_mm, axis=1)
+    rms, worst = float(np.sqrt(np.mean(residual**2))), int(np.argmax(residual))
+    return {
+        "transform": T,
+        "method": "rigid (least squares), fitted on the control points only",
+        "from_frame": frame, "to_frame": "world",
+        f"T_world_{frame}": transform_to_dict(T, "world", frame),
+        "n_control": len(ids), "rms_mm": rms, "max_mm": float(residual[worst]),
+        "worst_id": ids[worst],
+        "statement": (f"the cameras (frame {frame}) were aligned to the CMM frame by a rigid "
+                      f"transform fitted on {len(ids)} control points (residual RMS {rms:.4f} mm, "
+                      f"max {residual[worst]:.4f} mm at {ids[worst]}); the check points were not "
+                      "used for it"),
+    }
 
 
 @dataclass(frozen=True, eq=False)
@@ -374,3 +457,51 @@ def monte_carlo_stereo(
 
     return StereoUncertainty(ids=check_ids, covariance_mm2=cov(out_check), grid_mm=grid,
                              grid_covariance_mm2=cov(out_grid), trials=trials, sigma_px=sigma_px)
+
+
+def monte_carlo_aligned(
+    cameras: Sequence[DLTCamera],
+    images: Sequence[PointSet],
+    reference: PointSet,
+    sigma_px: float,
+    rng: np.random.Generator,
+    trials: int = 200,
+    method: str = "linear",
+) -> StereoUncertainty:
+    """JCGM 101 Monte Carlo for cameras aligned to the CMM frame on control points.
+
+    Each trial perturbs every camera's image points by ``sigma_px`` and the CMM points by their
+    ``u_x, u_y, u_z``, triangulates, refits the rigid alignment on the control points and maps
+    the check points with it. The cameras themselves (calibrated from board images) are held
+    fixed: their calibration's own uncertainty is not in this covariance.
+    """
+    if trials < 2:
+        raise InputError(f"Monte Carlo needs at least 2 trials, got {trials}")
+    frame = cameras[0].world_frame
+    roles = dict(zip(reference.ids, reference.roles or ("control",) * len(reference), strict=True))
+    seen = set.intersection(*(set(im.ids) for im in images)) & set(reference.ids)
+    ids = tuple(pid for pid in images[0].ids if pid in seen)
+    control = np.array([roles[pid] == "control" for pid in ids])
+    check = np.array([roles[pid] == "check" for pid in ids])
+    if not check.any():
+        raise InputError("no check point is seen by every camera", path=reference.source)
+    sets = [im.subset([im.index()[pid] for pid in ids]) for im in images]
+    ref_index = reference.index()
+    ref_xyz = reference.xyz[[ref_index[pid] for pid in ids]]
+    ref_sigma = (np.zeros_like(ref_xyz) if reference.sigma is None
+                 else reference.sigma[[ref_index[pid] for pid in ids]])
+    names = [f"cam{k}" for k in range(len(cameras))]
+    out = np.empty((trials, int(check.sum()), 3))
+    for t in range(trials):
+        sets_t = [PointSet(ids=ids, xyz=s.xyz + rng.normal(0.0, sigma_px, s.xyz.shape))
+                  for s in sets]
+        ref_t = ref_xyz + rng.normal(size=ref_xyz.shape) * ref_sigma
+        tri = triangulate(cameras, sets_t, method=method, sigma_px=sigma_px, camera_names=names)
+        T = align_on_control(frame, tuple(np.array(ids, dtype=object)[control]),
+                             tri.xyz_mm[control], ref_t[control])["transform"]
+        out[t] = T.apply(tri.xyz_mm[check])
+    centred = out - out.mean(axis=0)
+    cov = np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
+    return StereoUncertainty(ids=tuple(np.array(ids, dtype=object)[check]), covariance_mm2=cov,
+                             grid_mm=np.zeros((0, 3)), grid_covariance_mm2=np.zeros((0, 3, 3)),
+                             trials=trials, sigma_px=sigma_px)

@@ -87,23 +87,20 @@ def _u_summary(verification: dict, uncertainty: dict | None) -> dict:
 
 def _results(plane: dict | None, stereo: dict | None) -> list[dict]:
     """One row per result the certificate states: measurand, value, U, tolerance, verdict."""
+    def row(section: str, title: str, measurand: str, part: dict) -> dict:
+        ver, stats = part["verification"], part["verification"]["statistics"]
+        return {"section": section, "title": title, "measurand": measurand, "n": stats["n"],
+                "max_mm": stats["radial"]["max"], "rms_mm": stats["radial"]["rms"],
+                "tolerance_mm": ver.get("tolerance_mm"), "verdict": ver.get("verdict"),
+                **_u_summary(ver, part.get("uncertainty"))}
+
     rows = []
     if plane:
-        ver = plane["verification"]
-        rows.append({
-            "section": "plane", "title": f"2-D, plane model {plane.get('chosen')}",
-            "measurand": "|deviation| of a mapped point from its CMM position, in the plane",
-            "n": ver["statistics"]["n"], "max_mm": ver["statistics"]["radial"]["max"],
-            "rms_mm": ver["statistics"]["radial"]["rms"], "tolerance_mm": ver.get("tolerance_mm"),
-            "verdict": ver.get("verdict"), **_u_summary(ver, plane.get("uncertainty"))})
+        rows.append(row("plane", f"2-D, plane model {plane.get('chosen')}",
+                        "|deviation| of a mapped point from its CMM position, in the plane", plane))
     if stereo:
-        ver = stereo["verification"]
-        rows.append({
-            "section": "stereo", "title": f"3-D, {len(stereo.get('cameras') or [])} cameras",
-            "measurand": "|deviation| of a triangulated point from its CMM position",
-            "n": ver["statistics"]["n"], "max_mm": ver["statistics"]["radial"]["max"],
-            "rms_mm": ver["statistics"]["radial"]["rms"], "tolerance_mm": ver.get("tolerance_mm"),
-            "verdict": ver.get("verdict"), **_u_summary(ver, stereo.get("uncertainty"))})
+        rows.append(row("stereo", f"3-D, {len(stereo.get('cameras') or [])} cameras",
+                        "|deviation| of a triangulated point from its CMM position", stereo))
         lengths = stereo.get("lengths")
         if lengths:
             mpe = lengths.get("mpe")
@@ -125,7 +122,15 @@ def _method(config: CellConfig, plane: dict | None, stereo: dict | None) -> list
         lines.append(f"2-D: image points mapped to the work plane by the {plane.get('chosen')} "
                      f"model fitted on control points of the artefact, verified at "
                      f"{plane['verification']['statistics']['n']} check points the fit never saw.")
-    if stereo:
+    if stereo and (stereo.get("calibration") or {}).get("source") == "board":
+        fa = stereo.get("frame_alignment") or {}
+        lines.append(f"3-D: a camera pair calibrated from board images "
+                     f"({stereo['calibration'].get('board')}), aligned to the CMM frame on "
+                     f"{fa.get('n_control')} control points, its points triangulated "
+                     f"({stereo.get('method')}) and compared with the CMM at "
+                     f"{stereo['verification']['statistics']['n']} check points, per axis and by "
+                     "length error.")
+    elif stereo:
         lines.append(f"3-D: {len(stereo.get('cameras') or [])} cameras, each point triangulated "
                      f"({stereo.get('method')}) and compared with the CMM at "
                      f"{stereo['verification']['statistics']['n']} check points, per axis and by "

@@ -244,6 +244,8 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
     from metro.calibration3d import calibrate_dlt, image_size_of, monte_carlo_stereo, verify_cameras
 
     st = config.stereo
+    if st.board is not None:
+        return _stereo_board_section(config, reference, out, provenance)
     tolerance = st.tolerance_mm or config.tolerance_mm
     images = [read_image_points(cam.image_points) for cam in st.cameras]
     names = [cam.name for cam in st.cameras]
@@ -314,6 +316,102 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
             "refine": st.refine, "comparison": comparison, "verification": verification_dict,
             "uncertainty": uncertainty,
             "lengths": _lengths_contract(result.lengths), "notes": list(result.notes)}
+
+
+def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
+                          provenance: dict) -> dict:
+    """A pair calibrated from board images (OpenCV stereoCalibrate), in its left camera's frame:
+    aligned to the CMM frame by a rigid transform fitted on the control points, verified on the
+    check points per axis and by length error. The saved camera models are in the CMM frame."""
+    from metro.calibration3d import monte_carlo_aligned, verify_cameras
+    from metro.errors import InputError
+    from metro.frames import transform_from_dict
+    from metro.io.images import read_image
+    from metro.solvers.stereo_calibrate import parse_chessboard, stereo_calibrate_images
+
+    st = config.stereo
+    tolerance = st.tolerance_mm or config.tolerance_mm
+    left, right = st.cameras
+    frame = f"camera_{left.name}"
+    cols, rows, square = parse_chessboard(st.board)
+    calibration = stereo_calibrate_images(
+        [read_image(p) for p in left.board_images], [read_image(p) for p in right.board_images],
+        (cols, rows), square, frame=frame,
+        names=[f"{a.name} + {b.name}" for a, b in zip(left.board_images, right.board_images,
+                                                       strict=True)])
+    cams = [calibration.left, calibration.right]
+    for cam, model in zip(st.cameras, cams, strict=True):
+        size = tuple(int(x) for x in model.image_size)
+        if cam.image_size is not None and tuple(cam.image_size) != size:
+            raise InputError(f"[stereo] camera {cam.name}: image_size {list(cam.image_size)} but "
+                             f"its board images are {size[0]}x{size[1]}", path=config.path)
+    images = [read_image_points(cam.image_points) for cam in st.cameras]
+    names = [cam.name for cam in st.cameras]
+    first = verify_cameras(cams, images, reference, tolerance_mm=tolerance, mpe=st.mpe,
+                           alignment="control", method=st.method, camera_names=names,
+                           rule=config.decision_rule)
+    sigma_px = config.pixel_sigma_px or first.triangulation.sigma_px
+    mc = monte_carlo_aligned(cams, images, reference, sigma_px,
+                             np.random.default_rng(config.seed), trials=config.trials_3d,
+                             method=st.method)
+    result = verify_cameras(
+        cams, images, reference, tolerance_mm=tolerance, mpe=st.mpe, alignment="control",
+        method=st.method, camera_names=names, rule=config.decision_rule,
+        covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)),
+        covariance_source="Monte Carlo over the triangulation and the alignment on control points")
+    alignment = result.frame_alignment
+    T_world_frame = transform_from_dict(alignment[f"T_world_{frame}"])
+    world_cams = [c.in_frame(T_world_frame, "world") for c in cams]
+    check = reference.with_role("check")
+    check_index = check.index()
+    entries = []
+    for cam, model, image in zip(st.cameras, world_cams, images, strict=True):
+        name = f"models/{cam.name}.json"
+        save_model(out / name, model, {**provenance, "camera": cam.name,
+                                       "calibration": calibration.summary(),
+                                       "frame_alignment": alignment})
+        seen = [k for k, pid in enumerate(image.ids) if pid in check_index]
+        check_px = model.residuals_px(image.xyz[seen],
+                                      check.xyz[[check_index[image.ids[k]] for k in seen]])
+        entries.append({
+            "name": cam.name, "model_file": name,
+            "rms_reprojection_px": calibration.rms_px,
+            "check_rms_px": float(np.sqrt(np.mean(check_px**2))) if seen else None,
+            "image_size": [int(x) for x in model.image_size],
+            "points": [{"id": pid, "u": float(u), "v": float(v)}
+                       for pid, (u, v) in zip(image.ids, image.xyz, strict=True)]})
+    stats = result.verification.statistics
+    lengths = result.lengths
+    comparison = [{
+        "model": f"board pair ({st.board}), aligned on {alignment['n_control']} control points",
+        "check_rms_px": {e["name"]: e["check_rms_px"] for e in entries},
+        "axis_rms_mm": {a: v["rms"] for a, v in stats["axes"].items()},
+        "check_rms_mm": stats["radial"]["rms"], "max_radial_mm": stats["radial"]["max"],
+        "length_max_abs_mm": None if lengths is None else float(np.abs(lengths.error_mm).max()),
+        "verdict": result.verification.verdict,
+        "length_verdict": None if lengths is None else lengths.verdict}]
+    verification_dict = result.verification.to_dict()
+    write_text_atomic(out / "verification" / "stereo.json", to_json_text(verification_dict))
+    uncertainty = {
+        "method": "Monte Carlo (JCGM 101): triangulation and the alignment on control points",
+        "trials": mc.trials, "k": COVERAGE_K, "pixel_sigma_px": sigma_px, "seed": config.seed,
+        "points": [{"id": pid, "U_map_mm": float(u)}
+                   for pid, u in zip(mc.ids, mc.expanded(mc.covariance_mm2, COVERAGE_K),
+                                     strict=True)],
+        "grid": None,
+        "statement": ("U (k = 2) of a triangulated point: every trial perturbs the image points of "
+                      "both cameras and the CMM points, triangulates, refits the rigid alignment "
+                      "on the control points and maps the check points; the board calibration "
+                      "is held fixed (its own uncertainty is not included); a check deviation's "
+                      "U adds the CMM uncertainty of the check point."),
+    }
+    return {"cameras": entries, "alignment": "control", "frame_alignment": alignment,
+            "calibration": {"source": "board", "board": st.board, "frame": frame,
+                            **calibration.summary()},
+            "method": st.method, "refine": None, "comparison": comparison,
+            "verification": verification_dict, "uncertainty": uncertainty,
+            "lengths": _lengths_contract(lengths),
+            "notes": list(calibration.notes) + list(result.notes)}
 
 
 def _relative(path: Path, folder: Path) -> str:

@@ -29,6 +29,7 @@ def _summarise(results: dict, out: Path) -> None:
                    f"deviations {min(U):.4f} .. {max(U):.4f} mm (image noise {u['pixel_sigma_px']:.3f} px, "
                    f"{u['pixel_sigma_source']})")
     if stereo is not None:
+        _print_stereo_frame(stereo)
         rows = []
         for r in stereo["comparison"]:
             ax = r["axis_rms_mm"]
@@ -148,3 +149,17 @@ def demo(
                    f"{meta['simulated_stereo_noise_floor_rms_mm']:.4f} mm RMS")
     typer.echo(f"the cell's inputs are in {output}/cell/ (cell.toml, image_points.csv, reference.csv): "
                f"try `metro certify {output}/cell/cell.toml`")
+
+
+def _print_stereo_frame(stereo: dict) -> None:
+    """A pair calibrated from board images: its calibration, and its alignment to the CMM frame."""
+    cal, fa = stereo.get("calibration") or {}, stereo.get("frame_alignment")
+    if cal.get("source") == "board":
+        typer.echo(f"3-D: pair calibrated from {cal['pairs_used']} board image pairs "
+                   f"({cal['board']}): RMS {cal['rms_px']:.4f} px, baseline "
+                   f"{cal['baseline_mm']:.3f} mm, epipolar RMS {cal['epipolar_rms_px']:.4f} px; "
+                   f"frame {cal['frame']}")
+    if fa:
+        typer.echo(f"3-D: {fa['from_frame']} aligned to the CMM frame on {fa['n_control']} "
+                   f"control points (rigid): residual RMS {fa['rms_mm']:.4f} mm, max "
+                   f"{fa['max_mm']:.4f} mm at {fa['worst_id']}; check points not used")

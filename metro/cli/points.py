@@ -56,7 +56,7 @@ def verify(
     allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Skip image ids that the reference lacks.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
     mpe: Annotated[str | None, typer.Option("--mpe", help="Camera models: length-error MPE A_MM,K (A + L/K).")] = None,
-    alignment: Annotated[str, typer.Option("--alignment", help="Camera models: none (CMM frame) or rigid (best fit first; hides rigid errors).")] = "none",
+    alignment: Annotated[str, typer.Option("--alignment", help="Camera models: auto (none for cameras calibrated in the CMM frame, control for a pair calibrated from board images), none, rigid (best fit onto the check points first; hides rigid errors) or control (rigid transform fitted on the control points, verified on the check points).")] = "auto",
     method: Annotated[str, typer.Option("--method", help="Camera models: triangulation linear or optimal.")] = "linear",
     sigma_px: Annotated[float | None, typer.Option("--sigma-px", help="Camera models: image point noise, px.", callback=positive_finite)] = None,
     cad: Annotated[Path | None, typer.Option("--cad", help="Camera models: the artefact's CAD mesh (STL/PLY, mm, world frame) for point-to-surface deviation (needs open3d).")] = None,
@@ -79,7 +79,7 @@ def verify(
         verify_cameras(model_files, image_points, reference, tolerance, output, allow_unmatched, force,
                        mpe, alignment, method, sigma_px, cad)
         return
-    camera_only = {"--mpe": mpe is not None, "--alignment": alignment != "none", "--cad": cad is not None,
+    camera_only = {"--mpe": mpe is not None, "--alignment": alignment != "auto", "--cad": cad is not None,
                    "--method": method != "linear", "--sigma-px": sigma_px is not None}
     given = [name for name, used in camera_only.items() if used]
     if given:

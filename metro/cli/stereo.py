@@ -199,7 +199,7 @@ def triangulate(
         force=force,
         comments=[
             "units: mm (x, y, z, sigma), px (reprojection)",
-            "frame: world (CMM)",
+            f"frame: {frame_description(tri.frame)}",
             f"method: {method}; sigma_px {tri.sigma_px:.6g} ({tri.sigma_source})",
             f"cameras: {', '.join(str(p) for p in camera)}",
         ],
@@ -207,8 +207,19 @@ def triangulate(
     typer.echo(
         f"triangulated {len(tri.ids)} points ({method}) from {len(cams)} cameras; reprojection RMS "
         f"{float(np.sqrt(np.mean(tri.reprojection_px**2))):.4f} px, median sigma "
-        f"{float(np.median(np.linalg.norm(tri.sigma_mm, axis=1))):.4f} mm -> {output}"
+        f"{float(np.median(np.linalg.norm(tri.sigma_mm, axis=1))):.4f} mm; frame {tri.frame} "
+        f"-> {output}"
     )
+    if tri.frame != "world":
+        note(f"the points are in frame {tri.frame}, not the CMM frame: the cameras were "
+             "calibrated from board images (metro verify aligns them to CMM control points)")
+
+
+def frame_description(frame: str) -> str:
+    """How a CSV names the frame of its points."""
+    if frame == "world":
+        return "world (CMM)"
+    return f"{frame} (the cameras' own frame, not the CMM's; T_world_{frame} is unknown)"
 
 
 def verify_cameras(
@@ -235,8 +246,9 @@ def verify_cameras(
     if output is not None:
         check_writable(output, force)
     _check_method(method)
-    if alignment not in ALIGNMENTS:
-        raise InputError(f"--alignment must be one of {', '.join(ALIGNMENTS)}, got {alignment!r}")
+    if alignment not in ("auto", *ALIGNMENTS):
+        raise InputError(f"--alignment must be one of auto, {', '.join(ALIGNMENTS)}, "
+                         f"got {alignment!r}")
     mpe_values = None if mpe is None else parse_mpe(mpe)
     cams, sets, names = _read_sets(camera_files, image_points)
     ref = read_reference(reference)
@@ -261,9 +273,10 @@ def verify_cameras(
     )
     for text in result.notes:
         note(text)
-    title = "Deviation of triangulated check points (mm)" + (
-        ", after RIGID alignment" if alignment == "rigid" else ""
-    )
+    title = "Deviation of triangulated check points (mm)" + {
+        "rigid": ", after RIGID alignment onto them",
+        "control": ", in the CMM frame by the alignment on control points",
+    }.get(result.alignment, "")
     print_verification(result.verification, title=title)
     lengths = result.lengths
     length_failed = False
@@ -355,7 +368,9 @@ def calibrate_stereo(
 ) -> None:
     """Stereo-calibrate two cameras from chessboard image pairs (OpenCV stereoCalibrate).
 
-    The world frame is the left camera's frame (the board moves between pairs).
+    The cameras are in the left camera's frame, camera_left (the board moves between pairs);
+    metro verify aligns them to the CMM frame on control points, metro certify takes the
+    board images itself ([stereo] board).
     """
     from metro.io.output import OutputDir, provenance, write_json_atomic
     from metro.solvers.stereo_calibrate import parse_chessboard, stereo_calibrate_images
@@ -379,5 +394,5 @@ def calibrate_stereo(
     typer.echo(
         f"stereo calibration from {s['pairs_used']} pairs: RMS {s['rms_px']:.4f} px, baseline "
         f"{s['baseline_mm']:.3f} mm; epipolar error RMS {s['epipolar_rms_px']:.4f} px, "
-        f"max {s['epipolar_max_px']:.4f} px -> {output}/"
+        f"max {s['epipolar_max_px']:.4f} px; frame {s['world_frame']} -> {output}/"
     )

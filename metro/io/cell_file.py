@@ -36,8 +36,10 @@ KNOWN_KEYS = {
     "plane": {"image_points", "compare", "certify", "tolerance_mm", "camera", "camera_serial",
               "lens_serial"},
     "plane.camera": {"board", "images", "lens"},
-    "stereo": {"cameras", "reference", "refine", "method", "tolerance_mm", "mpe", "alignment"},
-    "stereo.cameras": {"name", "image_points", "image_size", "image", "serial", "lens_serial"},
+    "stereo": {"cameras", "reference", "refine", "method", "tolerance_mm", "mpe", "alignment",
+               "board"},
+    "stereo.cameras": {"name", "image_points", "image_size", "image", "serial", "lens_serial",
+                       "board_images"},
     "verification": {"tolerance_mm", "decision_rule"},
     "uncertainty": {"trials", "trials_3d", "seed", "pixel_sigma_px", "correct_temperature"},
     # the certificate (ISO/IEC 17025 7.8): docs/certificate.md
@@ -69,6 +71,7 @@ class CameraEntry:
     image: Path | None = None  # a picture of what the camera saw, for the recording
     serial: str | None = None  # camera body serial number, for the certificate
     lens_serial: str | None = None
+    board_images: tuple[Path, ...] = ()  # with [stereo] board: this camera's board images
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,9 @@ class StereoSection:
     tolerance_mm: float | None = None
     mpe: tuple[float, float] | None = None  # (A_mm, K): MPE = A + L / K
     alignment: str = "none"
+    # A pair calibrated from board images (OpenCV stereoCalibrate) instead of a DLT per camera
+    # against the artefact: the chessboard spec; the cameras' board_images pair for pair.
+    board: str | None = None
 
 
 @dataclass(frozen=True)
@@ -139,6 +145,9 @@ class CellConfig:
             if self.stereo.reference and self.stereo.reference != self.reference:
                 files.append((self.stereo.reference, "3-D reference (CMM)"))
             files += [(c.image_points, f"image points, camera {c.name}") for c in self.stereo.cameras]
+            for c in self.stereo.cameras:
+                files += [(p, f"board image (stereo calibration), camera {c.name}")
+                          for p in c.board_images]
         return files
 
 
@@ -404,10 +413,16 @@ def load_cell(path: str | Path) -> CellConfig:
             if image is not None and image.suffix.lower() not in IMAGE_SUFFIXES:
                 r.fail(f"[{where}] image", f"{image.name} is not an image "
                        f"(expected {', '.join(IMAGE_SUFFIXES)})")
+            board_names = r.get(cam, where, "board_images", list, [])
+            if not all(isinstance(n, str) for n in board_names):
+                r.fail(f"[{where}] board_images", "expected a list of image files")
+            board_images = tuple(r.file({"board_images": n}, where, "board_images")
+                                 for n in board_names)
             entries.append(CameraEntry(name=name, image_points=r.file(cam, where, "image_points"),
                                        image_size=tuple(size) if size else None, image=image,
                                        serial=r.text_value(cam, where, "serial"),
-                                       lens_serial=r.text_value(cam, where, "lens_serial")))
+                                       lens_serial=r.text_value(cam, where, "lens_serial"),
+                                       board_images=board_images))
         names = [e.name for e in entries]
         if len(set(names)) != len(names):
             r.fail("[stereo] cameras", f"camera names must differ, got {names}")
@@ -427,12 +442,16 @@ def load_cell(path: str | Path) -> CellConfig:
         method = r.get(st, "stereo", "method", str, "linear")
         if method not in ("linear", "optimal"):
             r.fail("[stereo] method", f"expected linear or optimal, got {method!r}")
-        alignment = r.get(st, "stereo", "alignment", str, "none")
-        if alignment not in ("none", "rigid"):
-            r.fail("[stereo] alignment", f"expected none or rigid, got {alignment!r}")
+        board = _stereo_board(r, st, entries)
+        alignment = r.get(st, "stereo", "alignment", str, "control" if board else "none")
+        if alignment not in ("none", "rigid", "control"):
+            r.fail("[stereo] alignment", f"expected none, rigid or control, got {alignment!r}")
+        if board and alignment != "control":
+            r.fail("[stereo] alignment", "a pair calibrated from board images is not in the CMM "
+                   "frame: it is aligned on the control points (control, the default)")
         stereo = StereoSection(cameras=tuple(entries), reference=stereo_ref, refine=refine,
                                method=method, tolerance_mm=r.number(st, "stereo", "tolerance_mm", positive=True),
-                               mpe=mpe_pair, alignment=alignment)
+                               mpe=mpe_pair, alignment=alignment, board=board)
     if plane is None and stereo is None:
         r.fail("[plane] / [stereo]", "a cell file needs at least one of them")
 
@@ -463,6 +482,38 @@ def load_cell(path: str | Path) -> CellConfig:
         reference_temperature_C=r.number(cmm, "cmm", "temperature_C", 20.0),
         correct_temperature=correct, certificate=_certificate_fields(r, cell), raw=data,
     )
+
+
+def _stereo_board(r: _Reader, st: dict, entries: list[CameraEntry]) -> str | None:
+    """``[stereo] board``: the chessboard the pair was calibrated with, its images checked."""
+    board = r.get(st, "stereo", "board", str)
+    with_images = [k for k, e in enumerate(entries) if e.board_images]
+    if board is None:
+        if with_images:
+            r.fail(f"[stereo.cameras[{with_images[0]}]] board_images",
+                   "board images need [stereo] board (the chessboard they show)")
+        return None
+    from metro.solvers.stereo_calibrate import parse_chessboard
+
+    try:
+        parse_chessboard(board)
+    except InputError as exc:
+        r.fail("[stereo] board", exc.reason)
+    if len(entries) != 2:
+        r.fail("[stereo] board", f"stereo calibration from board images is for a pair of "
+               f"cameras, got {len(entries)}")
+    if "refine" in st:
+        r.fail("[stereo] refine", "applies to cameras calibrated against the artefact (DLT); "
+               "a pair calibrated from board images has no refine step")
+    counts = [len(e.board_images) for e in entries]
+    for k, n in enumerate(counts):
+        if n < 3:
+            r.fail(f"[stereo.cameras[{k}]] board_images", f"expected at least 3 board images "
+                   f"(the pair is calibrated from them), got {n}")
+    if counts[0] != counts[1]:
+        r.fail("[stereo.cameras[1]] board_images", f"{counts[1]} images for the other camera's "
+               f"{counts[0]}: give them pair for pair, in the same order")
+    return board
 
 
 def _certificate_fields(r: _Reader, cell: dict) -> CertificateFields:

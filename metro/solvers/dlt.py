@@ -12,6 +12,7 @@ model), the pose and k1 k2 p1 p2 (k3) by nonlinear least squares on the reprojec
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -284,6 +285,11 @@ class DLTCamera(Model):
         (width, height), px.
     method : str
         ``"dlt"``, ``"dlt+distortion"`` or ``"stereo_calibrate"``.
+    world_frame : str
+        The frame the pose and the projected points are in: ``"world"`` (the CMM frame: a DLT
+        fitted against CMM points) or e.g. ``"camera_left"`` (a pair calibrated from board
+        images: no CMM frame is known, the left camera's frame stands in for it). Version 1
+        files had no such field: they are read as ``"world"``.
     fit_info : FitInfo or None
         Residuals in px; ``extra`` holds per-point residuals and, after refinement, the
         parameter covariance.
@@ -291,14 +297,31 @@ class DLTCamera(Model):
 
     schema: ClassVar[str] = "metro.dlt_camera"
     kind: ClassVar[str] = "dlt_camera"
-    version: ClassVar[int] = 1
+    version: ClassVar[int] = 2  # 2: world_frame (version 1 files are read as "world")
 
     camera_matrix: np.ndarray
     distortion: np.ndarray
     T_world_camera: np.ndarray
     image_size: np.ndarray
     method: str = "dlt"
+    world_frame: str = "world"
     fit_info: FitInfo | None = None
+
+    @classmethod
+    def from_dict(cls, d: dict) -> DLTCamera:
+        """Read a model dict; version 1 (no ``world_frame``) is upgraded: its frame is the CMM's."""
+        if isinstance(d, dict) and d.get("version") == 1 and isinstance(d.get("params"), dict):
+            d = {**d, "version": 2, "params": {**d["params"], "world_frame": "world"}}
+        return super().from_dict(d)
+
+    def in_frame(self, T_new_world: RigidTransform, frame: str) -> DLTCamera:
+        """The same camera with its pose in frame ``frame``.
+
+        ``T_new_world`` maps the camera's current frame to the new one:
+        ``T_new_camera = T_new_world T_world_camera``.
+        """
+        pose = T_new_world * RigidTransform.from_matrix(self.T_world_camera)
+        return dataclasses.replace(self, T_world_camera=pose.as_matrix(), world_frame=frame)
 
     # ---- construction ---------------------------------------------------------------------
     @classmethod
@@ -424,6 +447,7 @@ class DLTCamera(Model):
         image_size,
         method: str,
         fit_info=None,
+        world_frame: str = "world",
     ) -> DLTCamera:
         """A camera from K, distortion (up to 5 coefficients) and pose (e.g. from OpenCV)."""
         dist = np.zeros(5)
@@ -439,6 +463,7 @@ class DLTCamera(Model):
             T_world_camera=T_world_camera.as_matrix(),
             image_size=np.asarray(image_size, dtype=np.float64),
             method=method,
+            world_frame=world_frame,
             fit_info=fit_info,
         )
 
@@ -522,10 +547,10 @@ class DLTCamera(Model):
     def describe(self) -> dict:
         return {
             "units": {"image": "px", "world": "mm"},
-            "frames": {"from": "world", "to": "image"},
+            "frames": {"from": self.world_frame, "to": "image"},
             "projection": self.projection.tolist(),
             "pose": transform_to_dict(
-                RigidTransform.from_matrix(self.T_world_camera), "world", "camera"
+                RigidTransform.from_matrix(self.T_world_camera), self.world_frame, "camera"
             ),
             "camera_centre_mm": self.centre_mm.tolist(),
             "distortion_names": list(DISTORTION_NAMES),

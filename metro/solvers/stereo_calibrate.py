@@ -2,7 +2,9 @@
 
 Each camera is first calibrated on its own (``calibrateCamera``, k1 k2 p1 p2 k3), then both are
 refined together with the relative pose (``stereoCalibrate`` with the intrinsics as a guess). The
-world frame is the left camera's frame: the board moves between pairs, so no other frame is fixed.
+cameras' frame is the left camera's (``world_frame = "camera_left"``): the board moves between
+pairs, so no other frame is fixed. To measure in the CMM frame, the pair is aligned to CMM points
+(:func:`metro.calibration3d.verify_cameras` with ``alignment="control"``).
 
 Chessboard detection is done here with OpenCV directly (``findChessboardCorners`` +
 ``cornerSubPix``) until ``metro.boards`` (issue 3) is merged; then it should call that.
@@ -109,7 +111,7 @@ class StereoCalibration:
         return {
             "schema": "metro.stereo_calibration",
             "version": 1,
-            "world_frame": "camera_left",
+            "world_frame": self.left.world_frame,
             "pairs_used": len(self.pairs_used),
             "pair_indices": list(self.pairs_used),
             "rms_px": self.rms_px,
@@ -126,8 +128,12 @@ def stereo_calibrate_points(
     right_px: Sequence[np.ndarray],
     left_size: tuple[int, int],
     right_size: tuple[int, int],
+    frame: str = "camera_left",
 ) -> tuple[DLTCamera, DLTCamera, float]:
-    """Stereo calibration from board corners seen in pairs (board points (m, 3) mm, z = 0)."""
+    """Stereo calibration from board corners seen in pairs (board points (m, 3) mm, z = 0).
+
+    Both cameras are returned in the left camera's frame, named ``frame``.
+    """
     if len(left_px) < 3:
         raise DegenerateInputError(f"stereo calibration needs >= 3 board pairs, got {len(left_px)}")
     obj = [object_mm.astype(np.float32)] * len(left_px)
@@ -174,10 +180,10 @@ def stereo_calibrate_points(
         },
     )
     left = DLTCamera.from_components(
-        K1, d1, RigidTransform.identity(), left_size, "stereo_calibrate", info
+        K1, d1, RigidTransform.identity(), left_size, "stereo_calibrate", info, world_frame=frame
     )
     right = DLTCamera.from_components(
-        K2, d2, T_right_left.inv(), right_size, "stereo_calibrate", info
+        K2, d2, T_right_left.inv(), right_size, "stereo_calibrate", info, world_frame=frame
     )
     return left, right, float(rms)
 
@@ -188,6 +194,7 @@ def stereo_calibrate_images(
     pattern: tuple[int, int],
     square_mm: float,
     names: Sequence[str] | None = None,
+    frame: str = "camera_left",
 ) -> StereoCalibration:
     """Detect the chessboard in each image pair and stereo-calibrate.
 
@@ -201,6 +208,8 @@ def stereo_calibrate_images(
         Square size, mm.
     names : sequence of str, optional
         A name per pair, for the notes (e.g. the file names).
+    frame : str
+        The name of the left camera's frame, which both cameras are in.
 
     Pairs in which either image does not show the whole board are left out (and noted).
     """
@@ -232,7 +241,7 @@ def stereo_calibrate_images(
         used.append(k)
         lc.append(cl)
         rc.append(cr)
-    left, right, rms = stereo_calibrate_points(obj, lc, rc, left_size, right_size)
+    left, right, rms = stereo_calibrate_points(obj, lc, rc, left_size, right_size, frame)
     epi = np.concatenate(
         [epipolar_distances_px(left, right, a, b) for a, b in zip(lc, rc, strict=True)]
     )

@@ -19,7 +19,10 @@ from scipy.spatial.transform import RigidTransform, Rotation
 from metro.errors import DegenerateInputError, InputError
 from metro.points import as_points
 
-ALIGNMENTS = ("none", "rigid")
+# none: the cameras are in the CMM frame; rigid: best fit onto the verified (check) points
+# themselves, hiding a rigid error; control: a rigid transform fitted on the control points only,
+# for cameras not calibrated in the CMM frame (a board-calibrated pair), verified on check points.
+ALIGNMENTS = ("none", "rigid", "control")
 
 
 def mpe_mm(length_mm: np.ndarray, a_mm: float, k: float) -> np.ndarray:

@@ -157,6 +157,8 @@ class Triangulation:
     camera_names : tuple of str
     dropped_ids : tuple of str
         Ids not seen by every camera (only with ``allow_unmatched``).
+    frame : str
+        The frame ``xyz_mm`` is in: the cameras' ``world_frame`` (``"world"`` = the CMM frame).
     """
 
     ids: tuple[str, ...]
@@ -168,6 +170,7 @@ class Triangulation:
     method: str
     camera_names: tuple[str, ...]
     dropped_ids: tuple[str, ...] = field(default=())
+    frame: str = "world"
 
     @property
     def reprojection_rms_px(self) -> np.ndarray:
@@ -276,6 +279,12 @@ def triangulate(
         as_points(pts.xyz, 2, f"camera {name!r} image points", "px")
         if len(set(pts.ids)) != len(pts.ids):
             raise InputError(f"camera {name!r}: an id occurs more than once (one view per camera)")
+    frames = {c.world_frame for c in cameras}
+    if len(frames) > 1:
+        listed = ", ".join(f"{n!r} in {c.world_frame}"
+                           for n, c in zip(names, cameras, strict=True))
+        raise InputError(f"the cameras are in different frames ({listed}): triangulation needs "
+                         "cameras calibrated together or against the same CMM points")
     ids, rows, dropped = _match(image_points, names, allow_unmatched)
     observed = []
     for cam, pts, row, name in zip(cameras, image_points, rows, names, strict=True):
@@ -324,4 +333,5 @@ def triangulate(
         method=method,
         camera_names=names,
         dropped_ids=dropped,
+        frame=frames.pop(),
     )

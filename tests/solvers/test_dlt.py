@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import RigidTransform
 
 from metro.errors import DegenerateInputError, InputError, NotInvertibleError
 from metro.sim.stereo_cell import observe, stereo_cell
@@ -228,4 +229,21 @@ def test_golden_v1_file_loads_and_projects_exactly():
     assert isinstance(model, DLTCamera) and model.method == "dlt+distortion"
     got = model.project(np.array(d["golden"]["probe_mm"]))
     assert np.array_equal(got, np.array(d["golden"]["expected_px"]))
-    assert model.to_dict() == {k: v for k, v in d.items() if k != "golden"}
+    # version 1 had no world_frame: it is upgraded explicitly, its cameras in the CMM frame
+    upgraded = {k: v for k, v in d.items() if k != "golden"}
+    upgraded = {**upgraded, "version": 2, "params": {**upgraded["params"], "world_frame": "world"}}
+    assert d["version"] == 1 and model.world_frame == "world"
+    assert model.to_dict() == upgraded
+
+
+def test_world_frame_round_trips_and_a_newer_version_is_refused():
+    from metro.errors import SchemaError
+
+    K = [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]
+    cam = DLTCamera.from_components(K, np.zeros(5), RigidTransform.identity(), (640, 480),
+                                    "stereo_calibrate", world_frame="camera_left")
+    d = cam.to_dict()
+    assert d["version"] == 2 and d["frames"]["from"] == "camera_left"
+    assert DLTCamera.from_dict(d) == cam and DLTCamera.from_dict(d).world_frame == "camera_left"
+    with pytest.raises(SchemaError, match="version 3 is not known"):
+        DLTCamera.from_dict({**d, "version": 3})
