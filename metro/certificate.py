@@ -43,13 +43,18 @@ def _items(config: CellConfig, metadata: dict) -> list[dict]:
             items.append({"item": f"Camera {cam.name}", "identification": _joined(
                 cam.serial and f"serial {cam.serial}",
                 cam.lens_serial and f"lens serial {cam.lens_serial}")})
-    artefact = metadata.get("artefact_serial") or metadata.get("reference_artefact")
+    # [artefact] describes the cell file's reference artefact; a CMM file's "# artefact:" line
+    # names the artefact it measured (reference_* for [reference], stereo_reference_* for the
+    # 3-D one when it is another file)
+    serial, material = metadata.get("artefact_serial"), metadata.get("artefact_material")
+    main = metadata.get("reference_artefact")
+    other = metadata.get("stereo_reference_artefact")
+    if config.reference is None:  # a 3-D cell only: its reference is the artefact
+        main, other = other, None
     items.append({"item": "Artefact (reference)", "identification": _joined(
-        artefact and f"serial {artefact}", metadata.get("artefact_material"))})
-    stereo_artefact = metadata.get("stereo_reference_artefact")
-    if stereo_artefact and stereo_artefact != artefact:
-        items.append({"item": "3-D artefact (reference)",
-                      "identification": f"serial {stereo_artefact}"})
+        serial and f"serial {serial}", main if main != serial else None, material)})
+    if other and other != main:
+        items.append({"item": "3-D artefact (reference)", "identification": other})
     return items
 
 

@@ -170,3 +170,25 @@ def test_printed_page_one_is_the_certificate(browser, results_3d, results_3d_dir
     plain.write_text(render_report(results_3d, results_3d_dir), encoding="utf-8")
     first_plain = pdf_pages_text(browser.print_pdf(browser.open(plain)))[0]
     assert "Date of calibration" not in first_plain and "Ada Approver" not in first_plain
+
+
+def test_a_3d_only_cell_names_the_artefact_of_its_cmm_file(results_3d, tmp_path):
+    import dataclasses
+
+    (tmp_path / "ref.csv").write_text("id,x,y\n")
+    (tmp_path / "img.csv").write_text("id,u,v\n")
+    (tmp_path / "cell.toml").write_text(CELL)
+    config = dataclasses.replace(load_cell(tmp_path / "cell.toml"), reference=None, plane=None)
+    metadata = {"stereo_reference_artefact": "STEP-PART SC-1"}
+    cert = certificate_section(config, datetime(2026, 4, 2, tzinfo=UTC), metadata, None,
+                               results_3d["stereo"], results_3d["decision"])
+    items = {i["item"]: i["identification"] for i in cert["items"]}
+    assert items["Artefact (reference)"] == "STEP-PART SC-1"
+    assert "3-D artefact (reference)" not in items  # one artefact, listed once
+    # twin: with a 2-D reference too, the 3-D artefact is its own item
+    both = certificate_section(load_cell(tmp_path / "cell.toml"), datetime(2026, 4, 2, tzinfo=UTC),
+                               {**metadata, "artefact_serial": "PLATE-1"}, results_3d["plane"],
+                               results_3d["stereo"], results_3d["decision"])
+    items = {i["item"]: i["identification"] for i in both["items"]}
+    assert items["Artefact (reference)"] == "serial PLATE-1"
+    assert items["3-D artefact (reference)"] == "STEP-PART SC-1"
