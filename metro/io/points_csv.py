@@ -9,7 +9,6 @@ the line and what was expected.
 from __future__ import annotations
 
 import csv
-import io
 import math
 from pathlib import Path
 
@@ -34,6 +33,12 @@ MM_PER_UNIT = {
     "inches": 25.4,
 }
 UNIT_KEYS = ("units", "unit", "length_unit", "length_units")
+# Limits that keep a hostile file from becoming an internal error or a nonsense fit: no point
+# file has lines this long or ids this long, and no coordinate (mm or px) is this large (1e308
+# would overflow the normalisation of every solver and come out as "collinear").
+MAX_LINE_CHARS = 10_000
+MAX_ID_CHARS = 256
+MAX_ABS_VALUE = 1e9
 
 
 class _Table:
@@ -69,6 +74,12 @@ class _Table:
             if not math.isfinite(value):
                 raise InputError(
                     f"column {name!r}: expected a finite number, got {text!r}",
+                    path=self.path,
+                    line=line,
+                )
+            if abs(value) > MAX_ABS_VALUE:
+                raise InputError(
+                    f"column {name!r}: {text} is out of range (|value| <= {MAX_ABS_VALUE:g})",
                     path=self.path,
                     line=line,
                 )
@@ -120,13 +131,20 @@ def _read_table(path: str | Path) -> _Table:
     header_line, header_text = data_lines[0]
     delimiter = _sniff_delimiter(header_text)
 
-    def parse(line_text: str) -> list[str]:
-        return next(csv.reader(io.StringIO(line_text), delimiter=delimiter, skipinitialspace=True))
+    def parse(number: int, line_text: str) -> list[str]:
+        if len(line_text) > MAX_LINE_CHARS:
+            raise InputError(f"line is {len(line_text)} characters long (a point file's lines "
+                             f"are at most {MAX_LINE_CHARS}): is this a point CSV?",
+                             path=path, line=number)
+        try:
+            return next(csv.reader([line_text], delimiter=delimiter, skipinitialspace=True))
+        except csv.Error as exc:
+            raise InputError(f"not a CSV line: {exc}", path=path, line=number) from None
 
-    header = [h.strip().lower() for h in parse(header_text)]
+    header = [h.strip().lower() for h in parse(header_line, header_text)]
     rows = []
     for number, line_text in data_lines[1:]:
-        fields = parse(line_text)
+        fields = parse(number, line_text)
         if len(fields) != len(header):
             raise InputError(
                 f"expected {len(header)} fields ({delimiter!r}-separated, as the header), "
@@ -138,6 +156,15 @@ def _read_table(path: str | Path) -> _Table:
     if not rows:
         raise InputError("no points: the file has a header but no data rows", path=path)
     return _Table(path, header, rows, metadata, header_line)
+
+
+def _check_ids(table: _Table, ids: list[str]) -> None:
+    for (line, _), pid in zip(table.rows, ids, strict=True):
+        if not pid:
+            raise InputError("empty point id", path=table.path, line=line)
+        if len(pid) > MAX_ID_CHARS:
+            raise InputError(f"point id is {len(pid)} characters long (at most {MAX_ID_CHARS})",
+                             path=table.path, line=line)
 
 
 def _check_unique(table: _Table, keys: list[tuple]) -> None:
@@ -173,9 +200,7 @@ def read_image_points(path: str | Path) -> PointSet:
                              "(is this a reference file?)", path=table.path)
     ids = table.strings("id")
     views, cameras = _optional(table, "view"), _optional(table, "camera")
-    for (line, _), pid in zip(table.rows, ids, strict=True):
-        if not pid:
-            raise InputError("empty point id", path=table.path, line=line)
+    _check_ids(table, ids)
     n = len(ids)
     _check_unique(table, list(zip(views or [""] * n, cameras or [""] * n, ids, strict=True)))
     uv = np.column_stack([table.numbers("u"), table.numbers("v")])
@@ -214,9 +239,7 @@ def read_reference(path: str | Path) -> PointSet:
                 metadata["converted"] = f"{unit} -> mm (x {scale:g})"
             break
     ids = table.strings("id")
-    for (line, _), pid in zip(table.rows, ids, strict=True):
-        if not pid:
-            raise InputError("empty point id", path=table.path, line=line)
+    _check_ids(table, ids)
     _check_unique(table, [(pid,) for pid in ids])
     z = table.numbers("z") if "z" in table.col else np.zeros(len(ids))
     xyz = np.column_stack([table.numbers("x"), table.numbers("y"), z]) * scale

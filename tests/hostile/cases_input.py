@@ -99,10 +99,10 @@ CASES = [
     # --- issue 9: the internal errors and wrong messages ---------------------------------
     Case("long-id-image-points", PLANE.replace("{image_points}", "{bad}") + " -o {tmp}/m.json",
          edit("image_points", lambda t: first_row(t, set_field(0, LONG_ID))),
-         stderr=r"line 4: .*id.*characters"),
+         stderr=r"line 4: line is \d+ characters long"),
     Case("long-id-reference", PLANE.replace("{reference}", "{bad}") + " -o {tmp}/m.json",
          edit("reference", lambda t: first_row(t, set_field(0, LONG_ID))),
-         stderr=r"line \d+: .*id.*characters"),
+         stderr=r"line \d+: line is \d+ characters long"),
     Case("long-field-quoted", PLANE.replace("{reference}", "{bad}") + " -o {tmp}/m.json",
          edit("reference", lambda t: first_row(t, set_field(7, '"' + "c" * 200_000 + '"'))),
          stderr=r"line \d+: .*characters"),
@@ -249,7 +249,7 @@ def _csv_variants(kind: str, source: str) -> list[tuple[str, object, str]]:
         ("duplicate-id", edit(source, duplicate_first), r"duplicate point id"),
         ("short-row", edit(source, lambda t: t + "Z1,1.0\n"), r"expected \d+ fields"),
         ("binary", data(f"{kind}.csv", bytes(range(256)) * 8), r"not UTF-8"),
-        ("nul-bytes", edit(source, lambda t: t.replace(",", "\x00,", 3)),
+        ("nul-bytes", edit(source, lambda t: first_row(t, set_field(num, "1\x002"))),
          rf"column '{col}'|NUL|expected"),
         ("empty-id", edit(source, lambda t: first_row(t, set_field(0, ""))), r"empty point id"),
     ]
@@ -291,11 +291,6 @@ for _kind, _commands in _SWEEP_COMMANDS.items():
 
 # Holes found and not fixed yet (strict xfail: each row must fail until its fix lands).
 _HOLES = {
-    "long-id-image-points": "csv field limit is an internal error",
-    "long-id-reference": "csv field limit is an internal error",
-    "long-field-quoted": "csv field limit is an internal error",
-    "huge-coordinates-reference": "1e308 gives 'collinear'",
-    "huge-coordinates-image": "1e308 is not refused",
     "plane-params-strings": "OpenCV error lines",
     "dlt-matrix-strings": "UFuncTypeError",
     "dlt-pose-zeros": "warning lines",
@@ -313,7 +308,6 @@ _HOLES = {
     "png-claims-60000": "internal error", "png-env-cap-garbage": "no cap",
     "png-bomb-env-cap": "no cap", "png-zero-height": "message",
     "bmp-bomb": "decoded",
-    "sweep-cmm-nul-bytes-dlt": "NUL", "sweep-cmm-nul-bytes-verify3d": "NUL",
 }
 _SLOW_HOLES = {"png-bomb-4000", "png-bomb-calibrate-camera", "png-bomb-plane-board"}
 
