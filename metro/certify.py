@@ -97,7 +97,7 @@ def _calibrate_camera(section, out: Path, provenance: dict) -> tuple[object, dic
         if size is not None and size != (w, h):
             raise InputError(f"image is {w}x{h}, the others {size[0]}x{size[1]}", path=path)
         size = (w, h)
-        det = detect_board(board, gray)
+        det = detect_board(board, gray, source=path)
         views.append({"image": path.name, "detection": det.summary()})
         if det.n >= 6:
             obj.append(board.points_mm[[index[i] for i in det.ids]])

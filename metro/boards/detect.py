@@ -114,8 +114,11 @@ def as_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
     img = np.asarray(image)
     if img.ndim == 3 and img.shape[2] in (3, 4):
         img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
-    if img.ndim != 2 or min(img.shape) < 8:
+    if img.ndim != 2:
         raise InputError(f"{name} must be a 2-D grey or 3-channel image, got shape {img.shape}")
+    if min(img.shape) < 8:
+        raise InputError(f"{name} is {img.shape[1]}x{img.shape[0]} px: too small to hold a board "
+                         "(at least 8 px each way)")
     if img.dtype == np.uint16:
         img = (img / 257.0).round().astype(np.uint8)
     elif img.dtype != np.uint8:
@@ -143,7 +146,8 @@ def _not_found(board: Board, size, reason: str, method: str) -> Detection:
 
 
 def detect_board(
-    board: Board, image: np.ndarray, *, refinement: str = DEFAULT_REFINEMENT
+    board: Board, image: np.ndarray, *, refinement: str = DEFAULT_REFINEMENT,
+    source: str | None = None,
 ) -> Detection:
     """Detect ``board`` in ``image``.
 
@@ -156,13 +160,18 @@ def detect_board(
     refinement : str
         Chessboard corner refinement, one of :data:`REFINEMENTS`; for ChArUco, ``"none"``
         keeps OpenCV's own corners and anything else refines them as saddle points.
+    source : str or Path, optional
+        The file the image came from: an image that cannot hold a board is refused naming it.
 
     Returns
     -------
     Detection
         Never raises for "board not there": that is a ``not_found`` detection with a reason.
     """
-    gray = as_gray(image)
+    try:
+        gray = as_gray(image)
+    except InputError as exc:
+        raise InputError(exc.reason, path=source) from None
     if refinement not in REFINEMENTS:
         raise InputError(f"refinement {refinement!r} is not one of {', '.join(REFINEMENTS)}")
     if board.kind == "chessboard":

@@ -43,7 +43,7 @@ def detect_images(board, paths: list[Path], refinement: str = "saddle"):
                 "all images of one calibration must have one size",
                 path=path,
             )
-        det = detect_board(board, img, refinement=refinement)
+        det = detect_board(board, img, refinement=refinement, source=path)
         typer.echo(f"{Path(path).name}: {det.summary()}", err=True)
         detections.append(det)
     if not any(d.status != "not_found" for d in detections):

@@ -329,18 +329,13 @@ def verify_cameras(
 
 
 def _read_gray(path: Path):
-    """An image file as an 8-bit grey array (when metro.io.images from the boards work is merged,
-    this becomes its read_image)."""
-    import cv2
+    """An image file as an 8-bit grey array (stereoCalibrate's chessboard search needs 8 bits)."""
     import numpy as np
 
-    from metro.errors import InputError
+    from metro.io.images import read_image
 
-    data = np.fromfile(path, dtype=np.uint8) if path.is_file() else None
-    image = None if data is None or data.size == 0 else cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        raise InputError("not a readable image file", path=path)
-    return image
+    image = read_image(path)
+    return image if image.dtype == np.uint8 else (image >> 8).astype(np.uint8)
 
 
 @handles_errors

@@ -155,7 +155,7 @@ def test_corrupt_image(rendered_images, tmp_path):
     _fails(
         run("calibrate", "camera", "--board", SPEC, *rendered_images[:3], bad, "-o", out),
         "broken.png",
-        "not a readable image",
+        "truncated PNG file",
     )
     assert not out.exists()
     _fails(

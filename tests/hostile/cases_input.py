@@ -180,9 +180,8 @@ CASES = [
          env={"METRO_MAX_IMAGE_PIXELS": "lots"}, stderr=r"METRO_MAX_IMAGE_PIXELS", blame=""),
     Case("png-bomb-calibrate-camera", "calibrate camera --board chessboard:9x6:30 {bad} {bad} "
          "{bad} -o {tmp}/c.json", data("bomb.png", png(4000, 4000)), stderr=r"4000x4000"),
-    Case("png-bomb-plane-board", "calibrate plane --board chessboard:9x6:30 --image {bad} "
-         "--reference {reference} -o {tmp}/m.json", data("bomb.png", png(4000, 4000)),
-         stderr=r"4000x4000"),
+    Case("png-bomb-calibrate-stereo", "calibrate stereo --board chessboard:9x6:30 --left {bad} "
+         "--right {bad} -o {tmp}/st", data("bomb.png", png(4000, 4000)), stderr=r"4000x4000"),
     Case("png-zero-height", "board detect chessboard:9x6:30 {bad} -o {tmp}/pts.csv",
          data("zero.png", png(16, 16, claim=(16, 0))), stderr=r"(corrupt|0 px|16x0)"),
     Case("jpeg-truncated", "board detect chessboard:9x6:30 {bad} -o {tmp}/pts.csv",
@@ -200,10 +199,10 @@ CASES = [
     Case("image-empty", "board detect chessboard:9x6:30 {bad} -o {tmp}/pts.csv",
          data("empty.png", b""), stderr=r"empty|not a readable"),
     Case("image-garbage", "board detect chessboard:9x6:30 {bad} -o {tmp}/pts.csv",
-         data("junk.png", bytes(range(256)) * 40), stderr=r"not a readable|corrupt"),
+         data("junk.png", bytes(range(256)) * 40), stderr=r"not an image metro reads"),
     Case("image-text", "board detect chessboard:9x6:30 {bad} -o {tmp}/pts.csv",
          lambda tmp, valid: data("points.png", valid.image_points.read_bytes())(tmp, valid),
-         stderr=r"not a readable|corrupt"),
+         stderr=r"not an image metro reads"),
     Case("images-different-sizes", "board detect chessboard:9x6:30 {board_png} {bad} "
          "-o {tmp}/pts.csv", data("other.png", png(64, 48)), stderr=r"64x48"),
     Case("board-spec-garbage", "board detect chess:9:x {board_png} -o {tmp}/pts.csv",
@@ -295,8 +294,6 @@ _HOLES = {
     "dlt-matrix-strings": "UFuncTypeError",
     "dlt-pose-zeros": "warning lines",
     "dlt-identical-image-points": "SVD did not converge",
-    "png-truncated": "libpng line",
-    "png-1x1": "no file named",
     "certify-stereo-without-mpe": "tuple.index",
     "certify-stereo-camera-named-camera": "fails on its own temp folder",
     "certify-stereo-camera-named-camera-force": "fails on its own temp folder",
@@ -305,11 +302,8 @@ _HOLES = {
     "choice-verify-mpe-negative": "exit 1", "choice-verify-alignment": "exit 1",
     "choice-image-size": "exit 1",
     "board-spec-garbage": "exit 1", "board-render-spec-garbage": "exit 1",
-    "png-claims-60000": "internal error", "png-env-cap-garbage": "no cap",
-    "png-bomb-env-cap": "no cap", "png-zero-height": "message",
-    "bmp-bomb": "decoded",
-}
-_SLOW_HOLES = {"png-bomb-4000", "png-bomb-calibrate-camera", "png-bomb-plane-board"}
+    }
+_SLOW_HOLES: set[str] = set()
 
 
 def _mark(case: Case) -> Case:
