@@ -464,7 +464,8 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         reference, _ = temperature_corrected(references[config.stereo.reference], config)
         stereo = _stereo_section(config, reference, out, provenance)
         verdicts.append(stereo["verification"]["verdict"])
-        if stereo["lengths"] is not None and stereo["lengths"].get("verdict"):
+        # without an MPE in the cell file the lengths are reported but "not judged"
+        if stereo["lengths"] is not None and stereo["lengths"].get("verdict") in ("pass", "fail"):
             verdicts.append(stereo["lengths"]["verdict"])
     verdict = overall_verdict(verdicts)
     decision = {"rule": config.decision_rule,

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from metro.cli.common import handles_errors, note, stdout_is_terminal
+from metro.cli.common import Refinement, handles_errors, note, stdout_is_terminal
 
 app = typer.Typer(help="Calibration boards: print them, find them in images.", no_args_is_help=True)
 
@@ -76,7 +76,7 @@ def detect(
         Path, typer.Option("-o", "--output", help="Image points CSV to write (view,id,u,v).")
     ],
     refinement: Annotated[
-        str,
+        Refinement,
         typer.Option(
             "--refinement", help="Chessboard corner refinement: saddle, subpix, subpix-fixed, none."
         ),
@@ -91,15 +91,10 @@ def detect(
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
     """Find the board's points in each image and write them, sub-pixel, as view,id,u,v."""
-    from metro.boards.detect import REFINEMENTS
     from metro.boards.geometry import parse_board
     from metro.errors import InputError
     from metro.io.output import check_writable, write_text_atomic
 
-    if refinement not in REFINEMENTS:
-        raise typer.BadParameter(
-            f"{refinement!r} is not one of {', '.join(REFINEMENTS)}", param_hint="--refinement"
-        )
     board = parse_board(spec)
     check_writable(output, force)
     cam = None

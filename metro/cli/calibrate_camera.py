@@ -2,24 +2,14 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from metro.cli.common import handles_errors, note, print_table
+from metro.cli.common import Lens, handles_errors, image_size_option, note, print_table
 
 MIN_POINTS_PER_VIEW = 6
-
-
-def _parse_size(text: str) -> tuple[int, int]:
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text or "")
-    if not m:
-        raise typer.BadParameter(
-            f"expected WIDTHxHEIGHT in px, e.g. 640x480, got {text!r}", param_hint="--image-size"
-        )
-    return int(m.group(1)), int(m.group(2))
 
 
 def views_from_detections(board, names, detections):
@@ -84,10 +74,11 @@ def camera(
         typer.Option(
             "--image-size",
             help="WIDTHxHEIGHT px, for --image-points (else the file's '# image_size:' line).",
+            callback=image_size_option,
         ),
     ] = None,
     lens: Annotated[
-        str, typer.Option("--lens", help="pinhole, radial2, opencv4, opencv5 or opencv8.")
+        Lens, typer.Option("--lens", help="pinhole, radial2, opencv4, opencv5 or opencv8.")
     ] = "opencv5",
     fix_aspect: Annotated[bool, typer.Option("--fix-aspect", help="Constrain fx = fy.")] = False,
     fix_principal_point: Annotated[
@@ -105,19 +96,18 @@ def camera(
     """Calibrate a camera (Zhang's method via OpenCV) and write its model JSON."""
     from metro.io.model_json import save_model
     from metro.io.output import check_writable, provenance
-    from metro.solvers.camera import LENS_MODELS, CameraModel
+    from metro.solvers.camera import CameraModel
 
-    if lens not in LENS_MODELS:
-        raise typer.BadParameter(
-            f"{lens!r} is not one of {', '.join(LENS_MODELS)}", param_hint="--lens"
-        )
     from_images = board_spec is not None or bool(images)
     from_files = image_points is not None
     if from_images == from_files:
         raise typer.BadParameter(
             "give either --board SPEC IMAGES... or --image-points VIEWS.csv --reference BOARD.csv"
         )
-    size = _parse_size(image_size) if image_size else None
+    from metro.calibration3d import parse_image_size
+    from metro.errors import InputError
+
+    size = parse_image_size(image_size) if image_size else None
     check_writable(output, force)
     if from_images:
         if board_spec is None or not images:
@@ -140,7 +130,10 @@ def camera(
                     "the image size is needed: give --image-size WxH or a '# image_size: WxH' line",
                     param_hint="--image-size",
                 )
-            size = _parse_size(meta["image_size"])
+            try:
+                size = parse_image_size(meta["image_size"])
+            except InputError as exc:
+                raise InputError(f"'# image_size:' line: {exc.reason}", path=image_points) from None
         inputs = [image_points, reference]
     for text in skipped:
         note(f"not used: {text}")

@@ -55,9 +55,12 @@ def _summarise(results: dict, out: Path) -> None:
                        f"triangulated check points {min(U):.4f} .. {max(U):.4f} mm")
         lengths = stereo.get("lengths")
         if lengths:
+            mpe = lengths.get("mpe")
+            judged = (f"MPE {mpe['A_mm']:g} + L/{mpe['K']:g} mm" if mpe
+                      else "no [stereo] mpe in the cell file")
             typer.echo(f"lengths: max |dL| {lengths['max_abs_dL_mm']:.4f} mm over "
-                       f"{len(lengths['pairs'])} pairs, MPE {lengths['mpe']['A_mm']:g} + L/"
-                       f"{lengths['mpe']['K']:g} mm -> {str(lengths.get('verdict')).upper()}")
+                       f"{len(lengths['pairs'])} pairs, {judged} -> "
+                       f"{str(lengths.get('verdict')).upper()}")
     typer.echo(f"VERDICT: {results['verdict'].upper()} ({results['decision']['statement']})")
     wrote = ["results.json", "models/", "verification/"]
     for name in ("report.html", "cell.rrd", "cell.transform.json"):

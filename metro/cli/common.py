@@ -5,11 +5,20 @@ from __future__ import annotations
 import functools
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import typer
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_USAGE, EXIT_OUT_OF_TOLERANCE = 0, 1, 2, 3
+
+# The fixed choices of the command line as types Typer makes real choices of (anything else is a
+# usage error, exit 2, and --help lists them). They repeat the core's tuples so that
+# `metro --help` imports no numerics; tests/cli/test_choices.py checks that they agree.
+Refine = Literal["none", "distortion"]  # metro.solvers.dlt.REFINE_CHOICES
+Method = Literal["linear", "optimal"]  # metro.stereo.triangulate.METHODS
+Alignment = Literal["auto", "none", "rigid", "control"]  # "auto" + stereo.length.ALIGNMENTS
+Lens = Literal["pinhole", "radial2", "opencv4", "opencv5", "opencv8"]  # solvers.camera.LENS_MODELS
+Refinement = Literal["saddle", "subpix", "subpix-fixed", "none"]  # metro.boards.detect.REFINEMENTS
 
 
 def fail(message: str) -> None:
@@ -55,6 +64,32 @@ def positive_finite(value: float | None) -> float | None:
 
     if value is not None and not (math.isfinite(value) and value > 0):
         raise typer.BadParameter(f"must be a finite number > 0, got {value}")
+    return value
+
+
+def mpe_option(value: str | None) -> str | None:
+    """Option callback: ``A_MM,K`` with A >= 0 and K > 0 (else a usage error, exit 2)."""
+    if value is not None:
+        from metro.errors import InputError
+        from metro.stereo.length import parse_mpe
+
+        try:
+            parse_mpe(value)
+        except InputError as exc:
+            raise typer.BadParameter(str(exc)) from None
+    return value
+
+
+def image_size_option(value: str | None) -> str | None:
+    """Option callback: ``WIDTHxHEIGHT`` in px, both > 0 (else a usage error, exit 2)."""
+    if value is not None:
+        from metro.calibration3d import parse_image_size
+        from metro.errors import InputError
+
+        try:
+            parse_image_size(value)
+        except InputError as exc:
+            raise typer.BadParameter(str(exc)) from None
     return value
 
 

@@ -9,7 +9,10 @@ import typer
 
 from metro.cli.common import (
     EXIT_OUT_OF_TOLERANCE,
+    Alignment,
+    Method,
     handles_errors,
+    mpe_option,
     note,
     positive_finite,
     print_verification,
@@ -55,9 +58,9 @@ def verify(
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Verification JSON to write.")] = None,
     allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Skip image ids that the reference lacks.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
-    mpe: Annotated[str | None, typer.Option("--mpe", help="Camera models: length-error MPE A_MM,K (A + L/K).")] = None,
-    alignment: Annotated[str, typer.Option("--alignment", help="Camera models: auto (none for cameras calibrated in the CMM frame, control for a pair calibrated from board images), none, rigid (best fit onto the check points first; hides rigid errors) or control (rigid transform fitted on the control points, verified on the check points).")] = "auto",
-    method: Annotated[str, typer.Option("--method", help="Camera models: triangulation linear or optimal.")] = "linear",
+    mpe: Annotated[str | None, typer.Option("--mpe", help="Camera models: length-error MPE A_MM,K (A + L/K).", callback=mpe_option)] = None,
+    alignment: Annotated[Alignment, typer.Option("--alignment", help="Camera models: auto (none for cameras calibrated in the CMM frame, control for a pair calibrated from board images), none, rigid (best fit onto the check points first; hides rigid errors) or control (rigid transform fitted on the control points, verified on the check points).")] = "auto",
+    method: Annotated[Method, typer.Option("--method", help="Camera models: triangulation linear or optimal.")] = "linear",
     sigma_px: Annotated[float | None, typer.Option("--sigma-px", help="Camera models: image point noise, px.", callback=positive_finite)] = None,
     cad: Annotated[Path | None, typer.Option("--cad", help="Camera models: the artefact's CAD mesh (STL/PLY, mm, world frame) for point-to-surface deviation (needs open3d).")] = None,
 ) -> None:

@@ -9,7 +9,10 @@ import typer
 
 from metro.cli.common import (
     EXIT_OUT_OF_TOLERANCE,
+    Method,
+    Refine,
     handles_errors,
+    image_size_option,
     note,
     print_table,
     print_verification,
@@ -29,7 +32,7 @@ def calibrate_dlt(
     ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Camera model JSON to write.")],
     refine: Annotated[
-        str,
+        Refine,
         typer.Option(
             "--refine", help="none (linear DLT) or distortion (k1 k2 p1 p2 by least squares)."
         ),
@@ -40,7 +43,8 @@ def calibrate_dlt(
     image_size: Annotated[
         str | None,
         typer.Option(
-            "--image-size", help="WIDTHxHEIGHT px (default: the file's '# image_size:' line)."
+            "--image-size", help="WIDTHxHEIGHT px (default: the file's '# image_size:' line).",
+            callback=image_size_option,
         ),
     ] = None,
     allow_unmatched: Annotated[
@@ -55,15 +59,11 @@ def calibrate_dlt(
     """Fit the generalized perspective transformation (11-parameter DLT) against 3-D CMM points."""
     from metro.calibration3d import calibrate_dlt as fit
     from metro.calibration3d import image_size_of
-    from metro.errors import InputError
     from metro.io.model_json import save_model
     from metro.io.output import check_writable, provenance
     from metro.io.points_csv import read_image_points, read_reference
-    from metro.solvers.dlt import REFINE_CHOICES
 
     check_writable(output, force)
-    if refine not in REFINE_CHOICES:
-        raise InputError(f"--refine must be one of {', '.join(REFINE_CHOICES)}, got {refine!r}")
     image = read_image_points(image_points)
     size = image_size_of(image, image_size)
     ref = read_reference(reference)
@@ -121,14 +121,6 @@ def _read_sets(cameras: list[Path], image_points: list[Path]):
     )
 
 
-def _check_method(method: str) -> None:
-    from metro.errors import InputError
-    from metro.stereo.triangulate import METHODS
-
-    if method not in METHODS:
-        raise InputError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-
-
 @handles_errors
 def triangulate(
     camera: Annotated[
@@ -149,7 +141,7 @@ def triangulate(
         ),
     ],
     method: Annotated[
-        str,
+        Method,
         typer.Option(
             "--method",
             help="linear (stacked least squares) or optimal (minimum reprojection error).",
@@ -178,7 +170,6 @@ def triangulate(
     from metro.stereo.triangulate import triangulate as run
 
     check_writable(output, force)
-    _check_method(method)
     cams, sets, names = _read_sets(camera, image_points)
     tri = run(
         cams,
@@ -238,17 +229,12 @@ def verify_cameras(
 ) -> None:
     """3-D ``metro verify``: called by :func:`metro.cli.points.verify` for camera models."""
     from metro.calibration3d import verify_cameras as run
-    from metro.errors import InputError
     from metro.io.output import check_writable, provenance, write_json_atomic
     from metro.io.points_csv import read_reference
-    from metro.stereo.length import ALIGNMENTS, parse_mpe
+    from metro.stereo.length import parse_mpe
 
     if output is not None:
         check_writable(output, force)
-    _check_method(method)
-    if alignment not in ("auto", *ALIGNMENTS):
-        raise InputError(f"--alignment must be one of auto, {', '.join(ALIGNMENTS)}, "
-                         f"got {alignment!r}")
     mpe_values = None if mpe is None else parse_mpe(mpe)
     cams, sets, names = _read_sets(camera_files, image_points)
     ref = read_reference(reference)

@@ -24,7 +24,8 @@ MAX_TRIALS = 100_000  # beyond this the Monte Carlo's arrays outgrow a workstati
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
 # Camera names become file names (models/<name>.json): keep them to safe characters.
 CAMERA_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
-RESERVED_NAMES = ("plane", "stereo", "results")
+# "camera" is the plane camera (models/camera.json); the others are folders and files of results.
+RESERVED_NAMES = ("plane", "stereo", "results", "camera")
 
 # The keys each table may hold: a typo (tolerence_mm) must not be ignored silently.
 KNOWN_KEYS = {

@@ -186,10 +186,15 @@ class Model:
     def from_dict(cls, d: dict) -> Model:
         names = cls.check_header(d)
         params = {k: d["params"][k] for k in names}
-        try:
-            for f in dataclasses.fields(cls):
-                if f.name in params and isinstance(params[f.name], list):
+        for f in dataclasses.fields(cls):
+            if f.name in params and isinstance(params[f.name], list):
+                try:
                     params[f.name] = np.array(params[f.name], dtype=np.float64)
+                except (TypeError, ValueError) as exc:  # a string, or rows of unequal length
+                    raise SchemaError(f"{cls.schema} {cls.kind}: bad parameters: params."
+                                      f"{f.name} must be numbers in a regular array ({exc})"
+                                      ) from None
+        try:
             fit_info = None if d["fit_info"] is None else FitInfo.from_dict(d["fit_info"])
             model = cls(**params, fit_info=fit_info)
         except (TypeError, ValueError) as exc:  # e.g. a string where a number belongs

@@ -21,7 +21,13 @@ import scipy.linalg
 from scipy.optimize import least_squares
 from scipy.spatial.transform import RigidTransform, Rotation
 
-from metro.errors import DegenerateInputError, FitError, InputError, NotInvertibleError
+from metro.errors import (
+    DegenerateInputError,
+    FitError,
+    InputError,
+    NotInvertibleError,
+    SchemaError,
+)
 from metro.frames import transform_to_dict
 from metro.io.model_json import register
 from metro.points import as_points
@@ -43,7 +49,13 @@ REFINE_CHOICES = ("none", "distortion")
 def hartley_2d(points: np.ndarray) -> np.ndarray:
     """3x3 similarity moving ``points`` (n, 2) to centroid 0 and mean distance sqrt(2)."""
     centre = points.mean(axis=0)
-    scale = np.sqrt(2) / np.mean(np.linalg.norm(points - centre, axis=1))
+    spread = np.mean(np.linalg.norm(points - centre, axis=1))
+    if not spread > 1e-9 * max(1.0, float(np.abs(centre).max())):
+        raise DegenerateInputError(
+            f"image_px: all {len(points)} points coincide at ({centre[0]:.6g}, {centre[1]:.6g}) "
+            "px: a wrong column, or a detector stuck on one spot?"
+        )
+    scale = np.sqrt(2) / spread
     return np.array([[scale, 0, -scale * centre[0]], [0, scale, -scale * centre[1]], [0, 0, 1]])
 
 
@@ -322,6 +334,23 @@ class DLTCamera(Model):
         """
         pose = T_new_world * RigidTransform.from_matrix(self.T_world_camera)
         return dataclasses.replace(self, T_world_camera=pose.as_matrix(), world_frame=frame)
+
+    def _check(self) -> None:
+        # What a model file must hold for projection and triangulation to mean anything.
+        K = self._require("camera_matrix", (3, 3))
+        self._require("distortion", (5,))
+        T = self._require("T_world_camera", (4, 4))
+        size = self._require("image_size", (2,))
+        if not (K[0, 0] > 0 and K[1, 1] > 0 and K[1, 0] == 0 and np.array_equal(K[2], [0, 0, 1])):
+            raise SchemaError("dlt_camera model: camera_matrix must be [[fx, s, cx], [0, fy, cy], "
+                              "[0, 0, 1]] with fx, fy > 0")
+        R = T[:3, :3]
+        if not (np.array_equal(T[3], [0, 0, 0, 1]) and np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+                and np.linalg.det(R) > 0):
+            raise SchemaError("dlt_camera model: T_world_camera must be a rigid transform (a "
+                              "rotation and a translation, last row 0 0 0 1)")
+        if not (size > 0).all():
+            raise SchemaError(f"dlt_camera model: image_size must be > 0 px, got {size.tolist()}")
 
     # ---- construction ---------------------------------------------------------------------
     @classmethod

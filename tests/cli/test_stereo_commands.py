@@ -213,7 +213,6 @@ def write_ids(path, cell, ids, px, size="1920x1080"):
         ("no_size", "image size is unknown"),
         ("ids", "do not match across cameras"),
         ("behind", "behind camera"),
-        ("refine", "--refine must be one of"),
         ("one_camera", "two or more --camera"),
     ],
 )
@@ -265,7 +264,7 @@ def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
             args += ["--camera", right, "--image-points", right_pts]
         r = run(*args, "-o", tmp_path / "xyz.csv")
     else:
-        refine = "poly" if case == "refine" else "none"
+        refine = "none"
         r = run(
             "calibrate",
             "dlt",

@@ -19,7 +19,6 @@ from tests.hostile.catalogue import (
     edit_json,
     existing,
     folder,
-    hole,
     text,
 )
 
@@ -135,9 +134,8 @@ CASES = [
          stderr=r"(truncated|corrupt)"),
     Case("png-1x1", "board detect chessboard:9x6:30 {bad} -o {tmp}/pts.csv",
          data("tiny.png", png(1, 1)), stderr=r"1x1"),
-    Case("certify-stereo-without-mpe", "certify {bad}",
-         cell_edit(lambda t: t.replace("mpe = { A_mm = 0.2, K = 1000 }\n", "")),
-         stderr=r"\[stereo\] mpe"),
+    # (a stereo section without mpe is no error: test_runs.py checks it certifies, lengths
+    # "not judged")
     Case("certify-stereo-camera-named-camera", "certify {bad}",
          cell_edit(lambda t: t.replace('name = "left"', 'name = "camera"')),
          stderr=r"\[stereo.cameras\[0\]\] name"),
@@ -205,10 +203,11 @@ CASES = [
          stderr=r"not an image metro reads"),
     Case("images-different-sizes", "board detect chessboard:9x6:30 {board_png} {bad} "
          "-o {tmp}/pts.csv", data("other.png", png(64, 48)), stderr=r"64x48"),
+    # a board spec is a value, not a choice: exit 1 with the valid forms (tests/cli agree)
     Case("board-spec-garbage", "board detect chess:9:x {board_png} -o {tmp}/pts.csv",
-         exit=2, stderr=r"spec|board"),
+         stderr=r"valid forms"),
     Case("board-render-spec-garbage", "board render chessboard:0x0:30 -o {tmp}/b.svg",
-         exit=2, stderr=r"spec|board|0"),
+         stderr=r"chessboard"),
     Case("board-render-suffix", "board render chessboard:9x6:30 -o {tmp}/b.docx",
          exit=2, stderr=r"svg|png|pdf"),
     Case("board-detect-existing", "board detect chessboard:9x6:30 {board_png} -o {existing}",
@@ -287,33 +286,3 @@ for _kind, _commands in _SWEEP_COMMANDS.items():
             CASES.append(Case(f"sweep-{_kind}-{_name}-{_cmd}", _argv, _builder,
                               stderr=_message if _builder else r"absent\.csv: file not found"))
 
-
-# Holes found and not fixed yet (strict xfail: each row must fail until its fix lands).
-_HOLES = {
-    "plane-params-strings": "OpenCV error lines",
-    "dlt-matrix-strings": "UFuncTypeError",
-    "dlt-pose-zeros": "warning lines",
-    "dlt-identical-image-points": "SVD did not converge",
-    "certify-stereo-without-mpe": "tuple.index",
-    "certify-stereo-camera-named-camera": "fails on its own temp folder",
-    "certify-stereo-camera-named-camera-force": "fails on its own temp folder",
-    "choice-refine": "exit 1", "choice-triangulate-method": "exit 1",
-    "choice-verify-method": "exit 1", "choice-verify-mpe": "exit 1",
-    "choice-verify-mpe-negative": "exit 1", "choice-verify-alignment": "exit 1",
-    "choice-image-size": "exit 1",
-    "board-spec-garbage": "exit 1", "board-render-spec-garbage": "exit 1",
-    }
-_SLOW_HOLES: set[str] = set()
-
-
-def _mark(case: Case) -> Case:
-    import dataclasses
-
-    if case.id in _SLOW_HOLES:  # 3 GB and 40 s each until the pixel cap lands: not run
-        return dataclasses.replace(case, marks=(hole("decodes gigabytes", run=False),))
-    if case.id in _HOLES:
-        return dataclasses.replace(case, marks=(hole(_HOLES[case.id]),))
-    return case
-
-
-CASES = [_mark(c) for c in CASES]
