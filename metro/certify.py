@@ -80,8 +80,14 @@ def _comparison_row(name: str, model, verification) -> dict:
     }
 
 
-def _calibrate_camera(section, out: Path, provenance: dict) -> tuple[object, dict]:
-    """Zhang calibration of the plane camera from its board images (detected by metro.boards)."""
+def _calibrate_camera(section, out: Path, provenance: dict,
+                      cell_path: Path | None = None) -> tuple[object, dict]:
+    """Zhang calibration of the plane camera from its board images (detected by metro.boards).
+
+    A wrong board spec (views showing a larger board) or a reprojection RMS the detector cannot
+    explain fails the certification, naming the ``[plane] camera`` table of ``cell_path``.
+    """
+    from metro.board_calibration import implausible_rms_reason, wrong_spec_reason
     from metro.boards.detect import detect_board
     from metro.boards.geometry import parse_board
     from metro.errors import InputError
@@ -91,6 +97,7 @@ def _calibrate_camera(section, out: Path, provenance: dict) -> tuple[object, dic
     board = parse_board(section.board)
     index = {pid: k for k, pid in enumerate(board.ids)}
     obj, img, names, views, size = [], [], [], [], None
+    detections = []
     for path in section.images:
         gray = read_image(path)
         h, w = gray.shape[:2]
@@ -98,12 +105,24 @@ def _calibrate_camera(section, out: Path, provenance: dict) -> tuple[object, dic
             raise InputError(f"image is {w}x{h}, the others {size[0]}x{size[1]}", path=path)
         size = (w, h)
         det = detect_board(board, gray, source=path)
+        detections.append(det)
         views.append({"image": path.name, "detection": det.summary()})
         if det.n >= 6:
             obj.append(board.points_mm[[index[i] for i in det.ids]])
             img.append(det.image_px)
             names.append(path.name)
+    where = f"[plane] camera (board {section.board})"
+    reason = wrong_spec_reason(board, [p.name for p in section.images], detections)
+    if reason is not None:
+        raise InputError(f"{where}: {reason}", path=cell_path)
+    if len(obj) < 3:
+        why = "; ".join(sorted({d.reason for d in detections if d.reason}))
+        raise InputError(f"{where}: the board was found in {len(obj)} of {len(detections)} "
+                         f"images, calibration needs 3: {why}", path=cell_path)
     camera = CameraModel.fit(obj, img, size, lens=section.lens, view_names=names)
+    reason = implausible_rms_reason(board, camera)
+    if reason is not None:
+        raise InputError(f"{where}: {reason}", path=cell_path)
     save_model(out / "models" / "camera.json", camera, {**provenance, "board": section.board,
                                                          "views": views})
     return camera, {"board": section.board, "lens": section.lens, "views": views,
@@ -130,7 +149,7 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     camera, camera_info = (None, None)
     candidates = DEFAULT_PLANE_CANDIDATES
     if section.camera is not None:
-        camera, camera_info = _calibrate_camera(section.camera, out, provenance)
+        camera, camera_info = _calibrate_camera(section.camera, out, provenance, config.path)
         candidates = (*DEFAULT_PLANE_CANDIDATES, ("camera", _plane_fitter("camera", camera)))
     comparison, certified = [], None
     for name in dict.fromkeys([*section.compare, section.certify]):  # keep order, no repeats

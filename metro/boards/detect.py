@@ -235,6 +235,10 @@ def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detec
     elif refinement != "none":
         px = refine_corners(gray, px, pattern, fixed=refinement == "subpix-fixed")
         method += f"+cornerSubPix({refinement})"
+    refused = wrong_size_reason(board, gray, px)
+    if refused is not None:
+        return Detection(NOT_FOUND, (), np.zeros((0, 2)), size, reason=refused[0], method=method,
+                         extra={"n_board": board.n_points, "likely_spec": refused[1]})
     bad = grid_outliers(px, *pattern)
     if bad.any():
         keep = ~bad
@@ -253,6 +257,30 @@ def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detec
             },
         )
     return Detection(FOUND, board.ids, px, size, method=method, extra={"n_board": board.n_points})
+
+
+def wrong_size_reason(
+    board: Board, gray: np.ndarray, px: np.ndarray
+) -> tuple[str, str | None] | None:
+    """Why a detected chessboard grid is not the board the spec names, and the likely spec.
+
+    None when the grid is a chessboard lattice that ends where the image's board does (see
+    :mod:`metro.boards.extent`); else ``(reason, likely spec or None)``.
+    """
+    from metro.boards.extent import chessboard_extent
+
+    cols, rows = board.grid_shape
+    extent = chessboard_extent(gray, px, cols, rows)
+    if not extent.lattice:
+        return (f"the {cols}x{rows} corners found skip squares (not one square apart): the "
+                "board is not the spec's size (is COLSxROWS the count of inner corners?)", None)
+    if extent.shape == (cols, rows):
+        return None
+    big, small = max(extent.shape), min(extent.shape)
+    shape = (big, small) if cols >= rows else (small, big)
+    likely = f"chessboard:{shape[0]}x{shape[1]}:{board.pitch_mm:g}"
+    return (f"the board continues beyond {cols}x{rows}: it looks like {likely} "
+            "(at least; corners outside the image are not counted)", likely)
 
 
 def grid_outliers(px: np.ndarray, cols: int, rows: int) -> np.ndarray:

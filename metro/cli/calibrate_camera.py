@@ -91,7 +91,14 @@ def camera(
             "--drop-outliers", help="Refit without views whose RMS exceeds 3x the median."
         ),
     ] = False,
-    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force",
+            help="Overwrite an existing output; write a calibration even when its RMS is "
+            "implausible for the detector or some views show a larger board than the spec.",
+        ),
+    ] = False,
 ) -> None:
     """Calibrate a camera (Zhang's method via OpenCV) and write its model JSON."""
     from metro.io.model_json import save_model
@@ -117,6 +124,7 @@ def camera(
         board = load_board(board_spec, reference)
         detections, size = detect_images(board, images)
         names = [Path(p).name for p in images]
+        refuse_wrong_spec(board, names, detections, force)
         obj, img, used, skipped = views_from_detections(board, names, detections)
         inputs = [*images, *([reference] if reference else [])]
     else:
@@ -166,6 +174,8 @@ def camera(
             f"view(s) with RMS > 3x the median: {', '.join(model.flagged_views)} "
             "(--drop-outliers refits without them)"
         )
+    if from_images:
+        refuse_implausible_rms(board, model, force)
     prov = provenance(inputs)
     save_model(output, model, prov, force=force)
     sd = model.intrinsics_std
@@ -176,6 +186,32 @@ def camera(
         f"cy {model.principal_point[1]:.3f} ± {sd[3]:.3f} px; "
         f"RMS {model.rms_reprojection_px:.4f} px -> {output}"
     )
+
+
+def refuse_wrong_spec(board, names, detections, force: bool) -> None:
+    """Stop when some views show a larger board than the spec (unless ``force``)."""
+    from metro.board_calibration import wrong_spec_reason
+    from metro.errors import InputError
+
+    reason = wrong_spec_reason(board, names, detections)
+    if reason is None:
+        return
+    if not force:
+        raise InputError(f"{reason} (--force calibrates from the other views)")
+    note(f"warning: {reason}")
+
+
+def refuse_implausible_rms(board, model, force: bool) -> None:
+    """Stop before writing a calibration the detector cannot explain (unless ``force``)."""
+    from metro.board_calibration import implausible_rms_reason
+    from metro.errors import FitError
+
+    reason = implausible_rms_reason(board, model)
+    if reason is None:
+        return
+    if not force:
+        raise FitError(f"calibration not written: {reason} (--force writes it anyway)")
+    note(f"warning: {reason}")
 
 
 def refit_with_circle_bias_corrected(

@@ -172,3 +172,18 @@ def test_camera_model_needs_its_board_images(demo_cell, tmp_path):
     bad_board.write_text(text.replace('board = "chessboard:11x8:20"', 'board = "chessboard:11x8"'))
     r = runner.invoke(app, ["certify", str(bad_board), "-o", str(tmp_path / "b")])
     assert r.exit_code == 1 and "[plane.camera] board" in r.stderr and "chessboard:COLSxROWS:SQUARE_MM" in r.stderr
+
+
+def test_camera_with_a_wrong_board_spec_fails_certify(demo_cell, tmp_path):
+    """A [plane] camera board one row and column short: certify fails naming the table and why
+    (on the demo's renders SB finds no sub-grid; on real images the likely spec is named, see
+    tests/boards/test_extent.py), and writes nothing."""
+    wrong = edited(demo_cell, tmp_path, 'board = "chessboard:11x8:20"',
+                   'board = "chessboard:10x7:20"')
+    out = tmp_path / "wrong"
+    r = runner.invoke(app, ["certify", str(wrong), "-o", str(out)])
+    assert r.exit_code == 1, r.output
+    assert "[plane] camera (board chessboard:10x7:20)" in r.stderr
+    assert str(wrong) in r.stderr and "Traceback" not in r.output
+    assert "found in 0 of 4 images" in r.stderr and "is the board size right?" in r.stderr
+    assert not out.exists()
