@@ -93,6 +93,7 @@ def _calibrate_camera(section, out: Path, provenance: dict,
     from metro.errors import InputError
     from metro.io.images import read_image
     from metro.solvers.camera import CameraModel
+    from metro.solvers.camera_evidence import camera_evidence
 
     board = parse_board(section.board)
     index = {pid: k for k, pid in enumerate(board.ids)}
@@ -127,7 +128,8 @@ def _calibrate_camera(section, out: Path, provenance: dict,
                                                          "views": views})
     return camera, {"board": section.board, "lens": section.lens, "views": views,
                     "model_file": "models/camera.json",
-                    "rms_reprojection_px": camera.rms_reprojection_px}
+                    "rms_reprojection_px": camera.rms_reprojection_px,
+                    "evidence": camera_evidence(camera, obj, img)}
 
 
 def _plane_fitter(spec: str, camera):

@@ -21,6 +21,7 @@ from markupsafe import Markup
 
 from metro.errors import SchemaError
 from metro.report import plots
+from metro.report.camera_plots import camera_context
 from metro.report.labels import label, label_value
 
 SCHEMA = "metro.certification"
@@ -536,6 +537,7 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
                                      f"Expanded uncertainty U (k = {unc.get('k', 2)}) over the "
                                      "work area", "U mm", plane.get("work_area"))
             if unc and unc.get("grid") else None,
+            "camera": camera_context(plane.get("camera")),
         }
     stereo = results.get("stereo")
     if stereo:
@@ -546,6 +548,7 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
             "s": stereo, "table": table, "stats": _stats_rows(ver),
             "plots": _verification_plots(table, ver, rule, None),
             "lengths": lengths,
+            "cameras": [c for c in (camera_context(cam) for cam in stereo["cameras"]) if c],
             "length_plot": plots.length_errors(
                 [p["L_mm"] for p in lengths["pairs"]], [p["dL_mm"] for p in lengths["pairs"]],
                 lengths["mpe"]["A_mm"], lengths["mpe"]["K"],
