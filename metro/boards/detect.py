@@ -133,7 +133,7 @@ def as_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
-def _not_found(board: Board, size, reason: str, method: str) -> Detection:
+def _not_found(board: Board, size, reason: str, method: str, **extra) -> Detection:
     return Detection(
         NOT_FOUND,
         (),
@@ -141,7 +141,7 @@ def _not_found(board: Board, size, reason: str, method: str) -> Detection:
         size,
         reason=reason,
         method=method,
-        extra={"n_board": board.n_points},
+        extra={"n_board": board.n_points, **extra},
     )
 
 
@@ -237,8 +237,7 @@ def _detect_chessboard(board: Board, gray: np.ndarray, refinement: str) -> Detec
         method += f"+cornerSubPix({refinement})"
     refused = wrong_size_reason(board, gray, px)
     if refused is not None:
-        return Detection(NOT_FOUND, (), np.zeros((0, 2)), size, reason=refused[0], method=method,
-                         extra={"n_board": board.n_points, "likely_spec": refused[1]})
+        return _not_found(board, size, refused[0], method, likely_spec=refused[1])
     bad = grid_outliers(px, *pattern)
     if bad.any():
         keep = ~bad
@@ -584,14 +583,9 @@ def _detect_circles(board: Board, gray: np.ndarray) -> Detection:
     if board.kind == "circles":
         px = canonical_grid_order(px, cols, rows)
         blobs = np.array([k.pt for k in detector.detect(gray)])
-        if _grid_continues(px, cols, rows, blobs):
-            return _not_found(
-                board,
-                size,
-                f"the image shows a larger circle grid than {cols}x{rows} "
-                "(is the board size right?)",
-                method,
-            )
+        larger = _larger_grid(board, px, blobs)
+        if larger is not None:
+            return _larger_grid_not_found(board, size, "circle", larger, method)
         spacing = _neighbour_spacing(px, cols, rows)
     else:
         # OpenCV orders an asymmetric grid to match its own layout, which is the board's.
@@ -608,24 +602,30 @@ def _detect_circles(board: Board, gray: np.ndarray) -> Detection:
     )
 
 
-def _grid_continues(px: np.ndarray, cols: int, rows: int, blobs: np.ndarray) -> bool:
-    """True if blobs continue the grid beyond one of its edges: a sub-grid of a larger board.
+def _larger_grid(board: Board, px: np.ndarray, blobs: np.ndarray) -> str | None:
+    """The spec of the larger grid the blobs continue ``px`` into, or None.
 
     ``findCirclesGrid`` happily returns a 6x5 block of a 7x5 board; every id would then be
-    wrong. Each edge row/column is extrapolated by one step; if most predicted points have a
-    blob there, the board is larger than the spec says.
+    wrong. The grid is grown edge by edge while blobs continue it
+    (:func:`metro.boards.extent.circle_grid_shape`).
     """
-    if len(blobs) == 0:
-        return False
-    g = px.reshape(rows, cols, 2)
-    edges = [2 * g[0] - g[1], 2 * g[-1] - g[-2], 2 * g[:, 0] - g[:, 1], 2 * g[:, -1] - g[:, -2]]
-    steps = [g[0] - g[1], g[-1] - g[-2], g[:, 0] - g[:, 1], g[:, -1] - g[:, -2]]
-    for pred, step in zip(edges, steps, strict=True):
-        tol = 0.25 * np.linalg.norm(step, axis=1)
-        d = np.min(np.linalg.norm(blobs[None, :, :] - pred[:, None, :], axis=2), axis=1)
-        if np.mean(d < tol) >= 0.8:
-            return True
-    return False
+    from metro.boards.extent import circle_grid_shape
+
+    cols, rows = board.grid_shape
+    shape = circle_grid_shape(px, cols, rows, blobs)
+    if shape == (cols, rows):
+        return None
+    big, small = max(shape), min(shape)
+    c, r = (big, small) if cols >= rows else (small, big)
+    rest = board.spec.split(":")[2:]
+    return ":".join([board.kind, f"{c}x{r}", *rest])
+
+
+def _larger_grid_not_found(board: Board, size, what: str, likely: str, method: str) -> Detection:
+    cols, rows = board.grid_shape
+    return _not_found(board, size, f"the image shows a larger {what} grid than {cols}x{rows}: "
+                      f"it looks like {likely} (is the board size right?)", method,
+                      likely_spec=likely)
 
 
 def _acircles_spacing(px: np.ndarray, board: Board) -> np.ndarray:
@@ -663,13 +663,9 @@ def _detect_dots(board: Board, gray: np.ndarray) -> Detection:
             method,
         )
     px = canonical_grid_order(centres.reshape(-1, 2).astype(np.float64), cols, rows)
-    if _grid_continues(px, cols, rows, np.array([k.pt for k in grid_detector.detect(gray)])):
-        return _not_found(
-            board,
-            size,
-            f"the image shows a larger dot grid than {cols}x{rows} (is the board size right?)",
-            method,
-        )
+    larger = _larger_grid(board, px, np.array([k.pt for k in grid_detector.detect(gray)]))
+    if larger is not None:
+        return _larger_grid_not_found(board, size, "dot", larger, method)
     marks = np.array([k.pt for k, s in zip(kps, sizes, strict=True) if s < 0.75 * dot_size])
     if len(marks) == 0:
         return _not_found(

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Extent", "chessboard_extent", "edge_continues"]
+__all__ = ["Extent", "chessboard_extent", "circle_grid_shape", "edge_continues"]
 
 # Fraction of an edge's in-image predicted corners that must look like corners for the edge to
 # count as continuing. Measured on Bouguet's 25 views: a 12x11 spec on the 13x12 board, every
@@ -162,18 +162,53 @@ def chessboard_extent(gray: np.ndarray, px: np.ndarray, cols: int, rows: int) ->
     lattice = _lattice_contrast(img, g) >= SADDLE_CONTRAST * contrast
     if not lattice:
         return Extent(False, None)
+    return Extent(True, _grown_shape(g, lambda view: edge_continues(img, view, contrast)))
+
+
+def _grown_shape(g: np.ndarray, continues) -> tuple[int, int]:
+    """(cols, rows) after growing ``g`` by every edge row that ``continues(view)`` accepts.
+
+    ``continues`` takes the grid re-oriented so the edge is its row 0 and returns
+    ``(bool, predicted next row)``.
+    """
     for _ in range(MAX_GROWTH):
         grown = False
         # the four edges: top, bottom, left, right (each as "row 0" of a re-oriented view)
         for orient in range(4):
             view = _orient(g, orient)
-            cont, pred = edge_continues(img, view, contrast)
+            cont, pred = continues(view)
             if cont:
                 g = _unorient(np.concatenate([pred[None], view], axis=0), orient)
                 grown = True
         if not grown:
             break
-    return Extent(True, (g.shape[1], g.shape[0]))
+    return g.shape[1], g.shape[0]
+
+
+# A predicted circle centre counts as present when a blob lies within this fraction of the
+# local grid step (the detector's own tolerance for a sub-grid of a larger board).
+BLOB_TOL_FRACTION = 0.25
+BLOB_CONTINUE_FRACTION = 0.8
+
+
+def circle_grid_shape(px: np.ndarray, cols: int, rows: int, blobs: np.ndarray) -> tuple[int, int]:
+    """(cols, rows) of the symmetric circle (or dot) grid ``px`` belongs to, given every blob.
+
+    Each edge is extrapolated by one step; where at least ``BLOB_CONTINUE_FRACTION`` of the
+    predicted centres have a blob within ``BLOB_TOL_FRACTION`` of a step, the grid grows.
+    """
+    g = np.asarray(px, dtype=np.float64).reshape(rows, cols, 2)
+    blobs = np.asarray(blobs, dtype=np.float64).reshape(-1, 2)
+    if len(blobs) == 0:
+        return cols, rows
+
+    def continues(view):
+        pred = 2 * view[0] - view[1]
+        tol = BLOB_TOL_FRACTION * np.linalg.norm(view[0] - view[1], axis=1)
+        d = np.min(np.linalg.norm(blobs[None, :, :] - pred[:, None, :], axis=2), axis=1)
+        return bool(np.mean(d < tol) >= BLOB_CONTINUE_FRACTION), pred
+
+    return _grown_shape(g, continues)
 
 
 def _orient(g: np.ndarray, k: int) -> np.ndarray:

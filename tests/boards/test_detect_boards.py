@@ -153,6 +153,8 @@ def test_wrong_size_circles_not_found():
     for wrong in ("circles:6x5:30", "circles:7x4:30"):
         det = detect_board(parse_board(wrong), vs[0].image)
         assert det.status == "not_found" and "larger circle grid" in det.reason, det.summary()
+        assert det.extra["likely_spec"] == "circles:7x5:30", det.reason
     board, vs = views("dots:7x5:30:12", "clean")
     det = detect_board(parse_board("dots:6x5:30:12"), vs[0].image)
     assert det.status == "not_found", det.summary()
+    assert det.extra.get("likely_spec") in (None, "dots:7x5:30:12"), det.reason

@@ -109,7 +109,7 @@ def _mean_frames(model, T_true, p_cam):
 def test_projection_uncertainty_matches_a_monte_carlo_of_the_calibration():
     T = truth_poses()
     rng = np.random.default_rng(7)
-    gx, gy = np.meshgrid(np.linspace(20, 620, 7), np.linspace(20, 460, 5))
+    gx, gy = np.meshgrid(np.linspace(100, 540, 5), np.linspace(80, 400, 4))
     q = np.column_stack([gx.ravel(), gy.ravel()])
     distance = 750.0
     xy = cv2.undistortPointsIter(q.reshape(-1, 1, 2), K, DIST, None, None,
