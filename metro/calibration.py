@@ -19,7 +19,11 @@ from metro.solvers.select import DEFAULT_PLANE_CANDIDATES, Selection, select_pla
 
 @dataclass(frozen=True, eq=False)
 class PlaneCalibration:
-    """A fitted plane model, how it was chosen, and what the user should be told."""
+    """A fitted plane model, how it was chosen, and what the user should be told.
+
+    ``control_ids`` fitted the model; ``validation_ids`` (reference role ``validation``) chose it
+    when ``auto`` was asked for; ``check_ids`` took no part in either.
+    """
 
     model: PlaneModel
     selection: Selection | None
@@ -27,12 +31,14 @@ class PlaneCalibration:
     check_ids: tuple[str, ...]
     unmatched_image_ids: tuple[str, ...]
     notes: tuple[str, ...] = field(default_factory=tuple)
+    validation_ids: tuple[str, ...] = ()
 
     def summary(self) -> dict:
         return {
             "model": self.model.spec,
             "control_points": len(self.control_ids),
             "control_ids": list(self.control_ids),  # lets `metro verify` skip what the fit saw
+            "validation_ids": list(self.validation_ids),  # ... and what chose the model
             "check_points_held_out": len(self.check_ids),
             "unmatched_image_ids": list(self.unmatched_image_ids),
             "selection": None if self.selection is None else self.selection.to_dict(),
@@ -59,8 +65,10 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
                     candidates=DEFAULT_PLANE_CANDIDATES) -> PlaneCalibration:
     """Fit a plane model (image px -> plane mm) on the control points.
 
-    Reference rows with role ``check`` are never used for the fit; with ``model="auto"`` they
-    score the candidates (if the image file has them), else k-fold cross-validation does.
+    Reference rows with role ``check`` are never used for the fit nor for choosing the model.
+    With ``model="auto"`` the candidates are scored on the rows with role ``validation`` if the
+    image file has any, else by k-fold cross-validation over the control points
+    (:func:`metro.solvers.select.select_plane_model`).
 
     Parameters
     ----------
@@ -69,7 +77,8 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
     reference : PointSet
         Reference points (mm, world frame) with roles.
     model : str
-        ``linear``, ``affine``, ``quadratic``, ``poly:N``, ``homography`` or ``auto``.
+        ``linear``, ``affine``, ``quadratic``, ``poly:N``, ``homography``, ``auto``, or the name
+        of a ``(name, fit)`` pair in ``candidates`` (e.g. ``camera``), fitted alone.
     allow_unmatched : bool
         Fit on the matched ids when some image ids are missing from the reference.
     """
@@ -81,12 +90,16 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
     roles = np.array([(reference.roles or ())[i] if reference.roles else "control"
                       for i in match.reference_idx])
     is_control = roles == "control"
+    is_validation = roles == "validation"
+    is_check = ~is_control & ~is_validation
+    ids = np.array(match.ids, dtype=object)
     ctrl_img = image.xyz[match.image_idx[is_control]]
     ctrl_ref_idx = match.reference_idx[is_control]
-    chk_img = image.xyz[match.image_idx[~is_control]]
-    chk_ref_idx = match.reference_idx[~is_control]
-    control_ids = tuple(np.array(match.ids, dtype=object)[is_control])
-    check_ids = tuple(np.array(match.ids, dtype=object)[~is_control])
+    val_img = image.xyz[match.image_idx[is_validation]]
+    val_ref_idx = match.reference_idx[is_validation]
+    control_ids = tuple(ids[is_control])
+    validation_ids = tuple(ids[is_validation])
+    check_ids = tuple(ids[is_check])
     if len(control_ids) == 0:
         raise DegenerateInputError("no control points: every matched reference point has role "
                                    "'check'", path=reference.source)
@@ -100,21 +113,27 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
                      f"out): {', '.join(unseen[:10])}{' ...' if len(unseen) > 10 else ''}")
     if check_ids:
         notes.append(f"{len(check_ids)} check point(s) in the image file were held out of the fit"
-                     + (": they score the candidates" if model == "auto" else ""))
+                     + (" and of the model choice" if model == "auto" else ""))
+    if validation_ids:
+        notes.append(f"{len(validation_ids)} validation point(s) in the image file were held out of "
+                     "the fit" + (": they score the candidates" if model == "auto" else
+                                  " (they only choose a model in auto)"))
     selection = None
     if model == "auto":
         selection = select_plane_model(
             ctrl_img, _plane_xy(reference, ctrl_ref_idx),
-            chk_img if len(check_ids) else None,
-            _plane_xy(reference, chk_ref_idx) if len(check_ids) else None,
+            val_img if validation_ids else None,
+            _plane_xy(reference, val_ref_idx) if validation_ids else None,
             candidates=candidates, rng=rng,
         )
         fitted = selection.model
     else:
-        fitted = plane_fitter(model)(ctrl_img, _plane_xy(reference, ctrl_ref_idx))
+        named = {c[0]: c[1] for c in candidates if not isinstance(c, str)}
+        fit = named[model] if model in named else plane_fitter(model)
+        fitted = fit(ctrl_img, _plane_xy(reference, ctrl_ref_idx))
     return PlaneCalibration(model=fitted, selection=selection, control_ids=control_ids,
                             check_ids=check_ids, unmatched_image_ids=match.unmatched_image,
-                            notes=tuple(notes))
+                            notes=tuple(notes), validation_ids=validation_ids)
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,18 +154,23 @@ def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = Fal
 
     If the reference marks any point ``check``, only those are kept (control points were seen by
     the fit, so their deviations are optimistic); otherwise every matched point is. Ids in
-    ``fitted_ids`` (the points the model was fitted on, as its file records) are never kept.
-    ``held_out`` says whether every kept point is known to be unseen by the fit.
+    ``fitted_ids`` (the points the model was fitted on, as its file records) and points with role
+    ``validation`` (they may have chosen the model) are never kept. ``held_out`` says whether every kept point is known to be unseen by the fit.
     """
     match = match_ids(image, reference, allow_unmatched)
     notes = []
     roles = np.array([reference.roles[i] if reference.roles else "control" for i in match.reference_idx])
-    keep = np.ones(len(match.ids), dtype=bool)
+    # Validation points chose the model (in auto): a verification must not judge by them.
+    keep = roles != "validation"
+    if (~keep).any():
+        notes.append(f"{int((~keep).sum())} validation point(s) skipped: they are for choosing "
+                     "the model, not for verifying it")
     has_check = bool(reference.roles and "check" in reference.roles)
     if has_check:
-        keep = roles == "check"
-        if (~keep).any():
-            notes.append(f"{int((~keep).sum())} control point(s) skipped: the fit saw them")
+        n_control = int((keep & (roles != "check")).sum())
+        keep &= roles == "check"
+        if n_control:
+            notes.append(f"{n_control} control point(s) skipped: the fit saw them")
     if fitted_ids is not None:
         fitted = set(fitted_ids)
         seen = keep & np.array([pid in fitted for pid in match.ids], dtype=bool)

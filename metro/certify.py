@@ -71,7 +71,7 @@ def _comparison_row(name: str, model, verification) -> dict:
     axes = verification.statistics["axes"]
     return {
         "model": name if name != "auto" else f"auto -> {model.spec}",
-        "n_params": model.n_params,
+        "n_params": model.n_params_carried,  # the camera model's intrinsics count too
         "check_rms_mm": verification.statistics["radial"]["rms"],
         "max_pos_mm": [axes["x"]["max_pos"], axes["y"]["max_pos"]],
         "max_neg_mm": [axes["x"]["max_neg"], axes["y"]["max_neg"]],
@@ -155,10 +155,7 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
         candidates = (*DEFAULT_PLANE_CANDIDATES, ("camera", _plane_fitter("camera", camera)))
     comparison, certified = [], None
     for name in dict.fromkeys([*section.compare, section.certify]):  # keep order, no repeats
-        if name == "camera":  # one candidate: selection with it alone is a plain fit
-            cal = calibrate_plane(image, reference, model="auto", candidates=(candidates[-1],))
-        else:
-            cal = calibrate_plane(image, reference, model=name, candidates=candidates)
+        cal = calibrate_plane(image, reference, model=name, candidates=candidates)
         verification, _ = verify_plane(cal.model, image, reference, tolerance)
         if name in section.compare:
             comparison.append(_comparison_row(name, cal.model, verification))

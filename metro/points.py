@@ -13,7 +13,7 @@ import numpy as np
 
 from metro.errors import DegenerateInputError, InputError
 
-ROLES = ("control", "check")
+ROLES = ("control", "validation", "check")
 
 
 def as_points(x: Any, dim: int, name: str, unit: str = "", min_count: int = 1) -> np.ndarray:
@@ -78,7 +78,8 @@ class PointSet:
     sigma : ndarray, shape (n, dim), optional
         Standard uncertainty per coordinate, same unit as ``xyz``.
     roles : tuple of str, optional
-        ``"control"`` (may be used to fit) or ``"check"`` (held out) per point.
+        ``"control"`` (may be used to fit), ``"validation"`` (chooses the model in ``auto``;
+        neither fitted nor certified on) or ``"check"`` (held out, certifies) per point.
     views, cameras : tuple of str, optional
         Which image / camera each point was seen in (image points only).
     metadata : dict

@@ -93,8 +93,8 @@ def _plane_section(folder: Path, seed: int) -> tuple[dict, dict, list]:
     ctrl = cell.control
     plane = {
         "chosen": cal.model.spec,
-        "reason": f"{cal.model.spec} has the lowest RMS at held-out points",
-        "scored_on": f"{len(ver.ids)} check points",
+        "reason": f"{cal.model.spec} as the cell file asks",
+        "scored_on": None,
         "comparison": comparison,
         "model_file": "models/plane.json",
         "model": cal.model.to_dict(),

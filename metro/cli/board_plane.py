@@ -41,7 +41,7 @@ def plane_candidates(model: str, camera: Path | None):
         raise InputError(f"is a {type(cam).__name__} file, not a camera model", path=camera)
     fitter = ("camera", camera_plane_fitter(cam.camera_matrix, cam.distortion))
     if model == "camera":
-        return "auto", (fitter,)
+        return "camera", (fitter,)
     if model == "auto":
         return "auto", (*DEFAULT_PLANE_CANDIDATES, fitter)
     return model, None

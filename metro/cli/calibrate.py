@@ -63,17 +63,30 @@ def plane(
     for text in result.notes:
         note(text)
     if result.selection is not None:
-        rows = [[c.spec, str(c.n_params or "-"),
-                 "-" if c.score_rms_mm is None else f"{c.score_rms_mm:.4f}",
-                 "-" if c.score_max_mm is None else f"{c.score_max_mm:.4f}",
-                 "<- chosen" if c is result.selection.best else (c.error or "")]
-                for c in result.selection.candidates]
-        print_table(f"Candidates scored on {result.selection.scored_on} (mm)",
-                    ["model", "params", "rms", "max", ""], rows)
-        typer.echo(f"chosen: {result.selection.reason}")
+        print_selection(result.selection)
     prov = provenance(inputs)
     prov["calibration"] = result.summary()
     save_model(output, result.model, prov, force=force)
     info = result.model.fit_info
     typer.echo(f"{result.model.spec}: fitted on {info.n_points} control points, residual RMS "
                f"{info.residual_rms:.4f} mm, max {info.residual_max:.4f} mm -> {output}")
+
+
+def print_selection(selection) -> None:
+    """The candidate table of ``auto``: held-out RMS and max, paired excess over the best."""
+
+    def excess(c) -> str:
+        if c.excess_ms_mm2 is None:
+            return "-"
+        return f"{c.excess_ms_mm2 * 1e6:+.1f} ± {c.excess_se_mm2 * 1e6:.1f}"
+
+    rows = [[c.spec, str(c.n_params or "-"),
+             "-" if c.score_rms_mm is None else f"{c.score_rms_mm:.4f}",
+             "-" if c.score_max_mm is None else f"{c.score_max_mm:.4f}", excess(c),
+             "<- chosen" if c is selection.best else (c.error or "")]
+            for c in selection.candidates]
+    print_table(f"Candidates scored on {selection.scored_on} (mm; excess: paired mean-square "
+                "excess over the lowest ± its standard error, µm²)",
+                ["model", "params", "rms", "max", "excess", ""], rows)
+    typer.echo(f"rule: {selection.rule}")
+    typer.echo(f"chosen: {selection.reason}")

@@ -257,7 +257,7 @@ def read_reference(path: str | Path) -> PointSet:
         roles = [r.lower() or "control" for r in table.strings("role")]
         for (line, _), role in zip(table.rows, roles, strict=True):
             if role not in ROLES:
-                raise InputError(f"role must be control or check, got {role!r}", path=table.path,
+                raise InputError(f"role must be control, validation or check, got {role!r}", path=table.path,
                                  line=line)
     return PointSet(ids=tuple(ids), xyz=xyz, sigma=sigma,
                     roles=tuple(roles) if roles else ("control",) * len(ids),

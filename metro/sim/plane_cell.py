@@ -101,6 +101,22 @@ class PlaneCell:
         per_axis = (self.spec.pixel_noise_px * s) ** 2 + self.spec.cmm_noise_mm**2
         return float(np.sqrt(np.mean(2 * per_axis)))
 
+    def fresh_points(self, n: int, rng: np.random.Generator) -> PlanePoints:
+        """``n`` new points drawn like the check points (same camera, plate and noise).
+
+        An independent test set from the cell's truth: the RMS of a fitted model there is its
+        true generalisation error, against which a check RMS can be judged.
+        """
+        ids = [f"T{k:05d}" for k in range(n)]
+        return _observe(self.camera, ids, _random_plate_points(self.spec, n, rng), self.spec, rng)
+
+
+def _random_plate_points(spec: PlaneCellSpec, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) points uniform over the plate inside its margin, z = 0."""
+    w, h = spec.plane_size_mm
+    m = spec.check_margin_mm
+    return np.column_stack([rng.uniform(m, w - m, n), rng.uniform(m, h - m, n), np.zeros(n)])
+
 
 def _camera(spec: PlaneCellSpec) -> SimCamera:
     w, h = spec.plane_size_mm
@@ -144,9 +160,7 @@ def simulate_plane_cell(spec: PlaneCellSpec, rng: np.random.Generator) -> PlaneC
     gx, gy = np.meshgrid(xs, ys)
     grid = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
     grid_ids = [f"G{r:02d}-{c:02d}" for r in range(len(ys)) for c in range(len(xs))]
-    m = spec.check_margin_mm
-    check = np.column_stack([rng.uniform(m, w - m, spec.n_check), rng.uniform(m, h - m, spec.n_check),
-                             np.zeros(spec.n_check)])
+    check = _random_plate_points(spec, spec.n_check, rng)
     check_ids = [f"C{k:03d}" for k in range(spec.n_check)]
     control = _observe(camera, grid_ids, grid, spec, rng)
     checks = _observe(camera, check_ids, check, spec, rng)

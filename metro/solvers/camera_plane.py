@@ -47,6 +47,20 @@ class CameraPlaneModel(PlaneModel):
     def n_params(self) -> int:
         return 8  # the camera is calibrated beforehand; only the homography is fitted here
 
+    @property
+    def n_params_carried(self) -> int:
+        """The homography's 8 and the camera's fx, fy, cx, cy and distortion coefficients.
+
+        The intrinsics are not fitted on the control points (they come from board images), so
+        they use up none of these points' degrees of freedom (:attr:`n_params` = 8, and the
+        fit's residual statistics use that). They are still estimated quantities the map relies
+        on, and an error in them (a wrong board spec, too few or too alike views) bends the map
+        where the points do not reveal it. So in a tie on held-out points the model that relies
+        on fewer estimated quantities is preferred: selection counts them (17 with 5 distortion
+        coefficients), whether the camera was calibrated in the same run or read from a file.
+        """
+        return 8 + 4 + len(self.distortion)
+
     def undistort(self, image_px) -> np.ndarray:
         """Image px (n, 2) -> ideal normalised coordinates (n, 2)."""
         return undistort_px(self.camera_matrix, self.distortion, image_px)

@@ -134,7 +134,17 @@ class PlaneModel(Model):
 
     @property
     def n_params(self) -> int:
+        """Parameters fitted on the control points (the degrees of freedom the fit uses up)."""
         raise NotImplementedError
+
+    @property
+    def n_params_carried(self) -> int:
+        """Every parameter the map depends on, fitted here or estimated elsewhere.
+
+        Model selection ranks candidates by this count; for models fitted only on the control
+        points it equals :attr:`n_params`.
+        """
+        return self.n_params
 
     def apply(self, image_px) -> np.ndarray:
         raise NotImplementedError

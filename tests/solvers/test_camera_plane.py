@@ -106,13 +106,13 @@ def test_auto_with_camera_candidate(plane_cell_module, calibrated_camera):
         ),
     )
     sel = select_plane_model(
-        cell.control.image_px,
-        cell.control.world_cmm_mm[:, :2],
-        cell.check.image_px,
-        cell.check.world_cmm_mm[:, :2],
-        candidates=cands,
+        cell.control.image_px, cell.control.world_cmm_mm[:, :2], candidates=cands
     )
-    assert "camera" in [c.spec for c in sel.candidates]
+    camera = next(c for c in sel.candidates if c.spec == "camera")
+    # The board-calibrated fx, fy, cx, cy and 5 distortion coefficients count, though only the
+    # homography's 8 are fitted on these points.
+    assert (camera.n_params, camera.n_fitted) == (17, 8)
+    assert camera.model.n_params == 8 and camera.model.fit_info.n_params == 8
     assert check_rms(sel.model, cell) <= FLOOR_FACTOR * floor_rms_mm(cell)
 
 
