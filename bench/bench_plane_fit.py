@@ -3,7 +3,7 @@
 The baseline is ``numpy.linalg.lstsq`` on the raw quadratic design matrix (what the
 dissertation's least squares is), timed in the same process on the same points. metro's fit adds
 validation, normalisation, a rank/conditioning check and diagnostics; ``auto`` fits and scores
-seven candidates (with check points, so no cross-validation).
+seven candidates (scored on a validation split, so no cross-validation).
 """
 
 from __future__ import annotations

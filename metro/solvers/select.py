@@ -3,9 +3,13 @@
 Which points choose
     k-fold cross-validation over the control points (default: 5 folds, shuffled by a seeded
     ``np.random.Generator``), or a declared *validation* split (points that are neither fitted
-    nor certified on). The check points that certify the chosen model must take no part: a
-    model chosen because it scored lowest on the check points is certified on the luck of those
-    points, and its check RMS is biased low (``bench/bench_selection.py`` measures by how much).
+    nor certified on). The folds are random, not spatially blocked: check points are spread
+    over the control grid's extent, so a model is asked to interpolate between control points,
+    which random folds imitate; spatial blocks would score extrapolation into a held-out region,
+    a job the certified model is never given. The check points that certify the chosen model
+    must take no part: a model chosen because it scored lowest on the check points is certified
+    on the luck of those points, and its check RMS is biased low (``bench/bench_selection.py``
+    measures by how much).
 
 How candidates are compared
     Each candidate's score at a held-out point is its squared radial error e_i^2 (mm^2). Scores

@@ -39,6 +39,14 @@ def test_certify_passes_and_writes_results(demo_cell, tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert results["schema"] == "metro.certification" and results["verdict"] == "pass"
     assert results["report_id"].startswith("MC-")
+    # auto chose by cross-validation on the control points, never on the check points it certifies.
+    selection = results["plane"]["selection"]
+    assert selection["method"] == "cross-validation" and selection["n_scored"] == 150
+    assert results["plane"]["scored_on"] == "5-fold cross-validation over 150 control points"
+    assert {c["spec"]: c["n_params"] for c in selection["candidates"]}["camera"] == 17
+    report = " ".join((out / "report.html").read_text().split())
+    assert "chosen among the candidates by 5-fold cross-validation over 150 control points" in report
+    assert "check points that neither fitted nor chose it" in report
     assert {i["what"] for i in results["inputs"]} >= {"cell file", "reference (CMM)"}
     unc = results["plane"]["uncertainty"]
     assert unc["trials"] == 500 and len(unc["grid"]["U_mm"]) == 16
