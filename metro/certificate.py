@@ -124,9 +124,11 @@ def _results(plane: dict | None, stereo: dict | None) -> list[dict]:
 def _method(config: CellConfig, plane: dict | None, stereo: dict | None) -> list[str]:
     lines = []
     if plane:
+        chosen_by = f", chosen by {plane['scored_on']}," if plane.get("scored_on") else ","
         lines.append(f"2-D: image points mapped to the work plane by the {plane.get('chosen')} "
-                     f"model fitted on control points of the artefact, verified at "
-                     f"{plane['verification']['statistics']['n']} check points the fit never saw.")
+                     f"model fitted on control points of the artefact{chosen_by} verified at "
+                     f"{plane['verification']['statistics']['n']} check points that neither "
+                     "fitted nor chose it.")
     if stereo and (stereo.get("calibration") or {}).get("source") == "board":
         fa = stereo.get("frame_alignment") or {}
         lines.append(f"3-D: a camera pair calibrated from board images "

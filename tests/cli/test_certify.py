@@ -47,6 +47,9 @@ def test_certify_passes_and_writes_results(demo_cell, tmp_path):
     report = " ".join((out / "report.html").read_text().split())
     assert "chosen among the candidates by 5-fold cross-validation over 150 control points" in report
     assert "check points that neither fitted nor chose it" in report
+    assert any("chosen by 5-fold cross-validation over 150 control points, verified at 150 check "
+               "points that neither fitted nor chose it" in line
+               for line in results["certificate"]["method"]), results["certificate"]["method"]
     assert {i["what"] for i in results["inputs"]} >= {"cell file", "reference (CMM)"}
     unc = results["plane"]["uncertainty"]
     assert unc["trials"] == 500 and len(unc["grid"]["U_mm"]) == 16
