@@ -22,8 +22,10 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 
+# VmHWM (the peak RSS of this process image), not ru_maxrss: Linux carries ru_maxrss over
+# exec from the forking parent, which holds the generated inputs.
 _RUN = """
-import resource, sys
+import re, sys
 {imports}
 argv = sys.argv[1:]
 if argv:
@@ -32,7 +34,8 @@ if argv:
         app(argv, standalone_mode=False)
     except SystemExit:
         pass
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+status = open("/proc/self/status").read()
+print(int(re.search(r"VmHWM:\\s+(\\d+) kB", status).group(1)) * 1024)
 """
 _IMPORTS = ("import numpy, scipy.optimize, cv2; import metro.cli.app, metro.io.points_csv, "
             "metro.calibration, metro.calibration3d, metro.solvers.plane, metro.solvers.dlt, "
