@@ -6,6 +6,7 @@ import typer
 
 from metro import __version__
 from metro.cli import board, calibrate, calibrate_camera, calibrate_tsai, certify, points, report
+from metro.cli import convert  # files of other tools (issue 10)
 from metro.cli import stereo  # 3-D commands (issue 4)
 
 app = typer.Typer(
@@ -29,6 +30,7 @@ app.command("demo")(certify.demo)
 app.command("report")(report.report)
 app.command("view")(report.view)
 app.command("export")(report.export)
+app.command("convert")(convert.convert)
 
 
 def _version(value: bool) -> None:

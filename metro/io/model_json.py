@@ -38,7 +38,10 @@ def save_model(path: str | Path, model, provenance: dict, force: bool = False) -
 
 def read_json(path: str | Path) -> dict:
     path = Path(path)
-    text = read_text(path, "JSON file")
+    return _parse_json(path, read_text(path, "JSON file"))
+
+
+def _parse_json(path: Path, text: str) -> dict:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -46,8 +49,18 @@ def read_json(path: str | Path) -> dict:
 
 
 def load_model(path: str | Path):
-    """Read a model JSON written by metro; the class is chosen by its ``schema`` and ``kind``."""
-    return model_from_dict(read_json(path), path=path)
+    """Read a model file: metro's model JSON (class chosen by its ``schema`` and ``kind``), or a
+    camera in a foreign format (OpenCV FileStorage, ROS camera_info, mrcal ``.cameramodel``;
+    see :mod:`metro.io.camera_formats`), read as a :class:`~metro.solvers.camera.CameraModel`.
+    """
+    from metro.io.camera_formats import read_foreign_camera, sniff_format
+
+    path = Path(path)
+    text = read_text(path, "model file")
+    fmt = sniff_format(path, text)
+    if fmt != "metro":
+        return read_foreign_camera(path, text, fmt)
+    return model_from_dict(_parse_json(path, text), path=path)
 
 
 def model_from_dict(d: dict, path: str | Path | None = None):

@@ -120,8 +120,9 @@ class CameraModel(Model):
         k1 k2 p1 p2 k3 [k4 k5 k6], OpenCV order; coefficients the lens model does not free are 0.
     image_size : tuple of int
         (width, height), px.
-    rms_reprojection_px : float
-        sqrt(mean over all points of the squared reprojection distance), px (OpenCV's RMS).
+    rms_reprojection_px : float or None
+        sqrt(mean over all points of the squared reprojection distance), px (OpenCV's RMS);
+        None for a camera imported from a file that does not say (``metro.io.camera_formats``).
     view_names : tuple of str
         The views fitted (``dropped_views`` are not among them).
     per_view_rms_px : ndarray, shape (n_views,)
@@ -130,7 +131,8 @@ class CameraModel(Model):
         Pose of the board in each view: maps board mm to camera mm.
     intrinsics_std : ndarray, shape (4 + len(distortion),)
         Standard deviations of fx, fy, cx, cy (px) and of each distortion coefficient, from
-        OpenCV's covariance estimate (0 for fixed parameters).
+        OpenCV's covariance estimate (0 for fixed parameters). Imported intrinsics (no fit)
+        have no views, no poses and an empty ``intrinsics_std``.
     flagged_views : tuple of str
         Views whose RMS exceeds :data:`OUTLIER_RMS_FACTOR` times the median.
     dropped_views : tuple of str
@@ -149,7 +151,7 @@ class CameraModel(Model):
     camera_matrix: np.ndarray
     distortion: np.ndarray
     image_size: tuple[int, int]
-    rms_reprojection_px: float
+    rms_reprojection_px: float | None
     view_names: tuple[str, ...]
     per_view_rms_px: np.ndarray
     T_camera_board: np.ndarray
@@ -165,7 +167,8 @@ class CameraModel(Model):
         object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
         for name in ("view_names", "flagged_views", "dropped_views"):
             object.__setattr__(self, name, tuple(str(v) for v in getattr(self, name)))
-        object.__setattr__(self, "rms_reprojection_px", float(self.rms_reprojection_px))
+        if self.rms_reprojection_px is not None:  # None: imported intrinsics, fit unknown
+            object.__setattr__(self, "rms_reprojection_px", float(self.rms_reprojection_px))
         if self.camera_matrix.shape != (3, 3):
             raise SchemaError(f"camera_matrix must be 3x3, got {self.camera_matrix.shape}")
         if self.distortion.shape not in ((5,), (8,)):
