@@ -9,7 +9,8 @@ import typer
 
 from metro.cli.common import Refinement, handles_errors, note, stdout_is_terminal
 
-app = typer.Typer(help="Calibration boards: print them, find them in images.", no_args_is_help=True)
+app = typer.Typer(help="Calibration boards: print them, find them in images, list their points.",
+                  no_args_is_help=True)
 
 
 def detect_images(board, paths: list[Path], refinement: str = "saddle"):
@@ -161,3 +162,24 @@ def render(
     typer.echo(f"{board.spec}: {size_mm[0]:g} x {size_mm[1]:g} mm sheet -> {output}")
     if suffix != ".svg":
         note("print at 100 % (no 'fit to page'), then check the 100 mm scale bar with a rule")
+
+
+@app.command("points")
+@handles_errors
+def points(
+    spec: Annotated[str, typer.Argument(help="Board spec, e.g. chessboard:9x6:30.")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Reference CSV to write (id,x,y,z, mm).")
+    ],
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+) -> None:
+    """Write the board's nominal points (ids as docs/boards.md) as a reference CSV, in mm."""
+    from metro.boards.geometry import parse_board
+    from metro.io.output import check_writable, write_points_csv
+
+    board = parse_board(spec)
+    check_writable(output, force)
+    comments = [f"board: {board.spec}", "units: mm", "frame: board (nominal geometry)"]
+    write_points_csv(output, board.ids, board.points_mm, ["x", "y", "z"], force=force,
+                     comments=comments)
+    typer.echo(f"{board.spec}: {board.n_points} nominal points -> {output}")

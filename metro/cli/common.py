@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from collections.abc import Callable
 from typing import Any, Literal
@@ -53,7 +54,10 @@ def handles_errors(func: Callable) -> Callable:
         except MemoryError:
             fail("out of memory: reduce the problem (points, trials) and try again")
         except Exception as exc:  # last resort: a bug must still not greet the user with a traceback
-            fail(f"internal error, please report it: {type(exc).__name__}: {exc}")
+            if os.environ.get("METRO_DEBUG", "") not in ("", "0"):
+                raise  # METRO_DEBUG=1: the traceback, for whoever debugs it
+            fail(f"internal error, please report it (METRO_DEBUG=1 shows the traceback): "
+                 f"{type(exc).__name__}: {exc}")
 
     return wrapper
 

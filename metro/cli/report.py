@@ -50,11 +50,55 @@ def view(
 
     output = output or results_dir / "cell.rrd"
     check_writable(output, force)
+    if spawn:
+        _check_display()
     path = record(load_results(results_dir), results_dir, output, force=force)
     typer.echo(f"recording -> {path} (open it with: rerun {path})")
     if spawn:
+        _spawn_viewer(path)
+
+
+# A viewer that has not failed within this time is taken as running (it then lives on its own).
+VIEWER_START_S = 3.0
+
+
+def _check_display() -> None:
+    """--spawn on Linux without X11 or Wayland: the viewer cannot open a window; say so first."""
+    import os
+
+    from metro.errors import MetroError
+
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise MetroError(
+            "--spawn needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set); run without "
+            "--spawn and open the recording where there is one (rerun FILE.rrd)"
+        )
+
+
+def _spawn_viewer(path: Path) -> None:
+    """Start the rerun viewer detached; a viewer that dies at start is an error (exit 1)."""
+    import re
+    import tempfile
+
+    from metro.errors import MetroError
+
+    with tempfile.TemporaryFile() as log:
         # the viewer ships with rerun-sdk; started detached so this command returns
-        subprocess.Popen([sys.executable, "-m", "rerun", str(path)], start_new_session=True)
+        proc = subprocess.Popen([sys.executable, "-m", "rerun", str(path)],
+                                start_new_session=True, stdout=subprocess.DEVNULL, stderr=log)
+        try:
+            code = proc.wait(timeout=VIEWER_START_S)
+        except subprocess.TimeoutExpired:
+            return  # running
+        if code != 0:
+            log.seek(0)
+            text = re.sub(r"\x1b\[[0-9;]*m", "", log.read().decode("utf-8", "replace"))
+            lines = text.strip().splitlines()
+            last = lines[-1].strip() if lines else "no message"
+            raise MetroError(f"the rerun viewer exited with code {code} at start ({last}); "
+                             f"the recording is at {path}")
 
 
 @handles_errors
