@@ -97,7 +97,9 @@ def _sniff_delimiter(header_text: str) -> str:
     return best if counts[best] else ","
 
 
-def _read_table(path: str | Path) -> _Table:
+def _read_table(path: str | Path, columns: str | None = None) -> _Table:
+    """The table of a metro point CSV, or of a numbers table named by ``columns``
+    (:mod:`metro.io.point_tables`)."""
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -110,6 +112,11 @@ def _read_table(path: str | Path) -> _Table:
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
         raise InputError("not UTF-8 text (is this a point CSV?)", path=path, line=line) from None
+    if columns is not None:
+        from metro.io.point_tables import parse_columns, read_columns
+
+        header, rows, metadata = read_columns(path, parse_columns(columns), text)
+        return _Table(path, header, rows, metadata, header_line=None)
     metadata: dict[str, str] = {}
     data_lines: list[tuple[int, str]] = []
     for number, line in enumerate(text.splitlines(), start=1):
@@ -183,15 +190,18 @@ def _optional(table: _Table, name: str) -> list[str] | None:
     return table.strings(name) if name in table.col else None
 
 
-def read_image_points(path: str | Path) -> PointSet:
+def read_image_points(path: str | Path, columns: str | None = None) -> PointSet:
     """Read an image points CSV: header ``id,u,v`` in px, optional ``view`` and ``camera``.
+
+    ``columns`` reads a headerless numbers table instead (Zhang, OpenCV, Heikkilä layouts): a
+    column spec such as ``"u,v,..."``, see :mod:`metro.io.point_tables`.
 
     Returns
     -------
     PointSet
         ``xyz`` of shape (n, 2) in px (pixel (0, 0) = centre of the top-left pixel).
     """
-    table = _read_table(path)
+    table = _read_table(path, columns)
     table.require(("id", "u", "v"), "image points")
     for key in UNIT_KEYS:  # image points are pixels; a file that says otherwise is the wrong file
         unit = table.metadata.get(key, "px").strip().lower()
@@ -208,8 +218,11 @@ def read_image_points(path: str | Path) -> PointSet:
                     metadata=table.metadata, source=str(table.path))
 
 
-def read_reference(path: str | Path) -> PointSet:
+def read_reference(path: str | Path, columns: str | None = None) -> PointSet:
     """Read a reference (CMM) points CSV: ``id,x,y,z`` (optional ``u_x,u_y,u_z``, ``role``).
+
+    ``columns`` reads a headerless numbers table instead, e.g. ``"x,y,...;units=in"`` for
+    Zhang's ``Model.txt`` (see :mod:`metro.io.point_tables`).
 
     The unit is mm unless a ``# units:`` line declares another (m, in, ...); coordinates and
     uncertainties are converted to mm and the conversion is recorded in ``metadata["converted"]``.
@@ -221,7 +234,7 @@ def read_reference(path: str | Path) -> PointSet:
         ``xyz`` (n, 3) in mm in the world (CMM) frame, ``sigma`` (n, 3) mm or None,
         ``roles`` per point (``control`` where the file gives none).
     """
-    table = _read_table(path)
+    table = _read_table(path, columns)
     table.require(("id", "x", "y"), "reference")
     metadata = dict(table.metadata)
     scale = 1.0
