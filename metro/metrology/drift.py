@@ -37,7 +37,8 @@ def invert_plane_model(model, plane_mm, guess_px) -> np.ndarray:
     Raises
     ------
     FitError
-        Some point did not converge (the model folds over, or the guess is far off).
+        Some point did not converge (the model folds over, or the guess is far off), or the
+        model is singular there.
     """
     X = as_points(plane_mm, 2, "plane_mm", "mm")
     u = np.array(as_points(guess_px, 2, "guess_px", "px"))
@@ -50,7 +51,12 @@ def invert_plane_model(model, plane_mm, guess_px) -> np.ndarray:
         ju = (model.apply(u + [h, 0.0]) - model.apply(u - [h, 0.0])) / (2 * h)
         jv = (model.apply(u + [0.0, h]) - model.apply(u - [0.0, h])) / (2 * h)
         J = np.stack([ju, jv], axis=2)  # (n, 2 outputs, 2 inputs)
-        u = u - np.linalg.solve(J, r[:, :, None])[:, :, 0]
+        try:
+            u = u - np.linalg.solve(J, r[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            raise FitError(f"could not invert the {model.spec} model on the work area grid: "
+                           "it is singular there (it maps a neighbourhood of some point to a "
+                           "line or a point)") from None
     worst = float(np.max(np.abs(model.apply(u) - X)))
     raise FitError(f"could not invert the {model.spec} model on the work area grid "
                    f"(residual {worst:.3g} mm after {INVERT_MAX_ITER} steps)")

@@ -70,8 +70,16 @@ def test_non_invertible_model_is_a_fit_error(plane):
     from metro.solvers.plane import LinearModel
 
     flat = LinearModel(matrix=np.zeros((2, 2)), translation=np.zeros(2))
-    with pytest.raises((FitError, np.linalg.LinAlgError)):
+    with pytest.raises(FitError, match="could not invert the linear model.*singular"):
         invert_plane_model(flat, [[1.0, 1.0]], [[0.0, 0.0]])
+    # rank 1: every point maps onto a line; still a FitError, never numpy's LinAlgError
+    line = LinearModel(matrix=np.array([[1.0, 2.0], [2.0, 4.0]]), translation=np.zeros(2))
+    with pytest.raises(FitError, match="singular"):
+        invert_plane_model(line, [[1.0, 1.0]], [[0.0, 0.0]])
+    # twin: an invertible model inverts to the exact point
+    good = LinearModel(matrix=np.array([[2.0, 0.0], [0.0, 2.0]]), translation=np.zeros(2))
+    np.testing.assert_allclose(invert_plane_model(good, [[1.0, 1.0]], [[0.0, 0.0]]),
+                               [[0.5, 0.5]], atol=1e-9)
 
 
 def test_bad_inputs(plane):

@@ -111,9 +111,16 @@ def test_quadratic_equals_numpy_lstsq(image_px):
     coef, *_ = np.linalg.lstsq(design, plane, rcond=None)
     model = plane_fitter("quadratic")(image_px, plane)
     assert np.abs(model.apply(image_px) - design @ coef).max() < TOL_EXACT_MM
-    # Negative twin: a fit that is not the least-squares one (one point left out) differs.
+    # Negative twin: a fit that is not the least-squares one (point 0 left out) differs, at
+    # point 0, by exactly the leave-one-out amount -h00 e0 / (1 - h00) (h00 its leverage, e0 its
+    # residual in the full fit), not by just anything above the tolerance.
     other = plane_fitter("quadratic")(image_px[1:], plane[1:])
-    assert np.abs(other.apply(image_px) - design @ coef).max() > 100 * TOL_EXACT_MM
+    h00 = design[0] @ np.linalg.solve(design.T @ design, design[0])
+    e0 = plane[0] - design[0] @ coef
+    expected = -h00 * e0 / (1 - h00)
+    assert np.abs(expected).min() > 100 * TOL_EXACT_MM
+    np.testing.assert_allclose(other.apply(image_px[:1])[0] - design[0] @ coef, expected,
+                               rtol=1e-6)
 
 
 def test_poly2_is_quadratic(image_px):

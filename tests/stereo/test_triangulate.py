@@ -16,6 +16,9 @@ from metro.stereo.triangulate import triangulate
 TOL_EXACT_MM = 1e-8  # noise-free: rounding of ~1e3-scaled normal equations
 TOL_SAME_ESTIMATOR_REL = 1e-6  # acceptance criterion
 NOISE_RATIO = 1.2  # acceptance: observed RMS within 1.2x of the propagated-noise prediction
+# The undistortion twin's error against its first-order prediction, measured 2 % (2 cameras) and
+# 8 % (3) of the shift: linear triangulation weighs cameras by depth, the prediction by pixels.
+TWIN_FIRST_ORDER_REL = 0.15
 
 
 @pytest.fixture(scope="module")
@@ -117,12 +120,33 @@ def test_linear_equals_independent_implementation(cell, n_cameras):
     ref = independent_linear(sims, obs)
     rel = np.linalg.norm(tri.xyz_mm - ref, axis=1) / np.linalg.norm(ref, axis=1)
     assert rel.max() < TOL_SAME_ESTIMATOR_REL
-    # Negative twin: triangulating without undistortion is a different answer and is caught.
-    pin = [true_dlt_camera(dataclasses.replace(c, distortion=np.zeros(5))) for c in sims]
-    wrong = triangulate(pin, pointsets(cell.ids, obs)).xyz_mm
-    assert (
-        np.linalg.norm(wrong - ref, axis=1) / np.linalg.norm(ref, axis=1)
-    ).max() > TOL_SAME_ESTIMATOR_REL
+    # Negative twin: triangulating without undistortion moves every point by the amount the
+    # uncorrected lens shift predicts to first order (pixel shift through the projection
+    # Jacobian), not by just anything above the tolerance.
+    pins = [dataclasses.replace(c, distortion=np.zeros(5)) for c in sims]
+    wrong = triangulate([true_dlt_camera(p) for p in pins], pointsets(cell.ids, obs)).xyz_mm
+    predicted = ref + distortion_shift_mm(pins, obs, ref)
+    shift = rms_mm(predicted - ref)
+    assert shift > 0.3  # mm: the lens matters at this size
+    assert rms_mm(wrong - predicted) < TWIN_FIRST_ORDER_REL * shift, (rms_mm(wrong - ref), shift)
+
+
+def rms_mm(d):
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+
+def distortion_shift_mm(pinholes, observations, xyz_mm, step_mm=1e-3):
+    """Per point, the least-squares 3-D shift that explains observed minus pinhole-projected px."""
+    out = np.empty_like(xyz_mm)
+    for k, X in enumerate(xyz_mm):
+        jac, gap = [], []
+        for cam, obs in zip(pinholes, observations, strict=True):
+            cols = [(cam.project((X + step_mm * e)[None])[0]
+                     - cam.project((X - step_mm * e)[None])[0]) / (2 * step_mm) for e in np.eye(3)]
+            jac.append(np.column_stack(cols))
+            gap.append(obs[k] - cam.project(X[None])[0])
+        out[k] = np.linalg.lstsq(np.vstack(jac), np.concatenate(gap), rcond=None)[0]
+    return out
 
 
 def noise_ratio(cell, models, method, draws=50, seed=11):
