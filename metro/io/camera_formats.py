@@ -49,6 +49,9 @@ _K_KEYS = ("camera_matrix", "cameraMatrix", "K")
 _D_KEYS = ("distortion_coefficients", "distCoeffs", "dist_coeffs", "D")
 _RMS_KEYS = ("avg_reprojection_error", "rms")
 
+# No camera has a side of more pixels than this; a larger size is a broken file.
+MAX_IMAGE_SIDE_PX = 1_000_000
+
 # Coefficient count of an OpenCV distortion vector -> metro lens model.
 _LENS_BY_COUNT = {0: "pinhole", 4: "opencv4", 5: "opencv5", 8: "opencv8"}
 _ROS_MODELS = {"plumb_bob": (4, 5), "rational_polynomial": (8,)}
@@ -69,13 +72,16 @@ def sniff_format(path: str | Path, text: str) -> str:
     anything starting ``%YAML`` or ``<?xml`` is OpenCV FileStorage; a Python-literal dict with a
     lens model is mrcal's; other YAML is ROS camera_info.
     """
-    if Path(path).suffix.lower() == ".cameramodel":
-        return "mrcal"
+    suffix = Path(path).suffix.lower()
+    if suffix in (".cameramodel", ".xml"):
+        return "mrcal" if suffix == ".cameramodel" else "opencv"
     body = "\n".join(
         line for line in text.lstrip("\ufeff").splitlines() if not line.lstrip().startswith("#")
     ).strip()
     if body.startswith(("%YAML", "<?xml", "<opencv_storage")):
         return "opencv"
+    if suffix == ".json" and not body.startswith("{"):
+        return "metro"  # not a JSON object: metro's JSON reader says what is wrong
     if body.startswith("{"):
         try:
             data = json.loads(body)
@@ -126,12 +132,14 @@ def _intrinsics(K, dist, size, path, keys: tuple[str, str, str]) -> tuple:
     dist = np.concatenate([dist, np.zeros(5 - n)]) if n < 5 else dist
     try:
         w, h = (int(v) for v in size)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{size_key}: expected two whole numbers (width, height)", path=path) \
             from None
-    if w <= 0 or h <= 0 or (w, h) != tuple(float(v) for v in size):
-        raise InputError(f"{size_key}: expected two whole numbers > 0, got {list(size)}",
-                         path=path)
+    if not (0 < w <= MAX_IMAGE_SIDE_PX and 0 < h <= MAX_IMAGE_SIDE_PX) or (w, h) != tuple(
+        float(v) for v in size
+    ):
+        raise InputError(f"{size_key}: expected two whole numbers in 1..{MAX_IMAGE_SIDE_PX}, "
+                         f"got {list(size)}", path=path)
     return K, dist, lens, (w, h)
 
 
@@ -295,6 +303,9 @@ def _ros_yaml(path, text: str) -> dict:
 
     try:
         data = yaml.load(text, Loader=NoAliasLoader)  # noqa: S506 (a SafeLoader)
+    except RecursionError:
+        raise InputError("not a readable ROS camera_info YAML file: nested too deeply",
+                         path=path) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or "not YAML"
@@ -317,7 +328,10 @@ def _yaml_numbers(value, key: str, path) -> np.ndarray:
         isinstance(v, int | float) and not isinstance(v, bool) for v in value
     ):
         raise InputError(f"{key}: expected a list of numbers", path=path)
-    values = np.asarray(value, dtype=np.float64)
+    try:
+        values = np.asarray(value, dtype=np.float64)
+    except OverflowError:
+        raise InputError(f"{key}: a number is too large", path=path) from None
     if shape is not None and all(isinstance(v, int) for v in shape) and \
             shape[0] * shape[1] != len(values):
         raise InputError(f"{key}: rows x cols is {shape[0]}x{shape[1]} but data has "
@@ -436,7 +450,7 @@ def read_mrcal(path: str | Path, text: str):
         )
     try:
         intrinsics = np.array(model["intrinsics"], dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError("intrinsics: expected a list of numbers", path=path) from None
     n = _MRCAL_COUNTS[lensmodel]
     if len(intrinsics) != 4 + n:

@@ -223,7 +223,9 @@ BAD_OPENCV = [
     ({"distortion_coefficients": np.zeros((1, 6))}, "distortion_coefficients: expected 0, 4, 5"),
     ({"distortion_coefficients": np.r_[D8, 0.1, 0, 0, 0].reshape(1, -1)}, "thin-prism"),
     ({"image_width": 640.5}, "image_width/image_height: expected two whole numbers"),
-    ({"image_width": -640}, "expected two whole numbers > 0"),
+    ({"image_width": -640}, "expected two whole numbers in 1..1000000, got [-640.0, 480.0]"),
+    ({"image_width": 1e300}, "expected two whole numbers in 1..1000000"),
+    ({"image_width": np.inf}, "image_width/image_height: expected two whole numbers"),
     ({"image_width": "wide"}, "image_width: expected a number"),
 ]
 
@@ -269,6 +271,14 @@ BAD_TEXT = [
     ("bad.cameramodel", "{'lensmodel': 'LENSMODEL_PINHOLE', 'intrinsics': [1, 1, 0, 0], "
      "'imagersize': 7}", "imagersize: expected \\[width, height\\]"),
     ("bad.cameramodel", MRCAL % "0, 0, 0.001, 0", "thin-prism"),
+    ("bad.cameramodel", MRCAL % ("0, 0, 0, " + "9" * 400), "intrinsics: expected a list of"),
+    ("bad.cameramodel", "{'a': " * 5000 + "}" * 5000, "not an mrcal .cameramodel"),
+    ("bad.yaml", "a: " + "[" * 5000 + "]" * 5000, "nested too deeply"),
+    ("bad.yaml", ROS_BLOCK.replace("- 500.5", "- " + "9" * 400), "camera_matrix: a number is too"),
+    ("bad.yaml", ROS_BLOCK.replace("image_width: 640", "image_width: .inf"),
+     "image_width/image_height: expected two whole numbers"),
+    ("bad.json", "", "not valid JSON"),
+    ("bad.json", "[1, 2]", "not a metro model file"),
 ]
 
 
@@ -349,7 +359,7 @@ def test_convert_usage_and_refusals(tmp_path):
     r = run("convert", cam, "-o", tmp_path / "out.yaml")
     assert r.exit_code == 1 and "exists" in r.stderr
     r = run("convert", cam, "-o", cam, "--force")
-    assert r.exit_code == 1 and "both the input and the output" in r.stderr
+    assert r.exit_code == 1 and "is both an input and the output" in r.stderr
     plane = tmp_path / "plane.json"
     image, ref = _plane_files(tmp_path)
     assert run("calibrate", "plane", "--image-points", image, "--reference", ref,
