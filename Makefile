@@ -1,6 +1,7 @@
 # Two commands do all the set-up on a fresh Debian machine with Python 3.11 and make:
 #   make demo   - create .venv, install metro, run `metro demo` on the simulated cell
 #   make test   - the same set-up, then the whole test suite
+#   make test-fast - the tests not marked slow (under a minute; the full suite stays in `make test`)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -11,7 +12,7 @@ FULL   := $(VENV)/.installed-test
 # report's browser tests. Installed when missing (as root).
 DEBS := libusb-1.0-0 chromium fonts-dejavu-core
 
-.PHONY: demo test bench lint clean system-deps
+.PHONY: demo test test-fast bench lint clean system-deps
 
 # The demo needs metro's own dependencies only; the tests add pytest and friends and open3d.
 $(BASE): pyproject.toml
@@ -36,6 +37,9 @@ system-deps:
 
 test: $(FULL) system-deps
 	$(BIN)/python -m pytest metro tests
+
+test-fast: $(FULL) system-deps
+	$(BIN)/python -m pytest -m "not slow" metro tests
 
 bench: $(FULL)
 	$(BIN)/python -m bench

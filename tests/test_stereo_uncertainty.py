@@ -1,6 +1,7 @@
 """Monte Carlo over the 3-D chain against the scatter of independently simulated calibrations."""
 
 import numpy as np
+import pytest
 
 from metro.calibration3d import calibrate_dlt, monte_carlo_stereo
 from metro.points import PointSet
@@ -12,6 +13,7 @@ def _sets(cell, px):
     return [PointSet(ids=cell.ids, xyz=p) for p in px]
 
 
+@pytest.mark.slow
 def test_monte_carlo_matches_the_scatter_of_real_repeats():
     """The truth: calibrate and triangulate 100 independently simulated cells (new pixel and CMM
     noise each time) and take the scatter of the triangulated check points. The Monte Carlo,

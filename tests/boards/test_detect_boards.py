@@ -71,12 +71,14 @@ def rms(e):
     return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec, lighting", sorted(MAX_RMS_PX))
 def test_rendered_board_accuracy(spec, lighting):
     board, vs = views(spec, lighting)
     assert rms(errors(board, vs)) < MAX_RMS_PX[(spec, lighting)]
 
 
+@pytest.mark.slow
 def test_charuco_without_saddle_refinement_is_worse():
     """Negative twin: OpenCV's own ChArUco corners miss the bound on the same renders."""
     board, vs = views("charuco:7x5:30:22", "clean")
@@ -118,6 +120,7 @@ def test_dots_ids_follow_the_orientation_mark():
     assert rms(det.image_px - v.true_px) < 0.05  # id order matches the truth's, so errors are small
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", ["circles:7x5:30", "dots:7x5:30:12"])
 def test_circle_centroid_bias_measured_and_corrected(spec):
     board, vs = views(spec, "clean")

@@ -68,6 +68,7 @@ def chessboard():
     return parse_board("chessboard:9x6:30")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lighting", ["clean", "back"])
 def test_chessboard_clean_render_corner_rms(chessboard, lighting):
     e = corner_errors(chessboard, DEFAULT_REFINEMENT, lighting, noise=0.0)
@@ -76,17 +77,20 @@ def test_chessboard_clean_render_corner_rms(chessboard, lighting):
     assert np.all(np.abs(e.mean(axis=0)) < 0.2 * CHESSBOARD_MAX_RMS_PX)
 
 
+@pytest.mark.slow
 def test_chessboard_without_refinement_misses_bound(chessboard):
     """Negative twin: the same renders, the detector's unrefined corners."""
     assert rms(corner_errors(chessboard, "none", "clean", noise=0.0)) > CHESSBOARD_MAX_RMS_PX
 
 
+@pytest.mark.slow
 def test_default_refinement_is_the_most_accurate(chessboard):
     """The default was chosen by measured error on renders; keep it honest (noisy front light)."""
     measured = {r: rms(corner_errors(chessboard, r, "front", noise=1.5)) for r in REFINEMENTS}
     assert min(measured, key=measured.get) == DEFAULT_REFINEMENT, measured
 
 
+@pytest.mark.slow
 def test_wrong_board_size_not_found(chessboard):
     view = renders(chessboard, "clean", 0.0)[0]
     det = detect_board(parse_board("chessboard:8x6:30"), view.image)
@@ -106,6 +110,7 @@ def test_grid_outliers_drops_a_misplaced_corner(chessboard):
     assert np.flatnonzero(grid_outliers(moved, 9, 6)).tolist() == [9, 31]
 
 
+@pytest.mark.slow
 def test_large_image_half_size_search_keeps_accuracy():
     """1920x1080: the grid is found on the half-size image, refined on the full one."""
     import cv2

@@ -78,6 +78,7 @@ def test_rendered_printable_board_is_detected(tmp_path):
     assert "found (54 points)" in r.stderr
 
 
+@pytest.mark.slow
 def test_detect_then_calibrate_from_points_matches_images(rendered_images, tmp_path):
     pts = tmp_path / "pts.csv"
     r = run("board", "detect", SPEC, *rendered_images, "-o", pts)
@@ -121,6 +122,7 @@ def test_detect_then_calibrate_from_points_matches_images(rendered_images, tmp_p
     assert b2["params"]["rms_reprojection_px"] < 0.1
 
 
+@pytest.mark.slow
 def test_calibrate_camera_bouguet_cli(tmp_path):
     d = shared_data("bouguet-calib-example")
     out = tmp_path / "cam.json"
@@ -165,6 +167,7 @@ def test_corrupt_image(rendered_images, tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_wrong_board_size_found_in_no_image(rendered_images, tmp_path):
     out = tmp_path / "cam.json"
     _fails(
@@ -260,6 +263,7 @@ def test_existing_output_needs_force(rendered_images, tmp_path):
     assert out.read_text() == "keep"
 
 
+@pytest.mark.slow
 def test_calibrate_plane_from_board_image_with_camera(rendered_images, tmp_path):
     cam = tmp_path / "cam.json"
     assert run("calibrate", "camera", "--board", SPEC, *rendered_images, "-o", cam).exit_code == 0
@@ -336,6 +340,7 @@ def test_calibrate_plane_camera_model_needs_camera(rendered_images, tmp_path):
     assert r.exit_code == 2
 
 
+@pytest.mark.slow
 def test_calibrate_camera_from_zhang_point_files_in_inches(tmp_path):
     """Zhang's model points are in inches: the reference file says so and the reader converts."""
     d = shared_data("zhang-msr")
@@ -421,6 +426,7 @@ def test_point_files_need_image_size(tmp_path):
     assert r.exit_code == 2 and "image size" in r.output
 
 
+@pytest.mark.slow
 def test_calibrate_camera_from_circle_grid_corrects_centroid_bias(tmp_path):
     """Circles: the first calibration corrects every centre's projected-circle bias, then refits.
 
@@ -445,6 +451,7 @@ def test_calibrate_camera_from_circle_grid_corrects_centroid_bias(tmp_path):
     assert abs(Kf[0, 0] - 800) < 0.45 and abs(Kf[1, 1] - 800) < 0.6, Kf
 
 
+@pytest.mark.slow
 def test_board_reference_from_cmm_file(rendered_images, tmp_path):
     """--board with --reference: the printed board's measured points replace the nominal ones."""
     b = parse_board(SPEC)
@@ -489,6 +496,7 @@ def test_board_reference_from_cmm_file(rendered_images, tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_detect_with_camera_corrects_circle_centres(tmp_path):
     from metro.io.output import to_json_text
     from metro.solvers.camera import CameraModel
@@ -546,6 +554,7 @@ def test_detect_with_camera_corrects_circle_centres(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_poorly_determined_calibration_is_a_note_not_a_crash(rendered_images, tmp_path):
     r = run(
         "calibrate",

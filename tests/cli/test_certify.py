@@ -32,6 +32,7 @@ def edited(cell_file, tmp_path, old, new):
     return path
 
 
+@pytest.mark.slow
 def test_certify_passes_and_writes_results(demo_cell, tmp_path):
     out = tmp_path / "res"
     r = runner.invoke(app, ["certify", str(demo_cell), "-o", str(out)])
@@ -57,6 +58,7 @@ def test_certify_passes_and_writes_results(demo_cell, tmp_path):
     assert unc["pixel_sigma_px"] == pytest.approx(0.05, rel=0.25)
 
 
+@pytest.mark.slow
 def test_tight_tolerance_exits_3(demo_cell, tmp_path):
     cell = edited(demo_cell, tmp_path, "tolerance_mm = 0.1", "tolerance_mm = 0.02")
     r = runner.invoke(app, ["certify", str(cell), "-o", str(tmp_path / "res")])
@@ -65,6 +67,7 @@ def test_tight_tolerance_exits_3(demo_cell, tmp_path):
     assert "no transform exported" in r.stderr
 
 
+@pytest.mark.slow
 def test_guard_band_gives_conditional_zones(demo_cell, tmp_path):
     cell = edited(demo_cell, tmp_path, 'decision_rule = "simple"', 'decision_rule = "guard-banded"')
     r = runner.invoke(app, ["certify", str(cell), "-o", str(tmp_path / "res")])
@@ -80,6 +83,7 @@ def test_guard_band_gives_conditional_zones(demo_cell, tmp_path):
     assert all(p["U_mm"] > 0 and p["decision"] for p in stereo["points"])
 
 
+@pytest.mark.slow
 def test_temperature_correction_scales_the_reference(demo_cell, tmp_path):
     hot = edited(demo_cell, tmp_path, "temperature_C = 20.0\n\n[cmm]", "temperature_C = 30.0\n\n[cmm]")
     corrected = edited(hot, tmp_path, "seed = 0", "seed = 0\ncorrect_temperature = true")

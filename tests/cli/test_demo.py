@@ -1,5 +1,6 @@
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from metro.cli.app import app
@@ -7,6 +8,7 @@ from metro.cli.app import app
 runner = CliRunner()
 
 
+@pytest.mark.slow
 def test_demo_certifies_the_simulated_cell(tmp_path):
     out = tmp_path / "demo"
     r = runner.invoke(app, ["demo", "-o", str(out)])

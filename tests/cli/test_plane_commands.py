@@ -155,6 +155,7 @@ def test_missing_input_file(tmp_path):
     assert r.exit_code == 1 and "nope.csv: file not found" in r.stderr
 
 
+@pytest.mark.slow
 def test_real_entry_point_prints_no_traceback(tmp_path):
     bad = tmp_path / "img.csv"
     bad.write_text("id,u,v\na,1,oops\n")

@@ -128,6 +128,7 @@ def test_every_command_is_listed_in_help():
         assert name in r.output
 
 
+@pytest.mark.slow
 def test_report_with_previous_shows_the_drift(results_dir, tmp_path, results_2d):
     old = tmp_path / "old"
     shutil.copytree(results_dir, old)
@@ -322,6 +323,7 @@ def test_malformed_results_give_one_error_line_naming_the_file(results_dir, tmp_
     _refused(r, out, f"{path}: {message}")
 
 
+@pytest.mark.slow
 def test_well_formed_results_pass_the_structure_check(results_dir, results_3d_dir, tmp_path):
     # the negative twin: what certify writes (2-D and 3-D) is accepted, nulls included
     assert run("report", results_dir, "-o", tmp_path / "a.html").exit_code == 0
@@ -356,6 +358,7 @@ def test_previous_without_a_plane_blames_the_right_folder(results_dir, tmp_path)
              f"{new / 'results.json'}: ", "the new results have none")
 
 
+@pytest.mark.slow
 def test_a_broken_exported_transform_is_named_not_a_traceback(results_dir, tmp_path):
     _break(results_dir, lambda d: d.update(export={"file": "cell.transform.json", "sha256": "x"}))
     (results_dir / "cell.transform.json").write_text("[")

@@ -283,6 +283,7 @@ def test_bad_input_exits_1_with_one_message(files, tmp_path, cell, case, match):
     assert not (tmp_path / "m.json").exists() and not (tmp_path / "xyz.csv").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
     root = (
@@ -323,6 +324,7 @@ def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
     assert r.exit_code == 1 and "COLSxROWS:SQUARE_MM" in r.stderr
 
 
+@pytest.mark.slow
 def test_demo_stereo_refined_dlt_reaches_the_noise_floor(tmp_path):
     from metro.certify import certify
     from metro.demo import write_demo_cell
@@ -349,6 +351,7 @@ def test_demo_stereo_refined_dlt_reaches_the_noise_floor(tmp_path):
         assert (tmp_path / "out" / name).is_file(), name
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_calibrate_dlt_on_heikkila_through_the_cli(tmp_path):
     root = (

@@ -38,6 +38,7 @@ def test_inverse_maps_back_to_the_targets(plane):
     assert np.max(np.abs(model.apply(u) - targets)) < TOL_EXACT_MM
 
 
+@pytest.mark.slow
 def test_identical_transforms_have_no_drift(plane):
     model_d, img, ref, area = plane
     m = model_from_dict(model_d)

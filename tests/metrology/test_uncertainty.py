@@ -18,6 +18,7 @@ def control(cell):
     return cell.control.image_px, cell.control.world_cmm_mm[:, :2]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", ["linear", "quadratic", "poly:3"])
 def test_monte_carlo_agrees_with_linear_propagation(plane_cell, spec):
     fit = plane_fitter(spec)

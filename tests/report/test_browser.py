@@ -46,6 +46,7 @@ def report_page(browser, results_3d_dir, tmp_path_factory):
     return results, browser.open(path)
 
 
+@pytest.mark.slow
 def test_report_loads_without_console_errors_or_network(report_page):
     _, run = report_page
     assert run.requests == [run.url]  # the document itself, and nothing else
@@ -58,6 +59,7 @@ def test_report_screenshot_is_not_blank(browser, report_page):
     assert ink_fraction(browser.screenshot_png(run)) > MIN_INK_FRACTION
 
 
+@pytest.mark.slow
 def test_printed_pdf_has_page_numbers_and_the_report_id_on_every_page(browser, report_page):
     results, run = report_page
     pages = pdf_pages_text(browser.print_pdf(run))
@@ -83,6 +85,7 @@ def test_twin_blank_page_is_blank(browser, tmp_path):
     assert ink_fraction(browser.screenshot_png(browser.open(blank))) <= MIN_INK_FRACTION
 
 
+@pytest.mark.slow
 def test_twin_report_without_paged_media_css_has_no_page_numbers(browser, results_2d,
                                                                  results_2d_dir, tmp_path):
     text = render_report(results_2d, results_2d_dir)

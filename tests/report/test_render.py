@@ -69,6 +69,7 @@ def assert_no_injection(text: str, raw: str = HOSTILE) -> None:
 
 # --- sections ------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_2d_report_has_its_sections_and_omits_the_null_ones(results_2d, results_2d_dir):
     text = render_report(results_2d, results_2d_dir)
     ids = parse(text).ids
@@ -116,6 +117,7 @@ def test_plane_null_renders_without_plane_sections(results_3d, results_3d_dir):
     assert "Expansion coefficient" not in text
 
 
+@pytest.mark.slow
 def test_exported_transform_is_read_back_and_hash_checked(results_2d, results_2d_dir, tmp_path):
     import shutil
 
@@ -146,6 +148,7 @@ def test_wrong_schema_is_refused(results_2d, results_2d_dir, change, message):
 
 # --- escaping ------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_user_strings_are_escaped_everywhere(results_3d, results_3d_dir):
     r = results_3d
     r["report_id"] = 'MC-1"</style>' + HOSTILE
@@ -196,6 +199,7 @@ def test_a_refused_export_is_stated(results_2d, results_2d_dir):
     assert "Exported transform" not in text
 
 
+@pytest.mark.slow
 def test_guard_banded_rule_draws_the_acceptance_limit(results_2d, results_2d_dir):
     simple = render_report(results_2d, results_2d_dir)
     assert "acceptance limit tol - U" not in simple  # the twin: no guard band under simple rule
@@ -207,6 +211,7 @@ def test_guard_banded_rule_draws_the_acceptance_limit(results_2d, results_2d_dir
     assert 'class="verdict cond"' in text and "CONDITIONAL PASS" in text
 
 
+@pytest.mark.slow
 def test_without_uncertainty_there_is_no_u_column_or_map(results_2d, results_2d_dir):
     results_2d["plane"]["uncertainty"] = None
     for p in results_2d["plane"]["verification"]["points"]:

@@ -21,6 +21,7 @@ def render(seed=0, **kw):
     return render_board(BOARD, K, DIST, (640, 480), T, np.random.default_rng(seed), **kw)
 
 
+@pytest.mark.slow
 def test_deterministic_from_generator():
     a, b, c = render(1), render(1), render(2)
     assert np.array_equal(a.image, b.image)
@@ -34,6 +35,7 @@ def test_truth_is_the_sim_camera_projection():
     assert v.visible.all()
 
 
+@pytest.mark.slow
 def test_noise_level_matches_request():
     clean = render(noise_sigma=0.0, shot_noise=0.0, lighting="clean").image.astype(float)
     noisy = render(noise_sigma=3.0, shot_noise=0.0, lighting="clean").image.astype(float)
@@ -41,6 +43,7 @@ def test_noise_level_matches_request():
     assert abs(diff.std() - 3.0) < 0.15  # 8-bit rounding adds 1/12 in variance
 
 
+@pytest.mark.slow
 def test_lighting_variants_differ_as_described():
     front = render(lighting="front", noise_sigma=0, shot_noise=0).image.astype(float)
     back = render(lighting="back", noise_sigma=0, shot_noise=0).image.astype(float)
@@ -51,6 +54,7 @@ def test_lighting_variants_differ_as_described():
     assert front[5, 5] < front[240, 60]
 
 
+@pytest.mark.slow
 def test_supersampling_antialiases_edges():
     hard = render(
         supersample=1, blur_sigma_px=0, noise_sigma=0, shot_noise=0, lighting="clean"
@@ -73,6 +77,7 @@ def test_points_behind_camera_are_not_visible():
     assert not v.visible.any()
 
 
+@pytest.mark.slow
 def test_board_on_the_cell_plane_seen_by_the_cell_camera(plane_cell):
     """A board lying on the simulated cell's work plane: truth = the cell camera's projection."""
     from metro.boards.detect import detect_board
@@ -96,6 +101,7 @@ def test_board_on_the_cell_plane_seen_by_the_cell_camera(plane_cell):
     assert np.sqrt(np.mean(err**2)) < 0.05
 
 
+@pytest.mark.slow
 def test_board_face_down_reads_mirrored_ids(plane_cell):
     """Negative twin: the same board with its frame not turned (printed side facing away) is
     seen mirrored, and the detector's ids then do not match the truth's."""

@@ -103,11 +103,13 @@ def _views(board, dets):
     )
 
 
+@pytest.mark.slow
 def test_bouguet_every_image_1_to_20_found(bouguet_detections):
     board, dets = bouguet_detections
     assert {i: d.status for i, d in dets.items()} == {i: "found" for i in range(1, 21)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lens", ["opencv5", "opencv4"])
 def test_bouguet_matches_opencv(bouguet_detections, lens):
     board, dets = bouguet_detections
@@ -117,6 +119,7 @@ def test_bouguet_matches_opencv(bouguet_detections, lens):
     assert agrees(rel), rel
 
 
+@pytest.mark.slow
 def test_bouguet_opencv4_rms_within_bound(bouguet_detections):
     board, dets = bouguet_detections
     obj, img, names = _views(board, dets)
@@ -126,6 +129,7 @@ def test_bouguet_opencv4_rms_within_bound(bouguet_detections):
     assert model.flagged_views == ()
 
 
+@pytest.mark.slow
 def test_bouguet_opencv4_rms_bound_fails_without_refinement(bouguet_detections):
     """Negative twin: the detector's own corners (no refinement) miss the 0.18 px bound."""
     board, _ = bouguet_detections
@@ -140,6 +144,7 @@ def test_bouguet_opencv4_rms_bound_fails_without_refinement(bouguet_detections):
     assert model.rms_reprojection_px > BOUGUET_OPENCV4_MAX_RMS_PX
 
 
+@pytest.mark.slow
 def test_bouguet_wrong_lens_model_disagrees(bouguet_detections):
     """Negative twin: a pinhole fit (no distortion) must fail the comparison with opencv5."""
     board, dets = bouguet_detections
@@ -148,6 +153,7 @@ def test_bouguet_wrong_lens_model_disagrees(bouguet_detections):
     assert not agrees(disagreement(wrong, *opencv_direct(obj, img, (640, 480), "opencv5")))
 
 
+@pytest.mark.slow
 def test_stereo_left_matches_opencv(stereo_left_detections):
     board, dets = stereo_left_detections
     assert all(d.status == "found" for d in dets.values()), {
@@ -160,6 +166,7 @@ def test_stereo_left_matches_opencv(stereo_left_detections):
     assert model.rms_reprojection_px < 0.5
 
 
+@pytest.mark.slow
 def test_stereo_left_mislabelled_view_disagrees(stereo_left_detections):
     """Negative twin: one view's points reversed (ids mislabelled) must fail the comparison."""
     board, dets = stereo_left_detections
@@ -244,6 +251,7 @@ def test_calib1_wrong_lens_model_disagrees():
     assert not agrees(disagreement(wrong, *opencv_direct(obj, img, size, "opencv4")))
 
 
+@pytest.mark.slow
 def test_bouguet_all_25_image23_partial():
     """SOURCE.md: SB misses the grid in Image23. metro finds it after local contrast
     equalisation, and leaves out the one corner SB misplaces at the board's edge (~7 px off,

@@ -72,6 +72,7 @@ def opencv_rms(image_px, world_mm, guess, fix_k3):
     return rms, K, dist.ravel()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k3", [False, True])
 def test_refinement_reaches_opencv_rms(data3d, k3):
     image_px, world_mm = data3d

@@ -17,7 +17,7 @@ from metro.points import PointSet
 from metro.solvers.stereo_calibrate import board_points_mm, stereo_calibrate_images
 from metro.stereo.triangulate import triangulate
 
-pytestmark = pytest.mark.realdata
+pytestmark = [pytest.mark.realdata, pytest.mark.slow]  # every test detects the 13 pairs
 
 
 def shared_data(name: str) -> Path:
