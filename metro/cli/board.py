@@ -86,7 +86,8 @@ def detect(
         Path | None,
         typer.Option(
             "--camera",
-            help="Camera model JSON: correct circle/dot centres for the projected-circle bias.",
+            help="Camera model (metro JSON, OpenCV/ROS YAML, mrcal .cameramodel): correct "
+            "circle/dot centres for the projected-circle bias.",
         ),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,

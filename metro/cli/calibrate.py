@@ -22,7 +22,7 @@ def plane(
     model: Annotated[str, typer.Option("--model", help="linear, affine, quadratic, poly:N (N=1..5), homography, tsai (Tsai's coplanar calibration), camera (needs --camera) or auto.")] = "auto",
     board_spec: Annotated[str | None, typer.Option("--board", help="Detect this board in --image instead of reading --image-points.")] = None,
     image: Annotated[Path | None, typer.Option("--image", help="Board image (with --board).")] = None,
-    camera: Annotated[Path | None, typer.Option("--camera", help="Camera model JSON: enables the 'camera' plane model (auto includes it).")] = None,
+    camera: Annotated[Path | None, typer.Option("--camera", help="Camera model (metro JSON, OpenCV/ROS YAML, mrcal .cameramodel): enables the 'camera' plane model (auto includes it).")] = None,
     allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Fit on the matched ids when some image ids are not in the reference.")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
