@@ -53,7 +53,7 @@ def convert(
     sources: Annotated[
         list[Path],
         typer.Argument(
-            metavar="CAMERA_IN | POINTS...",
+            metavar="INPUT",
             help="Camera model: metro JSON, OpenCV FileStorage (YAML/JSON/XML), ROS camera_info "
             "YAML or mrcal .cameramodel (the format is read from the content). With --columns: "
             "point tables (several image point files = one view each).",
@@ -90,8 +90,10 @@ def convert(
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
-    """Convert a camera model between metro, OpenCV, ROS and mrcal files (intrinsics exactly),
-    or point tables (--columns) into metro's image-point or reference CSV."""
+    """Convert a camera file between metro, OpenCV, ROS and mrcal; point tables to metro CSV.
+
+    Camera intrinsics (K, distortion, image size) survive every conversion bit for bit.
+    """
     from metro.errors import InputError
     from metro.io.output import check_writable
 
