@@ -176,9 +176,13 @@ def points(
 ) -> None:
     """Write the board's nominal points (ids as docs/boards.md) as a reference CSV, in mm."""
     from metro.boards.geometry import parse_board
+    from metro.errors import InputError
     from metro.io.output import check_writable, write_points_csv
 
-    board = parse_board(spec)
+    try:
+        board = parse_board(spec)
+    except InputError as exc:  # the spec is the command line: a usage error
+        raise typer.BadParameter(str(exc), param_hint="SPEC") from None
     check_writable(output, force)
     comments = [f"board: {board.spec}", "units: mm", "frame: board (nominal geometry)"]
     write_points_csv(output, board.ids, board.points_mm, ["x", "y", "z"], force=force,

@@ -104,6 +104,13 @@ def convert(
     if columns is not None and to is not None:
         raise typer.BadParameter("--to is for camera files; point tables become a metro CSV",
                                  param_hint="--to")
+    if columns is not None:
+        from metro.io.point_tables import parse_columns
+
+        try:
+            parse_columns(columns)
+        except InputError as exc:  # the spec is the command line: a usage error
+            raise typer.BadParameter(exc.reason, param_hint="--columns") from None
     fmt = None if columns is not None else _output_format(output, to)
     check_writable(output, force)
     for source in sources:

@@ -41,7 +41,7 @@ def test_negative_twin_another_pitch_is_another_board(tmp_path):
 def test_refusals(tmp_path):
     out = tmp_path / "board.csv"
     r = run("board", "points", "chessboard:9x6", "-o", out)
-    assert r.exit_code == 1 and r.stderr.startswith("error: unknown board spec")
+    assert r.exit_code == 2 and "unknown board spec" in r.stderr  # the command line: usage
     assert not out.exists()
     out.write_text("keep")
     r = run("board", "points", "chessboard:9x6:30", "-o", out)

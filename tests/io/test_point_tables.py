@@ -174,7 +174,7 @@ def test_convert_points_usage(tmp_path):
     r = run("convert", path, path, "-o", tmp_path / "a.yml")  # two cameras
     assert r.exit_code == 2
     r = run("convert", path, "--columns", "u,w", "-o", tmp_path / "a.csv")
-    assert r.exit_code == 1 and r.stderr.startswith("error: --columns 'u,w': unknown column")
+    assert r.exit_code == 2 and "unknown column 'w'" in r.stderr  # the command line: usage
     r = run("convert", path, path, "--columns", "x,y,z,-,-", "-o", tmp_path / "a.csv")
     assert r.exit_code == 1 and "a reference is one file" in r.stderr
     assert not (tmp_path / "a.csv").exists()
