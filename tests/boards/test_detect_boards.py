@@ -85,6 +85,7 @@ def test_charuco_without_saddle_refinement_is_worse():
     assert rms(errors(board, vs, refinement="none")) > MAX_RMS_PX[("charuco:7x5:30:22", "clean")]
 
 
+@pytest.mark.slow
 def test_charuco_partial_board_keeps_ids():
     board, vs = views("charuco:7x5:30:22", "clean")
     v = vs[0]
@@ -100,6 +101,7 @@ def test_charuco_partial_board_keeps_ids():
     assert rms(det.image_px - v.true_px[idx]) < 0.05
 
 
+@pytest.mark.slow
 def test_dots_ids_follow_the_orientation_mark():
     """Turn the board by 180 degrees: the ids must follow the board, not the image."""
     board = parse_board("dots:7x5:30:12")
@@ -151,6 +153,7 @@ def test_bias_is_zero_for_a_frontal_circle_at_the_centre():
     )  # frontal, no distortion: a circle stays a circle (ellipse-free)
 
 
+@pytest.mark.slow
 def test_wrong_size_circles_not_found():
     board, vs = views("circles:7x5:30", "clean")
     for wrong in ("circles:6x5:30", "circles:7x4:30"):

@@ -99,6 +99,7 @@ def test_wrong_board_size_not_found(chessboard):
     assert detect_board(chessboard, blank).status == "not_found"
 
 
+@pytest.mark.slow
 def test_grid_outliers_drops_a_misplaced_corner(chessboard):
     from metro.boards.detect import grid_outliers
 

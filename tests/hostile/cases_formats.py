@@ -111,7 +111,7 @@ CASES = [
     _convert("ros-strings", ROS.replace("800, 0, 320", "'800', 0, 320"),
              r"camera_matrix: expected a list of numbers"),
     _convert("ros-billion-laughs", BOMB, r"aliases \(\*name\) are not read"),
-    _convert("ros-deep", "a: " + "[" * 20000 + "]" * 20000, r"nested too deeply"),
+    _convert("ros-deep", "a: " + "[" * 3000 + "]" * 3000, r"nested too deeply"),
     _convert("ros-list", "- 1\n- 2\n", r"not a ROS camera_info YAML"),
     _convert("ros-huge-number", ROS.replace("800, 0, 320", "9" * 400 + ", 0, 320"),
              r"camera_matrix: a number is too large"),

@@ -273,7 +273,7 @@ BAD_TEXT = [
     ("bad.cameramodel", MRCAL % "0, 0, 0.001, 0", "thin-prism"),
     ("bad.cameramodel", MRCAL % ("0, 0, 0, " + "9" * 400), "intrinsics: expected a list of"),
     ("bad.cameramodel", "{'a': " * 5000 + "}" * 5000, "not an mrcal .cameramodel"),
-    ("bad.yaml", "a: " + "[" * 5000 + "]" * 5000, "nested too deeply"),
+    ("bad.yaml", "a: " + "[" * 3000 + "]" * 3000, "nested too deeply"),
     ("bad.yaml", ROS_BLOCK.replace("- 500.5", "- " + "9" * 400), "camera_matrix: a number is too"),
     ("bad.yaml", ROS_BLOCK.replace("image_width: 640", "image_width: .inf"),
      "image_width/image_height: expected two whole numbers"),

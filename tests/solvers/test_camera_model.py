@@ -188,6 +188,7 @@ def test_negative_twin_round_trip_detects_change():
     assert CameraModel.from_dict(d) != m
 
 
+@pytest.mark.slow
 def test_calibration_is_reproducible_bit_for_bit():
     obj, img, _ = views(noise_px=0.1)
     first = CameraModel.fit(obj, img, SIZE)
