@@ -24,11 +24,22 @@ from metro.io.model_json import save_model
 from metro.io.output import sha256_file, to_json_text, write_text_atomic
 from metro.io.points_csv import read_image_points, read_reference
 from metro.metrology.decision import overall_verdict
-from metro.metrology.uncertainty import estimate_pixel_sigma, monte_carlo
+from metro.metrology.expression import format_uncertainty
+from metro.metrology.uncertainty import (
+    PixelSigma,
+    deviation_covariance,
+    estimate_pixel_sigma,
+    monte_carlo,
+    noise_floor_pixel_sigma,
+    pixel_sigma_from_repeats,
+)
 from metro.points import PointSet
 from metro.solvers.plane import plane_fitter
 
 COVERAGE_K = 2.0
+# The certified model's residual sigma over the image noise above which its deviations are
+# mostly model error: said as a finding, and that error is not counted as noise in U.
+MODEL_ERROR_RATIO = 2.0
 GRID_SHAPE = (24, 16)  # uncertainty map: points along x, y of the work area
 GRID_3D_SHAPE = (6, 5, 4)  # uncertainty map of the volume: points along x, y, z
 
@@ -168,13 +179,13 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     ctrl_ids = certified.control_ids
     ctrl_img = image.xyz[[img_index[i] for i in ctrl_ids]]
     ctrl_ref = reference.xyz[[ref_index[i] for i in ctrl_ids]]
-    ctrl_sigma = (np.zeros(len(ctrl_ids)) if reference.sigma is None
-                  else reference.sigma[[ref_index[i] for i in ctrl_ids], :2].mean(axis=1))
-    sigma_px = config.pixel_sigma_px
-    sigma_source = "given in the cell file"
-    if sigma_px is None:
-        sigma_px = estimate_pixel_sigma(model, ctrl_img, ctrl_ref[:, :2], float(ctrl_sigma.mean()))
-        sigma_source = "estimated from the fit residuals (includes any model error)"
+    ctrl_sigma = (np.zeros((len(ctrl_ids), 2)) if reference.sigma is None
+                  else reference.sigma[[ref_index[i] for i in ctrl_ids], :2])
+    fits = [(c, plane_fitter(c)) if isinstance(c, str) else c for c in candidates]
+    noise = _pixel_sigma(config, fits, ctrl_img, ctrl_ref[:, :2], ctrl_sigma)
+    sigma_px = noise.sigma_px
+    certified_sigma = estimate_pixel_sigma(model, ctrl_img, ctrl_ref[:, :2], ctrl_sigma)
+    findings = _model_error_findings(model.spec, certified_sigma, noise)
     rows = check_rows(image, reference)
     # Work area: the control points' extent; the map is evaluated on a grid over it, located in
     # the image by a cubic fitted the other way (plane mm -> image px: only to place the grid).
@@ -188,10 +199,8 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
                      np.vstack([rows.image_px, grid_px]), rng, trials=config.trials, k=COVERAGE_K)
     n_check = len(rows.ids)
     cov_check = mc.covariance_mm2[:n_check]
-    ref_sigma = (np.zeros(n_check) if rows.reference_sigma_mm is None
-                 else rows.reference_sigma_mm[:, :2].mean(axis=1))
-    # U of a deviation: the cell's measurement and the CMM reference, both uncertain.
-    cov_dev = cov_check + ref_sigma[:, None, None] ** 2 * np.eye(2)
+    # U of a deviation: the cell's measurement and the CMM reference (per axis), both uncertain.
+    cov_dev = deviation_covariance(cov_check, rows.reference_sigma_mm)
     U_dev = COVERAGE_K * np.sqrt(np.linalg.eigvalsh(cov_dev)[:, -1])
     prov = {**provenance, "calibration": certified.summary()}
     model_dict = {**model.to_dict(), "provenance": prov}
@@ -219,7 +228,10 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
         "residuals_per_view": None,
         "uncertainty": {
             "method": mc.method, "trials": mc.trials, "k": COVERAGE_K,
-            "pixel_sigma_px": sigma_px, "pixel_sigma_source": sigma_source,
+            "pixel_sigma_px": sigma_px, "pixel_sigma_source": noise.statement,
+            "pixel_sigma_from": noise.source, "pixel_sigma_dof": noise.dof,
+            "noise_floor_candidate": noise.candidate,
+            "certified_residual_sigma_px": certified_sigma,
             "seed": config.seed,
             "points": [{"id": pid, "U_mm": float(u), "U_map_mm": float(m)}
                        for pid, u, m in zip(rows.ids, U_dev, mc.expanded_mm[:n_check], strict=True)],
@@ -233,8 +245,47 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
         },
         "work_area": {"x_mm": [float(lo[0]), float(hi[0])], "y_mm": [float(lo[1]), float(hi[1])]},
         "notes": list(certified.notes) + list(notes),
+        "findings": findings,
     }
     return section_dict, verification_dict, model_dict
+
+
+def _pixel_sigma(config: CellConfig, fits, ctrl_img, ctrl_mm, ctrl_sigma) -> PixelSigma:
+    """The image noise for the Monte Carlo: given, from repeated shots, or the noise floor.
+
+    Never the certified model's own residuals: a model that cannot follow the lens would count
+    its model error as noise and widen U by it (the error is in its deviations already).
+    """
+    if config.pixel_sigma_px is not None:
+        given = format_uncertainty(config.pixel_sigma_px)
+        return PixelSigma(sigma_px=config.pixel_sigma_px, source="cell file",
+                          statement=f"{given} px, given in the cell file ([uncertainty] "
+                                    "pixel_sigma_px)")
+    if config.repeated_image_points:
+        shots = []
+        for path in config.repeated_image_points:
+            points = read_image_points(path)
+            if points.views is None:
+                shots.append(points)
+            else:  # one file, one shot per view
+                views = np.asarray(points.views, dtype=object)
+                shots += [points.subset(np.flatnonzero(views == v))
+                          for v in dict.fromkeys(points.views)]
+        return pixel_sigma_from_repeats(shots)
+    return noise_floor_pixel_sigma(fits, ctrl_img, ctrl_mm, ctrl_sigma)
+
+
+def _model_error_findings(spec: str, certified_sigma_px: float, noise: PixelSigma) -> list[dict]:
+    """A finding when the certified model's residuals are far above the image noise."""
+    ratio = certified_sigma_px / noise.sigma_px if noise.sigma_px > 0 else float("inf")
+    if ratio <= MODEL_ERROR_RATIO:
+        return []
+    return [{"section": "plane", "kind": "model error dominates",
+             "message": (f"model error dominates: {spec}'s residuals correspond to "
+                         f"{format_uncertainty(certified_sigma_px)} px, {ratio:.0f}x the image "
+                         f"noise ({format_uncertainty(noise.sigma_px)} px, {noise.source}); its "
+                         "deviations are mostly the model's error, which U (from the noise) does "
+                         "not contain: a model that follows the lens would do better")}]
 
 
 REFINE_LABELS = {"none": "DLT (linear)", "distortion": "DLT + distortion"}
@@ -499,6 +550,8 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         "decision": decision,
         "certificate": certificate_section(config, created, metadata, plane, stereo, decision),
         "verdict": verdict, "temperature": temperature,
+        "findings": [f for section in (plane, stereo) if section
+                     for f in section.get("findings") or []],
         "plane": plane, "stereo": stereo, "drift": None, "export": export,
     }
     write_text_atomic(out / "results.json", to_json_text(results))

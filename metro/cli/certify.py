@@ -26,7 +26,7 @@ def _summarise(results: dict, out: Path) -> None:
         u = plane["uncertainty"]
         U = [p["U_mm"] for p in u["points"]]
         typer.echo(f"uncertainty: {u['method']}, {u['trials']} trials, U (k = 2) of the check "
-                   f"deviations {min(U):.4f} .. {max(U):.4f} mm (image noise {u['pixel_sigma_px']:.3f} px, "
+                   f"deviations {min(U):.4f} .. {max(U):.4f} mm (image noise "
                    f"{u['pixel_sigma_source']})")
     if stereo is not None:
         _print_stereo_frame(stereo)
@@ -61,6 +61,8 @@ def _summarise(results: dict, out: Path) -> None:
             typer.echo(f"lengths: max |dL| {lengths['max_abs_dL_mm']:.4f} mm over "
                        f"{len(lengths['pairs'])} pairs, {judged} -> "
                        f"{str(lengths.get('verdict')).upper()}")
+    for finding in results.get("findings") or []:
+        typer.echo(f"finding: {finding['message']}")
     typer.echo(f"VERDICT: {results['verdict'].upper()} ({results['decision']['statement']})")
     wrote = ["results.json", "models/", "verification/"]
     for name in ("report.html", "cell.rrd", "cell.transform.json"):

@@ -38,11 +38,13 @@ KNOWN_KEYS = {
               "lens_serial"},
     "plane.camera": {"board", "images", "lens"},
     "stereo": {"cameras", "reference", "refine", "method", "tolerance_mm", "mpe", "alignment",
-               "board"},
+               "board", "artefact"},
+    "stereo.artefact": {"serial", "material", "alpha_per_K", "temperature_C", "certificate"},
     "stereo.cameras": {"name", "image_points", "image_size", "image", "serial", "lens_serial",
                        "board_images"},
-    "verification": {"tolerance_mm", "decision_rule"},
-    "uncertainty": {"trials", "trials_3d", "seed", "pixel_sigma_px", "correct_temperature"},
+    "verification": {"tolerance_mm", "decision_rule", "capability_limit"},
+    "uncertainty": {"trials", "trials_3d", "seed", "pixel_sigma_px", "correct_temperature",
+                    "repeated_image_points"},
     # the certificate (ISO/IEC 17025 7.8): docs/certificate.md
     "laboratory": {"name", "address", "accreditation"},
     "customer": {"name", "address", "order"},
@@ -107,6 +109,17 @@ class StereoSection:
     # A pair calibrated from board images (OpenCV stereoCalibrate) instead of a DLT per camera
     # against the artefact: the chessboard spec; the cameras' board_images pair for pair.
     board: str | None = None
+    artefact: ArtefactTemperature | None = None  # [stereo.artefact]: the 3-D artefact's own
+
+
+@dataclass(frozen=True)
+class ArtefactTemperature:
+    """An artefact's expansion coefficient and its temperature while imaged (for the report)."""
+
+    alpha_per_K: float | None
+    temperature_C: float | None
+    material: str | None = None
+    serial: str | None = None
 
 
 @dataclass(frozen=True)
@@ -131,6 +144,8 @@ class CellConfig:
     reference_temperature_C: float = 20.0
     correct_temperature: bool = False
     certificate: CertificateFields | None = None
+    repeated_image_points: tuple[Path, ...] = ()  # shots of one scene: the image noise
+    capability_limit: float = 1 / 3  # U/T above this: the measurement capability is marginal
     raw: dict = field(default_factory=dict)
 
     def input_files(self) -> list[tuple[Path, str]]:
@@ -140,6 +155,7 @@ class CellConfig:
             files.append((self.reference, "reference (CMM)"))
         if self.plane:
             files.append((self.plane.image_points, "plane image points"))
+            files += [(p, "repeated shot (image noise)") for p in self.repeated_image_points]
             if self.plane.camera:
                 files += [(p, "board image (camera calibration)") for p in self.plane.camera.images]
         if self.stereo:
@@ -434,6 +450,17 @@ def load_cell(path: str | Path) -> CellConfig:
             if not isinstance(a, int | float) or not isinstance(kk, int | float) or a < 0 or kk <= 0:
                 r.fail("[stereo] mpe", f"expected {{A_mm = >= 0, K = > 0}} (MPE = A + L/K), got {mpe!r}")
             mpe_pair = (float(a), float(kk))
+        art = r.get(st, "stereo", "artefact", dict)
+        stereo_artefact = None
+        if art is not None:
+            r.check_keys(art, "stereo.artefact", "stereo.artefact")
+            stereo_artefact = ArtefactTemperature(
+                alpha_per_K=r.number(art, "stereo.artefact", "alpha_per_K"),
+                temperature_C=r.number(art, "stereo.artefact", "temperature_C"),
+                material=r.get(art, "stereo.artefact", "material", str),
+                serial=r.get(art, "stereo.artefact", "serial", str))
+            for key, value in art.items():
+                metadata[f"stereo_artefact_{key}"] = value
         stereo_ref = r.file(st, "stereo", "reference", required=False) or reference
         if stereo_ref is None:
             r.fail("[stereo]", "needs a reference: [stereo] reference or [reference] file")
@@ -452,7 +479,8 @@ def load_cell(path: str | Path) -> CellConfig:
                    "frame: it is aligned on the control points (control, the default)")
         stereo = StereoSection(cameras=tuple(entries), reference=stereo_ref, refine=refine,
                                method=method, tolerance_mm=r.number(st, "stereo", "tolerance_mm", positive=True),
-                               mpe=mpe_pair, alignment=alignment, board=board)
+                               mpe=mpe_pair, alignment=alignment, board=board,
+                               artefact=stereo_artefact)
     if plane is None and stereo is None:
         r.fail("[plane] / [stereo]", "a cell file needs at least one of them")
 
@@ -461,7 +489,17 @@ def load_cell(path: str | Path) -> CellConfig:
     rule = r.get(ver, "verification", "decision_rule", str, "simple")
     if rule not in RULES:
         r.fail("[verification] decision_rule", f"expected one of {', '.join(RULES)}, got {rule!r}")
+    capability = r.number(ver, "verification", "capability_limit", 1 / 3, positive=True)
     unc = r.table("uncertainty")
+    repeats = r.get(unc, "uncertainty", "repeated_image_points", list, [])
+    if repeats and (not all(isinstance(n, str) for n in repeats) or plane is None):
+        r.fail("[uncertainty] repeated_image_points",
+               "expected a list of image-point files (shots of the plane scene; needs [plane])")
+    repeat_files = tuple(r.file({"repeated_image_points": n}, "uncertainty",
+                                "repeated_image_points") for n in repeats)
+    if repeats and unc.get("pixel_sigma_px") is not None:
+        r.fail("[uncertainty] repeated_image_points",
+               "give either pixel_sigma_px or repeated_image_points, not both")
     trials = r.get(unc, "uncertainty", "trials", int, 2000)
     trials_3d = r.get(unc, "uncertainty", "trials_3d", int, 200)
     for key, value in (("trials", trials), ("trials_3d", trials_3d)):
@@ -481,7 +519,8 @@ def load_cell(path: str | Path) -> CellConfig:
         pixel_sigma_px=r.number(unc, "uncertainty", "pixel_sigma_px", positive=True),
         alpha_per_K=alpha, artefact_temperature_C=t_art,
         reference_temperature_C=r.number(cmm, "cmm", "temperature_C", 20.0),
-        correct_temperature=correct, certificate=_certificate_fields(r, cell), raw=data,
+        correct_temperature=correct, certificate=_certificate_fields(r, cell),
+        repeated_image_points=repeat_files, capability_limit=capability, raw=data,
     )
 
 

@@ -19,13 +19,14 @@ uncertainty along the point's worst direction, times the coverage factor k (defa
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from metro.errors import InputError
-from metro.points import as_points
+from metro.errors import InputError, MetroError
+from metro.metrology.expression import format_uncertainty
+from metro.points import PointSet, as_points
 from metro.solvers.camera_plane import CameraPlaneModel
 from metro.solvers.plane import (
     AffineModel,
@@ -69,11 +70,25 @@ def model_jacobian(model: PlaneModel, image_px: np.ndarray, step_px: float = 0.0
     return np.stack(cols, axis=2)
 
 
-def estimate_pixel_sigma(model: PlaneModel, image_px, plane_mm, cmm_sigma_mm: float = 0.0) -> float:
+def _cmm_variance(cmm_sigma_mm, n: int) -> np.ndarray:
+    """Per-point, per-axis CMM variances (n, 2) mm^2 from a scalar, (n,) or (n, 2) sigma."""
+    sigma = np.asarray(cmm_sigma_mm, dtype=float)
+    if sigma.ndim == 2:
+        sigma = sigma[:, :2]
+    elif sigma.ndim == 1:
+        sigma = sigma[:, None]
+    return np.broadcast_to(sigma**2, (n, 2))
+
+
+def estimate_pixel_sigma(model: PlaneModel, image_px, plane_mm, cmm_sigma_mm=0.0) -> float:
     """Image-point noise (px, per axis) implied by a fit's residuals and the CMM uncertainty.
 
     The per-axis residual variance SSE / (2n - p) holds pixel noise scaled to mm plus CMM noise;
-    subtract the CMM part and divide by the model's local scale (mm/px).
+    subtract the CMM part and divide by the model's local scale (mm/px). For a model that
+    cannot follow the data the residuals hold its model error too: this is then an upper bound
+    of the noise, not the noise (see :func:`noise_floor_pixel_sigma`).
+
+    ``cmm_sigma_mm``: a scalar, one value per point (n,), or per point and axis (n, 2|3).
     """
     image_px = as_points(image_px, 2, "image_px", "px")
     plane_mm = as_points(plane_mm, 2, "plane_mm", "mm")
@@ -81,9 +96,137 @@ def estimate_pixel_sigma(model: PlaneModel, image_px, plane_mm, cmm_sigma_mm: fl
     if dof <= 0:
         raise InputError("too few points to estimate the image noise from the residuals")
     var = np.sum((model.apply(image_px) - plane_mm) ** 2) / dof
+    cmm_var = float(_cmm_variance(cmm_sigma_mm, len(image_px)).mean())
     J = model_jacobian(model, image_px)
     scale2 = np.mean(np.abs(np.linalg.det(J)))  # (mm/px)^2
-    return float(np.sqrt(max(var - cmm_sigma_mm**2, 0.0) / scale2))
+    return float(np.sqrt(max(var - cmm_var, 0.0) / scale2))
+
+
+@dataclass(frozen=True)
+class PixelSigma:
+    """An estimate of the image-point noise (px, per axis) and where it came from."""
+
+    sigma_px: float
+    source: str  # "cell file" | "repeated shots" | "noise-floor candidate"
+    statement: str  # in words, for the report
+    dof: int | None = None  # degrees of freedom behind the estimate (None: given)
+    candidate: str | None = None  # the noise-floor candidate's spec
+
+
+def pixel_sigma_from_repeats(shots: Sequence[PointSet]) -> PixelSigma:
+    """Image noise from several shots of the same scene: the per-point scatter across shots.
+
+    Each point id seen in m >= 2 shots contributes its deviations from its own mean over those
+    shots, per axis, with m - 1 degrees of freedom; the pooled variance over points and both
+    axes is ``sum (u - mean)^2 / sum (m - 1)`` (per axis), and sigma its square root. Nothing
+    about a model enters: model error cannot leak into it. A scene that moves between shots
+    (vibration) shows up as extra scatter, which is then rightly counted as noise.
+
+    Parameters
+    ----------
+    shots : sequence of PointSet
+        Image points (id, u, v) px of the same scene, one set per shot.
+
+    Examples
+    --------
+    >>> from metro.points import PointSet
+    >>> a = PointSet(ids=("p", "q"), xyz=np.array([[0.0, 0.0], [5.0, 5.0]]))
+    >>> b = PointSet(ids=("p", "q"), xyz=np.array([[0.2, 0.0], [5.0, 4.8]]))
+    >>> round(pixel_sigma_from_repeats([a, b]).sigma_px, 6)
+    0.1
+    """
+    if len(shots) < 2:
+        raise InputError("repeated shots: need at least 2 shots of the same scene, "
+                         f"got {len(shots)}")
+    by_id: dict[str, list[np.ndarray]] = {}
+    for shot in shots:
+        if shot.dim != 2:
+            raise InputError(f"repeated shots: image points must be (u, v), got {shot.dim} columns",
+                             path=shot.source)
+        for pid, uv in zip(shot.ids, shot.xyz, strict=True):
+            by_id.setdefault(pid, []).append(uv)
+    sse, dof, n_points = 0.0, 0, 0
+    for uvs in by_id.values():
+        if len(uvs) < 2:
+            continue
+        a = np.asarray(uvs)
+        sse += float(np.sum((a - a.mean(axis=0)) ** 2))
+        dof += 2 * (len(a) - 1)
+        n_points += 1
+    if dof == 0:
+        raise InputError("repeated shots: no point id is seen in two or more shots")
+    sigma = float(np.sqrt(sse / dof))
+    return PixelSigma(sigma_px=sigma, source="repeated shots", dof=dof,
+                      statement=(f"{format_uncertainty(sigma)} px, the scatter of {n_points} "
+                                 f"points over {len(shots)} repeated shots of the same scene "
+                                 f"({dof} degrees of freedom)"))
+
+
+def noise_floor_pixel_sigma(fits: Sequence[tuple[str, Callable]], control_image_px,
+                            control_plane_mm, cmm_sigma_mm=0.0) -> PixelSigma:
+    """Image noise from the candidate model that reaches the noise floor.
+
+    Every candidate is fitted on the control points and its residual variance per degree of
+    freedom, ``s^2 = SSE / (2n - p)`` (mm^2), computed. A model that can follow the lens leaves
+    noise only, and s^2 is then unbiased whatever its p; one that cannot leaves noise plus model
+    error, more. The noise floor is the lowest s^2; the *simplest* candidate whose s^2 is within
+    one standard error of it (``sqrt(2 / dof)`` relative) gives the estimate, converted to px
+    (:func:`estimate_pixel_sigma`, the CMM part removed). Taking the bare minimum instead would
+    pick the luckiest of several equally right models and bias sigma low. No check point is
+    used. Candidates that cannot be fitted (too few points) are skipped.
+
+    Parameters
+    ----------
+    fits : sequence of (spec, fit)
+        ``fit(image_px, plane_mm) -> PlaneModel``.
+    control_image_px, control_plane_mm : array_like, shape (n, 2)
+        Control points, px and mm.
+    cmm_sigma_mm : float or array_like, shape (n,) or (n, 2)
+        CMM standard uncertainty of the control points (removed from the residual variance).
+    """
+    image_px = as_points(control_image_px, 2, "control_image_px", "px")
+    plane_mm = as_points(control_plane_mm, 2, "control_plane_mm", "mm")
+    fitted = []  # (s^2 mm^2, n_params, spec, model, dof)
+    for spec, fit in fits:
+        try:
+            model = fit(image_px, plane_mm)
+        except MetroError:
+            continue
+        dof = 2 * len(image_px) - model.n_params
+        if dof > 0:
+            s2 = float(np.sum((model.apply(image_px) - plane_mm) ** 2) / dof)
+            fitted.append((s2, model.n_params, spec, model, dof))
+    if not fitted:
+        raise InputError("no candidate model could be fitted to estimate the image noise")
+    floor = min(fitted, key=lambda f: f[0])
+    limit = floor[0] * (1 + np.sqrt(2 / floor[4]))
+    _, _, spec, model, dof = min((f for f in fitted if f[0] <= limit), key=lambda f: f[1])
+    sigma = estimate_pixel_sigma(model, image_px, plane_mm, cmm_sigma_mm)
+    return PixelSigma(sigma_px=sigma, source="noise-floor candidate", dof=dof, candidate=spec,
+                      statement=(f"{format_uncertainty(sigma)} px, from the residuals of "
+                                 f"{spec}, the simplest candidate at the noise floor "
+                                 f"(SSE / (2n - p), {dof} degrees of freedom)"))
+
+
+def deviation_covariance(measured_cov_mm2, reference_sigma_mm=None) -> np.ndarray:
+    """Covariance of a deviation (measured - reference): the measurement's plus the CMM's.
+
+    ``measured_cov_mm2`` (n, d, d); ``reference_sigma_mm`` (n, d) per axis (or (n, >= d), the
+    first d axes taken), None for an exact reference. Per axis, not averaged: an anisotropic
+    CMM uncertainty keeps its worst direction.
+
+    Examples
+    --------
+    >>> cov = deviation_covariance(np.zeros((1, 2, 2)), np.array([[0.03, 0.01]]))
+    >>> float(2 * np.sqrt(np.linalg.eigvalsh(cov)[0, -1]))
+    0.06
+    """
+    cov = np.asarray(measured_cov_mm2, dtype=float)
+    if reference_sigma_mm is None:
+        return cov.copy()
+    d = cov.shape[-1]
+    sigma = np.asarray(reference_sigma_mm, dtype=float)[:, :d]
+    return cov + np.einsum("ni,ij->nij", sigma**2, np.eye(d))
 
 
 def _linear_design(model: PlaneModel, image_px: np.ndarray) -> np.ndarray:
@@ -119,8 +262,9 @@ def linear_propagation(model: PlaneModel, control_image_px, pixel_sigma_px: floa
         The control points it was fitted on, px.
     pixel_sigma_px : float
         Image-point standard deviation per axis, px.
-    cmm_sigma_mm : float or array_like, shape (n,)
-        Standard uncertainty per axis of each control point's reference position, mm.
+    cmm_sigma_mm : float or array_like, shape (n,) or (n, 2)
+        Standard uncertainty of each control point's reference position, mm: one value for both
+        axes, or per axis (u_x, u_y).
     points_px : array_like, shape (m, 2)
         Where to evaluate, px.
     """
@@ -130,9 +274,9 @@ def linear_propagation(model: PlaneModel, control_image_px, pixel_sigma_px: floa
     offset, scale = similarity_normalization(ctrl)
     G = _linear_design(model, (ctrl - offset) * scale)
     Gp = _linear_design(model, (pts - offset) * scale)
-    cmm = np.broadcast_to(np.asarray(cmm_sigma_mm, dtype=float), (len(ctrl),))
+    cmm_var = _cmm_variance(cmm_sigma_mm, len(ctrl))
     J = model_jacobian(model, ctrl)
-    S = cmm[:, None, None] ** 2 * np.eye(2) + pixel_sigma_px**2 * J @ J.transpose(0, 2, 1)
+    S = np.einsum("ni,ij->nij", cmm_var, np.eye(2)) + pixel_sigma_px**2 * J @ J.transpose(0, 2, 1)
     H_inv = np.linalg.inv(np.einsum("nij,nik->jk", G, G))
     middle = np.einsum("nij,nik,nkl->jl", G, S, G)
     cov_theta = H_inv @ middle @ H_inv
@@ -155,8 +299,9 @@ def monte_carlo(fit: Callable[[np.ndarray, np.ndarray], PlaneModel], control_ima
         Control points (px, mm).
     pixel_sigma_px : float
         Image noise per axis, px (control points and the mapped points alike).
-    cmm_sigma_mm : float or array_like, shape (n,)
-        Reference standard uncertainty per axis of each control point, mm.
+    cmm_sigma_mm : float or array_like, shape (n,) or (n, 2)
+        Reference standard uncertainty of each control point, mm: one value for both axes, or
+        per axis (u_x, u_y).
     points_px : array_like, shape (m, 2)
         Points to map (check points, a grid), px.
     rng : numpy.random.Generator
@@ -170,9 +315,9 @@ def monte_carlo(fit: Callable[[np.ndarray, np.ndarray], PlaneModel], control_ima
     pts = as_points(points_px, 2, "points_px", "px")
     if trials < 2:
         raise InputError(f"Monte Carlo needs at least 2 trials, got {trials}")
-    cmm = np.broadcast_to(np.asarray(cmm_sigma_mm, dtype=float), (len(ctrl),))
+    cmm = np.sqrt(_cmm_variance(cmm_sigma_mm, len(ctrl)))  # (n, 2): per axis, not averaged
     d_ctrl = rng.normal(0.0, pixel_sigma_px, (trials, *ctrl.shape))
-    d_plane = rng.normal(0.0, 1.0, (trials, *plane.shape)) * cmm[None, :, None]
+    d_plane = rng.normal(0.0, 1.0, (trials, *plane.shape)) * cmm[None]
     d_pts = rng.normal(0.0, pixel_sigma_px, (trials, *pts.shape))
     template = fit(ctrl, plane)
     if isinstance(template, PolynomialModel | AffineModel):

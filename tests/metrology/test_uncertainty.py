@@ -106,3 +106,78 @@ def test_batched_homography_trials_equal_per_trial_fits(plane_cell, spec):
     # Twin: without the Gauss-Newton refinement (DLT only) the trials differ at the um level.
     dlt_only = _mc_homography(ideal(ctrl + d_ctrl), plane + d_plane, ideal(np.broadcast_to(pts, (T, *pts.shape))), iterations=0)
     assert np.abs(dlt_only - per_trial).max() > 1e-5
+
+
+# --- where the image noise comes from (issue 8, point 1) and anisotropic CMM (point 2) -------
+
+def _shots(plane_cell, n_shots, sigma_px, seed):
+    from metro.points import PointSet
+
+    rng = np.random.default_rng(seed)
+    truth = plane_cell.control.image_px
+    ids = tuple(plane_cell.control.ids)
+    return [PointSet(ids=ids, xyz=truth + rng.normal(0.0, sigma_px, truth.shape))
+            for _ in range(n_shots)]
+
+
+def test_pixel_sigma_from_repeated_shots(plane_cell):
+    from metro.metrology.uncertainty import pixel_sigma_from_repeats
+
+    est = pixel_sigma_from_repeats(_shots(plane_cell, 5, SIGMA_PX, 3))
+    # 150 points x 2 axes x 4 dof = 1200 dof: the std of sigma's estimate is ~2 %.
+    assert est.dof == 1200 and est.source == "repeated shots"
+    assert est.sigma_px == pytest.approx(SIGMA_PX, rel=0.06)
+
+
+def test_repeated_shots_need_two_shots_of_one_point(plane_cell):
+    from metro.metrology.uncertainty import pixel_sigma_from_repeats
+    from metro.points import PointSet
+
+    with pytest.raises(InputError, match="at least 2 shots"):
+        pixel_sigma_from_repeats(_shots(plane_cell, 1, SIGMA_PX, 3))
+    a = PointSet(ids=("p",), xyz=np.zeros((1, 2)))
+    b = PointSet(ids=("q",), xyz=np.zeros((1, 2)))
+    with pytest.raises(InputError, match="no point id is seen in two"):
+        pixel_sigma_from_repeats([a, b])
+
+
+def test_noise_floor_candidate_gives_the_noise_not_the_model_error(plane_cell):
+    from metro.metrology.uncertainty import noise_floor_pixel_sigma
+
+    fits = [(s, plane_fitter(s)) for s in ("linear", "quadratic", "poly:3", "poly:4", "poly:5")]
+    est = noise_floor_pixel_sigma(fits, *control(plane_cell), SIGMA_CMM)
+    assert est.candidate == "poly:3" and est.dof == 2 * 150 - 20
+    assert est.sigma_px == pytest.approx(SIGMA_PX, rel=0.25)
+    # The quadratic's own residuals hold its model error (k1 = -0.1): ~20x the noise.
+    quadratic = plane_fitter("quadratic")(*control(plane_cell))
+    assert estimate_pixel_sigma(quadratic, *control(plane_cell), SIGMA_CMM) > 10 * SIGMA_PX
+
+
+def test_twin_noise_floor_without_a_model_that_follows_the_lens(plane_cell):
+    """With only models that cannot follow the lens, no candidate reaches the floor."""
+    from metro.metrology.uncertainty import noise_floor_pixel_sigma
+
+    fits = [(s, plane_fitter(s)) for s in ("linear", "quadratic")]
+    est = noise_floor_pixel_sigma(fits, *control(plane_cell), SIGMA_CMM)
+    assert est.sigma_px > 10 * SIGMA_PX
+
+
+def test_anisotropic_cmm_uncertainty_keeps_its_worst_direction():
+    from metro.metrology.uncertainty import deviation_covariance
+
+    cov = deviation_covariance(np.zeros((1, 2, 2)), np.array([[0.03, 0.01, 0.05]]))
+    np.testing.assert_allclose(2 * np.sqrt(np.linalg.eigvalsh(cov)[:, -1]), [0.060])
+
+
+def test_monte_carlo_perturbs_control_points_per_axis(plane_cell):
+    """u_x = 0.03, u_y = 0 on the control points: the affine map's x varies, y barely."""
+    fit = plane_fitter("affine")
+    sigma = np.column_stack([np.full(150, 0.03), np.zeros(150)])
+    pts = plane_cell.check.image_px[:5]
+    mc = monte_carlo(fit, *control(plane_cell), 1e-9, sigma, pts, np.random.default_rng(4),
+                     trials=2000)
+    lp = linear_propagation(fit(*control(plane_cell)), plane_cell.control.image_px, 1e-9, sigma,
+                            pts)
+    var_x, var_y = mc.covariance_mm2[:, 0, 0], mc.covariance_mm2[:, 1, 1]
+    assert np.all(var_y < 1e-6 * var_x)
+    np.testing.assert_allclose(mc.expanded_mm, lp.expanded_mm, rtol=0.1)
