@@ -198,6 +198,7 @@ def verify_cameras(
     rule: str = "simple",
     covariance_by_id: dict[str, np.ndarray] | None = None,
     covariance_source: str = "Monte Carlo over calibration and triangulation",
+    coverage_k: float = 2.0,
 ) -> CameraVerification:
     """Triangulate check points seen by every camera and compare them with the CMM.
 
@@ -224,14 +225,17 @@ def verify_cameras(
         The artefact's CAD mesh in the world frame: the verified points' signed distances to its
         surface are reported too (needs open3d).
     rule : {"simple", "guard-banded"}
-        Decision rule. Each point's U (k = 2) combines the covariance of its measured position
-        with the CMM uncertainty of its reference point, along the worst direction.
+        Decision rule. Each point's U (k = ``coverage_k``) combines the covariance of its
+        measured position with the CMM uncertainty of its reference point, worst direction.
     covariance_by_id : dict, optional
         Covariance (3, 3) mm^2 of each measured point, e.g. from :func:`monte_carlo_stereo`;
         default: the triangulation's first-order covariance from the pixel noise alone (the
         cameras' calibration uncertainty left out).
     covariance_source : str
         What ``covariance_by_id`` is, for the uncertainty statement.
+    coverage_k : float
+        Coverage factor of U along the worst direction (``metro certify`` passes 2.80: a 3-D
+        ball of radius U then covers the deviation with 95 % probability).
     """
     if alignment not in (*ALIGNMENTS, "auto"):
         raise InputError(f"alignment must be one of auto, {', '.join(ALIGNMENTS)}, "
@@ -311,8 +315,9 @@ def verify_cameras(
         source = "triangulation covariance from the pixel noise"
     if reference.sigma is not None:
         cov = cov + np.einsum("ni,ij->nij", reference.sigma[match.reference_idx[keep]] ** 2, np.eye(3))
-    U = 2.0 * np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
-    ctx["uncertainty"] = (f"U (k = 2): {source} plus the CMM uncertainty of the check point, "
+    U = coverage_k * np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
+    ctx["uncertainty"] = (f"U (k = {coverage_k:.3g}): {source} plus the CMM uncertainty of the "
+                          "check point, "
                           "worst direction")
     verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx, rule=rule,
                                  expanded_uncertainty_mm=U)
@@ -392,6 +397,7 @@ class StereoUncertainty:
     grid_covariance_mm2: np.ndarray  # (m, 3, 3)
     trials: int
     sigma_px: float
+    samples_mm: np.ndarray | None = None  # (trials, n, 3): check points per trial (lengths' U)
 
     @staticmethod
     def expanded(cov: np.ndarray, k: float = 2.0) -> np.ndarray:
@@ -456,7 +462,8 @@ def monte_carlo_stereo(
         return np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
 
     return StereoUncertainty(ids=check_ids, covariance_mm2=cov(out_check), grid_mm=grid,
-                             grid_covariance_mm2=cov(out_grid), trials=trials, sigma_px=sigma_px)
+                             grid_covariance_mm2=cov(out_grid), trials=trials, sigma_px=sigma_px,
+                             samples_mm=out_check)
 
 
 def monte_carlo_aligned(
@@ -504,4 +511,4 @@ def monte_carlo_aligned(
     cov = np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
     return StereoUncertainty(ids=tuple(np.array(ids, dtype=object)[check]), covariance_mm2=cov,
                              grid_mm=np.zeros((0, 3)), grid_covariance_mm2=np.zeros((0, 3, 3)),
-                             trials=trials, sigma_px=sigma_px)
+                             trials=trials, sigma_px=sigma_px, samples_mm=out)

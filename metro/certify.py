@@ -26,7 +26,9 @@ from metro.io.points_csv import read_image_points, read_reference
 from metro.metrology.decision import overall_verdict
 from metro.metrology.expression import format_uncertainty
 from metro.metrology.uncertainty import (
+    COVERAGE_PROBABILITY,
     PixelSigma,
+    coverage_factor,
     deviation_covariance,
     estimate_pixel_sigma,
     monte_carlo,
@@ -36,7 +38,10 @@ from metro.metrology.uncertainty import (
 from metro.points import PointSet
 from metro.solvers.plane import plane_fitter
 
-COVERAGE_K = 2.0
+# Every U is stated at 95 % coverage of its measurand (docs/results-format.md, README):
+K_POINT_2D = coverage_factor(2)  # a plane deviation vector: a circle of radius U (k = 2.45)
+K_POINT_3D = coverage_factor(3)  # a 3-D deviation vector: a ball of radius U (k = 2.80)
+K_LENGTH = coverage_factor(1)  # a length error, one number (k = 1.96)
 # The certified model's residual sigma over the image noise above which its deviations are
 # mostly model error: said as a finding, and that error is not counted as noise in U.
 MODEL_ERROR_RATIO = 2.0
@@ -56,24 +61,41 @@ class Certification:
         return self.verdict in ("fail", "conditional fail")
 
 
-def temperature_corrected(reference: PointSet, config: CellConfig) -> tuple[PointSet, dict | None]:
+def temperature_corrected(reference: PointSet, alpha_per_K: float | None,
+                          artefact_C: float | None, cmm_C: float, correct: bool,
+                          what: str = "artefact") -> tuple[PointSet, dict | None]:
     """Expand reference coordinates from the CMM's temperature to the artefact's in the cell.
 
-    The CMM measured the artefact at ``reference_temperature_C`` (normally 20 C); in the cell it
-    was at ``artefact_temperature_C``. With expansion coefficient alpha its points lie at
+    The CMM measured the artefact at ``cmm_C`` (normally 20 C); in the cell it was at
+    ``artefact_C``. With expansion coefficient alpha its points lie at
     ``c + (x - c)(1 + alpha dT)`` about the artefact's centroid c (where it is held is unknown;
-    the centroid keeps the correction symmetric). Applied only when asked.
+    the centroid keeps the correction symmetric). Applied only when ``correct``; either way the
+    returned info says what was done, in words, with the expansion over the artefact's extent.
     """
-    if config.alpha_per_K is None or config.artefact_temperature_C is None:
+    if alpha_per_K is None or artefact_C is None:
         return reference, None
-    dT = config.artefact_temperature_C - config.reference_temperature_C
-    info = {"artefact_C": config.artefact_temperature_C,
-            "reference_C": config.reference_temperature_C, "alpha_per_K": config.alpha_per_K,
-            "scale": 1 + config.alpha_per_K * dT, "corrected": config.correct_temperature}
-    if not config.correct_temperature:
+    dT = artefact_C - cmm_C
+    scale = 1 + alpha_per_K * dT
+    extent = float(np.ptp(reference.xyz, axis=0).max()) if len(reference) else 0.0
+    expansion = alpha_per_K * dT * extent
+    if dT == 0:
+        statement = (f"none needed: the {what} was at the CMM's temperature, {cmm_C:g} °C")
+    elif correct:
+        statement = (f"CMM coordinates expanded to the {what}'s {artefact_C:g} °C from the CMM's "
+                     f"{cmm_C:g} °C (scale {scale:.7f}: {expansion * 1000:+.1f} µm over "
+                     f"{extent:.0f} mm)")
+    else:
+        statement = (f"not corrected: at {artefact_C:g} °C against the CMM's {cmm_C:g} °C the "
+                     f"{what} is {expansion * 1000:+.1f} µm longer over {extent:.0f} mm than the "
+                     "CMM measured it; that difference is in the deviations "
+                     "([uncertainty] correct_temperature = true expands the CMM coordinates)")
+    info = {"artefact_C": artefact_C, "reference_C": cmm_C, "alpha_per_K": alpha_per_K,
+            "scale": scale, "corrected": correct, "extent_mm": extent,
+            "expansion_mm": expansion, "statement": statement}
+    if not correct:
         return reference, info
     centre = reference.xyz.mean(axis=0)
-    xyz = centre + (reference.xyz - centre) * info["scale"]
+    xyz = centre + (reference.xyz - centre) * scale
     return PointSet(ids=reference.ids, xyz=xyz, sigma=reference.sigma, roles=reference.roles,
                     metadata=reference.metadata, source=reference.source), info
 
@@ -196,12 +218,12 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     grid_px = plane_fitter("poly:3")(ctrl_ref[:, :2], ctrl_img).apply(grid_mm)
     fit = _plane_fitter(model.spec, camera)
     mc = monte_carlo(fit, ctrl_img, ctrl_ref[:, :2], sigma_px, ctrl_sigma,
-                     np.vstack([rows.image_px, grid_px]), rng, trials=config.trials, k=COVERAGE_K)
+                     np.vstack([rows.image_px, grid_px]), rng, trials=config.trials, k=K_POINT_2D)
     n_check = len(rows.ids)
     cov_check = mc.covariance_mm2[:n_check]
     # U of a deviation: the cell's measurement and the CMM reference (per axis), both uncertain.
     cov_dev = deviation_covariance(cov_check, rows.reference_sigma_mm)
-    U_dev = COVERAGE_K * np.sqrt(np.linalg.eigvalsh(cov_dev)[:, -1])
+    U_dev = K_POINT_2D * np.sqrt(np.linalg.eigvalsh(cov_dev)[:, -1])
     prov = {**provenance, "calibration": certified.summary()}
     model_dict = {**model.to_dict(), "provenance": prov}
     save_model(out / "models" / "plane.json", model, prov)
@@ -227,7 +249,10 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
                            for pid, u, x in zip(ctrl_ids, ctrl_img, ctrl_ref, strict=True)],
         "residuals_per_view": None,
         "uncertainty": {
-            "method": mc.method, "trials": mc.trials, "k": COVERAGE_K,
+            "method": mc.method, "trials": mc.trials, "k": K_POINT_2D,
+            "coverage_probability": COVERAGE_PROBABILITY,
+            "measurand": ("the deviation of a check point (mapped - CMM), a 2-D vector: U is the "
+                          "radius of the circle that holds it with 95 % probability"),
             "pixel_sigma_px": sigma_px, "pixel_sigma_source": noise.statement,
             "pixel_sigma_from": noise.source, "pixel_sigma_dof": noise.dof,
             "noise_floor_candidate": noise.candidate,
@@ -236,10 +261,12 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
             "points": [{"id": pid, "U_mm": float(u), "U_map_mm": float(m)}
                        for pid, u, m in zip(rows.ids, U_dev, mc.expanded_mm[:n_check], strict=True)],
             "grid": {"x_mm": gx.tolist(), "y_mm": gy.tolist(), "U_mm": U_grid.tolist()},
-            "statement": ("U (k = 2) of each deviation combines the cell's measurement (Monte Carlo "
-                          "over image noise of the control and check points and the CMM "
-                          "uncertainty of the control points) with the CMM uncertainty of the check "
-                          "point; the map shows U of a position the cell measures."
+            "statement": ("U (95 %, k = 2.45 on the worst direction's standard deviation: a "
+                          "circle, not one coordinate) of each deviation combines the cell's "
+                          "measurement (Monte Carlo over image noise of the control and check "
+                          "points and the CMM uncertainty of the control points, per axis) with "
+                          "the CMM uncertainty of the check point, per axis; the map shows U of a "
+                          "position the cell measures."
                           + (" The camera model's intrinsics are held fixed in the trials."
                              if model.spec == "camera" else "")),
         },
@@ -300,8 +327,10 @@ def _lengths_contract(lengths) -> dict | None:
         "definition": d["definition"], "mpe": d["mpe"], "verdict": d["verdict"],
         "max_abs_dL_mm": d["summary"]["max_abs_mm"], "rms_dL_mm": d["summary"]["rms_mm"],
         "failing_pairs": d["failing_pairs"],
-        "pairs": [{"a": p["ids"][0], "b": p["ids"][1], "L_mm": p["length_mm"], "dL_mm": p["error_mm"]}
+        "pairs": [{"a": p["ids"][0], "b": p["ids"][1], "L_mm": p["length_mm"], "dL_mm": p["error_mm"],
+                   **{k: p[k] for k in ("mpe_mm", "U_mm", "decision") if k in p}}
                   for p in d["pairs"]],
+        "rule": d["rule"],
     }
 
 
@@ -350,7 +379,9 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
     result = verify_cameras([c.model for c in cals], images, reference, tolerance_mm=tolerance,
                             mpe=st.mpe, alignment=st.alignment, method=st.method,
                             camera_names=names, rule=config.decision_rule,
-                            covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)))
+                            covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)),
+                            coverage_k=K_POINT_3D)
+    lengths = _lengths_with_uncertainty(result, reference, mc, st.mpe, config.decision_rule)
     entries = []
     for cam, cal, image in zip(st.cameras, cals, images, strict=True):
         name = f"models/{cam.name}.json"
@@ -369,22 +400,49 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
         entries.append(entry)
     verification_dict = result.verification.to_dict()
     write_text_atomic(out / "verification" / "stereo.json", to_json_text(verification_dict))
-    U_grid = mc.expanded(mc.grid_covariance_mm2, COVERAGE_K).reshape(GRID_3D_SHAPE)
+    U_grid = mc.expanded(mc.grid_covariance_mm2, K_POINT_3D).reshape(GRID_3D_SHAPE)
+    U_map = mc.expanded(mc.covariance_mm2, K_POINT_3D)
     uncertainty = {
         "method": "Monte Carlo (JCGM 101): recalibration and triangulation", "trials": mc.trials,
-        "k": COVERAGE_K, "pixel_sigma_px": sigma_px, "seed": config.seed,
+        "k": K_POINT_3D, "coverage_probability": COVERAGE_PROBABILITY,
+        "measurand": ("the deviation of a triangulated check point (measured - CMM), a 3-D "
+                      "vector: U is the radius of the ball that holds it with 95 % probability; "
+                      "a length error's U (k = 1.96) is that of one number"),
+        "pixel_sigma_px": sigma_px, "seed": config.seed,
         "points": [{"id": pid, "U_map_mm": float(u)}
-                   for pid, u in zip(mc.ids, mc.expanded(mc.covariance_mm2, COVERAGE_K), strict=True)],
+                   for pid, u in zip(mc.ids, U_map, strict=True)],
         "grid": {"x_mm": axes[0].tolist(), "y_mm": axes[1].tolist(), "z_mm": axes[2].tolist(),
                  "U_mm": U_grid.tolist()},  # U_mm[ix][iy][iz]
-        "statement": ("U (k = 2) of a triangulated point: every trial perturbs the image points of "
-                      "all cameras and the CMM points, recalibrates the cameras and triangulates; "
-                      "a check deviation's U adds the CMM uncertainty of the check point."),
+        "statement": ("U (95 %, k = 2.80 on the worst direction's standard deviation) of a "
+                      "triangulated point: every trial perturbs the image points of all cameras "
+                      "and the CMM points, recalibrates the cameras and triangulates; a check "
+                      "deviation's U adds the CMM uncertainty of the check point, per axis; a "
+                      "length's U (k = 1.96) comes from the same trials' lengths and the CMM "
+                      "uncertainty of its two end points along it."),
     }
     return {"cameras": entries, "alignment": result.alignment, "method": st.method,
             "refine": st.refine, "comparison": comparison, "verification": verification_dict,
             "uncertainty": uncertainty,
-            "lengths": _lengths_contract(result.lengths), "notes": list(result.notes)}
+            "lengths": _lengths_contract(lengths), "notes": list(result.notes)}
+
+
+def _lengths_with_uncertainty(result, reference: PointSet, mc, mpe, rule: str):
+    """The length errors again, each pair with its U from the Monte Carlo trials, judged by the
+    cell's decision rule (guard-banded lengths take their U into account)."""
+    from metro.stereo.length import length_errors, length_uncertainty_mm
+
+    if result.lengths is None:
+        return None
+    ver = result.verification
+    order = {pid: k for k, pid in enumerate(mc.ids)}
+    samples = mc.samples_mm[:, [order[pid] for pid in ver.ids]]
+    index = {pid: k for k, pid in enumerate(ver.ids)}
+    pair_idx = [(index[a], index[b]) for a, b in result.lengths.pairs]
+    ref_index = reference.index()
+    sigma = None if reference.sigma is None else reference.sigma[[ref_index[i] for i in ver.ids]]
+    U = length_uncertainty_mm(pair_idx, samples, ver.reference_mm, sigma, k=K_LENGTH)
+    return length_errors(ver.ids, ver.measured_mm, ver.reference_mm, pairs=result.lengths.pairs,
+                         mpe=mpe, rule=rule, expanded_uncertainty_mm=U)
 
 
 def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
@@ -524,22 +582,32 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
     if config.plane is not None:
         step(f"2-D: fitting and verifying {len(config.plane.compare)} plane models, "
              f"{config.trials} Monte Carlo trials")
-        reference, temperature = temperature_corrected(references[config.reference], config)
+        reference, temperature = temperature_corrected(
+            references[config.reference], config.alpha_per_K, config.artefact_temperature_C,
+            config.reference_temperature_C, config.correct_temperature)
         plane, plane_verification, plane_model = _plane_section(config, reference, out, rng, provenance)
         verdicts.append(plane_verification["verdict"])
         export = _export(plane_model, plane_verification, out)
     if config.stereo is not None:
         step(f"3-D: calibrating {len(config.stereo.cameras)} cameras, triangulating check points")
-        reference, _ = temperature_corrected(references[config.stereo.reference], config)
+        art = config.stereo.artefact  # the 3-D artefact's own, else the [artefact]'s
+        reference, stereo_temperature = temperature_corrected(
+            references[config.stereo.reference],
+            art.alpha_per_K if art else config.alpha_per_K,
+            art.temperature_C if art else config.artefact_temperature_C,
+            config.reference_temperature_C, config.correct_temperature,
+            what="3-D artefact" if art else "artefact")
         stereo = _stereo_section(config, reference, out, provenance)
+        stereo["temperature"] = stereo_temperature
         verdicts.append(stereo["verification"]["verdict"])
         # without an MPE in the cell file the lengths are reported but "not judged"
-        if stereo["lengths"] is not None and stereo["lengths"].get("verdict") in ("pass", "fail"):
+        if stereo["lengths"] is not None and stereo["lengths"].get("mpe"):  # judged lengths
             verdicts.append(stereo["lengths"]["verdict"])
     verdict = overall_verdict(verdicts)
     decision = {"rule": config.decision_rule,
                 "statement": (plane or stereo)["verification"]["decision_rule"],
                 "tolerance_mm": config.tolerance_mm}
+    sections = _section_summaries(config, plane, stereo)
     results = {
         "schema": "metro.certification", "version": 1, "report_id": report_id,
         "created_utc": provenance["created_utc"], "metro_version": metro.__version__,
@@ -551,11 +619,51 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         "certificate": certificate_section(config, created, metadata, plane, stereo, decision),
         "verdict": verdict, "temperature": temperature,
         "findings": [f for section in (plane, stereo) if section
-                     for f in section.get("findings") or []],
+                     for f in section.get("findings") or []]
+                    + [f for summary in sections for f in summary.pop("findings")],
+        "sections": sections,
         "plane": plane, "stereo": stereo, "drift": None, "export": export,
     }
     write_text_atomic(out / "results.json", to_json_text(results))
     return Certification(results=results, verdict=verdict)
+
+
+def _section_summaries(config: CellConfig, plane: dict | None, stereo: dict | None) -> list[dict]:
+    """Each judged section with its own tolerance, result, U, U/T and verdict (page 1)."""
+    from metro.metrology.decision import capability
+
+    rule, limit = config.decision_rule, config.capability_limit
+    out = []
+
+    def add(key, label, tolerance_text, tolerance, measured, U, verdict, extra=None):
+        cap = capability(label, measured, tolerance, U, rule, limit,
+                         items="pair(s)" if key == "lengths" else "point(s)")
+        for finding in cap["findings"]:
+            finding["section"] = key
+        out.append({"section": key, "label": label, "tolerance": tolerance_text,
+                    "max_mm": float(np.max(measured)), "U_mm": float(np.max(U)),
+                    "U_over_T": cap["U_over_T"], "capability": cap["status"],
+                    "capability_limit": limit, "at_risk": cap["at_risk"], "risk": cap["risk"],
+                    "n": len(measured), "verdict": verdict, "findings": cap["findings"],
+                    **(extra or {})})
+
+    for key, label, section in (("plane", "2-D points", plane), ("stereo", "3-D points", stereo)):
+        if section is None:
+            continue
+        ver = section["verification"]
+        tol = ver["tolerance_mm"]
+        add(key, label, f"|d| <= {tol:g} mm", tol, [p["radial_mm"] for p in ver["points"]],
+            [p["U_mm"] for p in ver["points"]], ver["verdict"], {"tolerance_mm": tol})
+    lengths = (stereo or {}).get("lengths")
+    if lengths and lengths.get("mpe") and lengths["pairs"] and "U_mm" in lengths["pairs"][0]:
+        a, k = lengths["mpe"]["A_mm"], lengths["mpe"]["K"]
+        pairs = lengths["pairs"]
+        mpe = np.array([p["mpe_mm"] for p in pairs])
+        dL = np.abs([p["dL_mm"] for p in pairs])
+        add("lengths", "lengths", f"|dL| <= MPE = {a:g} mm + L/{k:g}", mpe, dL,
+            [p["U_mm"] for p in pairs], lengths["verdict"],
+            {"max_over_mpe": float(np.max(dL / mpe)), "mpe": {"A_mm": a, "K": k}})
+    return out
 
 
 def _export(model_dict: dict, verification_dict: dict, out: Path) -> dict:

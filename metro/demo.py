@@ -109,6 +109,9 @@ refine = "distortion"
 method = "linear"
 tolerance_mm = {STEREO_TOLERANCE_MM}
 mpe = {{ A_mm = {STEREO_MPE[0]}, K = {STEREO_MPE[1]:g} }}
+# the stepped part is its own artefact: its material and temperature while imaged
+artefact = {{ serial = "SC-1 (simulated)", material = "steel", alpha_per_K = 11.5e-6, \
+temperature_C = 20.0 }}
 {cams}'''
     spec = cell.spec
     models = ", ".join(f'"{m}"' for m in DEMO_MODELS)

@@ -25,9 +25,8 @@ def _summarise(results: dict, out: Path) -> None:
         typer.echo(f"certified model: {plane['chosen']} — {plane['reason']}")
         u = plane["uncertainty"]
         U = [p["U_mm"] for p in u["points"]]
-        typer.echo(f"uncertainty: {u['method']}, {u['trials']} trials, U (k = 2) of the check "
-                   f"deviations {min(U):.4f} .. {max(U):.4f} mm (image noise "
-                   f"{u['pixel_sigma_source']})")
+        typer.echo(f"uncertainty: {u['method']}, {u['trials']} trials, {_coverage(u)} of the "
+                   f"check deviations {_u_range(U)} mm (image noise {u['pixel_sigma_source']})")
     if stereo is not None:
         _print_stereo_frame(stereo)
         rows = []
@@ -51,16 +50,25 @@ def _summarise(results: dict, out: Path) -> None:
         u3 = stereo.get("uncertainty")
         if u3:
             U = [p["U_map_mm"] for p in u3["points"]]
-            typer.echo(f"uncertainty: {u3['method']}, {u3['trials']} trials, U (k = 2) of the "
-                       f"triangulated check points {min(U):.4f} .. {max(U):.4f} mm")
+            typer.echo(f"uncertainty: {u3['method']}, {u3['trials']} trials, {_coverage(u3)} of "
+                       f"the triangulated check points {_u_range(U)} mm")
         lengths = stereo.get("lengths")
         if lengths:
             mpe = lengths.get("mpe")
             judged = (f"MPE {mpe['A_mm']:g} + L/{mpe['K']:g} mm" if mpe
                       else "no [stereo] mpe in the cell file")
+            U = [p["U_mm"] for p in lengths["pairs"] if "U_mm" in p]
+            with_u = f", U (95 %, k = 1.96) {_u_range(U)} mm" if U else ""
             typer.echo(f"lengths: max |dL| {lengths['max_abs_dL_mm']:.4f} mm over "
-                       f"{len(lengths['pairs'])} pairs, {judged} -> "
+                       f"{len(lengths['pairs'])} pairs{with_u}, {judged} -> "
                        f"{str(lengths.get('verdict')).upper()}")
+    if results.get("sections"):
+        print_table("verdict by section: each against its own tolerance, U at 95 % coverage",
+                    ["section", "tolerance", "max", "U", "U/T", "capability", "verdict"],
+                    [_section_row(sec) for sec in results["sections"]])
+        for sec in results["sections"]:
+            if sec.get("risk"):
+                typer.echo(f"{sec['label']}: {sec['risk']}")
     for finding in results.get("findings") or []:
         typer.echo(f"finding: {finding['message']}")
     typer.echo(f"VERDICT: {results['verdict'].upper()} ({results['decision']['statement']})")
@@ -73,6 +81,33 @@ def _summarise(results: dict, out: Path) -> None:
     typer.echo(f"wrote {out}/: {', '.join(wrote)}")
     if (out / "report.html").exists():
         typer.echo(f"open the report: {(out / 'report.html').resolve()}")
+
+
+def _coverage(u: dict) -> str:
+    """How U is stated: its coverage probability and factor (older results: k only)."""
+    if u.get("coverage_probability"):
+        return f"U ({u['coverage_probability'] * 100:g} %, k = {u['k']:.2f})"
+    return f"U (k = {u.get('k', 2):g})"
+
+
+def _u_range(U: list[float]) -> str:
+    from metro.metrology.expression import format_uncertainty
+
+    lo, hi = min(U), max(U)
+    return format_uncertainty(lo) if format_uncertainty(lo) == format_uncertainty(hi) else (
+        f"{format_uncertainty(lo)} .. {format_uncertainty(hi)}")
+
+
+def _section_row(sec: dict) -> list[str]:
+    """One section of the verdict: the result rounded like its U (GUM 7.2.6)."""
+    from metro.metrology.expression import format_like, format_uncertainty
+
+    if sec["section"] == "lengths":
+        result = f"|dL|/MPE {sec['max_over_mpe']:.2f}"
+    else:
+        result = f"{format_like(sec['max_mm'], sec['U_mm'])} mm"
+    return [sec["label"], sec["tolerance"], result, f"{format_uncertainty(sec['U_mm'])} mm",
+            f"{sec['U_over_T']:.2f}", sec["capability"], sec["verdict"].upper()]
 
 
 def run_certify(cell_file: Path, output: Path, force: bool, cell_folder_label: str | None = None) -> dict:

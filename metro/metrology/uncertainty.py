@@ -39,6 +39,42 @@ from metro.solvers.plane import (
     similarity_normalization,
 )
 
+COVERAGE_PROBABILITY = 0.95  # every U metro states covers its measurand with this probability
+
+
+def coverage_factor(dimension: int, probability: float = COVERAGE_PROBABILITY) -> float:
+    """k such that a Gaussian error in ``dimension`` axes lies within k sigma with ``probability``.
+
+    For a deviation vector with covariance C the region ``|d| <= k sqrt(lambda_max(C))`` (a
+    circle in 2-D, a ball in 3-D) holds at least ``probability`` of it, exactly when C is
+    isotropic: k is the root of the chi-square quantile with ``dimension`` degrees of freedom.
+    k = 2, the usual choice for one coordinate (95.4 %), covers only 86.5 % of a 2-D circle and
+    73.9 % of a 3-D ball.
+
+    Examples
+    --------
+    >>> [round(coverage_factor(d), 2) for d in (1, 2, 3)]
+    [1.96, 2.45, 2.8]
+    """
+    from scipy.stats import chi2
+
+    if dimension not in (1, 2, 3):
+        raise InputError(f"coverage factor for 1, 2 or 3 axes, got {dimension}")
+    if not 0 < probability < 1:
+        raise InputError(f"coverage probability must be in (0, 1), got {probability}")
+    return float(np.sqrt(chi2.ppf(probability, dimension)))
+
+
+def coverage_probability(k: float, dimension: int) -> float:
+    """The probability that a ``dimension``-axis Gaussian error lies within k sigma (isotropic).
+
+    >>> round(coverage_probability(2.0, 2), 3), round(coverage_probability(2.0, 3), 3)
+    (0.865, 0.739)
+    """
+    from scipy.stats import chi2
+
+    return float(chi2.cdf(k**2, dimension))
+
 
 @dataclass(frozen=True, eq=False)
 class MappedUncertainty:

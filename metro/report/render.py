@@ -158,21 +158,48 @@ def _transform_section(results: dict, base_dir: Path) -> dict | None:
     return info
 
 
-def _temperature(results: dict) -> dict | None:
-    t = results.get("temperature")
+def _temperature(t: dict | None, area: dict | None = None) -> dict | None:
+    """A temperature block as the report shows it: what was done, against the CMM's temperature.
+
+    Results that carry no ``statement`` (older ones) get the expansion over the work area
+    computed here, against the CMM's temperature (``reference_C``, 20 C when not given).
+    """
     if not t:
         return None
     out = dict(t)
-    plane = results.get("plane") or {}
-    area = plane.get("work_area")
-    if area and t.get("alpha_per_K") is not None and t.get("artefact_C") is not None:
-        # How far the artefact's longest side grows against 20 C: tells whether correcting matters.
+    reference_C = t.get("reference_C", REFERENCE_TEMPERATURE_C)
+    out["reference_C"] = reference_C
+    if t.get("expansion_mm") is not None and t.get("extent_mm") is not None:
+        out["expansion_length_mm"] = t["extent_mm"]
+    elif area and t.get("alpha_per_K") is not None and t.get("artefact_C") is not None:
+        # How far the artefact's longest side grows against the CMM's temperature.
         length = max(area["x_mm"][1] - area["x_mm"][0], area["y_mm"][1] - area["y_mm"][0])
-        delta_K = t["artefact_C"] - REFERENCE_TEMPERATURE_C
-        out["expansion_mm"] = t["alpha_per_K"] * delta_K * length
-        out["reference_C"] = t.get("reference_C", REFERENCE_TEMPERATURE_C)
+        out["expansion_mm"] = t["alpha_per_K"] * (t["artefact_C"] - reference_C) * length
         out["expansion_length_mm"] = length
     return out
+
+
+def _section_rows(results: dict) -> list[dict]:
+    """Page 1's verdict by section, each value rounded like its U (GUM 7.2.6)."""
+    from metro.metrology.expression import format_like, format_uncertainty
+
+    rows = []
+    for sec in results.get("sections") or []:
+        U = sec.get("U_mm")
+        if sec.get("section") == "lengths":
+            result = f"max |dL|/MPE {float(sec.get('max_over_mpe', 0.0)):.2f}"
+        elif U:
+            result = f"max |d| {format_like(sec['max_mm'], U)} mm"
+        else:
+            result = f"max |d| {_mm(sec.get('max_mm'))} mm"
+        rows.append({"label": sec.get("label", sec.get("section")),
+                     "tolerance": sec.get("tolerance"),
+                     "result": result, "U": f"{format_uncertainty(U)} mm" if U else "–",
+                     "U_over_T": _mm(sec.get("U_over_T"), 2), "capability": sec.get("capability"),
+                     "verdict": sec.get("verdict"), "risk": sec.get("risk"),
+                     "n": sec.get("n"),
+                     "verdict_class": VERDICT_CLASS.get(sec.get("verdict"), "cond")})
+    return rows
 
 
 # --- the structure of results.json the report and the recording rely on --------------------
@@ -334,6 +361,9 @@ GRID_SHIFT = _Obj(required={"x_mm": _List(NUM, 1), "y_mm": _List(NUM, 1),
                             "shift_mm": _List(_List(_Opt(NUM)), 1)})
 WORK_AREA = _Obj(required={"x_mm": _List(NUM, 2, 2), "y_mm": _List(NUM, 2, 2)})
 MODEL = _Obj(optional={"params": _Map(ANY), "frames": _Opt(_Map(ANY)), "units": _Opt(_Map(ANY))})
+TEMPERATURE = _Obj(optional={"artefact_C": _Opt(NUM), "alpha_per_K": _Opt(NUM),
+                             "reference_C": _Opt(NUM), "expansion_mm": _Opt(NUM),
+                             "extent_mm": _Opt(NUM), "statement": _Opt(STR)})
 PLANE = _Obj(
     required={"verification": VERIFICATION},
     optional={
@@ -356,6 +386,7 @@ CAMERA = _Obj(optional={
 STEREO = _Obj(
     required={"verification": VERIFICATION, "cameras": _List(CAMERA)},
     optional={
+        "temperature": _Opt(TEMPERATURE),
         "lengths": _Opt(_Obj(optional={
             "pairs": _Opt(_List(_Obj(required={"a": ID, "b": ID, "L_mm": NUM, "dL_mm": NUM}))),
             "mpe": _Opt(_Obj(required={"A_mm": NUM, "K": NUM})),
@@ -388,8 +419,13 @@ RESULTS = _Obj(optional={
     "decision": _Opt(_Obj(optional={"rule": _Opt(STR), "tolerance_mm": _Opt(NUM)})),
     "verdict": _Opt(STR),
     "certificate": _Opt(CERTIFICATE),
-    "temperature": _Opt(_Obj(optional={"artefact_C": _Opt(NUM), "alpha_per_K": _Opt(NUM),
-                                       "reference_C": _Opt(NUM)})),
+    "temperature": _Opt(TEMPERATURE),
+    "findings": _Opt(_List(_Obj(required={"message": STR}))),
+    "sections": _Opt(_List(_Obj(
+        required={"section": STR, "tolerance": STR, "verdict": STR},
+        optional={"label": STR, "max_mm": _Opt(NUM), "U_mm": _Opt(NUM), "U_over_T": _Opt(NUM),
+                  "max_over_mpe": _Opt(NUM), "capability": _Opt(STR), "risk": _Opt(STR),
+                  "n": _Opt(INT)}))),
     "plane": _Opt(PLANE),
     "stereo": _Opt(STEREO),
     "drift": _Opt(_Obj(optional={"grid": _Opt(GRID_SHIFT), "rms_mm": _Opt(NUM),
@@ -512,7 +548,12 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
         "cell": results.get("cell") or {},
         "decision": decision,
         "verdict_class": VERDICT_CLASS.get(results.get("verdict"), "cond"),
-        "temperature": _temperature(results),
+        "temperature": _temperature(results.get("temperature"),
+                                    (results.get("plane") or {}).get("work_area")),
+        "stereo_temperature": _temperature((results.get("stereo") or {}).get("temperature")),
+        "sections": _section_rows(results),
+        "findings": [str(f.get("message", "")) if isinstance(f, dict) else str(f)
+                     for f in results.get("findings") or []],
         "certificate": results.get("certificate"),
         "plane": None, "stereo": None, "drift": None,
     }

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import RigidTransform, Rotation
 
 from metro.errors import DegenerateInputError, InputError
+from metro.metrology.decision import overall_verdict, point_decisions
 from metro.points import as_points
 
 # none: the cameras are in the CMM frame; rigid: best fit onto the verified (check) points
@@ -64,7 +65,8 @@ class LengthErrors:
     mpe : (float, float) or None
         (A mm, K) of ``MPE = A + L/K``; None: not judged.
     verdict : str
-        ``"pass"`` (every |dL| <= MPE(L)), ``"fail"`` or ``"not judged"``.
+        The worst pair's decision (simple: ``"pass"`` when every |dL| <= MPE(L), else
+        ``"fail"``; guard-banded may be conditional), or ``"not judged"`` without an MPE.
     """
 
     pairs: tuple[tuple[str, str], ...]
@@ -73,6 +75,9 @@ class LengthErrors:
     mpe: tuple[float, float] | None = None
     verdict: str = "not judged"
     failing_pairs: tuple[tuple[str, str], ...] = field(default=())
+    rule: str = "simple"
+    expanded_uncertainty_mm: np.ndarray | None = None  # U of each dL, mm
+    decisions: tuple[str, ...] = ()  # per pair, under ``rule`` (empty without an MPE)
 
     def summary(self) -> dict:
         abs_err = np.abs(self.error_mm)
@@ -94,6 +99,7 @@ class LengthErrors:
             "MPE = A + L/K",
             "mpe": None if self.mpe is None else {"A_mm": self.mpe[0], "K": self.mpe[1]},
             "verdict": self.verdict,
+            "rule": self.rule,
             "summary": self.summary(),
             "failing_pairs": [list(p) for p in self.failing_pairs],
             "pairs": [
@@ -102,10 +108,48 @@ class LengthErrors:
                     "length_mm": float(self.length_mm[k]),
                     "error_mm": float(self.error_mm[k]),
                     "mpe_mm": None if limit is None else float(limit[k]),
+                    **({} if self.expanded_uncertainty_mm is None
+                       else {"U_mm": float(self.expanded_uncertainty_mm[k])}),
+                    **({"decision": self.decisions[k]} if self.decisions else {}),
                 }
                 for k, p in enumerate(self.pairs)
             ],
         }
+
+
+def length_uncertainty_mm(pairs_idx, samples_mm, reference_mm, reference_sigma_mm=None,
+                          k: float = 1.96) -> np.ndarray:
+    """Expanded uncertainty U of each pair's length error (mm), from Monte Carlo samples.
+
+    The measured length's variance is taken over the trials (each trial a full recalibration and
+    triangulation, so the two end points' correlation is kept); the CMM length's variance is the
+    end points' per-axis variances projected on the pair's direction. ``U = k sqrt(sum)``; a
+    length is one number, so k = 1.96 covers 95 %.
+
+    Parameters
+    ----------
+    pairs_idx : array_like of int, shape (m, 2)
+        Row indices of the pair's end points.
+    samples_mm : array_like, shape (trials, n, 3)
+        Triangulated positions of the n points in each trial.
+    reference_mm : array_like, shape (n, 3)
+        CMM positions (for the directions).
+    reference_sigma_mm : array_like, shape (n, 3), optional
+        CMM standard uncertainty per axis.
+    """
+    idx = np.asarray(pairs_idx, dtype=np.intp).reshape(-1, 2)
+    samples = np.asarray(samples_mm, dtype=np.float64)
+    if samples.ndim != 3 or samples.shape[0] < 2 or samples.shape[2] != 3:
+        raise InputError(f"samples must be (trials >= 2, n, 3), got {samples.shape}")
+    lengths = np.linalg.norm(samples[:, idx[:, 0]] - samples[:, idx[:, 1]], axis=2)
+    var = lengths.var(axis=0, ddof=1)
+    if reference_sigma_mm is not None:
+        ref = np.asarray(reference_mm, dtype=np.float64)
+        sigma2 = np.asarray(reference_sigma_mm, dtype=np.float64) ** 2
+        e = ref[idx[:, 1]] - ref[idx[:, 0]]
+        e = e / np.linalg.norm(e, axis=1, keepdims=True)
+        var = var + np.sum(e**2 * (sigma2[idx[:, 0]] + sigma2[idx[:, 1]]), axis=1)
+    return k * np.sqrt(var)
 
 
 def length_errors(
@@ -115,6 +159,8 @@ def length_errors(
     pairs: Sequence[tuple[str, str]] | None = None,
     mpe: tuple[float, float] | None = None,
     min_length_mm: float = 0.0,
+    rule: str = "simple",
+    expanded_uncertainty_mm=None,
 ) -> LengthErrors:
     """Length-measurement errors of point pairs.
 
@@ -130,6 +176,11 @@ def length_errors(
         Judge ``|dL| <= A + L/K`` for every pair.
     min_length_mm : float
         Leave out pairs shorter than this (VDI/VDE 2634-1 uses lengths spread over the volume).
+    rule : {"simple", "guard-banded"}
+        Decision rule against the MPE (:mod:`metro.metrology.decision`); guard-banded needs
+        ``expanded_uncertainty_mm``.
+    expanded_uncertainty_mm : array_like, shape (m,), optional
+        U of each pair's dL (pairs in the order given; with ``pairs=None``, every pair).
 
     Examples
     --------
@@ -163,13 +214,23 @@ def length_errors(
     measured_L = np.linalg.norm(measured[pair_idx[:, 0]] - measured[pair_idx[:, 1]], axis=1)
     dL = measured_L - L
     pair_ids = tuple((ids[a], ids[b]) for a, b in pair_idx)
-    verdict, failing = "not judged", ()
+    U = None
+    if expanded_uncertainty_mm is not None:
+        U = np.asarray(expanded_uncertainty_mm, dtype=np.float64)
+        if U.shape != keep.shape:
+            raise InputError(f"{len(U)} length uncertainties for {len(keep)} pairs")
+        U = U[keep]
+    verdict, failing, decisions = "not judged", (), ()
     if mpe is not None:
-        bad = np.abs(dL) > mpe_mm(L, *mpe)
-        failing = tuple(p for p, b in zip(pair_ids, bad, strict=True) if b)
-        verdict = "fail" if failing else "pass"
+        limit = mpe_mm(L, *mpe)
+        # Each pair against its own MPE: |dL| / MPE against 1, U scaled alike.
+        decisions = tuple(point_decisions(np.abs(dL) / limit, 1.0, rule,
+                                          None if U is None else U / limit))
+        failing = tuple(p for p, d in zip(pair_ids, decisions, strict=True) if d != "pass")
+        verdict = overall_verdict(list(decisions))
     return LengthErrors(
-        pairs=pair_ids, length_mm=L, error_mm=dL, mpe=mpe, verdict=verdict, failing_pairs=failing
+        pairs=pair_ids, length_mm=L, error_mm=dL, mpe=mpe, verdict=verdict, failing_pairs=failing,
+        rule=rule, expanded_uncertainty_mm=U, decisions=decisions,
     )
 
 

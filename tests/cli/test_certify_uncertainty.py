@@ -49,7 +49,9 @@ def test_quadratic_u_is_the_noise_not_its_model_error(plane_cell_file, tmp_path)
     assert unc["pixel_sigma_px"] == pytest.approx(TRUE_PIXEL_SIGMA, rel=0.2)
     assert unc["certified_residual_sigma_px"] > 10 * TRUE_PIXEL_SIGMA
     points = res["plane"]["verification"]["points"]
-    assert np.median([p["U_mm"] for p in points]) == pytest.approx(0.048, rel=0.15)
+    # U at k = 2 (the issue's figure) ~0.048 mm; stated at 95 % (k = 2.45) ~0.059 mm.
+    k = unc["k"]
+    assert np.median([p["U_mm"] for p in points]) * 2 / k == pytest.approx(0.048, rel=0.15)
     # Guard-banded: a point beyond T + U fails outright, and the cell fails.
     tol = res["plane"]["verification"]["tolerance_mm"]
     beyond = [p for p in points if p["radial_mm"] - p["U_mm"] > tol]
@@ -116,8 +118,8 @@ def test_bad_noise_keys(plane_cell_file, tmp_path, edit, message):
 
 
 def test_anisotropic_cmm_uncertainty_of_check_points(plane_cell_file, tmp_path):
-    """Issue 8.2: u_x = 0.03, u_y = 0.01 mm at the check points: U of the deviation is 0.060 mm
-    (k = 2, worst direction) when the cell itself adds nothing, not the 0.040 of the mean."""
+    """Issue 8.2: u_x = 0.03, u_y = 0.01 mm at the check points: the CMM term along the worst
+    direction is 0.060 mm at k = 2 (0.073 mm at 95 %, k = 2.45), not 0.040 from the mean."""
     ref = plane_cell_file.with_name("reference.csv")
     lines = []
     for line in ref.read_text().splitlines():
@@ -130,5 +132,7 @@ def test_anisotropic_cmm_uncertainty_of_check_points(plane_cell_file, tmp_path):
                    ('certify = "auto"', 'certify = "poly:3"'),
                    ("seed = 0", "seed = 0\npixel_sigma_px = 1e-7"))
     _, res = certify(cell, tmp_path / "a")
-    U = [p["U_mm"] for p in res["plane"]["verification"]["points"]]
-    np.testing.assert_allclose(U, 0.060, rtol=1e-3)
+    U = np.array([p["U_mm"] for p in res["plane"]["verification"]["points"]])
+    k = res["plane"]["uncertainty"]["k"]
+    assert k == pytest.approx(2.4477, abs=1e-4)
+    np.testing.assert_allclose(U * 2 / k, 0.060, rtol=1e-3)
