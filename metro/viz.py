@@ -9,7 +9,7 @@ Entity paths follow metro's frame tree (``docs/conventions.md``)::
     world/plane/cmm/check                 CMM points held out to verify  (blue)
     world/plane/measured                  check points as the model maps them (orange)
     world/plane/deviation                 measured - CMM arrows, magnified x scale (stated)
-    world/plane/uncertainty               U (k = 2) over the work area, as coloured points
+    world/plane/uncertainty               U (k as results state) over the work area, as coloured points
     world/camera_<name>                   T_world_camera (camera -> world), per camera
     world/camera_<name>/image             pinhole K; its image and detected points (px)
     world/stereo/cmm/check                CMM check points of the 3-D artefact
@@ -183,7 +183,8 @@ def _log_plane(rec, plane: dict) -> list[str]:
         rec.log("world/plane/uncertainty", rr.Points3D(
             np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)]), colors=cols, radii=2.0,
             labels=[f"U {u:.4f} mm" for u in U.ravel()]), static=True)
-        notes.append(f"world/plane/uncertainty: U (k = 2) from {lo:.4f} to {hi:.4f} mm")
+        k = (plane.get("uncertainty") or {}).get("k", 2)
+        notes.append(f"world/plane/uncertainty: U (k = {k:.3g}) from {lo:.4f} to {hi:.4f} mm")
     return notes
 
 

@@ -575,7 +575,7 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
             "uncertainty": unc,
             "u_plot": plots.grid_map(unc["grid"]["x_mm"], unc["grid"]["y_mm"],
                                      unc["grid"]["U_mm"],
-                                     f"Expanded uncertainty U (k = {unc.get('k', 2)}) over the "
+                                     f"Expanded uncertainty U (k = {unc.get('k', 2):.3g}) over the "
                                      "work area", "U mm", plane.get("work_area"))
             if unc and unc.get("grid") else None,
             "camera": camera_context(plane.get("camera")),
