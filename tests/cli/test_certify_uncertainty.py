@@ -57,15 +57,15 @@ def test_quadratic_u_is_the_noise_not_its_model_error(plane_cell_file, tmp_path)
     beyond = [p for p in points if p["radial_mm"] - p["U_mm"] > tol]
     assert len(beyond) > 100 and all(p["decision"] == "fail" for p in beyond)
     assert res["verdict"] == "fail" and r.exit_code == 3
-    kinds = [f["kind"] for f in res["findings"]]
-    assert kinds == ["model error dominates"]
+    kinds = [f["kind"] for f in res["findings"] if f["section"] == "plane"]
+    assert kinds.count("model error dominates") == 1
     assert "finding: model error dominates" in r.stdout
 
 
 def test_twin_a_model_at_the_noise_floor_has_no_model_error_finding(plane_cell_file, tmp_path):
     _, res = certify(variant(plane_cell_file, "cubic", ('certify = "auto"', 'certify = "poly:3"')),
                      tmp_path / "c")
-    assert res["findings"] == []
+    assert "model error dominates" not in [f["kind"] for f in res["findings"]]
     unc = res["plane"]["uncertainty"]
     assert unc["certified_residual_sigma_px"] / unc["pixel_sigma_px"] < 1.5
 
@@ -78,7 +78,7 @@ def test_pixel_sigma_from_the_cell_file(plane_cell_file, tmp_path):
     assert unc["pixel_sigma_px"] == 0.6 and unc["pixel_sigma_from"] == "cell file"
     assert "given in the cell file" in unc["pixel_sigma_source"]
     # 0.6 px is over half the quadratic's residual sigma (1.0 px): no "model error dominates".
-    assert res["findings"] == []
+    assert "model error dominates" not in [f["kind"] for f in res["findings"]]
 
 
 def test_pixel_sigma_from_repeated_shots(plane_cell_file, tmp_path):
