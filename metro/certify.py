@@ -327,7 +327,8 @@ def _lengths_contract(lengths) -> dict | None:
         "definition": d["definition"], "mpe": d["mpe"], "verdict": d["verdict"],
         "max_abs_dL_mm": d["summary"]["max_abs_mm"], "rms_dL_mm": d["summary"]["rms_mm"],
         "failing_pairs": d["failing_pairs"],
-        "pairs": [{"a": p["ids"][0], "b": p["ids"][1], "L_mm": p["length_mm"], "dL_mm": p["error_mm"],
+        "pairs": [{"a": p["ids"][0], "b": p["ids"][1], "L_mm": p["length_mm"],
+                   "dL_mm": p["error_mm"],
                    **{k: p[k] for k in ("mpe_mm", "U_mm", "decision") if k in p}}
                   for p in d["pairs"]],
         "rule": d["rule"],
@@ -347,7 +348,7 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
     tolerance = st.tolerance_mm or config.tolerance_mm
     images = [read_image_points(cam.image_points) for cam in st.cameras]
     names = [cam.name for cam in st.cameras]
-    comparison, certified = [], None
+    comparison, certified, by_refine = [], None, {}
     for refine in dict.fromkeys(["none", st.refine]):  # the dissertation's linear DLT, then ours
         cals = [calibrate_dlt(image, reference, cam.image_size or image_size_of(image), refine=refine)
                 for cam, image in zip(st.cameras, images, strict=True)]
@@ -364,11 +365,37 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
             "verdict": result.verification.verdict,
             "length_verdict": None if result.lengths is None else result.lengths.verdict,
         })
+        by_refine[refine] = result
         if refine == st.refine:
             certified = (cals, result)
     cals, result = certified
-    # Monte Carlo over the whole chain (recalibration included), then judge with that U.
-    sigma_px = config.pixel_sigma_px or result.triangulation.sigma_px
+    # Monte Carlo over the whole chain (recalibration included), then judge with that U. The
+    # image noise: given, or the reprojection residuals of the candidate at the noise floor (a
+    # linear DLT's residuals hold the lens distortion it cannot model: not noise).
+    if "distortion" not in by_refine:
+        by_refine["distortion"] = verify_cameras(
+            [calibrate_dlt(image, reference, cam.image_size or image_size_of(image),
+                           refine="distortion").model
+             for cam, image in zip(st.cameras, images, strict=True)],
+            images, reference, method=st.method, camera_names=names)
+    floor_refine = min(by_refine, key=lambda r: by_refine[r].triangulation.sigma_px)
+    floor_sigma = by_refine[floor_refine].triangulation.sigma_px
+    certified_sigma = result.triangulation.sigma_px
+    if config.pixel_sigma_px is not None:
+        sigma_px, sigma_from = config.pixel_sigma_px, "cell file"
+        sigma_source = (f"{format_uncertainty(sigma_px)} px, given in the cell file "
+                        "([uncertainty] pixel_sigma_px)")
+    else:
+        sigma_px, sigma_from = floor_sigma, "noise-floor candidate"
+        sigma_source = (f"{format_uncertainty(sigma_px)} px, the pooled reprojection residuals "
+                        f"of {REFINE_LABELS[floor_refine]}, the candidate at the noise floor")
+    findings = []
+    if certified_sigma > MODEL_ERROR_RATIO * sigma_px:
+        findings.append({"section": "stereo", "kind": "model error dominates", "message": (
+            f"model error dominates: {REFINE_LABELS[st.refine]}'s reprojection residuals are "
+            f"{format_uncertainty(certified_sigma)} px, {certified_sigma / sigma_px:.0f}x the "
+            f"image noise ({format_uncertainty(sigma_px)} px, {sigma_from}); its 3-D deviations "
+            "are mostly the model's error, which U does not contain")})
     ctrl = reference.with_role("control").xyz
     lo, hi = ctrl.min(axis=0), ctrl.max(axis=0)
     axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate(GRID_3D_SHAPE)]
@@ -408,7 +435,9 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
         "measurand": ("the deviation of a triangulated check point (measured - CMM), a 3-D "
                       "vector: U is the radius of the ball that holds it with 95 % probability; "
                       "a length error's U (k = 1.96) is that of one number"),
-        "pixel_sigma_px": sigma_px, "seed": config.seed,
+        "pixel_sigma_px": sigma_px, "pixel_sigma_from": sigma_from,
+        "pixel_sigma_source": sigma_source, "certified_residual_sigma_px": certified_sigma,
+        "seed": config.seed,
         "points": [{"id": pid, "U_map_mm": float(u)}
                    for pid, u in zip(mc.ids, U_map, strict=True)],
         "grid": {"x_mm": axes[0].tolist(), "y_mm": axes[1].tolist(), "z_mm": axes[2].tolist(),
@@ -423,7 +452,8 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
     return {"cameras": entries, "alignment": result.alignment, "method": st.method,
             "refine": st.refine, "comparison": comparison, "verification": verification_dict,
             "uncertainty": uncertainty,
-            "lengths": _lengths_contract(lengths), "notes": list(result.notes)}
+            "lengths": _lengths_contract(lengths), "notes": list(result.notes),
+            "findings": findings}
 
 
 def _lengths_with_uncertainty(result, reference: PointSet, mc, mpe, rule: str):

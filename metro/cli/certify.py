@@ -50,8 +50,10 @@ def _summarise(results: dict, out: Path) -> None:
         u3 = stereo.get("uncertainty")
         if u3:
             U = [p["U_map_mm"] for p in u3["points"]]
+            source = u3.get("pixel_sigma_source")
+            noise = f" (image noise {source})" if source else ""
             typer.echo(f"uncertainty: {u3['method']}, {u3['trials']} trials, {_coverage(u3)} of "
-                       f"the triangulated check points {_u_range(U)} mm")
+                       f"the triangulated check points {_u_range(U)} mm{noise}")
         lengths = stereo.get("lengths")
         if lengths:
             mpe = lengths.get("mpe")

@@ -134,3 +134,23 @@ def test_twin_uncorrected_temperature_says_so(cell_file, tmp_path):
     t = res["temperature"]
     assert t["expansion_mm"] == pytest.approx(23.1e-6 * 0.4 * t["extent_mm"])
     assert res["stereo"]["temperature"]["statement"].startswith("none needed")
+
+
+def test_linear_dlt_certified_takes_the_noise_from_the_floor(cell_file, tmp_path):
+    """3-D: the linear DLT's reprojection residuals hold the distortion it cannot model."""
+    r, res = certify(variant(cell_file, "dlt", ('refine = "distortion"', 'refine = "none"')),
+                     tmp_path / "g")
+    unc = res["stereo"]["uncertainty"]
+    assert unc["pixel_sigma_from"] == "noise-floor candidate"
+    assert "DLT + distortion" in unc["pixel_sigma_source"]
+    assert unc["certified_residual_sigma_px"] > 2 * unc["pixel_sigma_px"]
+    kinds = [f["kind"] for f in res["findings"] if f["section"] == "stereo"]
+    assert "model error dominates" in kinds
+    assert "finding: model error dominates: DLT (linear)" in r.stdout
+
+
+def test_twin_refined_dlt_has_no_stereo_model_error_finding(cell_file, tmp_path):
+    _, res = certify(cell_file, tmp_path / "h")
+    unc = res["stereo"]["uncertainty"]
+    assert unc["pixel_sigma_px"] == unc["certified_residual_sigma_px"]
+    assert "model error dominates" not in [f["kind"] for f in res["findings"]]
