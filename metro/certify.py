@@ -332,6 +332,9 @@ def _lengths_contract(lengths) -> dict | None:
                    **{k: p[k] for k in ("mpe_mm", "U_mm", "decision") if k in p}}
                   for p in d["pairs"]],
         "rule": d["rule"],
+        **({} if lengths.expanded_uncertainty_mm is None else {
+            "U_max_mm": float(np.max(lengths.expanded_uncertainty_mm)), "k": K_LENGTH,
+            "coverage_probability": COVERAGE_PROBABILITY}),
     }
 
 
