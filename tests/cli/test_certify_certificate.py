@@ -25,7 +25,9 @@ def test_certify_writes_the_certificate(tmp_path):
     assert items["Camera left"] == "serial SIM-CAM-left"
     assert items["Robot"] == "simulated 6-axis arm, serial SIM-ARM-0001"
     assert [row["section"] for row in cert["results"]] == ["plane", "stereo", "lengths"]
-    assert cert["results"][0]["U_max_mm"] > 0 and cert["results"][0]["k"] == 2.0
+    # U at 95 % coverage of the 2-D deviation vector (k = 2.45, README "Coverage").
+    assert cert["results"][0]["U_max_mm"] > 0 and round(cert["results"][0]["k"], 2) == 2.45
+    assert cert["results"][0]["coverage_probability"] == 0.95
     assert cert["missing"] == []
     html = (out / "report.html").read_text()
     assert "Date of calibration" in html and "metro demo laboratory (simulated)" in html
