@@ -518,7 +518,9 @@ def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
         cams, images, reference, tolerance_mm=tolerance, mpe=st.mpe, alignment="control",
         method=st.method, camera_names=names, rule=config.decision_rule,
         covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)),
-        covariance_source="Monte Carlo over the triangulation and the alignment on control points")
+        covariance_source="Monte Carlo over the triangulation and the alignment on control points",
+        coverage_k=K_POINT_3D)
+    lengths = _lengths_with_uncertainty(result, reference, mc, st.mpe, config.decision_rule)
     alignment = result.frame_alignment
     T_world_frame = transform_from_dict(alignment[f"T_world_{frame}"])
     world_cams = [c.in_frame(T_world_frame, "world") for c in cams]
@@ -541,7 +543,6 @@ def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
             "points": [{"id": pid, "u": float(u), "v": float(v)}
                        for pid, (u, v) in zip(image.ids, image.xyz, strict=True)]})
     stats = result.verification.statistics
-    lengths = result.lengths
     comparison = [{
         "model": f"board pair ({st.board}), aligned on {alignment['n_control']} control points",
         "check_rms_px": {e["name"]: e["check_rms_px"] for e in entries},
@@ -554,12 +555,13 @@ def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
     write_text_atomic(out / "verification" / "stereo.json", to_json_text(verification_dict))
     uncertainty = {
         "method": "Monte Carlo (JCGM 101): triangulation and the alignment on control points",
-        "trials": mc.trials, "k": COVERAGE_K, "pixel_sigma_px": sigma_px, "seed": config.seed,
+        "trials": mc.trials, "k": K_POINT_3D, "coverage_probability": COVERAGE_PROBABILITY,
+        "pixel_sigma_px": sigma_px, "seed": config.seed,
         "points": [{"id": pid, "U_map_mm": float(u)}
-                   for pid, u in zip(mc.ids, mc.expanded(mc.covariance_mm2, COVERAGE_K),
+                   for pid, u in zip(mc.ids, mc.expanded(mc.covariance_mm2, K_POINT_3D),
                                      strict=True)],
         "grid": None,
-        "statement": ("U (k = 2) of a triangulated point: every trial perturbs the image points of "
+        "statement": ("U (95 %, k = 2.80 on the worst direction) of a triangulated point: every trial perturbs the image points of "
                       "both cameras and the CMM points, triangulates, refits the rigid alignment "
                       "on the control points and maps the check points; the board calibration "
                       "is held fixed (its own uncertainty is not included); a check deviation's "
