@@ -13,7 +13,7 @@ import numpy as np
 from metro.errors import DegenerateInputError, InputError
 from metro.metrology.deviation import Verification, verify_points
 from metro.points import PointSet, match_ids
-from metro.solvers.plane import PlaneModel, plane_fitter
+from metro.solvers.plane import REFERENCE_POINTS, PlaneModel, check_spread_2d, plane_fitter
 from metro.solvers.select import DEFAULT_PLANE_CANDIDATES, Selection, select_plane_model
 
 
@@ -58,6 +58,16 @@ def _z_note(reference: PointSet, idx: np.ndarray) -> list[str]:
         return [f"reference z spans {spread:.3f} mm: a plane model uses x, y only; "
                 "for 3-D points use a camera/DLT model"]
     return []
+
+
+def _naming_reference(call, reference: PointSet):
+    """``call()``, with a refusal of the reference points' geometry naming the reference file."""
+    try:
+        return call()
+    except DegenerateInputError as exc:
+        if exc.path is None and exc.reason.startswith(REFERENCE_POINTS):
+            raise DegenerateInputError(exc.reason, path=reference.source) from None
+        raise
 
 
 def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
@@ -119,7 +129,10 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
                      "the fit" + (": they score the candidates" if model == "auto" else
                                   " (they only choose a model in auto)"))
     selection = None
+    ctrl_xy = _plane_xy(reference, ctrl_ref_idx)
     if model == "auto":
+        # every candidate would refuse it; say so once, naming the file
+        _naming_reference(lambda: check_spread_2d(ctrl_xy, REFERENCE_POINTS), reference)
         selection = select_plane_model(
             ctrl_img, _plane_xy(reference, ctrl_ref_idx),
             val_img if validation_ids else None,
@@ -130,7 +143,7 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
     else:
         named = {c[0]: c[1] for c in candidates if not isinstance(c, str)}
         fit = named[model] if model in named else plane_fitter(model)
-        fitted = fit(ctrl_img, _plane_xy(reference, ctrl_ref_idx))
+        fitted = _naming_reference(lambda: fit(ctrl_img, ctrl_xy), reference)
     return PlaneCalibration(model=fitted, selection=selection, control_ids=control_ids,
                             check_ids=check_ids, unmatched_image_ids=match.unmatched_image,
                             notes=tuple(notes), validation_ids=validation_ids)
@@ -209,7 +222,10 @@ def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
     -------
     (Verification, notes)
     """
+    from metro.robot.transform import check_not_degenerate
+
     rows = check_rows(image, reference, allow_unmatched, fitted_ids)
+    check_not_degenerate(model, rows.reference_mm[:, :2], path=(context or {}).get("model_file"))
     measured = model.apply(rows.image_px)
     ctx = {"model": model.spec, "points_verified": len(rows.ids), "held_out": rows.held_out,
            **(context or {})}

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 import metro
-from metro.errors import InputError, MetroError, SchemaError
+from metro.errors import DegenerateInputError, InputError, MetroError, SchemaError
 
 SCHEMA = "metro.verified_transform"
 VERSION = 1
@@ -104,6 +104,107 @@ def validity_region(reference_mm: np.ndarray, frame: str) -> dict:
         "bounding_box": {"min": pts.min(axis=0).tolist(), "max": pts.max(axis=0).tolist()},
         "hull": hull,
     }
+
+
+#: A map whose Jacobian's smaller singular value is below this fraction of the larger one, or
+#: whose outputs over its input window spread less than this fraction of their magnitude, sends
+#: an area of the image to a line or a point: no robot can use it.
+DEGENERATE_RTOL = 1e-6
+
+
+def _sample_inputs_px(model: Any, region_mm: np.ndarray) -> np.ndarray:
+    """Image points (n, 2) px at which a plane model is used: the preimage of its verified region.
+
+    A polynomial has no inverse; its input normalisation (centroid, 1 / spread of the points it
+    was fitted on) says where its image points were. Raises ``LinAlgError`` for a singular map.
+    """
+    from metro.solvers.camera_plane import CameraPlaneModel
+    from metro.solvers.plane import HomographyModel, PolynomialModel
+
+    if isinstance(model, PolynomialModel):
+        side = np.linspace(-1.0, 1.0, 7)
+        grid = np.stack(np.meshgrid(side, side), -1).reshape(-1, 2)
+        return model.input_offset + grid / model.input_scale
+    if isinstance(model, CameraPlaneModel):
+        ideal = HomographyModel(matrix=model.homography).inverse().apply(region_mm)
+        K = model.camera_matrix
+        return ideal @ K[:2, :2].T + K[:2, 2]  # distortion left out: these only sample the image
+    return model.inverse().apply(region_mm)
+
+
+def _degenerate(what: str, path: str | Path | None) -> DegenerateInputError:
+    return DegenerateInputError(f"degenerate transform: {what}; it would send the robot to one "
+                                "line or one spot whatever the image shows — refit it on "
+                                "reference points spread over the work area", path=path)
+
+
+def check_not_degenerate(model: Any, points_mm, path: str | Path | None = None) -> None:
+    """Refuse a plane model that collapses the image region it is used on to a line or a point.
+
+    Fitted on reference points that all coincide (or lie on a line), a plane model fits them with
+    zero residuals and maps every pixel to that spot; check points measured at the same spot
+    then "pass". This looks at the map itself: its Jacobian (mm/px, by central differences) must
+    be regular, and its outputs spread, at the image points that map to ``points_mm``.
+
+    Parameters
+    ----------
+    model
+        A metro model; only plane models (image px -> plane mm) are checked.
+    points_mm : array_like, shape (n, 2)
+        Where the model was verified (plane mm): the check points, or their hull.
+    path : str or Path, optional
+        The file named in the error.
+
+    Raises
+    ------
+    DegenerateInputError
+        The map is singular there.
+    """
+    from metro.solvers.plane import PlaneModel
+
+    if not isinstance(model, PlaneModel):
+        return
+    region_mm = np.asarray(points_mm, dtype=np.float64)
+    try:
+        px = _sample_inputs_px(model, region_mm)
+    except (np.linalg.LinAlgError, MetroError):
+        raise _degenerate("its matrix is singular", path) from None
+    extent_px = float(np.ptp(px, axis=0).max()) if len(px) else 0.0
+    if not (np.isfinite(px).all() and extent_px > 0):
+        raise _degenerate("its matrix is singular", path)
+    step = 1e-4 * extent_px
+    cols = []
+    for axis in range(2):
+        offset = np.zeros(2)
+        offset[axis] = step
+        cols.append((model.apply(px + offset) - model.apply(px - offset)) / (2 * step))
+    jac = np.stack(cols, axis=-1)  # (n, 2 out, 2 in), mm / px
+    sv = np.linalg.svd(jac, compute_uv=False)
+    largest = float(sv[:, 0].max())
+    magnitude = float(np.abs(model.apply(px)).max()) + 1.0
+    if not largest * extent_px > DEGENERATE_RTOL * magnitude:
+        raise _degenerate(f"it maps the image region it is used on (about {extent_px:.0f} px "
+                          f"across) into {largest * extent_px:.2g} mm", path)
+    worst = int(np.argmin(sv[:, 1]))
+    if not sv[worst, 1] > DEGENERATE_RTOL * largest:
+        raise _degenerate(f"its Jacobian is singular at ({px[worst, 0]:.1f}, {px[worst, 1]:.1f}) "
+                          f"px (singular values {sv[worst, 0]:.3g} and {sv[worst, 1]:.3g} mm/px)",
+                          path)
+
+
+def check_region_not_degenerate(model: Any, region: dict | None,
+                                path: str | Path | None = None) -> None:
+    """A plane transform's verified region must span an area, and the map be regular over it."""
+    from metro.solvers.plane import PlaneModel
+
+    if region is None or not isinstance(model, PlaneModel):
+        return
+    if region.get("hull") is None:
+        box = region["bounding_box"]
+        raise _degenerate(f"it was verified at {region['n_points']} point(s) that span no area "
+                          f"(min {box['min']}, max {box['max']} mm)", path)
+    hull = np.asarray(region["hull"], dtype=np.float64)
+    check_not_degenerate(model, np.vstack([hull, hull.mean(axis=0)]), path)
 
 
 def _is_number(value: Any) -> bool:
@@ -255,7 +356,7 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
     """
     from metro.io.model_json import model_from_dict
 
-    model_from_dict(model_dict, path=model_path)  # proves the model is one metro can load back
+    model = model_from_dict(model_dict, path=model_path)  # proves metro can load it back
     for key in ("frames", "units"):
         if model_dict.get(key) is not None and not isinstance(model_dict[key], dict):
             raise InputError(f"the model's {key!r} must be an object, got "
@@ -303,6 +404,7 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
                              f"maps to {out_dim}-D {frame}: it is not this model's verification",
                              path=verification_path)
         region = validity_region(ref, frame)
+        check_region_not_degenerate(model, region, path=model_path)  # even with force
         stats = verification_dict["statistics"]
         verification = {
             "verdict": verification_dict.get("verdict"),
@@ -454,5 +556,6 @@ def load_verified_transform(path: str | Path, allow_forced: bool = False) -> Ver
 
     doc = _read_strict_json(path)
     check_document(doc, allow_forced=allow_forced, path=path)
-    return VerifiedTransform(model=model_from_dict(doc["model"], path=path), document=doc,
-                             path=str(path))
+    model = model_from_dict(doc["model"], path=path)
+    check_region_not_degenerate(model, doc["validity_region"], path=path)
+    return VerifiedTransform(model=model, document=doc, path=str(path))

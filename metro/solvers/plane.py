@@ -43,6 +43,8 @@ from metro.solvers.base import FitInfo, Model
 CONDITION_WARN = 1e8
 # Relative singular value below which points count as collinear.
 COLLINEAR_RTOL = 1e-9
+# How refusals of the reference (plane mm) points' geometry begin (callers add the file).
+REFERENCE_POINTS = "reference (plane) points"
 
 
 def similarity_normalization(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -60,11 +62,24 @@ def similarity_normalization(points: np.ndarray) -> tuple[np.ndarray, float]:
     return offset, float(np.sqrt(points.shape[1]) / mean_dist)
 
 
-def check_spread_2d(image_px: np.ndarray, name: str = "image points") -> None:
-    """Raise :class:`DegenerateInputError` if 2-D points are (numerically) on one line."""
-    centred = image_px - image_px.mean(axis=0)
-    s = np.linalg.svd(centred, compute_uv=False)
-    if s[0] == 0 or s[-1] / s[0] < COLLINEAR_RTOL:
+def check_spread_2d(points: np.ndarray, name: str = "image points") -> None:
+    """Raise :class:`DegenerateInputError` if 2-D points coincide or are (numerically) on one line.
+
+    "Coincide" is relative to the points' magnitude: a spread below ``COLLINEAR_RTOL`` of their
+    distance from the origin is rounding, not geometry (x = 100, y = 50 on every row).
+
+    >>> check_spread_2d(np.array([[100.0, 50.0]] * 4), "reference points")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    metro.errors.DegenerateInputError: reference points all coincide (at (100, 50)): a plane ...
+    """
+    centre = points.mean(axis=0)
+    s = np.linalg.svd(points - centre, compute_uv=False)
+    if s[0] <= COLLINEAR_RTOL * np.abs(points).max(initial=0.0) * np.sqrt(len(points)):
+        raise DegenerateInputError(
+            f"{name} all coincide (at ({centre[0]:.6g}, {centre[1]:.6g})): a plane model needs "
+            "points spread over an area")
+    if s[-1] / s[0] < COLLINEAR_RTOL:
         raise DegenerateInputError(f"{name} are collinear: a plane model needs 2-D spread")
 
 
@@ -93,6 +108,9 @@ def _prepare(image_px, plane_mm, min_points: int, spec: str):
             f"model {spec} needs at least {min_points} points, got {len(image_px)}"
         )
     check_spread_2d(image_px)
+    # A fit to reference points on one spot or one line succeeds with zero residuals and maps
+    # every pixel there: the robot would be sent to one place. Refuse it here, for every model.
+    check_spread_2d(plane_mm, REFERENCE_POINTS)
     return image_px, plane_mm
 
 

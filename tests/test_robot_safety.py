@@ -1,0 +1,151 @@
+"""Wrong results that must never reach the robot (issue 9): degenerate geometry, identical views,
+hand-edited results, images outside the cell, and what killed or concurrent certify runs leave.
+
+Each case failed on main before its fix; each has a twin that shows the good input still works.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from metro.cli.app import app
+from metro.errors import DegenerateInputError
+from metro.io.output import write_json_atomic
+from metro.solvers.plane import plane_fitter
+
+runner = CliRunner()
+
+
+def run(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+PLANE_SPECS = ["linear", "affine", "quadratic", "poly:3", "homography"]
+RNG_IMAGE = np.random.default_rng(0).uniform([0, 0], [1900, 1000], (40, 2))
+
+
+# --- degenerate reference geometry ---------------------------------------------------------
+
+@pytest.mark.parametrize("spec", PLANE_SPECS)
+@pytest.mark.parametrize(("plane", "message"), [
+    (np.tile([100.0, 50.0], (40, 1)),
+     r"reference \(plane\) points all coincide \(at \(100, 50\)\)"),
+    (np.column_stack([np.linspace(0, 300, 40), np.linspace(0, 100, 40)]),
+     r"reference \(plane\) points are collinear"),
+])
+def test_every_plane_model_refuses_degenerate_reference_points(spec, plane, message):
+    with pytest.raises(DegenerateInputError, match=message):
+        plane_fitter(spec)(RNG_IMAGE, plane)
+
+
+@pytest.mark.parametrize("spec", PLANE_SPECS)
+def test_twin_spread_reference_points_fit(spec):
+    model = plane_fitter(spec)(RNG_IMAGE, RNG_IMAGE * 0.2 + [10.0, 5.0])
+    assert model.fit_info.residual_max < 1e-6
+
+
+def test_camera_plane_model_refuses_coincident_reference_points():
+    from metro.solvers.camera_plane import CameraPlaneModel
+
+    K = np.array([[2500.0, 0, 960], [0, 2500.0, 540], [0, 0, 1]])
+    with pytest.raises(DegenerateInputError, match="all coincide"):
+        CameraPlaneModel.fit(RNG_IMAGE, np.tile([100.0, 50.0], (40, 1)), K, np.zeros(5))
+
+
+def _coincident_cell(tmp_path):
+    img = tmp_path / "img.csv"
+    ref = tmp_path / "ref.csv"
+    img.write_text("id,u,v\n" + "".join(f"P{i},{u},{v}\n" for i, (u, v) in enumerate(RNG_IMAGE)))
+    ref.write_text("id,x,y,z,role\n" + "".join(
+        f"P{i},100,50,0,{'check' if i % 4 == 0 else 'control'}\n" for i in range(len(RNG_IMAGE))))
+    return img, ref
+
+
+@pytest.mark.parametrize("spec", ["quadratic", "linear", "auto"])
+def test_calibrate_plane_refuses_coincident_reference_naming_the_file(tmp_path, spec):
+    img, ref = _coincident_cell(tmp_path)
+    out = tmp_path / "plane.json"
+    r = run("calibrate", "plane", "--image-points", img, "--reference", ref, "--model", spec,
+            "-o", out)
+    assert r.exit_code == 1, r.output
+    assert r.stderr.strip().splitlines() == [
+        f"error: {ref}: reference (plane) points all coincide (at (100, 50)): a plane model "
+        "needs points spread over an area"]
+    assert not out.exists()
+
+
+def _degenerate_poly_dict(model_dict: dict) -> dict:
+    """The model with every coefficient but the constant zeroed: every pixel -> one spot."""
+    bad = copy.deepcopy(model_dict)
+    coefficients = np.array(bad["params"]["coefficients"])
+    coefficients[1:] = 0.0
+    bad["params"]["coefficients"] = coefficients.tolist()
+    return bad
+
+
+def test_verify_refuses_a_model_that_maps_every_pixel_to_one_spot(tmp_path, results_2d):
+    img, ref = _coincident_cell(tmp_path)
+    model_file = write_json_atomic(tmp_path / "bad.json",
+                                   _degenerate_poly_dict(results_2d["plane"]["model"]))
+    r = run("verify", model_file, "--image-points", img, "--reference", ref, "--tolerance", "0.1",
+            "-o", tmp_path / "v.json")
+    assert r.exit_code == 1, r.output
+    assert r.stderr.startswith(f"error: {model_file}: degenerate transform: it maps the image "
+                               "region it is used on")
+    assert not (tmp_path / "v.json").exists()
+
+
+def test_export_refuses_a_degenerate_model_even_forced(results_2d):
+    from metro.robot.transform import export_transform
+
+    model_d, ver_d = results_2d["plane"]["model"], results_2d["plane"]["verification"]
+    assert export_transform(model_d, ver_d)["verdict"] == "pass"  # twin: the real one exports
+    for force in (False, True):
+        with pytest.raises(DegenerateInputError, match="m.json: degenerate transform"):
+            export_transform(_degenerate_poly_dict(model_d), ver_d, force=force,
+                             model_path="m.json")
+
+
+@pytest.mark.parametrize("what", ["model", "region", "line"])
+def test_robot_loader_refuses_a_degenerate_transform(tmp_path, results_2d, what):
+    from metro.robot.transform import content_sha256, export_transform, load_verified_transform
+
+    model_d, ver_d = results_2d["plane"]["model"], results_2d["plane"]["verification"]
+    doc = export_transform(model_d, ver_d)
+    good = write_json_atomic(tmp_path / "good.transform.json", doc)
+    assert load_verified_transform(good).verdict == "pass"  # twin
+    if what == "model":
+        doc["model"] = _degenerate_poly_dict(model_d)
+        message = "degenerate transform: it maps the image region"
+    elif what == "line":  # an affine map of rank 1: the image onto one line
+        doc["model"] = {**copy.deepcopy(model_d), "kind": "affine", "spec": "affine",
+                        "params": {"matrix": [[0.2, 0.1], [0.4, 0.2]], "translation": [1.0, 2.0]}}
+        message = "degenerate transform: its matrix is singular"
+    else:
+        point = doc["validity_region"]["bounding_box"]["min"]
+        doc["validity_region"] = {**doc["validity_region"], "hull": None,
+                                  "bounding_box": {"min": point, "max": point}}
+        message = "degenerate transform: it was verified at .* point\\(s\\) that span no area"
+    doc["sha256"] = content_sha256(doc)  # a consistent file, not a tampered one
+    path = write_json_atomic(tmp_path / "bad.transform.json", doc)
+    with pytest.raises(DegenerateInputError, match=message):
+        load_verified_transform(path)
+
+
+def test_export_cli_refuses_a_degenerate_model(tmp_path, results_2d):
+    """The campaign's case end to end: a model fitted before the fix, verified at the same spot."""
+    model_d = _degenerate_poly_dict(results_2d["plane"]["model"])
+    ver = copy.deepcopy(results_2d["plane"]["verification"])
+    for p in ver["points"]:
+        p["reference_mm"] = [100.0, 50.0]
+    model_file = write_json_atomic(tmp_path / "m.json", model_d)
+    ver_file = write_json_atomic(tmp_path / "v.json", ver)
+    out = tmp_path / "t.json"
+    r = run("export", model_file, "--verification", ver_file, "-o", out, "--force")
+    assert r.exit_code == 1, r.output
+    assert "degenerate transform: it was verified at" in r.stderr and "span no area" in r.stderr
+    assert not out.exists()
