@@ -7,6 +7,7 @@ Each case failed on main before its fix; each has a twin that shows the good inp
 from __future__ import annotations
 
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -148,4 +149,71 @@ def test_export_cli_refuses_a_degenerate_model(tmp_path, results_2d):
     r = run("export", model_file, "--verification", ver_file, "-o", out, "--force")
     assert r.exit_code == 1, r.output
     assert "degenerate transform: it was verified at" in r.stderr and "span no area" in r.stderr
+    assert not out.exists()
+
+
+# --- a hand-edited results.json ------------------------------------------------------------
+
+def _failing_results_dir(results_3d_dir, tmp_path):
+    """A consistent results folder whose plane fails at 0.02 mm (the 3-D part passes)."""
+    import shutil
+
+    from metro.metrology.deviation import verify_points
+
+    folder = tmp_path / "results"
+    shutil.copytree(results_3d_dir, folder)
+    results = json.loads((folder / "results.json").read_text())
+    points = results["plane"]["verification"]["points"]
+    failing = verify_points([p["id"] for p in points], [p["measured_mm"] for p in points],
+                            [p["reference_mm"] for p in points], 0.02,
+                            context=results["plane"]["verification"]["context"]).to_dict()
+    assert failing["verdict"] == "fail"
+    results["plane"]["verification"] = failing
+    results["decision"]["tolerance_mm"] = 0.02
+    results["verdict"] = "fail"
+    results["export"] = {"file": None, "sha256": None,
+                         "refused": "verdict 'fail': only a passed transform is exported"}
+    (folder / "results.json").write_text(json.dumps(results))
+    return folder
+
+
+def _edit(folder, edit):
+    results = json.loads((folder / "results.json").read_text())
+    edit(results)
+    (folder / "results.json").write_text(json.dumps(results))
+
+
+def _set_point(key, value):
+    return lambda d: d["plane"]["verification"]["points"][0].update({key: value})
+
+
+@pytest.mark.parametrize(("edit", "key", "says"), [
+    (lambda d: d.update(verdict="pass"), "verdict", "is 'pass' but its sections give 'fail'"),
+    (lambda d: d["plane"]["verification"].update(verdict="pass"), "plane.verification",
+     "verdict is 'pass' but its points give 'fail': radial_mm > tolerance 0.02 mm at"),
+    (lambda d: d["plane"]["verification"].update(failing_ids=[]), "plane.verification",
+     "failing_ids (empty) are not the points that fail"),
+    (lambda d: d["plane"]["verification"].update(tolerance_mm=10.0), "plane.verification",
+     "verdict is 'fail' but its points give 'pass'"),
+    (_set_point("radial_mm", 0.0), "plane.verification", "radial_mm is not |measured_mm - "),
+    (lambda d: d["stereo"]["lengths"].update(verdict="fail"), "stereo.lengths",
+     "verdict is 'fail' but its pairs give 'pass'"),
+    (lambda d: d["export"].update(file="cell.transform.json"), "export.file",
+     "but the plane verdict is 'fail'"),
+])
+@pytest.mark.parametrize("command", ["report", "view"])
+def test_report_and_view_refuse_results_that_contradict_themselves(results_3d_dir, tmp_path,
+                                                                   edit, key, says, command):
+    folder = _failing_results_dir(results_3d_dir, tmp_path)
+    out = tmp_path / ("r.html" if command == "report" else "r.rrd")
+    if command == "report":  # twin: the consistent failing file gives a FAIL certificate
+        r = run("report", folder, "-o", out)
+        assert r.exit_code == 0, r.output
+        assert "FAIL" in out.read_text() and "PASS" not in out.read_text()
+        out.unlink()
+    _edit(folder, edit)
+    r = run(command, folder, "-o", out)
+    assert r.exit_code == 1, r.output
+    assert r.stderr.startswith(f"error: {folder / 'results.json'}: {key}: "), r.stderr
+    assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()

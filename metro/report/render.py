@@ -476,6 +476,49 @@ def check_results(results: dict) -> None:
         _check_grid(results["drift"].get("grid"), "shift_mm", "drift.grid")
 
 
+def check_verdicts(results: dict) -> None:
+    """Raise :class:`SchemaError` naming the key when a verdict contradicts the data behind it.
+
+    A results.json is only as honest as its verdicts: each is recomputed from the per-point data
+    (:func:`metro.metrology.decision.earned_verdict`, the check ``metro export`` makes too), the
+    length verdict from its pairs, the cell's verdict from the sections', and an exported
+    transform needs a plane verdict of ``pass``. ``results`` must have passed
+    :func:`check_results`.
+    """
+    from metro.metrology.decision import earned_length_verdict, earned_verdict, overall_verdict
+
+    def contradicted(key: str, problems: list[str]) -> None:
+        if problems:
+            raise SchemaError(f"{key}: {'; '.join(problems)} (the file contradicts itself: was "
+                              "it edited by hand?)")
+
+    earned = {}
+    for section in ("plane", "stereo"):
+        if results.get(section):
+            verification = results[section]["verification"]
+            earned[section], problems = earned_verdict(verification)
+            contradicted(f"{section}.verification", problems)
+    lengths = (results.get("stereo") or {}).get("lengths")
+    if lengths:
+        earned["lengths"], problems = earned_length_verdict(lengths)
+        contradicted("stereo.lengths", problems)
+    tolerance = (results.get("decision") or {}).get("tolerance_mm")
+    plane_tolerance = (results.get("plane") or {}).get("verification", {}).get("tolerance_mm")
+    if tolerance is not None and "plane" in earned and plane_tolerance != tolerance:
+        contradicted("plane.verification.tolerance_mm",
+                     [f"is {plane_tolerance!r} but decision.tolerance_mm is {tolerance!r}"])
+    judged = [v for v in earned.values() if v != "not judged"]
+    overall = overall_verdict(judged) if judged else "not judged"
+    if results.get("verdict") is not None and results["verdict"] != overall:
+        contradicted("verdict", [f"is {results['verdict']!r} but its sections give {overall!r} "
+                                 f"({', '.join(f'{k} {v}' for k, v in earned.items())})"])
+    exported = (results.get("export") or {}).get("file")
+    if exported and earned.get("plane") != "pass":
+        contradicted("export.file", [f"names {exported!r} but the plane verdict is "
+                                     f"{earned.get('plane', 'missing')!r}: only a passed "
+                                     "transform is exported"])
+
+
 def load_results(results_dir: str | Path) -> dict:
     """Read and check ``RESULTS_DIR/results.json`` (what ``metro certify`` writes).
 
@@ -494,6 +537,7 @@ def load_results(results_dir: str | Path) -> dict:
     results = read_json(path)
     try:
         check_results(results)
+        check_verdicts(results)
     except SchemaError as exc:
         raise InputError(str(exc), path=path) from None
     return results

@@ -250,45 +250,12 @@ def _check_verification_structure(ver: Any, path: str | Path | None) -> None:
 
 def _check_pass_is_earned(ver: dict, path: str | Path | None) -> None:
     """Recompute a ``pass`` from the points instead of trusting the verdict field."""
-    def bad(what: str) -> InputError:
-        return InputError(f"verification file is inconsistent: verdict 'pass' but {what}",
-                          path=path)
+    from metro.metrology.decision import earned_verdict
 
-    def ids(points: list) -> str:
-        names = [str(p.get("id", f"#{k}")) for k, p in points]
-        return ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
-
-    tol = ver.get("tolerance_mm")
-    if not (_is_number(tol) and np.isfinite(tol) and tol > 0):
-        raise bad(f"tolerance_mm is {tol!r} (must be a finite number > 0)")
-    points = list(enumerate(ver["points"]))
-    rule = ver.get("rule", "simple")
-    if rule == "simple":
-        over = [(k, p) for k, p in points if not p["radial_mm"] <= tol]
-        if over:
-            raise bad(f"radial_mm > tolerance {tol} mm at {ids(over)}")
-    elif rule == "guard-banded":
-        no_u = [(k, p) for k, p in points
-                if not (_is_number(p.get("U_mm")) and np.isfinite(p["U_mm"]) and p["U_mm"] >= 0)]
-        if no_u:
-            raise bad(f"rule 'guard-banded' needs a finite U_mm >= 0 at every point; "
-                      f"missing or invalid at {ids(no_u)}")
-        over = [(k, p) for k, p in points if not p["radial_mm"] + p["U_mm"] <= tol]
-        if over:
-            raise bad(f"radial_mm + U_mm > tolerance {tol} mm at {ids(over)}")
-    else:
-        raise bad(f"its rule is {rule!r} (expected 'simple' or 'guard-banded')")
-    undecided = [(k, p) for k, p in points if p.get("decision", "pass") != "pass"
-                 or p.get("within_tolerance", True) is False]
-    if rule == "guard-banded":
-        undecided += [(k, p) for k, p in points if "decision" not in p]
-    if undecided:
-        raise bad(f"the points {ids(undecided)} are not decided 'pass'")
-    if ver.get("failing_ids"):
-        raise bad(f"failing_ids is not empty ({', '.join(map(str, ver['failing_ids'][:5]))})")
-    n = ver["statistics"].get("n")
-    if n != len(points):
-        raise bad(f"statistics.n is {n!r} but there are {len(points)} points")
+    _, contradictions = earned_verdict(ver)
+    if contradictions:
+        raise InputError(f"verification file is inconsistent: {'; '.join(contradictions)}",
+                         path=path)
 
 
 def _names_the_model(ver: dict, model_sha256: str) -> bool:

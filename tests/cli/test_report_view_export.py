@@ -343,7 +343,8 @@ def test_stereo_lengths_without_an_mpe_are_reported(results_3d_dir, tmp_path):
 def test_previous_without_a_plane_blames_the_right_folder(results_dir, tmp_path):
     old = tmp_path / "old"
     shutil.copytree(results_dir, old)
-    _break(old, lambda d: d.update(plane=None))
+    # (verdict and export go with the plane: a file that keeps them contradicts itself)
+    _break(old, lambda d: d.update(plane=None, verdict=None, export=None))
     out = tmp_path / "r.html"
     _refused(run("report", results_dir, "-o", out, "--previous", old), out,
              f"{old / 'results.json'}: ", "the previous results have none")
@@ -351,7 +352,7 @@ def test_previous_without_a_plane_blames_the_right_folder(results_dir, tmp_path)
     _break(old, lambda d: None)
     new = tmp_path / "new"
     shutil.copytree(results_dir, new)
-    _break(new, lambda d: d.update(plane=None, stereo=None))
+    _break(new, lambda d: d.update(plane=None, stereo=None, verdict=None, export=None))
     shutil.rmtree(old)
     shutil.copytree(results_dir, old)
     _refused(run("report", new, "-o", out, "--previous", old), out,
