@@ -82,39 +82,47 @@ def _log_deviations(rec, path: str, ids, ref, dev, ok, scale: float) -> None:
                                note=f"arrows are deviation x {scale:g}"), static=True)
 
 
-def _camera_info(entry: dict, base_dir: Path) -> dict:
+def _camera_info(entry: dict, base_dir: Path, key: str) -> dict:
     """K, image size and T_world_camera of a camera: from its results entry, else its model file."""
     from metro.errors import SchemaError
     from metro.io.model_json import read_json
-    from metro.report.render import CAMERA
+    from metro.report.render import CAMERA, results_file
 
     info = {k: entry.get(k) for k in ("camera_matrix", "image_size", "T_world_camera")}
     model_file = entry.get("model_file")
-    if model_file and any(v is None for v in info.values()) and (base_dir / model_file).is_file():
-        path = base_dir / model_file
-        model = read_json(path)
-        params = model.get("params") if isinstance(model, dict) else None
-        if not isinstance(params, dict):
-            raise InputError("not a metro camera model file (expected a JSON object with "
-                             "params)", path=path)
-        for k in info:
-            if info[k] is None:
-                info[k] = model.get(k, params.get(k))
-        try:  # what the results entry lacked, the model file must give in the same form
-            CAMERA.check(info, "camera")
-        except SchemaError as exc:
-            raise InputError(str(exc), path=path) from None
+    if not model_file or all(v is not None for v in info.values()):
+        return info
+    path = results_file(base_dir, model_file, f"{key}.model_file")
+    if not path.is_file():
+        return info
+    model = read_json(path)
+    params = model.get("params") if isinstance(model, dict) else None
+    if not isinstance(params, dict):
+        raise InputError("not a metro camera model file (expected a JSON object with "
+                         "params)", path=path)
+    for k in info:
+        if info[k] is None:
+            info[k] = model.get(k, params.get(k))
+    try:  # what the results entry lacked, the model file must give in the same form
+        CAMERA.check(info, "camera")
+    except SchemaError as exc:
+        raise InputError(str(exc), path=path) from None
     return info
 
 
-def _log_camera(rec, entry: dict, base_dir: Path) -> str | None:
-    """Log one camera; returns a note when it cannot be placed (no pose)."""
+def _log_camera(rec, entry: dict, base_dir: Path, key: str) -> str | None:
+    """Log one camera (``key``: its place in results.json); a note when it has no pose."""
     import rerun as rr
 
     from metro.frames import transform_from_dict
+    from metro.report.render import results_file
 
     name = str(entry.get("name", "cam"))
-    info = _camera_info(entry, base_dir)
+    # an image outside the folder is refused even when the camera cannot be drawn
+    image_path = None
+    if entry.get("image"):
+        image_path = results_file(base_dir, entry["image"], f"{key}.image")
+    info = _camera_info(entry, base_dir, key)
     if info["T_world_camera"] is None:
         return f"camera {name}: no T_world_camera in the results or its model file; not shown"
     root = f"world/camera_{rr.escape_entity_path_part(name)}"
@@ -129,8 +137,8 @@ def _log_camera(rec, entry: dict, base_dir: Path) -> str | None:
     rec.log(image, rr.Pinhole(image_from_camera=np.asarray(info["camera_matrix"], dtype=float),
                               resolution=info["image_size"], camera_xyz=rr.ViewCoordinates.RDF,
                               image_plane_distance=100.0), static=True)
-    if entry.get("image") and (base_dir / entry["image"]).is_file():
-        rec.log(image, rr.EncodedImage(path=base_dir / entry["image"]), static=True)
+    if image_path is not None and image_path.is_file():
+        rec.log(image, rr.EncodedImage(path=image_path), static=True)
     if entry.get("points"):
         uv = np.array([[p["u"], p["v"]] for p in entry["points"]], dtype=float)
         rec.log(f"{image}/points", rr.Points2D(uv, labels=[str(p["id"]) for p in entry["points"]],
@@ -191,7 +199,8 @@ def _log_plane(rec, plane: dict) -> list[str]:
 def _log_stereo(rec, stereo: dict, base_dir: Path) -> list[str]:
     import rerun as rr
 
-    notes = [n for n in (_log_camera(rec, e, base_dir) for e in stereo.get("cameras") or []) if n]
+    notes = [n for n in (_log_camera(rec, e, base_dir, f"stereo.cameras[{k}]")
+                         for k, e in enumerate(stereo.get("cameras") or [])) if n]
     ids, ref, meas, dev, ok = _verified(stereo["verification"])
     rec.log("world/stereo/cmm/check", rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR],
                                                   radii=2.0), static=True)

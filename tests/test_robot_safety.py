@@ -217,3 +217,52 @@ def test_report_and_view_refuse_results_that_contradict_themselves(results_3d_di
     assert r.stderr.startswith(f"error: {folder / 'results.json'}: {key}: "), r.stderr
     assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+# --- files that results.json names ---------------------------------------------------------
+
+@pytest.mark.parametrize("where", ["parent", "absolute", "symlink"])
+def test_view_refuses_an_image_outside_the_results_folder(results_3d_dir, tmp_path, where):
+    import shutil
+
+    from metro.viz import recorded_entities
+
+    folder = tmp_path / "results"
+    shutil.copytree(results_3d_dir, folder)
+    secret = tmp_path / "secret.txt"
+    secret.write_text("the plant's password\n")
+    out = tmp_path / "cell.rrd"
+    r = run("view", folder, "-o", out)  # twin: the image inside the folder is embedded
+    assert r.exit_code == 0, r.output
+    assert "EncodedImage:blob" in recorded_entities(out)["/world/camera_left/image"]
+    out.unlink()
+    name = {"parent": "../secret.txt", "absolute": str(secret), "symlink": "cell/link.png"}[where]
+    if where == "symlink":
+        (folder / "cell" / "link.png").symlink_to(secret)
+    _edit(folder, lambda d: d["stereo"]["cameras"][0].update(image=name))
+    r = run("view", folder, "-o", out)
+    assert r.exit_code == 1, r.output
+    assert r.stderr.strip() == (
+        f"error: {folder / 'results.json'}: stereo.cameras[0].image: {name!r} lies outside the "
+        "results folder; results name only files inside their own folder")
+    assert not out.exists()
+
+
+def test_report_refuses_an_exported_transform_outside_the_results_folder(results_dir_2d_copy,
+                                                                         tmp_path):
+    folder = results_dir_2d_copy
+    _edit(folder, lambda d: d.update(export={"file": "/etc/hostname", "sha256": "x"}))
+    out = tmp_path / "r.html"
+    r = run("report", folder, "-o", out)
+    assert r.exit_code == 1, r.output
+    assert "export.file: '/etc/hostname' lies outside the results folder" in r.stderr
+    assert not out.exists()
+
+
+@pytest.fixture
+def results_dir_2d_copy(results_2d_dir, tmp_path):
+    import shutil
+
+    folder = tmp_path / "results"
+    shutil.copytree(results_2d_dir, folder)
+    return folder

@@ -136,7 +136,7 @@ def _transform_section(results: dict, base_dir: Path) -> dict | None:
     elif export is not None:
         info["file"] = export.get("file")
         info["stated_sha256"] = export.get("sha256")
-        path = base_dir / str(export.get("file"))
+        path = results_file(base_dir, export.get("file"), "export.file")
         if path.is_file():
             from metro.errors import InputError
             from metro.io.model_json import read_json
@@ -517,6 +517,29 @@ def check_verdicts(results: dict) -> None:
         contradicted("export.file", [f"names {exported!r} but the plane verdict is "
                                      f"{earned.get('plane', 'missing')!r}: only a passed "
                                      "transform is exported"])
+
+
+def results_file(results_dir: str | Path, name: Any, key: str) -> Path:
+    """The file ``name`` that results.json names at ``key``, if it lies inside ``results_dir``.
+
+    Results name their files relative to their folder (``images/left.png``,
+    ``models/left.json``); an absolute path, a ``..`` or a symbolic link leading out of the
+    folder would let a results.json pull any file of the machine into a report or recording.
+
+    Raises
+    ------
+    InputError
+        Naming results.json and the key, when the file lies outside the folder.
+    """
+    from metro.errors import InputError
+
+    folder = Path(results_dir).resolve()
+    path = (folder / str(name)).resolve()
+    if not path.is_relative_to(folder):
+        raise InputError(f"{key}: {str(name)!r} lies outside the results folder; results name "
+                         "only files inside their own folder",
+                         path=Path(results_dir) / "results.json")
+    return path
 
 
 def load_results(results_dir: str | Path) -> dict:
