@@ -266,3 +266,176 @@ def results_dir_2d_copy(results_2d_dir, tmp_path):
     folder = tmp_path / "results"
     shutil.copytree(results_2d_dir, folder)
     return folder
+
+
+# --- killed, stopped and concurrent certify runs -------------------------------------------
+# Real subprocesses and real signals. The driver makes the window between "results.json is
+# written" and "the folder is published" wide (it waits in the step that writes the report), so
+# the signal lands where the campaign's did, every time.
+
+DRIVER = """
+import sys, time
+import metro.cli.certify as cli
+
+def slow_extras(results, folder):
+    print("WRITING", folder, flush=True)
+    time.sleep(120)
+
+cli._write_extras = slow_extras
+from metro.cli.app import app
+app(sys.argv[1:], prog_name="metro")
+"""
+
+
+@pytest.fixture(scope="module")
+def cell_2d(tmp_path_factory):
+    from metro.demo import write_demo_cell
+
+    path = write_demo_cell(tmp_path_factory.mktemp("cell"), stereo=False)
+    text = path.read_text()
+    assert "trials = 2000\n" in text
+    path.write_text(text.replace("trials = 2000\n", "trials = 100\n"))
+    return path
+
+
+def _metro(*args, driver=False, **kw):
+    import os
+    import subprocess
+    import sys
+
+    from pathlib import Path
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    cmd = [sys.executable, "-c", DRIVER] if driver else [sys.executable, "-m", "metro"]
+    return subprocess.Popen([*cmd, *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, **kw)
+
+
+def _wait_writing(proc) -> str:
+    line = proc.stdout.readline()
+    assert line.startswith("WRITING "), (line, proc.stderr.read() if proc.poll() is not None else "")
+    return line.split(" ", 1)[1].strip()
+
+
+def _partials(parent):
+    return sorted(p.name for p in parent.iterdir() if p.name.startswith(".metro-"))
+
+
+def test_sigterm_during_certify_leaves_nothing(cell_2d, tmp_path):
+    import signal
+
+    out = tmp_path / "res"
+    proc = _metro("certify", cell_2d, "-o", out, driver=True)
+    partial = _wait_writing(proc)
+    assert partial.startswith(str(tmp_path / ".metro-partial-res."))  # not a hidden ".res.X"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert err.strip() == "terminated (SIGTERM); nothing was written"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_without_the_driver_too(cell_2d, tmp_path):
+    """The unpatched command: SIGTERM as soon as its partial folder appears."""
+    import signal
+    import time
+
+    proc = _metro("certify", cell_2d, "-o", tmp_path / "res")
+    deadline = time.monotonic() + 60
+    while not _partials(tmp_path) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigkill_leaves_a_folder_no_command_takes_for_results(cell_2d, tmp_path):
+    import signal
+
+    from metro.errors import MetroError
+    from metro.robot.transform import load_verified_transform
+
+    proc = _metro("certify", cell_2d, "-o", tmp_path / "res", driver=True)
+    partial = tmp_path / _wait_writing(proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    # what the campaign found: a results.json and a transform that look valid
+    assert (partial / "results.json").is_file() and (partial / "cell.transform.json").is_file()
+    renamed = tmp_path / "renamed"
+    import shutil
+
+    shutil.copytree(partial, renamed)  # renamed by hand, the marker inside still says partial
+    for folder in (partial, renamed):
+        r = run("report", folder, "-o", tmp_path / "r.html")
+        assert r.exit_code == 1 and "is an unfinished results folder" in r.stderr, r.output
+        r = run("export", folder / "models" / "plane.json", "--verification",
+                folder / "verification" / "plane.json", "-o", tmp_path / "t.json")
+        assert r.exit_code == 1 and "is an unfinished results folder" in r.stderr, r.output
+        with pytest.raises(MetroError, match="is an unfinished results folder"):
+            load_verified_transform(folder / "cell.transform.json")
+    assert not (tmp_path / "r.html").exists() and not (tmp_path / "t.json").exists()
+    # a later run into the same target cleans up what the killed one left, and succeeds
+    shutil.rmtree(renamed)
+    r = run("certify", cell_2d, "-o", tmp_path / "res")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+    assert load_verified_transform(tmp_path / "res" / "cell.transform.json").verdict == "pass"
+
+
+def test_a_second_certify_into_the_same_new_folder_refuses(cell_2d, tmp_path):
+    import signal
+
+    out = tmp_path / "res"
+    first = _metro("certify", cell_2d, "-o", out, driver=True)
+    _wait_writing(first)
+    second = _metro("certify", cell_2d, "-o", out)
+    _, err = second.communicate(timeout=120)
+    assert second.returncode == 1, err
+    assert err.strip() == f"error: {out} is being written by another metro run; wait for it, " \
+                          "or choose another output folder"
+    first.send_signal(signal.SIGTERM)
+    first.communicate(timeout=60)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_dir_refuses_a_target_that_appeared_during_the_run(tmp_path):
+    from metro.errors import OutputExistsError
+    from metro.io.output import OutputDir
+
+    out = tmp_path / "res"
+    with pytest.raises(OutputExistsError, match="exists; use --force"), \
+            OutputDir(out, force=False) as tmp:
+        (tmp / "results.json").write_text("{}")
+        out.mkdir()  # another program made it meanwhile: an empty folder a rename would replace
+    assert list(out.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_output_dir_lock_refuses_a_second_writer(tmp_path):
+    from metro.errors import OutputExistsError
+    from metro.io.output import OutputDir
+
+    with OutputDir(tmp_path / "res", force=False) as tmp:
+        (tmp / "a").write_text("first")
+        with pytest.raises(OutputExistsError, match="being written by another metro run"), \
+                OutputDir(tmp_path / "res", force=True):
+            pass
+    assert (tmp_path / "res" / "a").read_text() == "first"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_failed_certify_removes_the_parents_it_created(cell_2d, tmp_path):
+    import shutil
+
+    cell = tmp_path / "cell"
+    shutil.copytree(cell_2d.parent, cell)
+    (cell / "reference.csv").write_text("id,x,y,z\nP1,0,0,zero\n")  # read during certify
+    out = tmp_path / "new1" / "new2" / "res"
+    r = run("certify", cell / cell_2d.name, "-o", out)
+    assert r.exit_code == 1, r.output
+    assert "reference.csv, line 2" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cell"]
+    (tmp_path / "kept").mkdir()  # twin: a parent that was there stays
+    r = run("certify", cell / cell_2d.name, "-o", tmp_path / "kept" / "res")
+    assert r.exit_code == 1 and list((tmp_path / "kept").iterdir()) == []

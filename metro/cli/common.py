@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -32,20 +35,65 @@ def note(message: str) -> None:
     typer.echo(f"note: {message}", err=True)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds like Ctrl-C (outputs cleaned up)."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_like_sigint():
+    """While a command runs, SIGTERM (kill, a scheduler, systemd) interrupts it like SIGINT."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _paths(values) -> list:
+    from pathlib import Path
+
+    out = []
+    for value in values:
+        if isinstance(value, Path):
+            out.append(value)
+        elif isinstance(value, list | tuple):
+            out += [v for v in value if isinstance(v, Path)]
+    return out
+
+
 def handles_errors(func: Callable) -> Callable:
-    """Turn metro's errors (and unreadable files) into one stderr line and exit code 1."""
+    """Turn metro's errors (and unreadable files) into one stderr line and exit code 1.
+
+    Also: no command reads or writes a path inside an unfinished results folder (one a stopped
+    run left), and SIGTERM stops a command as Ctrl-C does: exit 130 (143 for SIGTERM), with
+    what it was writing removed.
+    """
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any):
         from metro.errors import MetroError
+        from metro.io.output import check_not_partial
 
         try:
-            return func(*args, **kwargs)
+            with _sigterm_like_sigint():
+                for path in _paths([*args, *kwargs.values()]):
+                    check_not_partial(path)
+                return func(*args, **kwargs)
         except MetroError as exc:
             fail(str(exc))
         except OSError as exc:
             where = f"{exc.filename}: " if exc.filename else ""
             fail(f"{where}{exc.strerror or exc}")
+        except Terminated:
+            typer.echo("terminated (SIGTERM); nothing was written", err=True)
+            raise typer.Exit(128 + signal.SIGTERM) from None
         except KeyboardInterrupt:
             typer.echo("interrupted; nothing was written", err=True)
             raise typer.Exit(130) from None

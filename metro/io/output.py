@@ -25,6 +25,36 @@ from metro.errors import MetroError, OutputExistsError
 
 # Every results folder metro writes holds this file: --force replaces only folders that have it.
 OUTPUT_MARKER = ".metro-output"
+# A results folder being written is named PARTIAL_PREFIX + its name + a random suffix, beside
+# its target, and holds PARTIAL_MARKER until it is complete. No metro command reads a path
+# inside such a folder (a run killed with SIGKILL leaves one behind; the next run into the same
+# target removes it). LOCK_PREFIX + name, beside the target, is locked while a run writes it.
+PARTIAL_PREFIX = ".metro-partial-"
+PARTIAL_MARKER = ".metro-partial"
+LOCK_PREFIX = ".metro-lock-"
+
+
+def partial_folder(path: str | Path) -> Path | None:
+    """The unfinished results folder ``path`` lies in (or is), if any.
+
+    A folder is unfinished when its name starts with :data:`PARTIAL_PREFIX` or it holds
+    :data:`PARTIAL_MARKER` (a partial folder renamed by hand still holds it).
+    """
+    path = Path(os.path.abspath(path))
+    for folder in (path, *path.parents):
+        if folder.name.startswith(PARTIAL_PREFIX) or (folder / PARTIAL_MARKER).is_file():
+            return folder
+    return None
+
+
+def check_not_partial(path: str | Path) -> None:
+    """Raise :class:`MetroError` if ``path`` lies in an unfinished results folder."""
+    folder = partial_folder(path)
+    if folder is not None:
+        raise MetroError(
+            f"{path}: {folder} is an unfinished results folder, left by a metro run that was "
+            "stopped or is still running; it holds no results — run that command again (it "
+            "removes what a stopped run left)")
 
 
 def check_writable(path: str | Path, force: bool) -> Path:
@@ -145,49 +175,130 @@ class OutputDir:
     An existing folder is replaced (with ``force``) only if metro wrote it — it holds
     :data:`OUTPUT_MARKER` — or it is empty, and never if it holds one of the ``inputs``.
 
+    While it is written the folder is ``<parent>/.metro-partial-<name>.<random>`` and holds
+    :data:`PARTIAL_MARKER` (:func:`check_not_partial` refuses it); a lock on
+    ``<parent>/.metro-lock-<name>`` makes a second run into the same target refuse rather than
+    replace the first's results; the final rename refuses a target that appeared meanwhile.
+    Entering removes the partial folders a stopped run left for the same target. On failure the
+    temp folder goes, and so do the parent folders this run created.
+
     >>> import tempfile, pathlib
     >>> root = pathlib.Path(tempfile.mkdtemp())
     >>> with OutputDir(root / "out", force=False) as tmp:
     ...     _ = (tmp / "a.txt").write_text("x")
     >>> sorted(p.name for p in (root / "out").iterdir())
     ['.metro-output', 'a.txt']
+    >>> sorted(p.name for p in root.iterdir())
+    ['out']
     """
 
     def __init__(self, path: str | Path, force: bool, inputs: Sequence[str | Path] = ()):
         self.path = Path(os.path.abspath(path))  # "." has no name to make a sibling from
+        self.given = path  # as the user spelled it, for messages
+        self.force = force
         self.tmp: Path | None = None
-        for item in inputs:
-            item = Path(os.path.abspath(item))
+        self._lock: int | None = None
+        self._created: list[Path] = []
+        self._inputs = [Path(os.path.abspath(item)) for item in inputs]
+        self._check_target()
+
+    def _check_target(self) -> None:
+        for item in self._inputs:
             if item == self.path or self.path in item.parents:
-                raise OutputExistsError(f"{path} holds the input {item}; choose another output folder")
+                raise OutputExistsError(f"{self.given} holds the input {item}; choose another "
+                                        "output folder")
         if self.path.exists() or self.path.is_symlink():
-            if not force:
-                raise OutputExistsError(f"{path} exists; use --force to replace it")
+            if not self.force:
+                raise OutputExistsError(f"{self.given} exists; use --force to replace it")
             if not self.path.is_dir() or self.path.is_symlink():
-                raise OutputExistsError(f"{path} exists and is not a folder; not replacing it")
+                raise OutputExistsError(f"{self.given} exists and is not a folder; not replacing it")
             if any(self.path.iterdir()) and not (self.path / OUTPUT_MARKER).is_file():
                 raise OutputExistsError(
-                    f"{path} is a folder metro did not write; not replacing it (even with --force)")
+                    f"{self.given} is a folder metro did not write; not replacing it (even with "
+                    "--force)")
+
+    def _make_parents(self) -> None:
+        missing = [p for p in (self.path.parent, *self.path.parent.parents) if not p.exists()]
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._created = missing  # deepest first: the order they are removed in
+
+    def _acquire_lock(self) -> None:
+        import fcntl
+
+        lock_path = self.path.parent / f"{LOCK_PREFIX}{self.path.name}"
+        while True:
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise OutputExistsError(f"{self.given} is being written by another metro run; "
+                                        "wait for it, or choose another output folder") from None
+            try:  # the holder before us may have removed the file: lock the one on disk
+                same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._lock, self._lock_path = fd, lock_path
+                return
+            os.close(fd)
+
+    def _release(self, failed: bool) -> None:
+        if self._lock is not None:
+            Path(self._lock_path).unlink(missing_ok=True)
+            os.close(self._lock)  # closing releases the lock
+            self._lock = None
+        if failed:
+            for folder in self._created:  # only the ones this run made, and only when empty
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
+
+    def _remove_stale(self) -> None:
+        # We hold the target's lock, so no live metro run is writing any of these.
+        for stale in self.path.parent.glob(f"{PARTIAL_PREFIX}{self.path.name}.*"):
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
 
     def __enter__(self) -> Path:
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
-        except OSError as exc:
-            raise _write_error(self.path, exc) from None
-        _publish_mode(self.tmp, directory=True)
-        (self.tmp / OUTPUT_MARKER).write_text(f"written by metro {metro.__version__}\n")
+            self._make_parents()
+            self._acquire_lock()
+            self._check_target()  # again, under the lock: a run that finished meanwhile
+            self._remove_stale()
+            self.tmp = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{self.path.name}.",
+                                             dir=self.path.parent))
+            _publish_mode(self.tmp, directory=True)
+            (self.tmp / PARTIAL_MARKER).write_text(
+                f"unfinished: written by metro {metro.__version__} (pid {os.getpid()})\n")
+        except BaseException as exc:
+            if self.tmp is not None:
+                shutil.rmtree(self.tmp, ignore_errors=True)
+            self._release(failed=True)
+            if isinstance(exc, OSError):
+                raise _write_error(self.path, exc) from None
+            raise
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:
         assert self.tmp is not None
-        if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            return
-        if self.path.exists():  # --force was given, and the folder is metro's: replace it whole
-            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old.", dir=self.path.parent))
-            self.path.rename(old / "previous")
-            self.tmp.rename(self.path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            self.tmp.rename(self.path)
+        published = False
+        try:
+            if exc_type is None:
+                self._check_target()  # a folder that appeared meanwhile is not replaced
+                (self.tmp / OUTPUT_MARKER).write_text(f"written by metro {metro.__version__}\n")
+                (self.tmp / PARTIAL_MARKER).unlink()
+                if self.path.exists():  # --force was given, and the folder is metro's
+                    old = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{self.path.name}.old.",
+                                                dir=self.path.parent))
+                    self.path.rename(old / "previous")
+                    self.tmp.rename(self.path)
+                    shutil.rmtree(old, ignore_errors=True)
+                else:
+                    self.tmp.rename(self.path)
+                published = True
+        finally:
+            if not published:
+                shutil.rmtree(self.tmp, ignore_errors=True)
+            self._release(failed=not published)

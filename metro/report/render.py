@@ -553,9 +553,12 @@ def load_results(results_dir: str | Path) -> dict:
     from metro.errors import InputError
     from metro.io.model_json import read_json
 
+    from metro.io.output import check_not_partial
+
     folder = Path(results_dir)
     if not folder.is_dir():
         raise InputError("not a folder (give the folder metro certify wrote)", path=folder)
+    check_not_partial(folder)  # a run killed before it finished: its results are not results
     path = folder / "results.json"
     results = read_json(path)
     try:

@@ -520,7 +520,9 @@ def load_verified_transform(path: str | Path, allow_forced: bool = False) -> Ver
         Accept a forced export (verdict not ``pass``). Only for diagnosis, never production.
     """
     from metro.io.model_json import model_from_dict
+    from metro.io.output import check_not_partial
 
+    check_not_partial(path)  # left by a certify that was killed before it finished
     doc = _read_strict_json(path)
     check_document(doc, allow_forced=allow_forced, path=path)
     model = model_from_dict(doc["model"], path=path)
