@@ -439,3 +439,109 @@ def test_failed_certify_removes_the_parents_it_created(cell_2d, tmp_path):
     (tmp_path / "kept").mkdir()  # twin: a parent that was there stays
     r = run("certify", cell / cell_2d.name, "-o", tmp_path / "kept" / "res")
     assert r.exit_code == 1 and list((tmp_path / "kept").iterdir()) == []
+
+
+# --- identical views for calibrate camera --------------------------------------------------
+
+BOARD = "chessboard:11x8:20"
+
+
+@pytest.fixture(scope="module")
+def board_views(cell_2d, tmp_path_factory):
+    """The demo's four rendered board views, and their detected points per view."""
+    from metro.boards.geometry import parse_board
+    from metro.io.points_csv import read_image_points
+
+    images = sorted((cell_2d.parent / "camera").glob("view*.png"))
+    out = tmp_path_factory.mktemp("views") / "views.csv"
+    assert run("board", "detect", BOARD, *images, "-o", out).exit_code == 0
+    points, board = read_image_points(out), parse_board(BOARD)
+    index = board.index()
+    names = sorted(set(points.views))
+    obj, img = [], []
+    for name in names:
+        rows = [k for k, v in enumerate(points.views) if v == name]
+        obj.append(board.points_mm[[index[points.ids[k]] for k in rows]])
+        img.append(points.xyz[rows])
+    return images, names, obj, img
+
+
+def test_three_copies_of_one_image_are_refused(board_views, tmp_path):
+    images = board_views[0]
+    copies = []
+    for k in range(3):
+        copies.append(tmp_path / f"copy{k}.png")
+        copies[-1].write_bytes(images[0].read_bytes())
+    out = tmp_path / "camera.json"
+    r = run("calibrate", "camera", "--board", BOARD, *copies, "-o", out)
+    assert r.exit_code == 1, r.output
+    assert r.stderr.strip().splitlines()[-1] == (
+        "error: the views are not distinct (copy1.png repeats copy0.png; copy2.png repeats "
+        "copy0.png: the board lies within 2 px in each): 1 distinct view(s), camera calibration "
+        "needs at least 3 — move or tilt the board between images")
+    assert not out.exists()
+
+
+def test_a_repeated_view_is_dropped_when_enough_distinct_ones_remain(board_views, tmp_path):
+    import json as json_
+
+    images = board_views[0][:3]
+    copy = tmp_path / "again.png"
+    copy.write_bytes(images[0].read_bytes())
+    out, alone = tmp_path / "camera.json", tmp_path / "three.json"
+    r = run("calibrate", "camera", "--board", BOARD, *images, copy, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert "dropped 1 repeated view(s) (again.png repeats view1.png" in r.stderr
+    model = json_.loads(out.read_text())
+    assert model["fit_info"]["extra"]["repeated_views"] == {"again.png": "view1.png"}
+    assert model["params"]["view_names"] == ["view1.png", "view2.png", "view3.png"]
+    assert run("calibrate", "camera", "--board", BOARD, *images, "-o", alone).exit_code == 0
+    assert json_.loads(alone.read_text())["params"]["camera_matrix"] == \
+        model["params"]["camera_matrix"]  # the same fit as the three distinct views alone
+    assert "fx 2500." in r.stdout and "±" in r.stdout  # twin: a determined fit claims its errors
+
+
+def test_duplicate_views_finds_repeats_and_only_repeats(board_views):
+    from metro.solvers.camera import duplicate_views
+
+    _, names, obj, img = board_views
+    assert duplicate_views(obj, img, names) == {}
+    noisy = img[2] + np.random.default_rng(0).normal(0, 0.1, img[2].shape)
+    assert duplicate_views([*obj, obj[2]], [*img, noisy], [*names, "again"]) == {
+        "again": names[2]}
+    moved = img[2] + [4.0, 0.0]  # the board moved by 4 px: another view (if a poor one)
+    assert duplicate_views([*obj, obj[2]], [*img, moved], [*names, "moved"]) == {}
+
+
+def test_no_standard_errors_are_claimed_on_an_undetermined_calibration(board_views):
+    """Views that differ by a few px of pure translation are distinct but leave the intrinsics
+    undetermined (fx comes out far from 2500): OpenCV still reports errors; metro claims none."""
+    import warnings
+
+    from metro.cli.calibrate_camera import _intrinsics_text
+    from metro.errors import ConditioningWarning
+    from metro.solvers.camera import CameraModel, claimed_std
+
+    _, names, obj, img = board_views
+    with pytest.warns(ConditioningWarning, match="poorly determined"):
+        bad = CameraModel.fit([obj[0]] * 3, [img[0], img[0] + [5, 0], img[0] + [0, 5]],
+                              (1920, 1080))
+    assert abs(bad.fx - 2500) > 500 and bad.intrinsics_std[0] < 100  # the confident-looking lie
+    assert claimed_std(bad) is None
+    assert "no standard errors claimed" in _intrinsics_text(bad) and "±" not in _intrinsics_text(bad)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConditioningWarning)
+        good = CameraModel.fit(obj, img, (1920, 1080))  # twin: the four real views
+    assert claimed_std(good) is not None and "± " in _intrinsics_text(good)
+    assert abs(good.fx - 2500) < 2
+
+
+def test_a_view_whose_board_points_lie_on_one_line_is_refused(board_views):
+    from metro.solvers.camera import CameraModel
+
+    _, names, obj, img = board_views
+    row = np.abs(obj[3][:, 1] - obj[3][0, 1]) < 1e-9  # one row of the board
+    with pytest.raises(DegenerateInputError, match=rf"view {names[3]}: its 11 board points lie "
+                                                   "on one line"):
+        CameraModel.fit([*obj[:3], obj[3][row]], [*img[:3], img[3][row]], (1920, 1080),
+                        view_names=names)

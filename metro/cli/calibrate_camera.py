@@ -178,13 +178,9 @@ def camera(
         refuse_implausible_rms(board, model, force)
     prov = provenance(inputs)
     save_model(output, model, prov, force=force)
-    sd = model.intrinsics_std
     typer.echo(
         f"camera ({lens}, {len(model.view_names)} views, {model.fit_info.n_points} points): "
-        f"fx {model.fx:.3f} ± {sd[0]:.3f}, fy {model.fy:.3f} ± {sd[1]:.3f}, "
-        f"cx {model.principal_point[0]:.3f} ± {sd[2]:.3f}, "
-        f"cy {model.principal_point[1]:.3f} ± {sd[3]:.3f} px; "
-        f"RMS {model.rms_reprojection_px:.4f} px -> {output}"
+        f"{_intrinsics_text(model)}; RMS {model.rms_reprojection_px:.4f} px -> {output}"
     )
 
 
@@ -212,6 +208,21 @@ def refuse_implausible_rms(board, model, force: bool) -> None:
     if not force:
         raise FitError(f"calibration not written: {reason} (--force writes it anyway)")
     note(f"warning: {reason}")
+
+
+def _intrinsics_text(model) -> str:
+    """fx, fy, cx, cy with their standard errors, or without when the fit cannot claim them."""
+    from metro.solvers.camera import claimed_std
+
+    named = zip(("fx", "fy", "cx", "cy"), (model.fx, model.fy, *model.principal_point),
+                strict=True)
+    sd = claimed_std(model)
+    if sd is None:
+        text = ", ".join(f"{name} {value:.3f}" for name, value in named)
+        return (f"{text} px (no standard errors claimed: the views do not determine the "
+                f"intrinsics, condition number {model.fit_info.condition_number:.2g})")
+    pairs = zip(named, sd[:4], strict=True)
+    return ", ".join(f"{name} {value:.3f} ± {e:.3f}" for (name, value), e in pairs) + " px"
 
 
 def refit_with_circle_bias_corrected(

@@ -66,7 +66,104 @@ PLANAR_REL_TOL = 1e-9
 # opencv8 model on ordinary data (its numerator and denominator terms trade off).
 CONDITION_WARN = 1e5
 
+# Two views whose boards lie within this many px of each other everywhere (the board's extent
+# mapped through each view's homography) are the same view: the board was not moved between
+# them (or the same image was given twice). Detection noise is ~0.05 px; a 0.5 degree turn of
+# the board or 1 mm of travel moves its corners by several px.
+DUPLICATE_VIEW_PX = 2.0
+
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+
+
+def duplicate_views(board_mm: Sequence[np.ndarray], image_px: Sequence[np.ndarray],
+                    names: Sequence[str], tol_px: float = DUPLICATE_VIEW_PX) -> dict[str, str]:
+    """Views that repeat an earlier view: {repeating view: the view it repeats}.
+
+    Each view's homography (board x, y mm -> image px) maps the corners and centre of the
+    boards' extent into the image; a view whose mapped points all lie within ``tol_px`` of an
+    earlier kept view's is a repeat. Repeats add no information, and identical views leave the
+    intrinsics undetermined while OpenCV still reports small standard errors for them.
+
+    Parameters
+    ----------
+    board_mm : sequence of ndarray, each shape (n_i, 3)
+        Board coordinates (mm) seen in each view.
+    image_px : sequence of ndarray, each shape (n_i, 2)
+        Their image positions (px).
+    names : sequence of str
+        View names.
+    tol_px : float
+        Largest displacement (px) at which two views count as the same.
+    """
+    xy = np.vstack([np.asarray(b, dtype=np.float64)[:, :2] for b in board_mm])
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    probe = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]],
+                      [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2]])
+    mapped = []
+    for b, u in zip(board_mm, image_px, strict=True):
+        H, _ = cv2.findHomography(np.asarray(b, np.float64)[:, :2], np.asarray(u, np.float64), 0)
+        if H is None or not np.isfinite(H).all():
+            mapped.append(None)
+            continue
+        h = np.column_stack([probe, np.ones(len(probe))]) @ H.T
+        mapped.append(h[:, :2] / h[:, 2:3] if np.all(np.abs(h[:, 2]) > 1e-12) else None)
+    repeats: dict[str, str] = {}
+    kept: list[int] = []
+    for i, m in enumerate(mapped):
+        if m is None:
+            continue  # no homography: OpenCV's own checks judge this view
+        same = next((k for k in kept if np.linalg.norm(mapped[k] - m, axis=1).max() <= tol_px),
+                    None)
+        if same is None:
+            kept.append(i)
+        else:
+            repeats[str(names[i])] = str(names[same])
+    return repeats
+
+
+def _drop_duplicate_views(obj, img, names):
+    """Drop repeated views with a warning, or refuse when fewer than MIN_VIEWS distinct remain."""
+    repeats = duplicate_views(obj, img, names)
+    if not repeats:
+        return obj, img, names, {}
+    said = "; ".join(f"{a} repeats {b}" for a, b in repeats.items())
+    keep = [i for i, n in enumerate(names) if n not in repeats]
+    if len(keep) < MIN_VIEWS:
+        raise DegenerateInputError(
+            f"the views are not distinct ({said}: the board lies within {DUPLICATE_VIEW_PX:g} px "
+            f"in each): {len(keep)} distinct view(s), camera calibration needs at least "
+            f"{MIN_VIEWS} — move or tilt the board between images")
+    warnings.warn(f"dropped {len(repeats)} repeated view(s) ({said}: the board lies within "
+                  f"{DUPLICATE_VIEW_PX:g} px); calibrated on the {len(keep)} distinct ones",
+                  ConditioningWarning, stacklevel=3)
+    return ([obj[i] for i in keep], [img[i] for i in keep], tuple(names[i] for i in keep),
+            repeats)
+
+
+def _check_view_spread(board_mm: np.ndarray, name: str) -> None:
+    """A view's board points on one line (one row detected) determine no homography."""
+    from metro.solvers.plane import check_spread_2d
+
+    try:
+        check_spread_2d(board_mm[:, :2], "board points")
+    except DegenerateInputError:
+        raise DegenerateInputError(
+            f"view {name}: its {len(board_mm)} board points lie on one line (or one spot); a "
+            "view needs points spread over the board") from None
+
+
+def claimed_std(model) -> np.ndarray | None:
+    """The intrinsics' standard errors (fx, fy, cx, cy, distortion...), or None when unclaimed.
+
+    OpenCV's standard errors come from the Jacobian at its solution; when that Jacobian is near
+    singular (condition number above :data:`CONDITION_WARN`: the views do not determine the
+    intrinsics) they look confident about parameters the data do not fix, so none are claimed.
+    """
+    info = model.fit_info
+    if info is None or not np.isfinite(info.condition_number) \
+            or info.condition_number > CONDITION_WARN or info.rank < info.n_params:
+        return None
+    return model.intrinsics_std
 
 
 # Iterate OpenCV's undistortion to float precision, not to its default 5 steps.
@@ -279,10 +376,13 @@ class CameraModel(Model):
         drop_outliers : bool
             Refit without the views flagged as outliers (recorded in ``dropped_views``).
 
+        Views that repeat an earlier one (:func:`duplicate_views`) are dropped with a
+        :class:`ConditioningWarning` and listed in ``fit_info.extra["repeated_views"]``.
+
         Raises
         ------
         DegenerateInputError
-            Fewer than 3 views, or a view with fewer than 6 points.
+            Fewer than 3 views, a view with fewer than 6 points, or fewer than 3 distinct views.
         FitError
             OpenCV could not calibrate (e.g. all views parallel).
         """
@@ -310,15 +410,19 @@ class CameraModel(Model):
                     f"view {name} has {len(b)} points; "
                     f"calibration needs at least {MIN_POINTS_PER_VIEW} per view"
                 )
+            _check_view_spread(b, name)
             obj.append(b)
             img.append(u)
         if len(obj) < MIN_VIEWS:
             raise DegenerateInputError(
                 f"camera calibration needs at least {MIN_VIEWS} views of the board, got {len(obj)}"
             )
+        obj, img, names, repeats = _drop_duplicate_views(obj, img, names)
         model = _calibrate(
             obj, img, (width, height), flags, lens, names, fix_aspect, fix_principal_point
         )
+        if repeats:
+            model = _with_extra(model, repeated_views=repeats)
         if drop_outliers and model.flagged_views:
             keep = [i for i, n in enumerate(names) if n not in model.flagged_views]
             if len(keep) < MIN_VIEWS:
@@ -337,7 +441,15 @@ class CameraModel(Model):
                 fix_principal_point,
             )
             model = dataclasses.replace(refit, dropped_views=model.flagged_views)
+            if repeats:
+                model = _with_extra(model, repeated_views=repeats)
         return model
+
+
+def _with_extra(model: CameraModel, **extra) -> CameraModel:
+    info = model.fit_info
+    return dataclasses.replace(model, fit_info=dataclasses.replace(
+        info, extra={**info.extra, **extra}))
 
 
 def _calibrate(obj, img, size, flags, lens, names, fix_aspect, fix_principal_point) -> CameraModel:
