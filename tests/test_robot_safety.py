@@ -545,3 +545,17 @@ def test_a_view_whose_board_points_lie_on_one_line_is_refused(board_views):
                                                    "on one line"):
         CameraModel.fit([*obj[:3], obj[3][row]], [*img[:3], img[3][row]], (1920, 1080),
                         view_names=names)
+
+
+def test_cleanup_removes_only_this_targets_leftovers(tmp_path):
+    from metro.io.output import OutputDir
+
+    with OutputDir(tmp_path / "res.v2", force=False) as other:  # a run into "res.v2", alive
+        (other / "results.json").write_text("{}")
+        stale = tmp_path / ".metro-partial-res.k3j4h5g6"  # what a killed run into "res" left
+        stale.mkdir()
+        (stale / "results.json").write_text("{}")
+        with OutputDir(tmp_path / "res", force=False) as tmp:
+            (tmp / "a").write_text("x")
+        assert not stale.exists() and other.is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res", "res.v2"]

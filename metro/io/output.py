@@ -255,10 +255,28 @@ class OutputDir:
                 except OSError:
                     break
 
+    def _partial(self, infix: str = "") -> Path:
+        """A new partial folder for this target, its marker naming the target."""
+        folder = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{self.path.name}.{infix}",
+                                       dir=self.path.parent))
+        (folder / PARTIAL_MARKER).write_text(
+            f"target: {self.path.name}\nunfinished: written by metro {metro.__version__} "
+            f"(pid {os.getpid()})\n")
+        return folder
+
     def _remove_stale(self) -> None:
-        # We hold the target's lock, so no live metro run is writing any of these.
+        # We hold the target's lock, so no live metro run is writing this target's partial
+        # folders. Another target's ("res.v2" beside "res") are told apart by their marker.
         for stale in self.path.parent.glob(f"{PARTIAL_PREFIX}{self.path.name}.*"):
-            if stale.is_dir() and not stale.is_symlink():
+            if not stale.is_dir() or stale.is_symlink():
+                continue
+            try:
+                target = (stale / PARTIAL_MARKER).read_text().splitlines()[0]
+                ours = target == f"target: {self.path.name}"
+            except (OSError, IndexError, UnicodeDecodeError):  # killed before its marker
+                rest = stale.name[len(f"{PARTIAL_PREFIX}{self.path.name}."):]
+                ours = len(rest) == 8 and "." not in rest
+            if ours:
                 shutil.rmtree(stale, ignore_errors=True)
 
     def __enter__(self) -> Path:
@@ -267,11 +285,8 @@ class OutputDir:
             self._acquire_lock()
             self._check_target()  # again, under the lock: a run that finished meanwhile
             self._remove_stale()
-            self.tmp = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{self.path.name}.",
-                                             dir=self.path.parent))
+            self.tmp = self._partial()
             _publish_mode(self.tmp, directory=True)
-            (self.tmp / PARTIAL_MARKER).write_text(
-                f"unfinished: written by metro {metro.__version__} (pid {os.getpid()})\n")
         except BaseException as exc:
             if self.tmp is not None:
                 shutil.rmtree(self.tmp, ignore_errors=True)
@@ -290,8 +305,7 @@ class OutputDir:
                 (self.tmp / OUTPUT_MARKER).write_text(f"written by metro {metro.__version__}\n")
                 (self.tmp / PARTIAL_MARKER).unlink()
                 if self.path.exists():  # --force was given, and the folder is metro's
-                    old = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{self.path.name}.old.",
-                                                dir=self.path.parent))
+                    old = self._partial("old.")
                     self.path.rename(old / "previous")
                     self.tmp.rename(self.path)
                     shutil.rmtree(old, ignore_errors=True)
