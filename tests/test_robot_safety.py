@@ -139,10 +139,13 @@ def test_robot_loader_refuses_a_degenerate_transform(tmp_path, results_2d, what)
 
 def test_export_cli_refuses_a_degenerate_model(tmp_path, results_2d):
     """The campaign's case end to end: a model fitted before the fix, verified at the same spot."""
+    from metro.metrology.deviation import verify_points
+
     model_d = _degenerate_poly_dict(results_2d["plane"]["model"])
-    ver = copy.deepcopy(results_2d["plane"]["verification"])
-    for p in ver["points"]:
-        p["reference_mm"] = [100.0, 50.0]
+    good = results_2d["plane"]["verification"]
+    spot = [[100.0, 50.0]] * len(good["points"])  # measured and reference: one spot, "pass"
+    ver = verify_points([p["id"] for p in good["points"]], spot, spot, 0.1,
+                        context=good["context"]).to_dict()
     model_file = write_json_atomic(tmp_path / "m.json", model_d)
     ver_file = write_json_atomic(tmp_path / "v.json", ver)
     out = tmp_path / "t.json"
