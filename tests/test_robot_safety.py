@@ -305,7 +305,6 @@ def _metro(*args, driver=False, **kw):
     import os
     import subprocess
     import sys
-
     from pathlib import Path
 
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}

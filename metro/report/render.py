@@ -552,7 +552,6 @@ def load_results(results_dir: str | Path) -> dict:
     """
     from metro.errors import InputError
     from metro.io.model_json import read_json
-
     from metro.io.output import check_not_partial
 
     folder = Path(results_dir)
