@@ -199,11 +199,17 @@ def check_region_not_degenerate(model: Any, region: dict | None,
 
     if region is None or not isinstance(model, PlaneModel):
         return
-    if region.get("hull") is None:
-        box = region["bounding_box"]
-        raise _degenerate(f"it was verified at {region['n_points']} point(s) that span no area "
-                          f"(min {box['min']}, max {box['max']} mm)", path)
-    hull = np.asarray(region["hull"], dtype=np.float64)
+    try:
+        box = dict(region["bounding_box"])
+        hull = None if region["hull"] is None else np.asarray(region["hull"], dtype=np.float64)
+        if hull is not None and (hull.ndim != 2 or hull.shape[1] != 2 or len(hull) < 3):
+            raise ValueError(f"hull of shape {hull.shape}")
+    except (TypeError, KeyError, ValueError) as exc:
+        where = f"{path}: " if path is not None else ""
+        raise SchemaError(f"{where}validity_region is malformed ({exc})") from None
+    if hull is None:
+        raise _degenerate(f"it was verified at {region.get('n_points')} point(s) that span no "
+                          f"area (min {box.get('min')}, max {box.get('max')} mm)", path)
     check_not_degenerate(model, np.vstack([hull, hull.mean(axis=0)]), path)
 
 
