@@ -561,3 +561,22 @@ def test_cleanup_removes_only_this_targets_leftovers(tmp_path):
             (tmp / "a").write_text("x")
         assert not stale.exists() and other.is_dir()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res", "res.v2"]
+
+
+def test_stereo_calibration_refuses_repeated_board_pairs():
+    import cv2
+
+    from metro.solvers.stereo_calibrate import stereo_calibrate_images
+    from tests.conftest import shared_data
+
+    folder = shared_data("opencv-stereo-bouguet")
+    left = sorted(folder.glob("left*.jpg"))[:4]
+    right = sorted(folder.glob("right*.jpg"))[:4]
+    read = [[cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in side] for side in (left, right)]
+    copies = [[side[0]] * 3 for side in read]
+    with pytest.raises(DegenerateInputError, match=r"the board pairs are not distinct \(pair 2 "
+                                                   r"repeats pair 1; pair 3 repeats pair 1\)"):
+        stereo_calibrate_images(copies[0], copies[1], (9, 6), 30.0)
+    # twin: the three distinct pairs calibrate
+    calib = stereo_calibrate_images(read[0][:3], read[1][:3], (9, 6), 30.0)
+    assert calib.rms_px < 1.0

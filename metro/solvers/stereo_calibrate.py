@@ -122,6 +122,24 @@ class StereoCalibration:
         }
 
 
+def _check_distinct_pairs(object_mm: np.ndarray, left_px: Sequence[np.ndarray]) -> None:
+    """Refuse board pairs that are mostly repeats: the intrinsics would be undetermined.
+
+    A pair repeats another when the board did not move between them (its left view repeats,
+    see :func:`metro.solvers.camera.duplicate_views`). Repeats among three or more distinct
+    pairs only weight those poses.
+    """
+    from metro.solvers.camera import duplicate_views
+
+    names = [f"pair {k + 1}" for k in range(len(left_px))]
+    repeats = duplicate_views([object_mm] * len(left_px), left_px, names)
+    if len(left_px) - len(repeats) < 3:
+        said = "; ".join(f"{a} repeats {b}" for a, b in repeats.items())
+        raise DegenerateInputError(
+            f"the board pairs are not distinct ({said}): {len(left_px) - len(repeats)} distinct "
+            "pair(s), stereo calibration needs at least 3 — move or tilt the board between shots")
+
+
 def stereo_calibrate_points(
     object_mm: np.ndarray,
     left_px: Sequence[np.ndarray],
@@ -136,6 +154,7 @@ def stereo_calibrate_points(
     """
     if len(left_px) < 3:
         raise DegenerateInputError(f"stereo calibration needs >= 3 board pairs, got {len(left_px)}")
+    _check_distinct_pairs(object_mm, left_px)
     obj = [object_mm.astype(np.float32)] * len(left_px)
     lp = [p.astype(np.float32) for p in left_px]
     rp = [p.astype(np.float32) for p in right_px]
