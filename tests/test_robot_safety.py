@@ -57,28 +57,6 @@ def test_camera_plane_model_refuses_coincident_reference_points():
         CameraPlaneModel.fit(RNG_IMAGE, np.tile([100.0, 50.0], (40, 1)), K, np.zeros(5))
 
 
-def _coincident_cell(tmp_path):
-    img = tmp_path / "img.csv"
-    ref = tmp_path / "ref.csv"
-    img.write_text("id,u,v\n" + "".join(f"P{i},{u},{v}\n" for i, (u, v) in enumerate(RNG_IMAGE)))
-    ref.write_text("id,x,y,z,role\n" + "".join(
-        f"P{i},100,50,0,{'check' if i % 4 == 0 else 'control'}\n" for i in range(len(RNG_IMAGE))))
-    return img, ref
-
-
-@pytest.mark.parametrize("spec", ["quadratic", "linear", "auto"])
-def test_calibrate_plane_refuses_coincident_reference_naming_the_file(tmp_path, spec):
-    img, ref = _coincident_cell(tmp_path)
-    out = tmp_path / "plane.json"
-    r = run("calibrate", "plane", "--image-points", img, "--reference", ref, "--model", spec,
-            "-o", out)
-    assert r.exit_code == 1, r.output
-    assert r.stderr.strip().splitlines() == [
-        f"error: {ref}: reference (plane) points all coincide (at (100, 50)): a plane model "
-        "needs points spread over an area"]
-    assert not out.exists()
-
-
 def _degenerate_poly_dict(model_dict: dict) -> dict:
     """The model with every coefficient but the constant zeroed: every pixel -> one spot."""
     bad = copy.deepcopy(model_dict)
@@ -86,18 +64,6 @@ def _degenerate_poly_dict(model_dict: dict) -> dict:
     coefficients[1:] = 0.0
     bad["params"]["coefficients"] = coefficients.tolist()
     return bad
-
-
-def test_verify_refuses_a_model_that_maps_every_pixel_to_one_spot(tmp_path, results_2d):
-    img, ref = _coincident_cell(tmp_path)
-    model_file = write_json_atomic(tmp_path / "bad.json",
-                                   _degenerate_poly_dict(results_2d["plane"]["model"]))
-    r = run("verify", model_file, "--image-points", img, "--reference", ref, "--tolerance", "0.1",
-            "-o", tmp_path / "v.json")
-    assert r.exit_code == 1, r.output
-    assert r.stderr.startswith(f"error: {model_file}: degenerate transform: it maps the image "
-                               "region it is used on")
-    assert not (tmp_path / "v.json").exists()
 
 
 def test_export_refuses_a_degenerate_model_even_forced(results_2d):
@@ -137,24 +103,6 @@ def test_robot_loader_refuses_a_degenerate_transform(tmp_path, results_2d, what)
         load_verified_transform(path)
 
 
-def test_export_cli_refuses_a_degenerate_model(tmp_path, results_2d):
-    """The campaign's case end to end: a model fitted before the fix, verified at the same spot."""
-    from metro.metrology.deviation import verify_points
-
-    model_d = _degenerate_poly_dict(results_2d["plane"]["model"])
-    good = results_2d["plane"]["verification"]
-    spot = [[100.0, 50.0]] * len(good["points"])  # measured and reference: one spot, "pass"
-    ver = verify_points([p["id"] for p in good["points"]], spot, spot, 0.1,
-                        context=good["context"]).to_dict()
-    model_file = write_json_atomic(tmp_path / "m.json", model_d)
-    ver_file = write_json_atomic(tmp_path / "v.json", ver)
-    out = tmp_path / "t.json"
-    r = run("export", model_file, "--verification", ver_file, "-o", out, "--force")
-    assert r.exit_code == 1, r.output
-    assert "degenerate transform: it was verified at" in r.stderr and "span no area" in r.stderr
-    assert not out.exists()
-
-
 # --- a hand-edited results.json ------------------------------------------------------------
 
 def _failing_results_dir(results_3d_dir, tmp_path):
@@ -180,95 +128,22 @@ def _failing_results_dir(results_3d_dir, tmp_path):
     return folder
 
 
-def _edit(folder, edit):
-    results = json.loads((folder / "results.json").read_text())
-    edit(results)
-    (folder / "results.json").write_text(json.dumps(results))
-
-
-def _set_point(key, value):
-    return lambda d: d["plane"]["verification"]["points"][0].update({key: value})
-
-
-@pytest.mark.parametrize(("edit", "key", "says"), [
-    (lambda d: d.update(verdict="pass"), "verdict", "is 'pass' but its sections give 'fail'"),
-    (lambda d: d["plane"]["verification"].update(verdict="pass"), "plane.verification",
-     "verdict is 'pass' but its points give 'fail': radial_mm > tolerance 0.02 mm at"),
-    (lambda d: d["plane"]["verification"].update(failing_ids=[]), "plane.verification",
-     "failing_ids (empty) are not the points that fail"),
-    (lambda d: d["plane"]["verification"].update(tolerance_mm=10.0), "plane.verification",
-     "verdict is 'fail' but its points give 'pass'"),
-    (_set_point("radial_mm", 0.0), "plane.verification", "radial_mm is not |measured_mm - "),
-    (lambda d: d["stereo"]["lengths"].update(verdict="fail"), "stereo.lengths",
-     "verdict is 'fail' but its pairs give 'pass'"),
-    (lambda d: d["export"].update(file="cell.transform.json"), "export.file",
-     "but the plane verdict is 'fail'"),
-])
-@pytest.mark.parametrize("command", ["report", "view"])
-def test_report_and_view_refuse_results_that_contradict_themselves(results_3d_dir, tmp_path,
-                                                                   edit, key, says, command):
+def test_a_consistent_failing_results_gives_a_fail_certificate(results_3d_dir, tmp_path):
+    """The twin of the catalogue's hand-edited results (tests/hostile/cases_robot_safety.py):
+    an honest fail is reported as FAIL, and the same file with its verdict edited is refused."""
     folder = _failing_results_dir(results_3d_dir, tmp_path)
-    out = tmp_path / ("r.html" if command == "report" else "r.rrd")
-    if command == "report":  # twin: the consistent failing file gives a FAIL certificate
-        r = run("report", folder, "-o", out)
-        assert r.exit_code == 0, r.output
-        assert "FAIL" in out.read_text() and "PASS" not in out.read_text()
-        out.unlink()
-    _edit(folder, edit)
-    r = run(command, folder, "-o", out)
-    assert r.exit_code == 1, r.output
-    assert r.stderr.startswith(f"error: {folder / 'results.json'}: {key}: "), r.stderr
-    assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    assert not out.exists()
-
-
-# --- files that results.json names ---------------------------------------------------------
-
-@pytest.mark.parametrize("where", ["parent", "absolute", "symlink"])
-def test_view_refuses_an_image_outside_the_results_folder(results_3d_dir, tmp_path, where):
-    import shutil
-
-    from metro.viz import recorded_entities
-
-    folder = tmp_path / "results"
-    shutil.copytree(results_3d_dir, folder)
-    secret = tmp_path / "secret.txt"
-    secret.write_text("the plant's password\n")
-    out = tmp_path / "cell.rrd"
-    r = run("view", folder, "-o", out)  # twin: the image inside the folder is embedded
-    assert r.exit_code == 0, r.output
-    assert "EncodedImage:blob" in recorded_entities(out)["/world/camera_left/image"]
-    out.unlink()
-    name = {"parent": "../secret.txt", "absolute": str(secret), "symlink": "cell/link.png"}[where]
-    if where == "symlink":
-        (folder / "cell" / "link.png").symlink_to(secret)
-    _edit(folder, lambda d: d["stereo"]["cameras"][0].update(image=name))
-    r = run("view", folder, "-o", out)
-    assert r.exit_code == 1, r.output
-    assert r.stderr.strip() == (
-        f"error: {folder / 'results.json'}: stereo.cameras[0].image: {name!r} lies outside the "
-        "results folder; results name only files inside their own folder")
-    assert not out.exists()
-
-
-def test_report_refuses_an_exported_transform_outside_the_results_folder(results_dir_2d_copy,
-                                                                         tmp_path):
-    folder = results_dir_2d_copy
-    _edit(folder, lambda d: d.update(export={"file": "/etc/hostname", "sha256": "x"}))
     out = tmp_path / "r.html"
     r = run("report", folder, "-o", out)
-    assert r.exit_code == 1, r.output
-    assert "export.file: '/etc/hostname' lies outside the results folder" in r.stderr
+    assert r.exit_code == 0, r.output
+    html = out.read_text()
+    assert "FAIL" in html and "PASS" not in html and "Not exported" in html
+    results = json.loads((folder / "results.json").read_text())
+    results["verdict"] = "pass"
+    (folder / "results.json").write_text(json.dumps(results))
+    out.unlink()
+    r = run("report", folder, "-o", out)
+    assert r.exit_code == 1 and "verdict: is 'pass' but its sections give 'fail'" in r.stderr
     assert not out.exists()
-
-
-@pytest.fixture
-def results_dir_2d_copy(results_2d_dir, tmp_path):
-    import shutil
-
-    folder = tmp_path / "results"
-    shutil.copytree(results_2d_dir, folder)
-    return folder
 
 
 # --- killed, stopped and concurrent certify runs -------------------------------------------
@@ -315,7 +190,8 @@ def _metro(*args, driver=False, **kw):
 
 def _wait_writing(proc) -> str:
     line = proc.stdout.readline()
-    assert line.startswith("WRITING "), (line, proc.stderr.read() if proc.poll() is not None else "")
+    stderr = proc.stderr.read() if proc.poll() is not None else ""
+    assert line.startswith("WRITING "), (line, stderr)
     return line.split(" ", 1)[1].strip()
 
 
@@ -468,22 +344,6 @@ def board_views(cell_2d, tmp_path_factory):
     return images, names, obj, img
 
 
-def test_three_copies_of_one_image_are_refused(board_views, tmp_path):
-    images = board_views[0]
-    copies = []
-    for k in range(3):
-        copies.append(tmp_path / f"copy{k}.png")
-        copies[-1].write_bytes(images[0].read_bytes())
-    out = tmp_path / "camera.json"
-    r = run("calibrate", "camera", "--board", BOARD, *copies, "-o", out)
-    assert r.exit_code == 1, r.output
-    assert r.stderr.strip().splitlines()[-1] == (
-        "error: the views are not distinct (copy1.png repeats copy0.png; copy2.png repeats "
-        "copy0.png: the board lies within 2 px in each): 1 distinct view(s), camera calibration "
-        "needs at least 3 — move or tilt the board between images")
-    assert not out.exists()
-
-
 def test_a_repeated_view_is_dropped_when_enough_distinct_ones_remain(board_views, tmp_path):
     import json as json_
 
@@ -530,7 +390,8 @@ def test_no_standard_errors_are_claimed_on_an_undetermined_calibration(board_vie
                               (1920, 1080))
     assert abs(bad.fx - 2500) > 500 and bad.intrinsics_std[0] < 100  # the confident-looking lie
     assert claimed_std(bad) is None
-    assert "no standard errors claimed" in _intrinsics_text(bad) and "±" not in _intrinsics_text(bad)
+    text = _intrinsics_text(bad)
+    assert "no standard errors claimed" in text and "±" not in text
     with warnings.catch_warnings():
         warnings.simplefilter("error", ConditioningWarning)
         good = CameraModel.fit(obj, img, (1920, 1080))  # twin: the four real views

@@ -39,7 +39,13 @@ from typing import Any
 import numpy as np
 
 import metro
-from metro.errors import DegenerateInputError, InputError, MetroError, SchemaError
+from metro.errors import (
+    DegenerateInputError,
+    InputError,
+    MetroError,
+    NotInvertibleError,
+    SchemaError,
+)
 
 SCHEMA = "metro.verified_transform"
 VERSION = 1
@@ -112,14 +118,16 @@ def validity_region(reference_mm: np.ndarray, frame: str) -> dict:
 DEGENERATE_RTOL = 1e-6
 
 
-def _sample_inputs_px(model: Any, region_mm: np.ndarray) -> np.ndarray:
+def _sample_inputs_px(model: Any, region_mm: np.ndarray) -> np.ndarray | None:
     """Image points (n, 2) px at which a plane model is used: the preimage of its verified region.
 
     A polynomial has no inverse; its input normalisation (centroid, 1 / spread of the points it
-    was fitted on) says where its image points were. Raises ``LinAlgError`` for a singular map.
+    was fitted on) says where its image points were. None for a model with no way back to the
+    image. Raises ``LinAlgError`` for a singular map.
     """
     from metro.solvers.camera_plane import CameraPlaneModel
     from metro.solvers.plane import HomographyModel, PolynomialModel
+    from metro.solvers.tsai_plane import TsaiPlaneModel
 
     if isinstance(model, PolynomialModel):
         side = np.linspace(-1.0, 1.0, 7)
@@ -129,7 +137,13 @@ def _sample_inputs_px(model: Any, region_mm: np.ndarray) -> np.ndarray:
         ideal = HomographyModel(matrix=model.homography).inverse().apply(region_mm)
         K = model.camera_matrix
         return ideal @ K[:2, :2].T + K[:2, 2]  # distortion left out: these only sample the image
-    return model.inverse().apply(region_mm)
+    if isinstance(model, TsaiPlaneModel):
+        plane = region_mm + model.offset_mm
+        return model.tsai.apply(np.column_stack([plane, np.zeros(len(plane))]))
+    try:
+        return model.inverse().apply(region_mm)
+    except NotInvertibleError:
+        return None
 
 
 def _degenerate(what: str, path: str | Path | None) -> DegenerateInputError:
@@ -167,8 +181,10 @@ def check_not_degenerate(model: Any, points_mm, path: str | Path | None = None) 
     region_mm = np.asarray(points_mm, dtype=np.float64)
     try:
         px = _sample_inputs_px(model, region_mm)
-    except (np.linalg.LinAlgError, MetroError):
+    except (np.linalg.LinAlgError, InputError):  # singular, or the region maps to infinity
         raise _degenerate("its matrix is singular", path) from None
+    if px is None:
+        return
     extent_px = float(np.ptp(px, axis=0).max()) if len(px) else 0.0
     if not (np.isfinite(px).all() and extent_px > 0):
         raise _degenerate("its matrix is singular", path)
