@@ -77,6 +77,14 @@ def test_export_refuses_a_degenerate_model_even_forced(results_2d):
                              model_path="m.json")
 
 
+@pytest.mark.parametrize("spec", [*PLANE_SPECS, "poly:5", "tsai"])
+def test_twin_every_fitted_plane_model_is_regular_where_it_is_verified(plane_cell, spec):
+    from metro.robot.transform import check_not_degenerate
+
+    model = plane_fitter(spec)(plane_cell.control.image_px, plane_cell.control.world_cmm_mm[:, :2])
+    check_not_degenerate(model, plane_cell.check.world_cmm_mm[:, :2])  # raises if singular
+
+
 @pytest.mark.parametrize("what", ["model", "region", "line"])
 def test_robot_loader_refuses_a_degenerate_transform(tmp_path, results_2d, what):
     from metro.robot.transform import content_sha256, export_transform, load_verified_transform
