@@ -20,6 +20,7 @@ import numpy as np
 from markupsafe import Markup
 
 from metro.errors import SchemaError
+from metro.metrology.expression import format_like, format_uncertainty
 from metro.report import plots
 from metro.report.camera_plots import camera_context
 from metro.report.labels import label, label_value
@@ -687,6 +688,9 @@ def _environment():
     env.filters["signed"] = _signed
     env.filters["label"] = label
     env.filters["label_value"] = label_value
+    # GUM 7.2.6: U to two significant digits, the values beside it to U's last digit.
+    env.filters["u2"] = format_uncertainty
+    env.filters["like_u"] = format_like
     return env
 
 

@@ -10,6 +10,7 @@ import pytest
 
 from metro.certificate import ITEMS_STATEMENT, certificate_section
 from metro.io.cell_file import load_cell
+from metro.metrology.expression import format_uncertainty
 from metro.report.labels import label
 from metro.report.render import render_report
 from tests.report.test_browser import pdf_pages_text
@@ -79,7 +80,9 @@ def test_page_one_carries_every_certificate_field(results_3d, results_3d_dir, tm
     assert re.search(r"<th>Revision</th><td>2</td>", page)
     # the results with their U: the largest check-point U of each section, with k
     u_plane = max(p["U_mm"] for p in results_3d["plane"]["verification"]["points"])
-    assert f"≤ {u_plane:.4f} (k = 2)" in page
+    # GUM 7.2.6: U to two significant digits (0.0478 -> 0.048), never four decimals
+    assert f"≤ {format_uncertainty(u_plane)} (k = 2)" in page
+    assert f"≤ {u_plane:.4f} (k = 2)" not in page or f"{u_plane:.4f}" == format_uncertainty(u_plane)
     assert "MPE 0.05 mm + L/1000" in page  # the lengths row judges against its MPE
 
 
