@@ -26,15 +26,20 @@ def wrong_spec_reason(board, names: Sequence[str], detections: Sequence) -> str 
     A view whose grid continues beyond the spec (``extra["likely_spec"]``) is proof enough:
     the spec's ids would fall on a different block of corners in each view.
     """
-    bigger = [(n, d.extra["likely_spec"]) for n, d in zip(names, detections, strict=True)
-              if d.extra.get("likely_spec")]
+    bigger = [
+        (n, d.extra["likely_spec"])
+        for n, d in zip(names, detections, strict=True)
+        if d.extra.get("likely_spec")
+    ]
     if not bigger:
         return None
     specs = sorted({s for _, s in bigger}, key=lambda s: -sum(x == s for _, x in bigger))
     shown = ", ".join(n for n, _ in bigger[:3]) + (", ..." if len(bigger) > 3 else "")
     cols, rows = board.grid_shape
-    return (f"the board continues beyond {cols}x{rows} in {len(bigger)} of {len(names)} images "
-            f"({shown}): it looks like {specs[0]}; give that spec")
+    return (
+        f"the board continues beyond {cols}x{rows} in {len(bigger)} of {len(names)} images "
+        f"({shown}): it looks like {specs[0]}; give that spec"
+    )
 
 
 def implausible_rms_reason(board, model) -> str | None:
@@ -43,6 +48,8 @@ def implausible_rms_reason(board, model) -> str | None:
     rms = float(model.rms_reprojection_px)
     if limit is None or rms <= limit:
         return None
-    return (f"reprojection RMS {rms:.3g} px is far above what the {board.kind} detector gives "
-            f"(limit {limit:g} px; real boards give 0.16 px): a wrong board spec, a board that "
-            "moved or bent, or images of different cameras")
+    return (
+        f"reprojection RMS {rms:.3g} px is far above what the {board.kind} detector gives "
+        f"(limit {limit:g} px; real boards give 0.16 px): a wrong board spec, a board that "
+        "moved or bent, or images of different cameras"
+    )

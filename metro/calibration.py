@@ -55,8 +55,10 @@ def _z_note(reference: PointSet, idx: np.ndarray) -> list[str]:
     z = reference.xyz[idx, 2]
     spread = float(z.max() - z.min()) if len(z) else 0.0
     if spread > 1.0:
-        return [f"reference z spans {spread:.3f} mm: a plane model uses x, y only; "
-                "for 3-D points use a camera/DLT model"]
+        return [
+            f"reference z spans {spread:.3f} mm: a plane model uses x, y only; "
+            "for 3-D points use a camera/DLT model"
+        ]
     return []
 
 
@@ -70,9 +72,14 @@ def _naming_reference(call, reference: PointSet):
         raise
 
 
-def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
-                    allow_unmatched: bool = False, rng: np.random.Generator | None = None,
-                    candidates=DEFAULT_PLANE_CANDIDATES) -> PlaneCalibration:
+def calibrate_plane(
+    image: PointSet,
+    reference: PointSet,
+    model: str = "auto",
+    allow_unmatched: bool = False,
+    rng: np.random.Generator | None = None,
+    candidates=DEFAULT_PLANE_CANDIDATES,
+) -> PlaneCalibration:
     """Fit a plane model (image px -> plane mm) on the control points.
 
     Reference rows with role ``check`` are never used for the fit nor for choosing the model.
@@ -97,8 +104,9 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
     match = match_ids(image, reference, allow_unmatched)
     if len(match.ids) == 0:
         raise InputError("no image point id matches the reference", path=image.source)
-    roles = np.array([(reference.roles or ())[i] if reference.roles else "control"
-                      for i in match.reference_idx])
+    roles = np.array(
+        [(reference.roles or ())[i] if reference.roles else "control" for i in match.reference_idx]
+    )
     is_control = roles == "control"
     is_validation = roles == "validation"
     is_check = ~is_control & ~is_validation
@@ -111,42 +119,64 @@ def calibrate_plane(image: PointSet, reference: PointSet, model: str = "auto",
     validation_ids = tuple(ids[is_validation])
     check_ids = tuple(ids[is_check])
     if len(control_ids) == 0:
-        raise DegenerateInputError("no control points: every matched reference point has role "
-                                   "'check'", path=reference.source)
+        raise DegenerateInputError(
+            "no control points: every matched reference point has role 'check'",
+            path=reference.source,
+        )
     notes = _z_note(reference, ctrl_ref_idx)
     if match.unmatched_image:
-        notes.append(f"{len(match.unmatched_image)} image id(s) not in the reference were left "
-                     f"out: {', '.join(match.unmatched_image[:10])}")
+        notes.append(
+            f"{len(match.unmatched_image)} image id(s) not in the reference were left "
+            f"out: {', '.join(match.unmatched_image[:10])}"
+        )
     unseen = [pid for pid in match.unseen_reference]
     if unseen:
-        notes.append(f"{len(unseen)} reference point(s) have no image point (not seen, or held "
-                     f"out): {', '.join(unseen[:10])}{' ...' if len(unseen) > 10 else ''}")
+        notes.append(
+            f"{len(unseen)} reference point(s) have no image point (not seen, or held "
+            f"out): {', '.join(unseen[:10])}{' ...' if len(unseen) > 10 else ''}"
+        )
     if check_ids:
-        notes.append(f"{len(check_ids)} check point(s) in the image file were held out of the fit"
-                     + (" and of the model choice" if model == "auto" else ""))
+        notes.append(
+            f"{len(check_ids)} check point(s) in the image file were held out of the fit"
+            + (" and of the model choice" if model == "auto" else "")
+        )
     if validation_ids:
-        notes.append(f"{len(validation_ids)} validation point(s) in the image file were held out of "
-                     "the fit" + (": they score the candidates" if model == "auto" else
-                                  " (they only choose a model in auto)"))
+        notes.append(
+            f"{len(validation_ids)} validation point(s) in the image file were held out of "
+            "the fit"
+            + (
+                ": they score the candidates"
+                if model == "auto"
+                else " (they only choose a model in auto)"
+            )
+        )
     selection = None
     ctrl_xy = _plane_xy(reference, ctrl_ref_idx)
     if model == "auto":
         # every candidate would refuse it; say so once, naming the file
         _naming_reference(lambda: check_spread_2d(ctrl_xy, REFERENCE_POINTS), reference)
         selection = select_plane_model(
-            ctrl_img, _plane_xy(reference, ctrl_ref_idx),
+            ctrl_img,
+            _plane_xy(reference, ctrl_ref_idx),
             val_img if validation_ids else None,
             _plane_xy(reference, val_ref_idx) if validation_ids else None,
-            candidates=candidates, rng=rng,
+            candidates=candidates,
+            rng=rng,
         )
         fitted = selection.model
     else:
         named = {c[0]: c[1] for c in candidates if not isinstance(c, str)}
         fit = named[model] if model in named else plane_fitter(model)
         fitted = _naming_reference(lambda: fit(ctrl_img, ctrl_xy), reference)
-    return PlaneCalibration(model=fitted, selection=selection, control_ids=control_ids,
-                            check_ids=check_ids, unmatched_image_ids=match.unmatched_image,
-                            notes=tuple(notes), validation_ids=validation_ids)
+    return PlaneCalibration(
+        model=fitted,
+        selection=selection,
+        control_ids=control_ids,
+        check_ids=check_ids,
+        unmatched_image_ids=match.unmatched_image,
+        notes=tuple(notes),
+        validation_ids=validation_ids,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,8 +191,9 @@ class CheckRows:
     held_out: bool = True
 
 
-def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = False,
-               fitted_ids=None) -> CheckRows:
+def check_rows(
+    image: PointSet, reference: PointSet, allow_unmatched: bool = False, fitted_ids=None
+) -> CheckRows:
     """Pair image and reference points by id and keep the ones a verification may judge.
 
     If the reference marks any point ``check``, only those are kept (control points were seen by
@@ -172,12 +203,16 @@ def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = Fal
     """
     match = match_ids(image, reference, allow_unmatched)
     notes = []
-    roles = np.array([reference.roles[i] if reference.roles else "control" for i in match.reference_idx])
+    roles = np.array(
+        [reference.roles[i] if reference.roles else "control" for i in match.reference_idx]
+    )
     # Validation points chose the model (in auto): a verification must not judge by them.
     keep = roles != "validation"
     if (~keep).any():
-        notes.append(f"{int((~keep).sum())} validation point(s) skipped: they are for choosing "
-                     "the model, not for verifying it")
+        notes.append(
+            f"{int((~keep).sum())} validation point(s) skipped: they are for choosing "
+            "the model, not for verifying it"
+        )
     has_check = bool(reference.roles and "check" in reference.roles)
     if has_check:
         n_control = int((keep & (roles != "check")).sum())
@@ -188,16 +223,23 @@ def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = Fal
         fitted = set(fitted_ids)
         seen = keep & np.array([pid in fitted for pid in match.ids], dtype=bool)
         if seen.any():
-            notes.append(f"{int(seen.sum())} point(s) skipped: the model file says the fit used them")
+            notes.append(
+                f"{int(seen.sum())} point(s) skipped: the model file says the fit used them"
+            )
             keep &= ~seen
     if not has_check and fitted_ids is None:
-        notes.append("the reference marks no 'check' points and the model does not say which "
-                     "points it was fitted on: verifying at every matched point (not held out)")
+        notes.append(
+            "the reference marks no 'check' points and the model does not say which "
+            "points it was fitted on: verifying at every matched point (not held out)"
+        )
     if match.unmatched_image:
         notes.append(f"{len(match.unmatched_image)} image id(s) not in the reference were skipped")
     if not keep.any():
-        raise InputError("no point left to verify: every matched point is a control point or was "
-                         "used by the fit", path=image.source)
+        raise InputError(
+            "no point left to verify: every matched point is a control point or was "
+            "used by the fit",
+            path=image.source,
+        )
     ref_idx = match.reference_idx[keep]
     return CheckRows(
         held_out=has_check or fitted_ids is not None,
@@ -209,10 +251,17 @@ def check_rows(image: PointSet, reference: PointSet, allow_unmatched: bool = Fal
     )
 
 
-def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
-                 tolerance_mm: float | None = None, allow_unmatched: bool = False,
-                 context: dict | None = None, rule: str = "simple",
-                 expanded_uncertainty_mm=None, fitted_ids=None) -> tuple[Verification, tuple[str, ...]]:
+def verify_plane(
+    model: PlaneModel,
+    image: PointSet,
+    reference: PointSet,
+    tolerance_mm: float | None = None,
+    allow_unmatched: bool = False,
+    context: dict | None = None,
+    rule: str = "simple",
+    expanded_uncertainty_mm=None,
+    fitted_ids=None,
+) -> tuple[Verification, tuple[str, ...]]:
     """Map check image points with ``model`` and compare them with the reference (x, y, mm).
 
     ``expanded_uncertainty_mm`` (one U per verified point, in the order of :func:`check_rows`)
@@ -227,8 +276,19 @@ def verify_plane(model: PlaneModel, image: PointSet, reference: PointSet,
     rows = check_rows(image, reference, allow_unmatched, fitted_ids)
     check_not_degenerate(model, rows.reference_mm[:, :2], path=(context or {}).get("model_file"))
     measured = model.apply(rows.image_px)
-    ctx = {"model": model.spec, "points_verified": len(rows.ids), "held_out": rows.held_out,
-           **(context or {})}
-    verification = verify_points(rows.ids, measured, rows.reference_mm[:, :2], tolerance_mm,
-                                 context=ctx, rule=rule, expanded_uncertainty_mm=expanded_uncertainty_mm)
+    ctx = {
+        "model": model.spec,
+        "points_verified": len(rows.ids),
+        "held_out": rows.held_out,
+        **(context or {}),
+    }
+    verification = verify_points(
+        rows.ids,
+        measured,
+        rows.reference_mm[:, :2],
+        tolerance_mm,
+        context=ctx,
+        rule=rule,
+        expanded_uncertainty_mm=expanded_uncertainty_mm,
+    )
     return verification, rows.notes

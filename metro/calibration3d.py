@@ -238,8 +238,9 @@ def verify_cameras(
         ball of radius U then covers the deviation with 95 % probability).
     """
     if alignment not in (*ALIGNMENTS, "auto"):
-        raise InputError(f"alignment must be one of auto, {', '.join(ALIGNMENTS)}, "
-                         f"got {alignment!r}")
+        raise InputError(
+            f"alignment must be one of auto, {', '.join(ALIGNMENTS)}, got {alignment!r}"
+        )
     tri = triangulate(
         cameras,
         image_sets,
@@ -264,12 +265,17 @@ def verify_cameras(
         raise InputError(
             f"the cameras are in frame {tri.frame}: they are aligned to the CMM frame on control "
             "points and verified on check points, but no check point of the reference is seen "
-            "by every camera (mark some points 'check')", path=reference.source)
+            "by every camera (mark some points 'check')",
+            path=reference.source,
+        )
     if reference.roles is not None and "check" in reference.roles:
         keep = roles == "check"
         if (~keep).any():
-            used_by = ("the alignment to the CMM frame used them" if alignment == "control"
-                       else "the calibration saw them")
+            used_by = (
+                "the alignment to the CMM frame used them"
+                if alignment == "control"
+                else "the calibration saw them"
+            )
             notes.append(f"{int((~keep).sum())} control point(s) skipped: {used_by}")
     else:
         notes.append("the reference marks no 'check' points: verifying at every matched point")
@@ -299,9 +305,12 @@ def verify_cameras(
     elif alignment == "control":
         control = roles == "control"
         frame_alignment = align_on_control(
-            tri.frame, tuple(np.array(match.ids, dtype=object)[control]),
-            tri.xyz_mm[match.image_idx[control]], reference.xyz[match.reference_idx[control]],
-            reference.source)
+            tri.frame,
+            tuple(np.array(match.ids, dtype=object)[control]),
+            tri.xyz_mm[match.image_idx[control]],
+            reference.xyz[match.reference_idx[control]],
+            reference.source,
+        )
         T = frame_alignment.pop("transform")
         xyz, rotation = T.apply(xyz), T.rotation.as_matrix()
         ctx["frame_alignment"] = frame_alignment
@@ -314,13 +323,18 @@ def verify_cameras(
         cov = rotation @ tri.covariance_mm2[match.image_idx[keep]] @ rotation.T
         source = "triangulation covariance from the pixel noise"
     if reference.sigma is not None:
-        cov = cov + np.einsum("ni,ij->nij", reference.sigma[match.reference_idx[keep]] ** 2, np.eye(3))
+        cov = cov + np.einsum(
+            "ni,ij->nij", reference.sigma[match.reference_idx[keep]] ** 2, np.eye(3)
+        )
     U = coverage_k * np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
-    ctx["uncertainty"] = (f"U (k = {coverage_k:.3g}): {source} plus the CMM uncertainty of the "
-                          "check point, "
-                          "worst direction")
-    verification = verify_points(ids, xyz, ref, tolerance_mm, context=ctx, rule=rule,
-                                 expanded_uncertainty_mm=U)
+    ctx["uncertainty"] = (
+        f"U (k = {coverage_k:.3g}): {source} plus the CMM uncertainty of the "
+        "check point, "
+        "worst direction"
+    )
+    verification = verify_points(
+        ids, xyz, ref, tolerance_mm, context=ctx, rule=rule, expanded_uncertainty_mm=U
+    )
     lengths = length_errors(ids, xyz, ref, mpe=mpe) if len(ids) >= 2 else None
     surface = None
     if cad is not None:
@@ -350,12 +364,14 @@ def resolve_alignment(alignment: str, frame: str) -> str:
         raise InputError(
             f"the cameras are in frame {frame} (calibrated from board images), not the CMM frame: "
             "they must be aligned to it (alignment control, the default: a rigid transform fitted "
-            "on the control points, verified on the check points)")
+            "on the control points, verified on the check points)"
+        )
     return alignment
 
 
-def align_on_control(frame: str, ids: Sequence[str], measured_mm: np.ndarray,
-                     reference_mm: np.ndarray, source=None) -> dict:
+def align_on_control(
+    frame: str, ids: Sequence[str], measured_mm: np.ndarray, reference_mm: np.ndarray, source=None
+) -> dict:
     """The rigid transform ``T_world_<frame>`` fitted on control points, with its residuals.
 
     Returns a dict with ``transform`` (a ``RigidTransform``), its JSON form, the number of
@@ -365,25 +381,33 @@ def align_on_control(frame: str, ids: Sequence[str], measured_mm: np.ndarray,
     if len(ids) < 3:
         raise DegenerateInputError(
             f"the cameras are in frame {frame}: aligning them to the CMM frame needs 3 or more "
-            f"control points seen by every camera, got {len(ids)}", path=source)
+            f"control points seen by every camera, got {len(ids)}",
+            path=source,
+        )
     try:
         T, aligned = align_rigid(measured_mm, reference_mm)
     except DegenerateInputError as exc:
-        raise DegenerateInputError(f"aligning frame {frame} to the CMM frame: {exc.reason}",
-                                   path=source) from None
+        raise DegenerateInputError(
+            f"aligning frame {frame} to the CMM frame: {exc.reason}", path=source
+        ) from None
     residual = np.linalg.norm(aligned - reference_mm, axis=1)
     rms, worst = float(np.sqrt(np.mean(residual**2))), int(np.argmax(residual))
     return {
         "transform": T,
         "method": "rigid (least squares), fitted on the control points only",
-        "from_frame": frame, "to_frame": "world",
+        "from_frame": frame,
+        "to_frame": "world",
         f"T_world_{frame}": transform_to_dict(T, "world", frame),
-        "n_control": len(ids), "rms_mm": rms, "max_mm": float(residual[worst]),
+        "n_control": len(ids),
+        "rms_mm": rms,
+        "max_mm": float(residual[worst]),
         "worst_id": ids[worst],
-        "statement": (f"the cameras (frame {frame}) were aligned to the CMM frame by a rigid "
-                      f"transform fitted on {len(ids)} control points (residual RMS {rms:.4f} mm, "
-                      f"max {residual[worst]:.4f} mm at {ids[worst]}); the check points were not "
-                      "used for it"),
+        "statement": (
+            f"the cameras (frame {frame}) were aligned to the CMM frame by a rigid "
+            f"transform fitted on {len(ids)} control points (residual RMS {rms:.4f} mm, "
+            f"max {residual[worst]:.4f} mm at {ids[worst]}); the check points were not "
+            "used for it"
+        ),
     }
 
 
@@ -428,8 +452,10 @@ def monte_carlo_stereo(
     if trials < 2:
         raise InputError(f"Monte Carlo needs at least 2 trials, got {trials}")
     names = [f"cam{k}" for k in range(len(images))]
-    nominal = [calibrate_dlt(im, reference, size, refine=refine).model
-               for im, size in zip(images, image_sizes, strict=True)]
+    nominal = [
+        calibrate_dlt(im, reference, size, refine=refine).model
+        for im, size in zip(images, image_sizes, strict=True)
+    ]
     roles = dict(zip(reference.ids, reference.roles or ("control",) * len(reference), strict=True))
     seen = set.intersection(*(set(im.ids) for im in images))
     check_ids = tuple(pid for pid in images[0].ids if pid in seen and roles.get(pid) == "check")
@@ -442,28 +468,47 @@ def monte_carlo_stereo(
     out_check = np.empty((trials, len(check_ids), 3))
     out_grid = np.empty((trials, len(grid), 3))
     for t in range(trials):
-        ref_t = PointSet(ids=reference.ids, xyz=reference.xyz + rng.normal(size=ref_sigma.shape) * ref_sigma,
-                         roles=reference.roles, source=reference.source)
-        ims_t = [PointSet(ids=im.ids, xyz=im.xyz + rng.normal(0.0, sigma_px, im.xyz.shape), source=im.source)
-                 for im in images]
-        cams = [calibrate_dlt(im, ref_t, size, refine=refine).model
-                for im, size in zip(ims_t, image_sizes, strict=True)]
+        ref_t = PointSet(
+            ids=reference.ids,
+            xyz=reference.xyz + rng.normal(size=ref_sigma.shape) * ref_sigma,
+            roles=reference.roles,
+            source=reference.source,
+        )
+        ims_t = [
+            PointSet(
+                ids=im.ids, xyz=im.xyz + rng.normal(0.0, sigma_px, im.xyz.shape), source=im.source
+            )
+            for im in images
+        ]
+        cams = [
+            calibrate_dlt(im, ref_t, size, refine=refine).model
+            for im, size in zip(ims_t, image_sizes, strict=True)
+        ]
         check_sets = [im.subset([im.index()[pid] for pid in check_ids]) for im in ims_t]
         tri = triangulate(cams, check_sets, method=method, sigma_px=sigma_px, camera_names=names)
         out_check[t] = tri.xyz_mm
         if len(grid):
-            grid_sets = [PointSet(ids=grid_ids, xyz=px + rng.normal(0.0, sigma_px, px.shape))
-                         for px in grid_px]
-            out_grid[t] = triangulate(cams, grid_sets, method=method, sigma_px=sigma_px,
-                                      camera_names=names).xyz_mm
+            grid_sets = [
+                PointSet(ids=grid_ids, xyz=px + rng.normal(0.0, sigma_px, px.shape))
+                for px in grid_px
+            ]
+            out_grid[t] = triangulate(
+                cams, grid_sets, method=method, sigma_px=sigma_px, camera_names=names
+            ).xyz_mm
 
     def cov(samples):
         centred = samples - samples.mean(axis=0)
         return np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
 
-    return StereoUncertainty(ids=check_ids, covariance_mm2=cov(out_check), grid_mm=grid,
-                             grid_covariance_mm2=cov(out_grid), trials=trials, sigma_px=sigma_px,
-                             samples_mm=out_check)
+    return StereoUncertainty(
+        ids=check_ids,
+        covariance_mm2=cov(out_check),
+        grid_mm=grid,
+        grid_covariance_mm2=cov(out_grid),
+        trials=trials,
+        sigma_px=sigma_px,
+        samples_mm=out_check,
+    )
 
 
 def monte_carlo_aligned(
@@ -495,20 +540,31 @@ def monte_carlo_aligned(
     sets = [im.subset([im.index()[pid] for pid in ids]) for im in images]
     ref_index = reference.index()
     ref_xyz = reference.xyz[[ref_index[pid] for pid in ids]]
-    ref_sigma = (np.zeros_like(ref_xyz) if reference.sigma is None
-                 else reference.sigma[[ref_index[pid] for pid in ids]])
+    ref_sigma = (
+        np.zeros_like(ref_xyz)
+        if reference.sigma is None
+        else reference.sigma[[ref_index[pid] for pid in ids]]
+    )
     names = [f"cam{k}" for k in range(len(cameras))]
     out = np.empty((trials, int(check.sum()), 3))
     for t in range(trials):
-        sets_t = [PointSet(ids=ids, xyz=s.xyz + rng.normal(0.0, sigma_px, s.xyz.shape))
-                  for s in sets]
+        sets_t = [
+            PointSet(ids=ids, xyz=s.xyz + rng.normal(0.0, sigma_px, s.xyz.shape)) for s in sets
+        ]
         ref_t = ref_xyz + rng.normal(size=ref_xyz.shape) * ref_sigma
         tri = triangulate(cameras, sets_t, method=method, sigma_px=sigma_px, camera_names=names)
-        T = align_on_control(frame, tuple(np.array(ids, dtype=object)[control]),
-                             tri.xyz_mm[control], ref_t[control])["transform"]
+        T = align_on_control(
+            frame, tuple(np.array(ids, dtype=object)[control]), tri.xyz_mm[control], ref_t[control]
+        )["transform"]
         out[t] = T.apply(tri.xyz_mm[check])
     centred = out - out.mean(axis=0)
     cov = np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
-    return StereoUncertainty(ids=tuple(np.array(ids, dtype=object)[check]), covariance_mm2=cov,
-                             grid_mm=np.zeros((0, 3)), grid_covariance_mm2=np.zeros((0, 3, 3)),
-                             trials=trials, sigma_px=sigma_px, samples_mm=out)
+    return StereoUncertainty(
+        ids=tuple(np.array(ids, dtype=object)[check]),
+        covariance_mm2=cov,
+        grid_mm=np.zeros((0, 3)),
+        grid_covariance_mm2=np.zeros((0, 3, 3)),
+        trials=trials,
+        sigma_px=sigma_px,
+        samples_mm=out,
+    )

@@ -28,16 +28,29 @@ class TsaiCalibration:
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def summary(self) -> dict:
-        return {"model": "tsai", "coplanar": self.model.coplanar,
-                "optimise": self.model.optimise, "objective": self.model.objective,
-                "control_points": len(self.control_ids), "control_ids": list(self.control_ids),
-                "check_points_held_out": len(self.check_ids),
-                "check_statistics": self.check_statistics, "notes": list(self.notes)}
+        return {
+            "model": "tsai",
+            "coplanar": self.model.coplanar,
+            "optimise": self.model.optimise,
+            "objective": self.model.objective,
+            "control_points": len(self.control_ids),
+            "control_ids": list(self.control_ids),
+            "check_points_held_out": len(self.check_ids),
+            "check_statistics": self.check_statistics,
+            "notes": list(self.notes),
+        }
 
 
-def calibrate_tsai(image: PointSet, reference: PointSet, sensor: TsaiSensor, *,
-                   optimise: str = "basic", objective: str = "sensor",
-                   coplanar: bool | None = None, allow_unmatched: bool = False) -> TsaiCalibration:
+def calibrate_tsai(
+    image: PointSet,
+    reference: PointSet,
+    sensor: TsaiSensor,
+    *,
+    optimise: str = "basic",
+    objective: str = "sensor",
+    coplanar: bool | None = None,
+    allow_unmatched: bool = False,
+) -> TsaiCalibration:
     """Fit Tsai's model (:meth:`TsaiModel.fit`) on the control points matched by id.
 
     Reference rows with role ``check`` are never fitted; Willson's statistics at them are in
@@ -46,20 +59,32 @@ def calibrate_tsai(image: PointSet, reference: PointSet, sensor: TsaiSensor, *,
     if image.dim != 2:
         raise InputError(f"image points must be (u, v), got {image.dim} columns", path=image.source)
     if len(set(image.ids)) != len(image.ids):
-        raise InputError("an id occurs more than once: Tsai's method calibrates one view of one "
-                         "camera (split the file by its view/camera columns)", path=image.source)
+        raise InputError(
+            "an id occurs more than once: Tsai's method calibrates one view of one "
+            "camera (split the file by its view/camera columns)",
+            path=image.source,
+        )
     match = match_ids(image, reference, allow_unmatched)
-    roles = np.array([reference.roles[i] if reference.roles else "control"
-                      for i in match.reference_idx])
+    roles = np.array(
+        [reference.roles[i] if reference.roles else "control" for i in match.reference_idx]
+    )
     control = roles == "control"
     ids = np.array(match.ids, dtype=object)
     if not control.any():
-        raise DegenerateInputError("no control points: every matched reference point has role "
-                                   "'check'", path=reference.source)
+        raise DegenerateInputError(
+            "no control points: every matched reference point has role 'check'",
+            path=reference.source,
+        )
     px, world = image.xyz[match.image_idx], reference.xyz[match.reference_idx]
     try:
-        model = TsaiModel.fit(px[control], world[control], sensor, coplanar=coplanar,
-                              optimise=optimise, objective=objective)
+        model = TsaiModel.fit(
+            px[control],
+            world[control],
+            sensor,
+            coplanar=coplanar,
+            optimise=optimise,
+            objective=objective,
+        )
     except InputError as exc:
         raise type(exc)(exc.reason, path=image.source) from None
     notes = []
@@ -69,6 +94,12 @@ def calibrate_tsai(image: PointSet, reference: PointSet, sensor: TsaiSensor, *,
     if (~control).any():
         check_statistics = model.error_statistics(px[~control], world[~control])
         notes.append(f"{int((~control).sum())} check point(s) were held out of the fit")
-    return TsaiCalibration(model=model, control_ids=tuple(ids[control]),
-                           check_ids=tuple(ids[~control]), check_statistics=check_statistics,
-                           control_px=px[control], control_mm=world[control], notes=tuple(notes))
+    return TsaiCalibration(
+        model=model,
+        control_ids=tuple(ids[control]),
+        check_ids=tuple(ids[~control]),
+        check_statistics=check_statistics,
+        control_px=px[control],
+        control_mm=world[control],
+        notes=tuple(notes),
+    )

@@ -61,9 +61,14 @@ class Certification:
         return self.verdict in ("fail", "conditional fail")
 
 
-def temperature_corrected(reference: PointSet, alpha_per_K: float | None,
-                          artefact_C: float | None, cmm_C: float, correct: bool,
-                          what: str = "artefact") -> tuple[PointSet, dict | None]:
+def temperature_corrected(
+    reference: PointSet,
+    alpha_per_K: float | None,
+    artefact_C: float | None,
+    cmm_C: float,
+    correct: bool,
+    what: str = "artefact",
+) -> tuple[PointSet, dict | None]:
     """Expand reference coordinates from the CMM's temperature to the artefact's in the cell.
 
     The CMM measured the artefact at ``cmm_C`` (normally 20 C); in the cell it was at
@@ -79,25 +84,42 @@ def temperature_corrected(reference: PointSet, alpha_per_K: float | None,
     extent = float(np.ptp(reference.xyz, axis=0).max()) if len(reference) else 0.0
     expansion = alpha_per_K * dT * extent
     if dT == 0:
-        statement = (f"none needed: the {what} was at the CMM's temperature, {cmm_C:g} °C")
+        statement = f"none needed: the {what} was at the CMM's temperature, {cmm_C:g} °C"
     elif correct:
-        statement = (f"CMM coordinates expanded to the {what}'s {artefact_C:g} °C from the CMM's "
-                     f"{cmm_C:g} °C (scale {scale:.7f}: {expansion * 1000:+.1f} µm over "
-                     f"{extent:.0f} mm)")
+        statement = (
+            f"CMM coordinates expanded to the {what}'s {artefact_C:g} °C from the CMM's "
+            f"{cmm_C:g} °C (scale {scale:.7f}: {expansion * 1000:+.1f} µm over "
+            f"{extent:.0f} mm)"
+        )
     else:
-        statement = (f"not corrected: at {artefact_C:g} °C against the CMM's {cmm_C:g} °C the "
-                     f"{what} is {expansion * 1000:+.1f} µm longer over {extent:.0f} mm than the "
-                     "CMM measured it; that difference is in the deviations "
-                     "([uncertainty] correct_temperature = true expands the CMM coordinates)")
-    info = {"artefact_C": artefact_C, "reference_C": cmm_C, "alpha_per_K": alpha_per_K,
-            "scale": scale, "corrected": correct, "extent_mm": extent,
-            "expansion_mm": expansion, "statement": statement}
+        statement = (
+            f"not corrected: at {artefact_C:g} °C against the CMM's {cmm_C:g} °C the "
+            f"{what} is {expansion * 1000:+.1f} µm longer over {extent:.0f} mm than the "
+            "CMM measured it; that difference is in the deviations "
+            "([uncertainty] correct_temperature = true expands the CMM coordinates)"
+        )
+    info = {
+        "artefact_C": artefact_C,
+        "reference_C": cmm_C,
+        "alpha_per_K": alpha_per_K,
+        "scale": scale,
+        "corrected": correct,
+        "extent_mm": extent,
+        "expansion_mm": expansion,
+        "statement": statement,
+    }
     if not correct:
         return reference, info
     centre = reference.xyz.mean(axis=0)
     xyz = centre + (reference.xyz - centre) * scale
-    return PointSet(ids=reference.ids, xyz=xyz, sigma=reference.sigma, roles=reference.roles,
-                    metadata=reference.metadata, source=reference.source), info
+    return PointSet(
+        ids=reference.ids,
+        xyz=xyz,
+        sigma=reference.sigma,
+        roles=reference.roles,
+        metadata=reference.metadata,
+        source=reference.source,
+    ), info
 
 
 def _comparison_row(name: str, model, verification) -> dict:
@@ -113,8 +135,9 @@ def _comparison_row(name: str, model, verification) -> dict:
     }
 
 
-def _calibrate_camera(section, out: Path, provenance: dict,
-                      cell_path: Path | None = None) -> tuple[object, dict]:
+def _calibrate_camera(
+    section, out: Path, provenance: dict, cell_path: Path | None = None
+) -> tuple[object, dict]:
     """Zhang calibration of the plane camera from its board images (detected by metro.boards).
 
     A wrong board spec (views showing a larger board) or a reprojection RMS the detector cannot
@@ -151,18 +174,28 @@ def _calibrate_camera(section, out: Path, provenance: dict,
         raise InputError(f"{where}: {reason}", path=cell_path)
     if len(obj) < 3:
         why = "; ".join(sorted({d.reason for d in detections if d.reason}))
-        raise InputError(f"{where}: the board was found in {len(obj)} of {len(detections)} "
-                         f"images, calibration needs 3: {why}", path=cell_path)
+        raise InputError(
+            f"{where}: the board was found in {len(obj)} of {len(detections)} "
+            f"images, calibration needs 3: {why}",
+            path=cell_path,
+        )
     camera = CameraModel.fit(obj, img, size, lens=section.lens, view_names=names)
     reason = implausible_rms_reason(board, camera)
     if reason is not None:
         raise InputError(f"{where}: {reason}", path=cell_path)
-    save_model(out / "models" / "camera.json", camera, {**provenance, "board": section.board,
-                                                         "views": views})
-    return camera, {"board": section.board, "lens": section.lens, "views": views,
-                    "model_file": "models/camera.json",
-                    "rms_reprojection_px": camera.rms_reprojection_px,
-                    "evidence": camera_evidence(camera, obj, img)}
+    save_model(
+        out / "models" / "camera.json",
+        camera,
+        {**provenance, "board": section.board, "views": views},
+    )
+    return camera, {
+        "board": section.board,
+        "lens": section.lens,
+        "views": views,
+        "model_file": "models/camera.json",
+        "rms_reprojection_px": camera.rms_reprojection_px,
+        "evidence": camera_evidence(camera, obj, img),
+    }
 
 
 def _plane_fitter(spec: str, camera):
@@ -174,8 +207,9 @@ def _plane_fitter(spec: str, camera):
     return plane_fitter(spec)
 
 
-def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.random.Generator,
-                   provenance: dict) -> tuple[dict, dict, object]:
+def _plane_section(
+    config: CellConfig, reference: PointSet, out: Path, rng: np.random.Generator, provenance: dict
+) -> tuple[dict, dict, object]:
     from metro.solvers.select import DEFAULT_PLANE_CANDIDATES
 
     section = config.plane
@@ -201,8 +235,11 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     ctrl_ids = certified.control_ids
     ctrl_img = image.xyz[[img_index[i] for i in ctrl_ids]]
     ctrl_ref = reference.xyz[[ref_index[i] for i in ctrl_ids]]
-    ctrl_sigma = (np.zeros((len(ctrl_ids), 2)) if reference.sigma is None
-                  else reference.sigma[[ref_index[i] for i in ctrl_ids], :2])
+    ctrl_sigma = (
+        np.zeros((len(ctrl_ids), 2))
+        if reference.sigma is None
+        else reference.sigma[[ref_index[i] for i in ctrl_ids], :2]
+    )
     fits = [(c, plane_fitter(c)) if isinstance(c, str) else c for c in candidates]
     noise = _pixel_sigma(config, fits, ctrl_img, ctrl_ref[:, :2], ctrl_sigma)
     sigma_px = noise.sigma_px
@@ -217,8 +254,17 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     grid_mm = np.column_stack([a.ravel() for a in np.meshgrid(gx, gy)])
     grid_px = plane_fitter("poly:3")(ctrl_ref[:, :2], ctrl_img).apply(grid_mm)
     fit = _plane_fitter(model.spec, camera)
-    mc = monte_carlo(fit, ctrl_img, ctrl_ref[:, :2], sigma_px, ctrl_sigma,
-                     np.vstack([rows.image_px, grid_px]), rng, trials=config.trials, k=K_POINT_2D)
+    mc = monte_carlo(
+        fit,
+        ctrl_img,
+        ctrl_ref[:, :2],
+        sigma_px,
+        ctrl_sigma,
+        np.vstack([rows.image_px, grid_px]),
+        rng,
+        trials=config.trials,
+        k=K_POINT_2D,
+    )
     n_check = len(rows.ids)
     cov_check = mc.covariance_mm2[:n_check]
     # U of a deviation: the cell's measurement and the CMM reference (per axis), both uncertain.
@@ -227,17 +273,28 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
     prov = {**provenance, "calibration": certified.summary()}
     model_dict = {**model.to_dict(), "provenance": prov}
     save_model(out / "models" / "plane.json", model, prov)
-    verification, notes = verify_plane(model, image, reference, tolerance, rule=config.decision_rule,
-                                       expanded_uncertainty_mm=U_dev, fitted_ids=ctrl_ids,
-                                       context={"model_file": "models/plane.json",
-                                                "model_sha256": sha256_file(out / "models" / "plane.json"),
-                                                "notes": list(certified.notes)})
+    verification, notes = verify_plane(
+        model,
+        image,
+        reference,
+        tolerance,
+        rule=config.decision_rule,
+        expanded_uncertainty_mm=U_dev,
+        fitted_ids=ctrl_ids,
+        context={
+            "model_file": "models/plane.json",
+            "model_sha256": sha256_file(out / "models" / "plane.json"),
+            "notes": list(certified.notes),
+        },
+    )
     verification_dict = verification.to_dict()
     write_text_atomic(out / "verification" / "plane.json", to_json_text(verification_dict))
     U_grid = mc.expanded_mm[n_check:].reshape(GRID_SHAPE[1], GRID_SHAPE[0])
     section_dict = {
         "chosen": model.spec,
-        "reason": certified.selection.reason if certified.selection else f"{model.spec} as the cell file asks",
+        "reason": certified.selection.reason
+        if certified.selection
+        else f"{model.spec} as the cell file asks",
         "scored_on": certified.selection.scored_on if certified.selection else None,
         "comparison": comparison,
         "selection": certified.selection.to_dict() if certified.selection else None,
@@ -245,30 +302,45 @@ def _plane_section(config: CellConfig, reference: PointSet, out: Path, rng: np.r
         "camera": camera_info,
         "model": model_dict,
         "verification": verification_dict,
-        "control_points": [{"id": pid, "u": float(u[0]), "v": float(u[1]), "x": float(x[0]), "y": float(x[1])}
-                           for pid, u, x in zip(ctrl_ids, ctrl_img, ctrl_ref, strict=True)],
+        "control_points": [
+            {"id": pid, "u": float(u[0]), "v": float(u[1]), "x": float(x[0]), "y": float(x[1])}
+            for pid, u, x in zip(ctrl_ids, ctrl_img, ctrl_ref, strict=True)
+        ],
         "residuals_per_view": None,
         "uncertainty": {
-            "method": mc.method, "trials": mc.trials, "k": K_POINT_2D,
+            "method": mc.method,
+            "trials": mc.trials,
+            "k": K_POINT_2D,
             "coverage_probability": COVERAGE_PROBABILITY,
-            "measurand": ("the deviation of a check point (mapped - CMM), a 2-D vector: U is the "
-                          "radius of the circle that holds it with 95 % probability"),
-            "pixel_sigma_px": sigma_px, "pixel_sigma_source": noise.statement,
-            "pixel_sigma_from": noise.source, "pixel_sigma_dof": noise.dof,
+            "measurand": (
+                "the deviation of a check point (mapped - CMM), a 2-D vector: U is the "
+                "radius of the circle that holds it with 95 % probability"
+            ),
+            "pixel_sigma_px": sigma_px,
+            "pixel_sigma_source": noise.statement,
+            "pixel_sigma_from": noise.source,
+            "pixel_sigma_dof": noise.dof,
             "noise_floor_candidate": noise.candidate,
             "certified_residual_sigma_px": certified_sigma,
             "seed": config.seed,
-            "points": [{"id": pid, "U_mm": float(u), "U_map_mm": float(m)}
-                       for pid, u, m in zip(rows.ids, U_dev, mc.expanded_mm[:n_check], strict=True)],
+            "points": [
+                {"id": pid, "U_mm": float(u), "U_map_mm": float(m)}
+                for pid, u, m in zip(rows.ids, U_dev, mc.expanded_mm[:n_check], strict=True)
+            ],
             "grid": {"x_mm": gx.tolist(), "y_mm": gy.tolist(), "U_mm": U_grid.tolist()},
-            "statement": ("U (95 %, k = 2.45 on the worst direction's standard deviation: a "
-                          "circle, not one coordinate) of each deviation combines the cell's "
-                          "measurement (Monte Carlo over image noise of the control and check "
-                          "points and the CMM uncertainty of the control points, per axis) with "
-                          "the CMM uncertainty of the check point, per axis; the map shows U of a "
-                          "position the cell measures."
-                          + (" The camera model's intrinsics are held fixed in the trials."
-                             if model.spec == "camera" else "")),
+            "statement": (
+                "U (95 %, k = 2.45 on the worst direction's standard deviation: a "
+                "circle, not one coordinate) of each deviation combines the cell's "
+                "measurement (Monte Carlo over image noise of the control and check "
+                "points and the CMM uncertainty of the control points, per axis) with "
+                "the CMM uncertainty of the check point, per axis; the map shows U of a "
+                "position the cell measures."
+                + (
+                    " The camera model's intrinsics are held fixed in the trials."
+                    if model.spec == "camera"
+                    else ""
+                )
+            ),
         },
         "work_area": {"x_mm": [float(lo[0]), float(hi[0])], "y_mm": [float(lo[1]), float(hi[1])]},
         "notes": list(certified.notes) + list(notes),
@@ -285,9 +357,11 @@ def _pixel_sigma(config: CellConfig, fits, ctrl_img, ctrl_mm, ctrl_sigma) -> Pix
     """
     if config.pixel_sigma_px is not None:
         given = format_uncertainty(config.pixel_sigma_px)
-        return PixelSigma(sigma_px=config.pixel_sigma_px, source="cell file",
-                          statement=f"{given} px, given in the cell file ([uncertainty] "
-                                    "pixel_sigma_px)")
+        return PixelSigma(
+            sigma_px=config.pixel_sigma_px,
+            source="cell file",
+            statement=f"{given} px, given in the cell file ([uncertainty] pixel_sigma_px)",
+        )
     if config.repeated_image_points:
         shots = []
         for path in config.repeated_image_points:
@@ -296,8 +370,9 @@ def _pixel_sigma(config: CellConfig, fits, ctrl_img, ctrl_mm, ctrl_sigma) -> Pix
                 shots.append(points)
             else:  # one file, one shot per view
                 views = np.asarray(points.views, dtype=object)
-                shots += [points.subset(np.flatnonzero(views == v))
-                          for v in dict.fromkeys(points.views)]
+                shots += [
+                    points.subset(np.flatnonzero(views == v)) for v in dict.fromkeys(points.views)
+                ]
         return pixel_sigma_from_repeats(shots)
     return noise_floor_pixel_sigma(fits, ctrl_img, ctrl_mm, ctrl_sigma)
 
@@ -307,12 +382,19 @@ def _model_error_findings(spec: str, certified_sigma_px: float, noise: PixelSigm
     ratio = certified_sigma_px / noise.sigma_px if noise.sigma_px > 0 else float("inf")
     if ratio <= MODEL_ERROR_RATIO:
         return []
-    return [{"section": "plane", "kind": "model error dominates",
-             "message": (f"model error dominates: {spec}'s residuals correspond to "
-                         f"{format_uncertainty(certified_sigma_px)} px, {ratio:.0f}x the image "
-                         f"noise ({format_uncertainty(noise.sigma_px)} px, {noise.source}); its "
-                         "deviations are mostly the model's error, which U (from the noise) does "
-                         "not contain: a model that follows the lens would do better")}]
+    return [
+        {
+            "section": "plane",
+            "kind": "model error dominates",
+            "message": (
+                f"model error dominates: {spec}'s residuals correspond to "
+                f"{format_uncertainty(certified_sigma_px)} px, {ratio:.0f}x the image "
+                f"noise ({format_uncertainty(noise.sigma_px)} px, {noise.source}); its "
+                "deviations are mostly the model's error, which U (from the noise) does "
+                "not contain: a model that follows the lens would do better"
+            ),
+        }
+    ]
 
 
 REFINE_LABELS = {"none": "DLT (linear)", "distortion": "DLT + distortion"}
@@ -324,17 +406,32 @@ def _lengths_contract(lengths) -> dict | None:
         return None
     d = lengths.to_dict()
     return {
-        "definition": d["definition"], "mpe": d["mpe"], "verdict": d["verdict"],
-        "max_abs_dL_mm": d["summary"]["max_abs_mm"], "rms_dL_mm": d["summary"]["rms_mm"],
+        "definition": d["definition"],
+        "mpe": d["mpe"],
+        "verdict": d["verdict"],
+        "max_abs_dL_mm": d["summary"]["max_abs_mm"],
+        "rms_dL_mm": d["summary"]["rms_mm"],
         "failing_pairs": d["failing_pairs"],
-        "pairs": [{"a": p["ids"][0], "b": p["ids"][1], "L_mm": p["length_mm"],
-                   "dL_mm": p["error_mm"],
-                   **{k: p[k] for k in ("mpe_mm", "U_mm", "decision") if k in p}}
-                  for p in d["pairs"]],
+        "pairs": [
+            {
+                "a": p["ids"][0],
+                "b": p["ids"][1],
+                "L_mm": p["length_mm"],
+                "dL_mm": p["error_mm"],
+                **{k: p[k] for k in ("mpe_mm", "U_mm", "decision") if k in p},
+            }
+            for p in d["pairs"]
+        ],
         "rule": d["rule"],
-        **({} if lengths.expanded_uncertainty_mm is None else {
-            "U_max_mm": float(np.max(lengths.expanded_uncertainty_mm)), "k": K_LENGTH,
-            "coverage_probability": COVERAGE_PROBABILITY}),
+        **(
+            {}
+            if lengths.expanded_uncertainty_mm is None
+            else {
+                "U_max_mm": float(np.max(lengths.expanded_uncertainty_mm)),
+                "k": K_LENGTH,
+                "coverage_probability": COVERAGE_PROBABILITY,
+            }
+        ),
     }
 
 
@@ -353,21 +450,36 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
     names = [cam.name for cam in st.cameras]
     comparison, certified, by_refine = [], None, {}
     for refine in dict.fromkeys(["none", st.refine]):  # the dissertation's linear DLT, then ours
-        cals = [calibrate_dlt(image, reference, cam.image_size or image_size_of(image), refine=refine)
-                for cam, image in zip(st.cameras, images, strict=True)]
-        result = verify_cameras([c.model for c in cals], images, reference, tolerance_mm=tolerance,
-                                mpe=st.mpe, alignment=st.alignment, method=st.method,
-                                camera_names=names, rule=config.decision_rule)
+        cals = [
+            calibrate_dlt(image, reference, cam.image_size or image_size_of(image), refine=refine)
+            for cam, image in zip(st.cameras, images, strict=True)
+        ]
+        result = verify_cameras(
+            [c.model for c in cals],
+            images,
+            reference,
+            tolerance_mm=tolerance,
+            mpe=st.mpe,
+            alignment=st.alignment,
+            method=st.method,
+            camera_names=names,
+            rule=config.decision_rule,
+        )
         stats = result.verification.statistics
-        comparison.append({
-            "model": REFINE_LABELS[refine],
-            "check_rms_px": {n: c.check_rms_px for n, c in zip(names, cals, strict=True)},
-            "axis_rms_mm": {a: v["rms"] for a, v in stats["axes"].items()},
-            "check_rms_mm": stats["radial"]["rms"], "max_radial_mm": stats["radial"]["max"],
-            "length_max_abs_mm": None if result.lengths is None else float(np.abs(result.lengths.error_mm).max()),
-            "verdict": result.verification.verdict,
-            "length_verdict": None if result.lengths is None else result.lengths.verdict,
-        })
+        comparison.append(
+            {
+                "model": REFINE_LABELS[refine],
+                "check_rms_px": {n: c.check_rms_px for n, c in zip(names, cals, strict=True)},
+                "axis_rms_mm": {a: v["rms"] for a, v in stats["axes"].items()},
+                "check_rms_mm": stats["radial"]["rms"],
+                "max_radial_mm": stats["radial"]["max"],
+                "length_max_abs_mm": None
+                if result.lengths is None
+                else float(np.abs(result.lengths.error_mm).max()),
+                "verdict": result.verification.verdict,
+                "length_verdict": None if result.lengths is None else result.lengths.verdict,
+            }
+        )
         by_refine[refine] = result
         if refine == st.refine:
             certified = (cals, result)
@@ -377,51 +489,92 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
     # linear DLT's residuals hold the lens distortion it cannot model: not noise).
     if "distortion" not in by_refine:
         by_refine["distortion"] = verify_cameras(
-            [calibrate_dlt(image, reference, cam.image_size or image_size_of(image),
-                           refine="distortion").model
-             for cam, image in zip(st.cameras, images, strict=True)],
-            images, reference, method=st.method, camera_names=names)
+            [
+                calibrate_dlt(
+                    image, reference, cam.image_size or image_size_of(image), refine="distortion"
+                ).model
+                for cam, image in zip(st.cameras, images, strict=True)
+            ],
+            images,
+            reference,
+            method=st.method,
+            camera_names=names,
+        )
     floor_refine = min(by_refine, key=lambda r: by_refine[r].triangulation.sigma_px)
     floor_sigma = by_refine[floor_refine].triangulation.sigma_px
     certified_sigma = result.triangulation.sigma_px
     if config.pixel_sigma_px is not None:
         sigma_px, sigma_from = config.pixel_sigma_px, "cell file"
-        sigma_source = (f"{format_uncertainty(sigma_px)} px, given in the cell file "
-                        "([uncertainty] pixel_sigma_px)")
+        sigma_source = (
+            f"{format_uncertainty(sigma_px)} px, given in the cell file "
+            "([uncertainty] pixel_sigma_px)"
+        )
     else:
         sigma_px, sigma_from = floor_sigma, "noise-floor candidate"
-        sigma_source = (f"{format_uncertainty(sigma_px)} px, the pooled reprojection residuals "
-                        f"of {REFINE_LABELS[floor_refine]}, the candidate at the noise floor")
+        sigma_source = (
+            f"{format_uncertainty(sigma_px)} px, the pooled reprojection residuals "
+            f"of {REFINE_LABELS[floor_refine]}, the candidate at the noise floor"
+        )
     findings = []
     if certified_sigma > MODEL_ERROR_RATIO * sigma_px:
-        findings.append({"section": "stereo", "kind": "model error dominates", "message": (
-            f"model error dominates: {REFINE_LABELS[st.refine]}'s reprojection residuals are "
-            f"{format_uncertainty(certified_sigma)} px, {certified_sigma / sigma_px:.0f}x the "
-            f"image noise ({format_uncertainty(sigma_px)} px, {sigma_from}); its 3-D deviations "
-            "are mostly the model's error, which U does not contain")})
+        findings.append(
+            {
+                "section": "stereo",
+                "kind": "model error dominates",
+                "message": (
+                    f"model error dominates: {REFINE_LABELS[st.refine]}'s reprojection residuals are "
+                    f"{format_uncertainty(certified_sigma)} px, {certified_sigma / sigma_px:.0f}x the "
+                    f"image noise ({format_uncertainty(sigma_px)} px, {sigma_from}); its 3-D deviations "
+                    "are mostly the model's error, which U does not contain"
+                ),
+            }
+        )
     ctrl = reference.with_role("control").xyz
     lo, hi = ctrl.min(axis=0), ctrl.max(axis=0)
     axes = [np.linspace(lo[i], hi[i], n) for i, n in enumerate(GRID_3D_SHAPE)]
     grid = np.column_stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")])
-    mc = monte_carlo_stereo(images, reference, [c.model.image_size for c in cals], sigma_px,
-                            np.random.default_rng(config.seed), trials=config.trials_3d,
-                            refine=st.refine, method=st.method, grid_mm=grid)
-    result = verify_cameras([c.model for c in cals], images, reference, tolerance_mm=tolerance,
-                            mpe=st.mpe, alignment=st.alignment, method=st.method,
-                            camera_names=names, rule=config.decision_rule,
-                            covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)),
-                            coverage_k=K_POINT_3D)
+    mc = monte_carlo_stereo(
+        images,
+        reference,
+        [c.model.image_size for c in cals],
+        sigma_px,
+        np.random.default_rng(config.seed),
+        trials=config.trials_3d,
+        refine=st.refine,
+        method=st.method,
+        grid_mm=grid,
+    )
+    result = verify_cameras(
+        [c.model for c in cals],
+        images,
+        reference,
+        tolerance_mm=tolerance,
+        mpe=st.mpe,
+        alignment=st.alignment,
+        method=st.method,
+        camera_names=names,
+        rule=config.decision_rule,
+        covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)),
+        coverage_k=K_POINT_3D,
+    )
     lengths = _lengths_with_uncertainty(result, reference, mc, st.mpe, config.decision_rule)
     entries = []
     for cam, cal, image in zip(st.cameras, cals, images, strict=True):
         name = f"models/{cam.name}.json"
-        save_model(out / name, cal.model, {**provenance, "camera": cam.name,
-                                            "calibration": cal.summary()})
-        entry = {"name": cam.name, "model_file": name,
-                 "rms_reprojection_px": cal.model.fit_info.residual_rms,
-                 "check_rms_px": cal.check_rms_px,
-                 "image_size": [int(x) for x in cal.model.image_size],
-                 "points": [{"id": pid, "u": float(u), "v": float(v)} for pid, (u, v) in zip(image.ids, image.xyz, strict=True)]}
+        save_model(
+            out / name, cal.model, {**provenance, "camera": cam.name, "calibration": cal.summary()}
+        )
+        entry = {
+            "name": cam.name,
+            "model_file": name,
+            "rms_reprojection_px": cal.model.fit_info.residual_rms,
+            "check_rms_px": cal.check_rms_px,
+            "image_size": [int(x) for x in cal.model.image_size],
+            "points": [
+                {"id": pid, "u": float(u), "v": float(v)}
+                for pid, (u, v) in zip(image.ids, image.xyz, strict=True)
+            ],
+        }
         if cam.image is not None:
             (out / "images").mkdir(exist_ok=True)
             target = out / "images" / f"{cam.name}{cam.image.suffix}"
@@ -433,30 +586,48 @@ def _stereo_section(config: CellConfig, reference: PointSet, out: Path, provenan
     U_grid = mc.expanded(mc.grid_covariance_mm2, K_POINT_3D).reshape(GRID_3D_SHAPE)
     U_map = mc.expanded(mc.covariance_mm2, K_POINT_3D)
     uncertainty = {
-        "method": "Monte Carlo (JCGM 101): recalibration and triangulation", "trials": mc.trials,
-        "k": K_POINT_3D, "coverage_probability": COVERAGE_PROBABILITY,
-        "measurand": ("the deviation of a triangulated check point (measured - CMM), a 3-D "
-                      "vector: U is the radius of the ball that holds it with 95 % probability; "
-                      "a length error's U (k = 1.96) is that of one number"),
-        "pixel_sigma_px": sigma_px, "pixel_sigma_from": sigma_from,
-        "pixel_sigma_source": sigma_source, "certified_residual_sigma_px": certified_sigma,
+        "method": "Monte Carlo (JCGM 101): recalibration and triangulation",
+        "trials": mc.trials,
+        "k": K_POINT_3D,
+        "coverage_probability": COVERAGE_PROBABILITY,
+        "measurand": (
+            "the deviation of a triangulated check point (measured - CMM), a 3-D "
+            "vector: U is the radius of the ball that holds it with 95 % probability; "
+            "a length error's U (k = 1.96) is that of one number"
+        ),
+        "pixel_sigma_px": sigma_px,
+        "pixel_sigma_from": sigma_from,
+        "pixel_sigma_source": sigma_source,
+        "certified_residual_sigma_px": certified_sigma,
         "seed": config.seed,
-        "points": [{"id": pid, "U_map_mm": float(u)}
-                   for pid, u in zip(mc.ids, U_map, strict=True)],
-        "grid": {"x_mm": axes[0].tolist(), "y_mm": axes[1].tolist(), "z_mm": axes[2].tolist(),
-                 "U_mm": U_grid.tolist()},  # U_mm[ix][iy][iz]
-        "statement": ("U (95 %, k = 2.80 on the worst direction's standard deviation) of a "
-                      "triangulated point: every trial perturbs the image points of all cameras "
-                      "and the CMM points, recalibrates the cameras and triangulates; a check "
-                      "deviation's U adds the CMM uncertainty of the check point, per axis; a "
-                      "length's U (k = 1.96) comes from the same trials' lengths and the CMM "
-                      "uncertainty of its two end points along it."),
+        "points": [{"id": pid, "U_map_mm": float(u)} for pid, u in zip(mc.ids, U_map, strict=True)],
+        "grid": {
+            "x_mm": axes[0].tolist(),
+            "y_mm": axes[1].tolist(),
+            "z_mm": axes[2].tolist(),
+            "U_mm": U_grid.tolist(),
+        },  # U_mm[ix][iy][iz]
+        "statement": (
+            "U (95 %, k = 2.80 on the worst direction's standard deviation) of a "
+            "triangulated point: every trial perturbs the image points of all cameras "
+            "and the CMM points, recalibrates the cameras and triangulates; a check "
+            "deviation's U adds the CMM uncertainty of the check point, per axis; a "
+            "length's U (k = 1.96) comes from the same trials' lengths and the CMM "
+            "uncertainty of its two end points along it."
+        ),
     }
-    return {"cameras": entries, "alignment": result.alignment, "method": st.method,
-            "refine": st.refine, "comparison": comparison, "verification": verification_dict,
-            "uncertainty": uncertainty,
-            "lengths": _lengths_contract(lengths), "notes": list(result.notes),
-            "findings": findings}
+    return {
+        "cameras": entries,
+        "alignment": result.alignment,
+        "method": st.method,
+        "refine": st.refine,
+        "comparison": comparison,
+        "verification": verification_dict,
+        "uncertainty": uncertainty,
+        "lengths": _lengths_contract(lengths),
+        "notes": list(result.notes),
+        "findings": findings,
+    }
 
 
 def _lengths_with_uncertainty(result, reference: PointSet, mc, mpe, rule: str):
@@ -474,12 +645,20 @@ def _lengths_with_uncertainty(result, reference: PointSet, mc, mpe, rule: str):
     ref_index = reference.index()
     sigma = None if reference.sigma is None else reference.sigma[[ref_index[i] for i in ver.ids]]
     U = length_uncertainty_mm(pair_idx, samples, ver.reference_mm, sigma, k=K_LENGTH)
-    return length_errors(ver.ids, ver.measured_mm, ver.reference_mm, pairs=result.lengths.pairs,
-                         mpe=mpe, rule=rule, expanded_uncertainty_mm=U)
+    return length_errors(
+        ver.ids,
+        ver.measured_mm,
+        ver.reference_mm,
+        pairs=result.lengths.pairs,
+        mpe=mpe,
+        rule=rule,
+        expanded_uncertainty_mm=U,
+    )
 
 
-def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
-                          provenance: dict) -> dict:
+def _stereo_board_section(
+    config: CellConfig, reference: PointSet, out: Path, provenance: dict
+) -> dict:
     """A pair calibrated from board images (OpenCV stereoCalibrate), in its left camera's frame:
     aligned to the CMM frame by a rigid transform fitted on the control points, verified on the
     check points per axis and by length error. The saved camera models are in the CMM frame."""
@@ -495,31 +674,62 @@ def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
     frame = f"camera_{left.name}"
     cols, rows, square = parse_chessboard(st.board)
     calibration = stereo_calibrate_images(
-        [read_image(p) for p in left.board_images], [read_image(p) for p in right.board_images],
-        (cols, rows), square, frame=frame,
-        names=[f"{a.name} + {b.name}" for a, b in zip(left.board_images, right.board_images,
-                                                       strict=True)])
+        [read_image(p) for p in left.board_images],
+        [read_image(p) for p in right.board_images],
+        (cols, rows),
+        square,
+        frame=frame,
+        names=[
+            f"{a.name} + {b.name}"
+            for a, b in zip(left.board_images, right.board_images, strict=True)
+        ],
+    )
     cams = [calibration.left, calibration.right]
     for cam, model in zip(st.cameras, cams, strict=True):
         size = tuple(int(x) for x in model.image_size)
         if cam.image_size is not None and tuple(cam.image_size) != size:
-            raise InputError(f"[stereo] camera {cam.name}: image_size {list(cam.image_size)} but "
-                             f"its board images are {size[0]}x{size[1]}", path=config.path)
+            raise InputError(
+                f"[stereo] camera {cam.name}: image_size {list(cam.image_size)} but "
+                f"its board images are {size[0]}x{size[1]}",
+                path=config.path,
+            )
     images = [read_image_points(cam.image_points) for cam in st.cameras]
     names = [cam.name for cam in st.cameras]
-    first = verify_cameras(cams, images, reference, tolerance_mm=tolerance, mpe=st.mpe,
-                           alignment="control", method=st.method, camera_names=names,
-                           rule=config.decision_rule)
+    first = verify_cameras(
+        cams,
+        images,
+        reference,
+        tolerance_mm=tolerance,
+        mpe=st.mpe,
+        alignment="control",
+        method=st.method,
+        camera_names=names,
+        rule=config.decision_rule,
+    )
     sigma_px = config.pixel_sigma_px or first.triangulation.sigma_px
-    mc = monte_carlo_aligned(cams, images, reference, sigma_px,
-                             np.random.default_rng(config.seed), trials=config.trials_3d,
-                             method=st.method)
+    mc = monte_carlo_aligned(
+        cams,
+        images,
+        reference,
+        sigma_px,
+        np.random.default_rng(config.seed),
+        trials=config.trials_3d,
+        method=st.method,
+    )
     result = verify_cameras(
-        cams, images, reference, tolerance_mm=tolerance, mpe=st.mpe, alignment="control",
-        method=st.method, camera_names=names, rule=config.decision_rule,
+        cams,
+        images,
+        reference,
+        tolerance_mm=tolerance,
+        mpe=st.mpe,
+        alignment="control",
+        method=st.method,
+        camera_names=names,
+        rule=config.decision_rule,
         covariance_by_id=dict(zip(mc.ids, mc.covariance_mm2, strict=True)),
         covariance_source="Monte Carlo over the triangulation and the alignment on control points",
-        coverage_k=K_POINT_3D)
+        coverage_k=K_POINT_3D,
+    )
     lengths = _lengths_with_uncertainty(result, reference, mc, st.mpe, config.decision_rule)
     alignment = result.frame_alignment
     T_world_frame = transform_from_dict(alignment[f"T_world_{frame}"])
@@ -529,51 +739,86 @@ def _stereo_board_section(config: CellConfig, reference: PointSet, out: Path,
     entries = []
     for cam, model, image in zip(st.cameras, world_cams, images, strict=True):
         name = f"models/{cam.name}.json"
-        save_model(out / name, model, {**provenance, "camera": cam.name,
-                                       "calibration": calibration.summary(),
-                                       "frame_alignment": alignment})
+        save_model(
+            out / name,
+            model,
+            {
+                **provenance,
+                "camera": cam.name,
+                "calibration": calibration.summary(),
+                "frame_alignment": alignment,
+            },
+        )
         seen = [k for k, pid in enumerate(image.ids) if pid in check_index]
-        check_px = model.residuals_px(image.xyz[seen],
-                                      check.xyz[[check_index[image.ids[k]] for k in seen]])
-        entries.append({
-            "name": cam.name, "model_file": name,
-            "rms_reprojection_px": calibration.rms_px,
-            "check_rms_px": float(np.sqrt(np.mean(check_px**2))) if seen else None,
-            "image_size": [int(x) for x in model.image_size],
-            "points": [{"id": pid, "u": float(u), "v": float(v)}
-                       for pid, (u, v) in zip(image.ids, image.xyz, strict=True)]})
+        check_px = model.residuals_px(
+            image.xyz[seen], check.xyz[[check_index[image.ids[k]] for k in seen]]
+        )
+        entries.append(
+            {
+                "name": cam.name,
+                "model_file": name,
+                "rms_reprojection_px": calibration.rms_px,
+                "check_rms_px": float(np.sqrt(np.mean(check_px**2))) if seen else None,
+                "image_size": [int(x) for x in model.image_size],
+                "points": [
+                    {"id": pid, "u": float(u), "v": float(v)}
+                    for pid, (u, v) in zip(image.ids, image.xyz, strict=True)
+                ],
+            }
+        )
     stats = result.verification.statistics
-    comparison = [{
-        "model": f"board pair ({st.board}), aligned on {alignment['n_control']} control points",
-        "check_rms_px": {e["name"]: e["check_rms_px"] for e in entries},
-        "axis_rms_mm": {a: v["rms"] for a, v in stats["axes"].items()},
-        "check_rms_mm": stats["radial"]["rms"], "max_radial_mm": stats["radial"]["max"],
-        "length_max_abs_mm": None if lengths is None else float(np.abs(lengths.error_mm).max()),
-        "verdict": result.verification.verdict,
-        "length_verdict": None if lengths is None else lengths.verdict}]
+    comparison = [
+        {
+            "model": f"board pair ({st.board}), aligned on {alignment['n_control']} control points",
+            "check_rms_px": {e["name"]: e["check_rms_px"] for e in entries},
+            "axis_rms_mm": {a: v["rms"] for a, v in stats["axes"].items()},
+            "check_rms_mm": stats["radial"]["rms"],
+            "max_radial_mm": stats["radial"]["max"],
+            "length_max_abs_mm": None if lengths is None else float(np.abs(lengths.error_mm).max()),
+            "verdict": result.verification.verdict,
+            "length_verdict": None if lengths is None else lengths.verdict,
+        }
+    ]
     verification_dict = result.verification.to_dict()
     write_text_atomic(out / "verification" / "stereo.json", to_json_text(verification_dict))
     uncertainty = {
         "method": "Monte Carlo (JCGM 101): triangulation and the alignment on control points",
-        "trials": mc.trials, "k": K_POINT_3D, "coverage_probability": COVERAGE_PROBABILITY,
-        "pixel_sigma_px": sigma_px, "seed": config.seed,
-        "points": [{"id": pid, "U_map_mm": float(u)}
-                   for pid, u in zip(mc.ids, mc.expanded(mc.covariance_mm2, K_POINT_3D),
-                                     strict=True)],
+        "trials": mc.trials,
+        "k": K_POINT_3D,
+        "coverage_probability": COVERAGE_PROBABILITY,
+        "pixel_sigma_px": sigma_px,
+        "seed": config.seed,
+        "points": [
+            {"id": pid, "U_map_mm": float(u)}
+            for pid, u in zip(mc.ids, mc.expanded(mc.covariance_mm2, K_POINT_3D), strict=True)
+        ],
         "grid": None,
-        "statement": ("U (95 %, k = 2.80 on the worst direction) of a triangulated point: every trial perturbs the image points of "
-                      "both cameras and the CMM points, triangulates, refits the rigid alignment "
-                      "on the control points and maps the check points; the board calibration "
-                      "is held fixed (its own uncertainty is not included); a check deviation's "
-                      "U adds the CMM uncertainty of the check point."),
+        "statement": (
+            "U (95 %, k = 2.80 on the worst direction) of a triangulated point: every trial perturbs the image points of "
+            "both cameras and the CMM points, triangulates, refits the rigid alignment "
+            "on the control points and maps the check points; the board calibration "
+            "is held fixed (its own uncertainty is not included); a check deviation's "
+            "U adds the CMM uncertainty of the check point."
+        ),
     }
-    return {"cameras": entries, "alignment": "control", "frame_alignment": alignment,
-            "calibration": {"source": "board", "board": st.board, "frame": frame,
-                            **calibration.summary()},
-            "method": st.method, "refine": None, "comparison": comparison,
-            "verification": verification_dict, "uncertainty": uncertainty,
-            "lengths": _lengths_contract(lengths),
-            "notes": list(calibration.notes) + list(result.notes)}
+    return {
+        "cameras": entries,
+        "alignment": "control",
+        "frame_alignment": alignment,
+        "calibration": {
+            "source": "board",
+            "board": st.board,
+            "frame": frame,
+            **calibration.summary(),
+        },
+        "method": st.method,
+        "refine": None,
+        "comparison": comparison,
+        "verification": verification_dict,
+        "uncertainty": uncertainty,
+        "lengths": _lengths_contract(lengths),
+        "notes": list(calibration.notes) + list(result.notes),
+    }
 
 
 def _relative(path: Path, folder: Path) -> str:
@@ -583,8 +828,13 @@ def _relative(path: Path, folder: Path) -> str:
         return str(path)
 
 
-def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
-            progress=None, cell_folder_label: str | None = None) -> Certification:
+def certify(
+    config: CellConfig,
+    out: Path,
+    argv: list[str] | None = None,
+    progress=None,
+    cell_folder_label: str | None = None,
+) -> Certification:
     """Run the whole job for ``config``, writing into the (empty, temporary) folder ``out``.
 
     ``progress``, if given, is called with a short description of each step as it starts.
@@ -595,32 +845,50 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
     rng = np.random.default_rng(config.seed)
     created = datetime.now(UTC)
     folder = config.path.parent
-    inputs = [{"path": _relative(p, folder), "sha256": sha256_file(p), "what": what}
-              for p, what in config.input_files()]
-    digest = hashlib.sha256("".join(i["sha256"] for i in inputs).encode() + created.isoformat().encode())
+    inputs = [
+        {"path": _relative(p, folder), "sha256": sha256_file(p), "what": what}
+        for p, what in config.input_files()
+    ]
+    digest = hashlib.sha256(
+        "".join(i["sha256"] for i in inputs).encode() + created.isoformat().encode()
+    )
     report_id = f"MC-{created:%Y%m%d}-{digest.hexdigest()[:8]}"
-    provenance = {"metro_version": metro.__version__, "command_line": list(argv or sys.argv),
-                  "created_utc": created.isoformat(timespec="seconds"), "report_id": report_id,
-                  "inputs": [{"path": i["path"], "sha256": i["sha256"]} for i in inputs]}
+    provenance = {
+        "metro_version": metro.__version__,
+        "command_line": list(argv or sys.argv),
+        "created_utc": created.isoformat(timespec="seconds"),
+        "report_id": report_id,
+        "inputs": [{"path": i["path"], "sha256": i["sha256"]} for i in inputs],
+    }
     verdicts, temperature = [], None
     plane = stereo = export = None
     # Each CMM file is read once: its points feed the sections, its "# key: value" lines the
     # traceability (artefact serial, CMM, temperature).
     metadata = dict(config.metadata)
     references: dict[Path, PointSet] = {}
-    for label, path in (("reference", config.reference),
-                        ("stereo_reference", config.stereo.reference if config.stereo else None)):
+    for label, path in (
+        ("reference", config.reference),
+        ("stereo_reference", config.stereo.reference if config.stereo else None),
+    ):
         if path is not None and path not in references:
             references[path] = read_reference(path)
             for key, value in references[path].metadata.items():
                 metadata.setdefault(f"{label}_{key}", value)
     if config.plane is not None:
-        step(f"2-D: fitting and verifying {len(config.plane.compare)} plane models, "
-             f"{config.trials} Monte Carlo trials")
+        step(
+            f"2-D: fitting and verifying {len(config.plane.compare)} plane models, "
+            f"{config.trials} Monte Carlo trials"
+        )
         reference, temperature = temperature_corrected(
-            references[config.reference], config.alpha_per_K, config.artefact_temperature_C,
-            config.reference_temperature_C, config.correct_temperature)
-        plane, plane_verification, plane_model = _plane_section(config, reference, out, rng, provenance)
+            references[config.reference],
+            config.alpha_per_K,
+            config.artefact_temperature_C,
+            config.reference_temperature_C,
+            config.correct_temperature,
+        )
+        plane, plane_verification, plane_model = _plane_section(
+            config, reference, out, rng, provenance
+        )
         verdicts.append(plane_verification["verdict"])
         export = _export(plane_model, plane_verification, out)
     if config.stereo is not None:
@@ -630,8 +898,10 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
             references[config.stereo.reference],
             art.alpha_per_K if art else config.alpha_per_K,
             art.temperature_C if art else config.artefact_temperature_C,
-            config.reference_temperature_C, config.correct_temperature,
-            what="3-D artefact" if art else "artefact")
+            config.reference_temperature_C,
+            config.correct_temperature,
+            what="3-D artefact" if art else "artefact",
+        )
         stereo = _stereo_section(config, reference, out, provenance)
         stereo["temperature"] = stereo_temperature
         verdicts.append(stereo["verification"]["verdict"])
@@ -639,25 +909,39 @@ def certify(config: CellConfig, out: Path, argv: list[str] | None = None,
         if stereo["lengths"] is not None and stereo["lengths"].get("mpe"):  # judged lengths
             verdicts.append(stereo["lengths"]["verdict"])
     verdict = overall_verdict(verdicts)
-    decision = {"rule": config.decision_rule,
-                "statement": (plane or stereo)["verification"]["decision_rule"],
-                "tolerance_mm": config.tolerance_mm}
+    decision = {
+        "rule": config.decision_rule,
+        "statement": (plane or stereo)["verification"]["decision_rule"],
+        "tolerance_mm": config.tolerance_mm,
+    }
     sections = _section_summaries(config, plane, stereo)
     results = {
-        "schema": "metro.certification", "version": 1, "report_id": report_id,
-        "created_utc": provenance["created_utc"], "metro_version": metro.__version__,
+        "schema": "metro.certification",
+        "version": 1,
+        "report_id": report_id,
+        "created_utc": provenance["created_utc"],
+        "metro_version": metro.__version__,
         "command_line": provenance["command_line"],
-        "cell": {"id": config.cell_id, "description": config.description, "metadata": metadata,
-                 "folder": cell_folder_label or str(folder)},
+        "cell": {
+            "id": config.cell_id,
+            "description": config.description,
+            "metadata": metadata,
+            "folder": cell_folder_label or str(folder),
+        },
         "inputs": inputs,
         "decision": decision,
         "certificate": certificate_section(config, created, metadata, plane, stereo, decision),
-        "verdict": verdict, "temperature": temperature,
-        "findings": [f for section in (plane, stereo) if section
-                     for f in section.get("findings") or []]
-                    + [f for summary in sections for f in summary.pop("findings")],
+        "verdict": verdict,
+        "temperature": temperature,
+        "findings": [
+            f for section in (plane, stereo) if section for f in section.get("findings") or []
+        ]
+        + [f for summary in sections for f in summary.pop("findings")],
         "sections": sections,
-        "plane": plane, "stereo": stereo, "drift": None, "export": export,
+        "plane": plane,
+        "stereo": stereo,
+        "drift": None,
+        "export": export,
     }
     write_text_atomic(out / "results.json", to_json_text(results))
     return Certification(results=results, verdict=verdict)
@@ -671,33 +955,67 @@ def _section_summaries(config: CellConfig, plane: dict | None, stereo: dict | No
     out = []
 
     def add(key, label, tolerance_text, tolerance, measured, U, verdict, extra=None):
-        cap = capability(label, measured, tolerance, U, rule, limit,
-                         items="pair(s)" if key == "lengths" else "point(s)")
+        cap = capability(
+            label,
+            measured,
+            tolerance,
+            U,
+            rule,
+            limit,
+            items="pair(s)" if key == "lengths" else "point(s)",
+        )
         for finding in cap["findings"]:
             finding["section"] = key
-        out.append({"section": key, "label": label, "tolerance": tolerance_text,
-                    "max_mm": float(np.max(measured)), "U_mm": float(np.max(U)),
-                    "U_over_T": cap["U_over_T"], "capability": cap["status"],
-                    "capability_limit": limit, "at_risk": cap["at_risk"], "risk": cap["risk"],
-                    "n": len(measured), "verdict": verdict, "findings": cap["findings"],
-                    **(extra or {})})
+        out.append(
+            {
+                "section": key,
+                "label": label,
+                "tolerance": tolerance_text,
+                "max_mm": float(np.max(measured)),
+                "U_mm": float(np.max(U)),
+                "U_over_T": cap["U_over_T"],
+                "capability": cap["status"],
+                "capability_limit": limit,
+                "at_risk": cap["at_risk"],
+                "risk": cap["risk"],
+                "n": len(measured),
+                "verdict": verdict,
+                "findings": cap["findings"],
+                **(extra or {}),
+            }
+        )
 
     for key, label, section in (("plane", "2-D points", plane), ("stereo", "3-D points", stereo)):
         if section is None:
             continue
         ver = section["verification"]
         tol = ver["tolerance_mm"]
-        add(key, label, f"|d| <= {tol:g} mm", tol, [p["radial_mm"] for p in ver["points"]],
-            [p["U_mm"] for p in ver["points"]], ver["verdict"], {"tolerance_mm": tol})
+        add(
+            key,
+            label,
+            f"|d| <= {tol:g} mm",
+            tol,
+            [p["radial_mm"] for p in ver["points"]],
+            [p["U_mm"] for p in ver["points"]],
+            ver["verdict"],
+            {"tolerance_mm": tol},
+        )
     lengths = (stereo or {}).get("lengths")
     if lengths and lengths.get("mpe") and lengths["pairs"] and "U_mm" in lengths["pairs"][0]:
         a, k = lengths["mpe"]["A_mm"], lengths["mpe"]["K"]
         pairs = lengths["pairs"]
         mpe = np.array([p["mpe_mm"] for p in pairs])
         dL = np.abs([p["dL_mm"] for p in pairs])
-        add("lengths", "lengths", f"|dL| <= MPE = {a:g} mm + L/{k:g}", mpe, dL,
-            [p["U_mm"] for p in pairs], lengths["verdict"],
-            {"max_over_mpe": float(np.max(dL / mpe)), "mpe": {"A_mm": a, "K": k}})
+        add(
+            "lengths",
+            "lengths",
+            f"|dL| <= MPE = {a:g} mm + L/{k:g}",
+            mpe,
+            dL,
+            [p["U_mm"] for p in pairs],
+            lengths["verdict"],
+            {"max_over_mpe": float(np.max(dL / mpe)), "mpe": {"A_mm": a, "K": k}},
+        )
     return out
 
 
@@ -706,9 +1024,13 @@ def _export(model_dict: dict, verification_dict: dict, out: Path) -> dict:
     from metro.robot.transform import export_transform
 
     if verification_dict["verdict"] != "pass":
-        return {"file": None, "sha256": None,
-                "refused": f"verdict {verification_dict['verdict']!r}: only a passed transform is exported"}
-    doc = export_transform(model_dict, verification_dict,
-                           model_sha256=sha256_file(out / "models" / "plane.json"))
+        return {
+            "file": None,
+            "sha256": None,
+            "refused": f"verdict {verification_dict['verdict']!r}: only a passed transform is exported",
+        }
+    doc = export_transform(
+        model_dict, verification_dict, model_sha256=sha256_file(out / "models" / "plane.json")
+    )
     write_text_atomic(out / "cell.transform.json", to_json_text(doc))
     return {"file": "cell.transform.json", "sha256": doc["sha256"]}

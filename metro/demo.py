@@ -17,13 +17,27 @@ from metro.sim.plane_cell import PlaneCellSpec, simulate_plane_cell
 
 DEMO_SEED = 2019  # the dissertation's year; any fixed seed makes the demo reproducible
 DEMO_TOLERANCE_MM = 0.1
-DEMO_MODELS = ("linear", "affine", "homography", "quadratic", "poly:3", "poly:4", "poly:5", "camera",
-               "tsai", "auto")
+DEMO_MODELS = (
+    "linear",
+    "affine",
+    "homography",
+    "quadratic",
+    "poly:3",
+    "poly:4",
+    "poly:5",
+    "camera",
+    "tsai",
+    "auto",
+)
 DEMO_BOARD = "chessboard:11x8:20"
 # Board poses for the camera calibration: (tilt about x, tilt about y, yaw) rad and the board
 # centre's offset from the plate centre (mm, z up). Chosen so the whole board stays in view.
-DEMO_BOARD_POSES = ((0.0, 0.0, 0.0, 0, 0, 0), (0.4, 0.0, 0.2, -60, 0, 60),
-                    (-0.4, 0.0, -0.2, 60, 0, 60), (0.0, -0.4, -0.3, 0, 30, 80))
+DEMO_BOARD_POSES = (
+    (0.0, 0.0, 0.0, 0, 0, 0),
+    (0.4, 0.0, 0.2, -60, 0, 60),
+    (-0.4, 0.0, -0.2, 60, 0, 60),
+    (0.0, -0.4, -0.3, 0, 30, 80),
+)
 
 
 def write_camera_views(cell, folder: Path, rng: np.random.Generator) -> list[Path]:
@@ -57,20 +71,40 @@ def write_cell_files(cell, folder: Path) -> dict[str, Path]:
     world = np.vstack([cell.control.world_cmm_mm, cell.check.world_cmm_mm])
     truth = np.vstack([cell.control.world_true_mm, cell.check.world_true_mm])
     roles = ["control"] * len(cell.control.ids) + ["check"] * len(cell.check.ids)
-    paths = {"image_points": folder / "image_points.csv", "reference": folder / "reference.csv",
-             "truth": folder / "truth.csv"}
-    write_points_csv(paths["image_points"], ids, image, ["u", "v"],
-                     comments=["simulated camera image points, px",
-                               f"pixel_noise_px: {cell.spec.pixel_noise_px}"])
+    paths = {
+        "image_points": folder / "image_points.csv",
+        "reference": folder / "reference.csv",
+        "truth": folder / "truth.csv",
+    }
+    write_points_csv(
+        paths["image_points"],
+        ids,
+        image,
+        ["u", "v"],
+        comments=[
+            "simulated camera image points, px",
+            f"pixel_noise_px: {cell.spec.pixel_noise_px}",
+        ],
+    )
     sigma = np.full_like(world, cell.spec.cmm_noise_mm)
-    lines = ["# simulated CMM measurement of the calibration plate", "# units: mm",
-             "# frame: world (CMM)", "# artefact: SIM-PLATE-350x225", "# temperature_C: 20.0",
-             "id,x,y,z,u_x,u_y,u_z,role"]
+    lines = [
+        "# simulated CMM measurement of the calibration plate",
+        "# units: mm",
+        "# frame: world (CMM)",
+        "# artefact: SIM-PLATE-350x225",
+        "# temperature_C: 20.0",
+        "id,x,y,z,u_x,u_y,u_z,role",
+    ]
     for pid, p, s, role in zip(ids, world, sigma, roles, strict=True):
         lines.append(",".join([pid, *(repr(float(v)) for v in (*p, *s)), role]))
     write_text_atomic(paths["reference"], "\n".join(lines) + "\n")
-    write_points_csv(paths["truth"], ids, truth, ["x", "y", "z"],
-                     comments=["noise-free truth of the simulation, mm (not an input)"])
+    write_points_csv(
+        paths["truth"],
+        ids,
+        truth,
+        ["x", "y", "z"],
+        comments=["noise-free truth of the simulation, mm (not an input)"],
+    )
     return paths
 
 
@@ -100,8 +134,9 @@ def write_demo_cell(folder: Path, seed: int = DEMO_SEED, stereo: bool = True) ->
             f'\n[[stereo.cameras]]\nname = "{c.name}"\nimage_points = "stereo/{c.name}.csv"\n'
             f'image = "stereo/{c.name}.png"\nimage_size = [{c.image_size[0]}, {c.image_size[1]}]\n'
             f'serial = "SIM-CAM-{c.name}"\n'
-            for c in scell.cameras)
-        stereo_text = f'''
+            for c in scell.cameras
+        )
+        stereo_text = f"""
 [stereo]
 # two cameras over a stepped part (targets on 4 heights) measured on a CMM
 reference = "stereo/reference.csv"
@@ -112,7 +147,7 @@ mpe = {{ A_mm = {STEREO_MPE[0]}, K = {STEREO_MPE[1]:g} }}
 # the stepped part is its own artefact: its material and temperature while imaged
 artefact = {{ serial = "SC-1 (simulated)", material = "steel", alpha_per_K = 11.5e-6, \
 temperature_C = 20.0 }}
-{cams}'''
+{cams}"""
     spec = cell.spec
     models = ", ".join(f'"{m}"' for m in DEMO_MODELS)
     text = f'''# metro cell file for the simulated demo cell (written by `metro demo`)

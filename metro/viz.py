@@ -71,15 +71,24 @@ def _log_deviations(rec, path: str, ids, ref, dev, ok, scale: float) -> None:
     import rerun as rr
 
     radial = np.linalg.norm(dev, axis=1)
-    rec.log(path, rr.Arrows3D(
-        origins=ref, vectors=dev * scale,
-        colors=[OK_ARROW if o else BAD_ARROW for o in ok],
-        labels=[f"{i}: |d| {r:.4f} mm (arrow x{scale:g})"
-                for i, r in zip(ids, radial, strict=True)],
-        show_labels=False,
-    ), static=True)
-    rec.log(path, rr.AnyValues(scale=float(scale), unit="mm",
-                               note=f"arrows are deviation x {scale:g}"), static=True)
+    rec.log(
+        path,
+        rr.Arrows3D(
+            origins=ref,
+            vectors=dev * scale,
+            colors=[OK_ARROW if o else BAD_ARROW for o in ok],
+            labels=[
+                f"{i}: |d| {r:.4f} mm (arrow x{scale:g})" for i, r in zip(ids, radial, strict=True)
+            ],
+            show_labels=False,
+        ),
+        static=True,
+    )
+    rec.log(
+        path,
+        rr.AnyValues(scale=float(scale), unit="mm", note=f"arrows are deviation x {scale:g}"),
+        static=True,
+    )
 
 
 def _camera_info(entry: dict, base_dir: Path, key: str) -> dict:
@@ -98,8 +107,9 @@ def _camera_info(entry: dict, base_dir: Path, key: str) -> dict:
     model = read_json(path)
     params = model.get("params") if isinstance(model, dict) else None
     if not isinstance(params, dict):
-        raise InputError("not a metro camera model file (expected a JSON object with "
-                         "params)", path=path)
+        raise InputError(
+            "not a metro camera model file (expected a JSON object with params)", path=path
+        )
     for k in info:
         if info[k] is None:
             info[k] = model.get(k, params.get(k))
@@ -134,15 +144,27 @@ def _log_camera(rec, entry: dict, base_dir: Path, key: str) -> str | None:
     if info["camera_matrix"] is None:
         return f"camera {name}: no camera_matrix; shown as a pose only"
     image = f"{root}/image"
-    rec.log(image, rr.Pinhole(image_from_camera=np.asarray(info["camera_matrix"], dtype=float),
-                              resolution=info["image_size"], camera_xyz=rr.ViewCoordinates.RDF,
-                              image_plane_distance=100.0), static=True)
+    rec.log(
+        image,
+        rr.Pinhole(
+            image_from_camera=np.asarray(info["camera_matrix"], dtype=float),
+            resolution=info["image_size"],
+            camera_xyz=rr.ViewCoordinates.RDF,
+            image_plane_distance=100.0,
+        ),
+        static=True,
+    )
     if image_path is not None and image_path.is_file():
         rec.log(image, rr.EncodedImage(path=image_path), static=True)
     if entry.get("points"):
         uv = np.array([[p["u"], p["v"]] for p in entry["points"]], dtype=float)
-        rec.log(f"{image}/points", rr.Points2D(uv, labels=[str(p["id"]) for p in entry["points"]],
-                                               colors=[CHECK_COLOUR], radii=3.0), static=True)
+        rec.log(
+            f"{image}/points",
+            rr.Points2D(
+                uv, labels=[str(p["id"]) for p in entry["points"]], colors=[CHECK_COLOUR], radii=3.0
+            ),
+            static=True,
+        )
     return None
 
 
@@ -156,41 +178,75 @@ def _log_plane(rec, plane: dict) -> list[str]:
     if area:
         (x0, x1), (y0, y1) = area["x_mm"], area["y_mm"]
         corners = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], dtype=float)
-        rec.log("world/plane/work_area", rr.LineStrips3D([np.vstack([corners, corners[:1]])],
-                                                         colors=[(90, 90, 90)]), static=True)
-        rec.log("world/plane/work_area/surface", rr.Mesh3D(
-            vertex_positions=corners, triangle_indices=[[0, 1, 2], [0, 2, 3]],
-            albedo_factor=(200, 200, 200, 60)), static=True)
+        rec.log(
+            "world/plane/work_area",
+            rr.LineStrips3D([np.vstack([corners, corners[:1]])], colors=[(90, 90, 90)]),
+            static=True,
+        )
+        rec.log(
+            "world/plane/work_area/surface",
+            rr.Mesh3D(
+                vertex_positions=corners,
+                triangle_indices=[[0, 1, 2], [0, 2, 3]],
+                albedo_factor=(200, 200, 200, 60),
+            ),
+            static=True,
+        )
     control = plane.get("control_points") or []
     if control:
         xyz = np.array([[p["x"], p["y"], p.get("z", 0.0)] for p in control], dtype=float)
-        rec.log("world/plane/cmm/control", rr.Points3D(
-            xyz, labels=[str(p["id"]) for p in control], colors=[CONTROL_COLOUR], radii=1.2),
-            static=True)
+        rec.log(
+            "world/plane/cmm/control",
+            rr.Points3D(
+                xyz, labels=[str(p["id"]) for p in control], colors=[CONTROL_COLOUR], radii=1.2
+            ),
+            static=True,
+        )
         if all("u" in p and "v" in p for p in control):
-            rec.log("image/control", rr.Points2D(
-                np.array([[p["u"], p["v"]] for p in control], dtype=float),
-                labels=[str(p["id"]) for p in control], colors=[CONTROL_COLOUR], radii=3.0),
-                static=True)
+            rec.log(
+                "image/control",
+                rr.Points2D(
+                    np.array([[p["u"], p["v"]] for p in control], dtype=float),
+                    labels=[str(p["id"]) for p in control],
+                    colors=[CONTROL_COLOUR],
+                    radii=3.0,
+                ),
+                static=True,
+            )
     ids, ref, meas, dev, ok = _verified(plane["verification"])
-    rec.log("world/plane/cmm/check", rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR],
-                                                 radii=1.2), static=True)
-    rec.log("world/plane/measured", rr.Points3D(meas, labels=ids, colors=[MEASURED_COLOUR],
-                                                radii=0.8), static=True)
+    rec.log(
+        "world/plane/cmm/check",
+        rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR], radii=1.2),
+        static=True,
+    )
+    rec.log(
+        "world/plane/measured",
+        rr.Points3D(meas, labels=ids, colors=[MEASURED_COLOUR], radii=0.8),
+        static=True,
+    )
     scale = arrow_scale(ref, dev)
     _log_deviations(rec, "world/plane/deviation", ids, ref, dev, ok, scale)
-    notes.append(f"world/plane/deviation: measured - CMM at {len(ids)} check points, "
-                 f"arrows magnified x{scale:g}")
+    notes.append(
+        f"world/plane/deviation: measured - CMM at {len(ids)} check points, "
+        f"arrows magnified x{scale:g}"
+    )
     grid = (plane.get("uncertainty") or {}).get("grid")
     if grid:
         gx, gy = np.meshgrid(np.asarray(grid["x_mm"], float), np.asarray(grid["y_mm"], float))
         U = np.asarray(grid["U_mm"], dtype=float)
         lo, hi = np.nanmin(U), np.nanmax(U)
         t = (U - lo) / (hi - lo) if hi > lo else np.full_like(U, 0.5)
-        cols = [tuple(int(colour(v)[k:k + 2], 16) for k in (1, 3, 5)) for v in t.ravel()]
-        rec.log("world/plane/uncertainty", rr.Points3D(
-            np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)]), colors=cols, radii=2.0,
-            labels=[f"U {u:.4f} mm" for u in U.ravel()]), static=True)
+        cols = [tuple(int(colour(v)[k : k + 2], 16) for k in (1, 3, 5)) for v in t.ravel()]
+        rec.log(
+            "world/plane/uncertainty",
+            rr.Points3D(
+                np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)]),
+                colors=cols,
+                radii=2.0,
+                labels=[f"U {u:.4f} mm" for u in U.ravel()],
+            ),
+            static=True,
+        )
         k = (plane.get("uncertainty") or {}).get("k", 2)
         notes.append(f"world/plane/uncertainty: U (k = {k:.3g}) from {lo:.4f} to {hi:.4f} mm")
     return notes
@@ -199,17 +255,31 @@ def _log_plane(rec, plane: dict) -> list[str]:
 def _log_stereo(rec, stereo: dict, base_dir: Path) -> list[str]:
     import rerun as rr
 
-    notes = [n for n in (_log_camera(rec, e, base_dir, f"stereo.cameras[{k}]")
-                         for k, e in enumerate(stereo.get("cameras") or [])) if n]
+    notes = [
+        n
+        for n in (
+            _log_camera(rec, e, base_dir, f"stereo.cameras[{k}]")
+            for k, e in enumerate(stereo.get("cameras") or [])
+        )
+        if n
+    ]
     ids, ref, meas, dev, ok = _verified(stereo["verification"])
-    rec.log("world/stereo/cmm/check", rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR],
-                                                  radii=2.0), static=True)
-    rec.log("world/stereo/triangulated", rr.Points3D(meas, labels=ids, colors=[MEASURED_COLOUR],
-                                                     radii=1.5), static=True)
+    rec.log(
+        "world/stereo/cmm/check",
+        rr.Points3D(ref, labels=ids, colors=[CHECK_COLOUR], radii=2.0),
+        static=True,
+    )
+    rec.log(
+        "world/stereo/triangulated",
+        rr.Points3D(meas, labels=ids, colors=[MEASURED_COLOUR], radii=1.5),
+        static=True,
+    )
     scale = arrow_scale(ref, dev)
     _log_deviations(rec, "world/stereo/deviation", ids, ref, dev, ok, scale)
-    return notes + [f"world/stereo/deviation: triangulated - CMM at {len(ids)} points, arrows "
-                    f"magnified x{scale:g}"]
+    return notes + [
+        f"world/stereo/deviation: triangulated - CMM at {len(ids)} points, arrows "
+        f"magnified x{scale:g}"
+    ]
 
 
 def record(results: dict, base_dir: str | Path, path: str | Path, force: bool = False) -> Path:
@@ -255,14 +325,16 @@ def record(results: dict, base_dir: str | Path, path: str | Path, force: bool = 
         if results.get("stereo"):
             notes += _log_stereo(rec, results["stereo"], base_dir)
         cell = results.get("cell") or {}
-        text = "\n".join([
-            f"# metro recording of cell {cell.get('id')}",
-            f"Report {results.get('report_id')}, {results.get('created_utc')}, verdict "
-            f"**{results.get('verdict')}**. Lengths in mm, image points in px; `world` is the CMM "
-            "frame; a camera's transform is T_world_camera (camera -> world).",
-            "",
-            *[f"- {n}" for n in notes],
-        ])
+        text = "\n".join(
+            [
+                f"# metro recording of cell {cell.get('id')}",
+                f"Report {results.get('report_id')}, {results.get('created_utc')}, verdict "
+                f"**{results.get('verdict')}**. Lengths in mm, image points in px; `world` is the CMM "
+                "frame; a camera's transform is T_world_camera (camera -> world).",
+                "",
+                *[f"- {n}" for n in notes],
+            ]
+        )
         rec.log("description", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
         rec.flush()
         rec.disconnect()  # closes the file sink: the .rrd is complete on disk

@@ -43,6 +43,7 @@ def write(tmp_path):
 
     return _write
 
+
 # --- results folders for the report, recording and export tests --------------------------
 # The 2-D part is real: the simulated plate is fitted and verified by metro's own calibration
 # code. The uncertainty grid, the stereo section and the drift grid are synthetic stand-ins with
@@ -69,17 +70,24 @@ def _plane_section(folder: Path, seed: int) -> tuple[dict, dict, list]:
         cal = calibrate_plane(image, reference, model=spec)
         ver, _ = verify_plane(cal.model, image, reference, TOLERANCE_MM)
         axes = ver.statistics["axes"]
-        comparison.append({
-            "model": spec, "n_params": cal.model.n_params,
-            "check_rms_mm": ver.statistics["radial"]["rms"],
-            "max_pos_mm": [axes["x"]["max_pos"], axes["y"]["max_pos"]],
-            "max_neg_mm": [axes["x"]["max_neg"], axes["y"]["max_neg"]],
-            "max_radial_mm": ver.statistics["radial"]["max"], "verdict": ver.verdict,
-        })
+        comparison.append(
+            {
+                "model": spec,
+                "n_params": cal.model.n_params,
+                "check_rms_mm": ver.statistics["radial"]["rms"],
+                "max_pos_mm": [axes["x"]["max_pos"], axes["y"]["max_pos"]],
+                "max_neg_mm": [axes["x"]["max_neg"], axes["y"]["max_neg"]],
+                "max_radial_mm": ver.statistics["radial"]["max"],
+                "verdict": ver.verdict,
+            }
+        )
         chosen = (cal, ver)
     cal, ver = chosen
-    save_model(folder / "models" / "plane.json", cal.model,
-               provenance([paths["image_points"], paths["reference"]]))
+    save_model(
+        folder / "models" / "plane.json",
+        cal.model,
+        provenance([paths["image_points"], paths["reference"]]),
+    )
     vdict = ver.to_dict()
     rng = np.random.default_rng(seed + 1)
     u_points = []
@@ -99,21 +107,29 @@ def _plane_section(folder: Path, seed: int) -> tuple[dict, dict, list]:
         "model_file": "models/plane.json",
         "model": cal.model.to_dict(),
         "verification": vdict,
-        "control_points": [{"id": i, "u": float(uv[0]), "v": float(uv[1]),
-                            "x": float(xyz[0]), "y": float(xyz[1])}
-                           for i, uv, xyz in zip(ctrl.ids, ctrl.image_px, ctrl.world_cmm_mm,
-                                                 strict=True)],
-        "residuals_per_view": [{"view": "img1", "rms_px": 0.051},
-                               {"view": "img2", "rms_px": 0.047}],
-        "uncertainty": {"method": "Monte Carlo (JCGM 101)", "trials": 2000, "k": 2,
-                        "pixel_sigma_px": 0.05, "seed": 0, "points": u_points,
-                        "grid": {"x_mm": xs.tolist(), "y_mm": ys.tolist(),
-                                 "U_mm": grid_u.tolist()}},
+        "control_points": [
+            {"id": i, "u": float(uv[0]), "v": float(uv[1]), "x": float(xyz[0]), "y": float(xyz[1])}
+            for i, uv, xyz in zip(ctrl.ids, ctrl.image_px, ctrl.world_cmm_mm, strict=True)
+        ],
+        "residuals_per_view": [
+            {"view": "img1", "rms_px": 0.051},
+            {"view": "img2", "rms_px": 0.047},
+        ],
+        "uncertainty": {
+            "method": "Monte Carlo (JCGM 101)",
+            "trials": 2000,
+            "k": 2,
+            "pixel_sigma_px": 0.05,
+            "seed": 0,
+            "points": u_points,
+            "grid": {"x_mm": xs.tolist(), "y_mm": ys.tolist(), "U_mm": grid_u.tolist()},
+        },
         "work_area": {"x_mm": [0.0, 350.0], "y_mm": [0.0, 225.0]},
     }
-    inputs = [{"path": str(p.relative_to(folder)), "sha256": sha256_file(p), "what": what}
-              for what, p in (("image points", paths["image_points"]),
-                              ("reference", paths["reference"]))]
+    inputs = [
+        {"path": str(p.relative_to(folder)), "sha256": sha256_file(p), "what": what}
+        for what, p in (("image points", paths["image_points"]), ("reference", paths["reference"]))
+    ]
     return plane, vdict, inputs
 
 
@@ -135,8 +151,14 @@ def _stereo_section(folder: Path, seed: int) -> dict:
     for a in range(len(ref)):
         for b in range(a + 1, len(ref), 5):
             L = float(np.linalg.norm(ref[a] - ref[b]))
-            pairs.append({"a": ids[a], "b": ids[b], "L_mm": L,
-                          "dL_mm": float(np.linalg.norm(measured[a] - measured[b]) - L)})
+            pairs.append(
+                {
+                    "a": ids[a],
+                    "b": ids[b],
+                    "L_mm": L,
+                    "dL_mm": float(np.linalg.norm(measured[a] - measured[b]) - L),
+                }
+            )
     K = np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]])
     cameras = []
     for name, eye in (("left", [-150.0, 100.0, 900.0]), ("right", [350.0, 100.0, 900.0])):
@@ -147,41 +169,74 @@ def _stereo_section(folder: Path, seed: int) -> dict:
             cv2.circle(img, (int(round(u)), int(round(v))), 6, 230, -1)
         rel = f"cell/{name}.png"
         cv2.imwrite(str(folder / rel), img)
-        cameras.append({
-            "name": name, "model_file": f"models/{name}.json", "rms_reprojection_px": 0.1,
-            "camera_matrix": K.tolist(), "image_size": [640, 480],
-            "T_world_camera": transform_to_dict(cam.T_world_camera, "world", f"camera_{name}"),
-            "image": rel,
-            "points": [{"id": i, "u": float(p[0]), "v": float(p[1])}
-                       for i, p in zip(ids, uv, strict=True)],
-        })
+        cameras.append(
+            {
+                "name": name,
+                "model_file": f"models/{name}.json",
+                "rms_reprojection_px": 0.1,
+                "camera_matrix": K.tolist(),
+                "image_size": [640, 480],
+                "T_world_camera": transform_to_dict(cam.T_world_camera, "world", f"camera_{name}"),
+                "image": rel,
+                "points": [
+                    {"id": i, "u": float(p[0]), "v": float(p[1])}
+                    for i, p in zip(ids, uv, strict=True)
+                ],
+            }
+        )
     return {
-        "cameras": cameras, "alignment": "rigid", "verification": ver,
-        "lengths": {"mpe": {"A_mm": 0.05, "K": 1000}, "pairs": pairs,
-                    "max_abs_dL_mm": max(abs(p["dL_mm"]) for p in pairs), "verdict": "pass"},
+        "cameras": cameras,
+        "alignment": "rigid",
+        "verification": ver,
+        "lengths": {
+            "mpe": {"A_mm": 0.05, "K": 1000},
+            "pairs": pairs,
+            "max_abs_dL_mm": max(abs(p["dL_mm"]) for p in pairs),
+            "verdict": "pass",
+        },
     }
 
 
-def build_results(folder: Path, *, stereo: bool = False, seed: int = 12,
-                  cell_id: str = "CELL-7", metadata: dict | None = None,
-                  report_id: str = "MC-20261213-3f9a1c2e") -> dict:
+def build_results(
+    folder: Path,
+    *,
+    stereo: bool = False,
+    seed: int = 12,
+    cell_id: str = "CELL-7",
+    metadata: dict | None = None,
+    report_id: str = "MC-20261213-3f9a1c2e",
+) -> dict:
     """Write a results folder (inputs, model file, results.json) and return the results dict."""
     folder.mkdir(parents=True, exist_ok=True)
     plane, vdict, inputs = _plane_section(folder, seed)
     results = {
-        "schema": "metro.certification", "version": 1,
+        "schema": "metro.certification",
+        "version": 1,
         "report_id": report_id,
-        "created_utc": "2026-12-13T12:00:00+00:00", "metro_version": "0.1.0",
+        "created_utc": "2026-12-13T12:00:00+00:00",
+        "metro_version": "0.1.0",
         "command_line": ["metro", "certify", "cell.toml"],
-        "cell": {"id": cell_id, "description": "simulated plate cell",
-                 "metadata": metadata if metadata is not None else {
-                     "operator": "A. Engineer", "artefact_serial": "SIM-PLATE-350x225",
-                     "artefact_certificate": "CERT-0001", "cmm_model": "sim CMM",
-                     "cmm_mpe": "1.5 + L/333 um", "temperature_C": 20.4}},
+        "cell": {
+            "id": cell_id,
+            "description": "simulated plate cell",
+            "metadata": metadata
+            if metadata is not None
+            else {
+                "operator": "A. Engineer",
+                "artefact_serial": "SIM-PLATE-350x225",
+                "artefact_certificate": "CERT-0001",
+                "cmm_model": "sim CMM",
+                "cmm_mpe": "1.5 + L/333 um",
+                "temperature_C": 20.4,
+            },
+        },
         "inputs": inputs,
-        "decision": {"rule": "simple", "tolerance_mm": TOLERANCE_MM,
-                     "statement": "simple acceptance: pass when every check point's "
-                                  "|deviation| <= tolerance"},
+        "decision": {
+            "rule": "simple",
+            "tolerance_mm": TOLERANCE_MM,
+            "statement": "simple acceptance: pass when every check point's "
+            "|deviation| <= tolerance",
+        },
         "verdict": vdict["verdict"],
         "temperature": {"artefact_C": 20.4, "alpha_per_K": 1.17e-05, "corrected": False},
         "plane": plane,

@@ -49,7 +49,9 @@ def test_match_by_id_not_position():
 def test_match_unknown_image_id_is_an_error_unless_allowed():
     image = PointSet(ids=("a", "x"), xyz=[[1.0, 1.0], [2.0, 2.0]], source="img.csv")
     ref = PointSet(ids=("a",), xyz=[[0.0, 0, 0]])
-    with pytest.raises(InputError, match=r"img.csv: 1 image point id\(s\) not in the reference.*'x'"):
+    with pytest.raises(
+        InputError, match=r"img.csv: 1 image point id\(s\) not in the reference.*'x'"
+    ):
         match_ids(image, ref)
     m = match_ids(image, ref, allow_unmatched=True)
     assert m.ids == ("a",) and m.unmatched_image == ("x",)

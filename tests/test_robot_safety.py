@@ -31,13 +31,21 @@ RNG_IMAGE = np.random.default_rng(0).uniform([0, 0], [1900, 1000], (40, 2))
 
 # --- degenerate reference geometry ---------------------------------------------------------
 
+
 @pytest.mark.parametrize("spec", PLANE_SPECS)
-@pytest.mark.parametrize(("plane", "message"), [
-    (np.tile([100.0, 50.0], (40, 1)),
-     r"reference \(plane\) points all coincide \(at \(100, 50\)\)"),
-    (np.column_stack([np.linspace(0, 300, 40), np.linspace(0, 100, 40)]),
-     r"reference \(plane\) points are collinear"),
-])
+@pytest.mark.parametrize(
+    ("plane", "message"),
+    [
+        (
+            np.tile([100.0, 50.0], (40, 1)),
+            r"reference \(plane\) points all coincide \(at \(100, 50\)\)",
+        ),
+        (
+            np.column_stack([np.linspace(0, 300, 40), np.linspace(0, 100, 40)]),
+            r"reference \(plane\) points are collinear",
+        ),
+    ],
+)
 def test_every_plane_model_refuses_degenerate_reference_points(spec, plane, message):
     with pytest.raises(DegenerateInputError, match=message):
         plane_fitter(spec)(RNG_IMAGE, plane)
@@ -73,8 +81,9 @@ def test_export_refuses_a_degenerate_model_even_forced(results_2d):
     assert export_transform(model_d, ver_d)["verdict"] == "pass"  # twin: the real one exports
     for force in (False, True):
         with pytest.raises(DegenerateInputError, match="m.json: degenerate transform"):
-            export_transform(_degenerate_poly_dict(model_d), ver_d, force=force,
-                             model_path="m.json")
+            export_transform(
+                _degenerate_poly_dict(model_d), ver_d, force=force, model_path="m.json"
+            )
 
 
 @pytest.mark.parametrize("spec", [*PLANE_SPECS, "poly:5", "tsai"])
@@ -97,13 +106,20 @@ def test_robot_loader_refuses_a_degenerate_transform(tmp_path, results_2d, what)
         doc["model"] = _degenerate_poly_dict(model_d)
         message = "degenerate transform: it maps the image region"
     elif what == "line":  # an affine map of rank 1: the image onto one line
-        doc["model"] = {**copy.deepcopy(model_d), "kind": "affine", "spec": "affine",
-                        "params": {"matrix": [[0.2, 0.1], [0.4, 0.2]], "translation": [1.0, 2.0]}}
+        doc["model"] = {
+            **copy.deepcopy(model_d),
+            "kind": "affine",
+            "spec": "affine",
+            "params": {"matrix": [[0.2, 0.1], [0.4, 0.2]], "translation": [1.0, 2.0]},
+        }
         message = "degenerate transform: its matrix is singular"
     else:
         point = doc["validity_region"]["bounding_box"]["min"]
-        doc["validity_region"] = {**doc["validity_region"], "hull": None,
-                                  "bounding_box": {"min": point, "max": point}}
+        doc["validity_region"] = {
+            **doc["validity_region"],
+            "hull": None,
+            "bounding_box": {"min": point, "max": point},
+        }
         message = "degenerate transform: it was verified at .* point\\(s\\) that span no area"
     doc["sha256"] = content_sha256(doc)  # a consistent file, not a tampered one
     path = write_json_atomic(tmp_path / "bad.transform.json", doc)
@@ -112,6 +128,7 @@ def test_robot_loader_refuses_a_degenerate_transform(tmp_path, results_2d, what)
 
 
 # --- a hand-edited results.json ------------------------------------------------------------
+
 
 def _failing_results_dir(results_3d_dir, tmp_path):
     """A consistent results folder whose plane fails at 0.02 mm (the 3-D part passes)."""
@@ -123,15 +140,22 @@ def _failing_results_dir(results_3d_dir, tmp_path):
     shutil.copytree(results_3d_dir, folder)
     results = json.loads((folder / "results.json").read_text())
     points = results["plane"]["verification"]["points"]
-    failing = verify_points([p["id"] for p in points], [p["measured_mm"] for p in points],
-                            [p["reference_mm"] for p in points], 0.02,
-                            context=results["plane"]["verification"]["context"]).to_dict()
+    failing = verify_points(
+        [p["id"] for p in points],
+        [p["measured_mm"] for p in points],
+        [p["reference_mm"] for p in points],
+        0.02,
+        context=results["plane"]["verification"]["context"],
+    ).to_dict()
     assert failing["verdict"] == "fail"
     results["plane"]["verification"] = failing
     results["decision"]["tolerance_mm"] = 0.02
     results["verdict"] = "fail"
-    results["export"] = {"file": None, "sha256": None,
-                         "refused": "verdict 'fail': only a passed transform is exported"}
+    results["export"] = {
+        "file": None,
+        "sha256": None,
+        "refused": "verdict 'fail': only a passed transform is exported",
+    }
     (folder / "results.json").write_text(json.dumps(results))
     return folder
 
@@ -192,8 +216,14 @@ def _metro(*args, driver=False, **kw):
 
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     cmd = [sys.executable, "-c", DRIVER] if driver else [sys.executable, "-m", "metro"]
-    return subprocess.Popen([*cmd, *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, **kw)
+    return subprocess.Popen(
+        [*cmd, *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        **kw,
+    )
 
 
 def _wait_writing(proc) -> str:
@@ -255,8 +285,14 @@ def test_sigkill_leaves_a_folder_no_command_takes_for_results(cell_2d, tmp_path)
     for folder in (partial, renamed):
         r = run("report", folder, "-o", tmp_path / "r.html")
         assert r.exit_code == 1 and "is an unfinished results folder" in r.stderr, r.output
-        r = run("export", folder / "models" / "plane.json", "--verification",
-                folder / "verification" / "plane.json", "-o", tmp_path / "t.json")
+        r = run(
+            "export",
+            folder / "models" / "plane.json",
+            "--verification",
+            folder / "verification" / "plane.json",
+            "-o",
+            tmp_path / "t.json",
+        )
         assert r.exit_code == 1 and "is an unfinished results folder" in r.stderr, r.output
         with pytest.raises(MetroError, match="is an unfinished results folder"):
             load_verified_transform(folder / "cell.transform.json")
@@ -278,8 +314,10 @@ def test_a_second_certify_into_the_same_new_folder_refuses(cell_2d, tmp_path):
     second = _metro("certify", cell_2d, "-o", out)
     _, err = second.communicate(timeout=120)
     assert second.returncode == 1, err
-    assert err.strip() == f"error: {out} is being written by another metro run; wait for it, " \
-                          "or choose another output folder"
+    assert (
+        err.strip() == f"error: {out} is being written by another metro run; wait for it, "
+        "or choose another output folder"
+    )
     first.send_signal(signal.SIGTERM)
     first.communicate(timeout=60)
     assert list(tmp_path.iterdir()) == []
@@ -290,8 +328,10 @@ def test_output_dir_refuses_a_target_that_appeared_during_the_run(tmp_path):
     from metro.io.output import OutputDir
 
     out = tmp_path / "res"
-    with pytest.raises(OutputExistsError, match="exists; use --force"), \
-            OutputDir(out, force=False) as tmp:
+    with (
+        pytest.raises(OutputExistsError, match="exists; use --force"),
+        OutputDir(out, force=False) as tmp,
+    ):
         (tmp / "results.json").write_text("{}")
         out.mkdir()  # another program made it meanwhile: an empty folder a rename would replace
     assert list(out.iterdir()) == []
@@ -304,8 +344,10 @@ def test_output_dir_lock_refuses_a_second_writer(tmp_path):
 
     with OutputDir(tmp_path / "res", force=False) as tmp:
         (tmp / "a").write_text("first")
-        with pytest.raises(OutputExistsError, match="being written by another metro run"), \
-                OutputDir(tmp_path / "res", force=True):
+        with (
+            pytest.raises(OutputExistsError, match="being written by another metro run"),
+            OutputDir(tmp_path / "res", force=True),
+        ):
             pass
     assert (tmp_path / "res" / "a").read_text() == "first"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
@@ -366,8 +408,10 @@ def test_a_repeated_view_is_dropped_when_enough_distinct_ones_remain(board_views
     assert model["fit_info"]["extra"]["repeated_views"] == {"again.png": "view1.png"}
     assert model["params"]["view_names"] == ["view1.png", "view2.png", "view3.png"]
     assert run("calibrate", "camera", "--board", BOARD, *images, "-o", alone).exit_code == 0
-    assert json_.loads(alone.read_text())["params"]["camera_matrix"] == \
-        model["params"]["camera_matrix"]  # the same fit as the three distinct views alone
+    assert (
+        json_.loads(alone.read_text())["params"]["camera_matrix"]
+        == model["params"]["camera_matrix"]
+    )  # the same fit as the three distinct views alone
     assert "fx 2500." in r.stdout and "±" in r.stdout  # twin: a determined fit claims its errors
 
 
@@ -377,8 +421,7 @@ def test_duplicate_views_finds_repeats_and_only_repeats(board_views):
     _, names, obj, img = board_views
     assert duplicate_views(obj, img, names) == {}
     noisy = img[2] + np.random.default_rng(0).normal(0, 0.1, img[2].shape)
-    assert duplicate_views([*obj, obj[2]], [*img, noisy], [*names, "again"]) == {
-        "again": names[2]}
+    assert duplicate_views([*obj, obj[2]], [*img, noisy], [*names, "again"]) == {"again": names[2]}
     moved = img[2] + [4.0, 0.0]  # the board moved by 4 px: another view (if a poor one)
     assert duplicate_views([*obj, obj[2]], [*img, moved], [*names, "moved"]) == {}
 
@@ -394,8 +437,9 @@ def test_no_standard_errors_are_claimed_on_an_undetermined_calibration(board_vie
 
     _, names, obj, img = board_views
     with pytest.warns(ConditioningWarning, match="poorly determined"):
-        bad = CameraModel.fit([obj[0]] * 3, [img[0], img[0] + [5, 0], img[0] + [0, 5]],
-                              (1920, 1080))
+        bad = CameraModel.fit(
+            [obj[0]] * 3, [img[0], img[0] + [5, 0], img[0] + [0, 5]], (1920, 1080)
+        )
     assert abs(bad.fx - 2500) > 500 and bad.intrinsics_std[0] < 100  # the confident-looking lie
     assert claimed_std(bad) is None
     text = _intrinsics_text(bad)
@@ -412,10 +456,14 @@ def test_a_view_whose_board_points_lie_on_one_line_is_refused(board_views):
 
     _, names, obj, img = board_views
     row = np.abs(obj[3][:, 1] - obj[3][0, 1]) < 1e-9  # one row of the board
-    with pytest.raises(DegenerateInputError, match=rf"view {names[3]}: its 11 board points lie "
-                                                   "on one line"):
-        CameraModel.fit([*obj[:3], obj[3][row]], [*img[:3], img[3][row]], (1920, 1080),
-                        view_names=names)
+    with pytest.raises(
+        DegenerateInputError,
+        match=rf"view {names[3]}: its 11 board points lie "
+        "on one line",
+    ):
+        CameraModel.fit(
+            [*obj[:3], obj[3][row]], [*img[:3], img[3][row]], (1920, 1080), view_names=names
+        )
 
 
 def test_cleanup_removes_only_this_targets_leftovers(tmp_path):
@@ -443,8 +491,11 @@ def test_stereo_calibration_refuses_repeated_board_pairs():
     right = sorted(folder.glob("right*.jpg"))[:4]
     read = [[cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in side] for side in (left, right)]
     copies = [[side[0]] * 3 for side in read]
-    with pytest.raises(DegenerateInputError, match=r"the board pairs are not distinct \(pair 2 "
-                                                   r"repeats pair 1; pair 3 repeats pair 1\)"):
+    with pytest.raises(
+        DegenerateInputError,
+        match=r"the board pairs are not distinct \(pair 2 "
+        r"repeats pair 1; pair 3 repeats pair 1\)",
+    ):
         stereo_calibrate_images(copies[0], copies[1], (9, 6), 30.0)
     # twin: the three distinct pairs calibrate
     calib = stereo_calibrate_images(read[0][:3], read[1][:3], (9, 6), 30.0)

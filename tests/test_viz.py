@@ -12,14 +12,28 @@ pytest.importorskip("rerun", reason="rerun-sdk is metro's recording library")
 from metro.errors import MetroError, OutputExistsError  # noqa: E402
 from metro.viz import arrow_scale, record, recorded_columns, recorded_entities  # noqa: E402
 
-PLANE_ENTITIES = {"/world", "/world/plane/work_area", "/world/plane/work_area/surface",
-                  "/world/plane/cmm/control", "/world/plane/cmm/check", "/world/plane/measured",
-                  "/world/plane/deviation", "/world/plane/uncertainty", "/image/control",
-                  "/description"}
-STEREO_ENTITIES = {"/world/camera_left", "/world/camera_left/image",
-                   "/world/camera_left/image/points", "/world/camera_right",
-                   "/world/camera_right/image", "/world/stereo/cmm/check",
-                   "/world/stereo/triangulated", "/world/stereo/deviation"}
+PLANE_ENTITIES = {
+    "/world",
+    "/world/plane/work_area",
+    "/world/plane/work_area/surface",
+    "/world/plane/cmm/control",
+    "/world/plane/cmm/check",
+    "/world/plane/measured",
+    "/world/plane/deviation",
+    "/world/plane/uncertainty",
+    "/image/control",
+    "/description",
+}
+STEREO_ENTITIES = {
+    "/world/camera_left",
+    "/world/camera_left/image",
+    "/world/camera_left/image/points",
+    "/world/camera_right",
+    "/world/camera_right/image",
+    "/world/stereo/cmm/check",
+    "/world/stereo/triangulated",
+    "/world/stereo/deviation",
+}
 
 
 def missing(path, expected: set[str]) -> set[str]:
@@ -50,13 +64,19 @@ def test_logged_values_read_back(rrd_3d):
     np.testing.assert_allclose(checks, ref, rtol=1e-6)  # rerun stores float32
     scale = arrow_scale(ref, dev)
     assert recorded_columns(path, "/world/plane/deviation", "scale") == [scale]
-    np.testing.assert_allclose(recorded_columns(path, "/world/plane/deviation", "Arrows3D:vectors"),
-                               dev * scale, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        recorded_columns(path, "/world/plane/deviation", "Arrows3D:vectors"),
+        dev * scale,
+        rtol=1e-5,
+        atol=1e-6,
+    )
     cam = results["stereo"]["cameras"][0]
     T = np.array(cam["T_world_camera"]["matrix"])
     np.testing.assert_allclose(
-        recorded_columns(path, "/world/camera_left", "Transform3D:translation"), [T[:3, 3]],
-        rtol=1e-6)
+        recorded_columns(path, "/world/camera_left", "Transform3D:translation"),
+        [T[:3, 3]],
+        rtol=1e-6,
+    )
     K = recorded_columns(path, "/world/camera_left/image", "Pinhole:image_from_camera")
     # rerun stores the 3x3 column-major
     np.testing.assert_allclose(np.array(K[0]).reshape(3, 3).T, cam["camera_matrix"])
@@ -110,25 +130,44 @@ def test_camera_read_from_its_model_file(results_3d, results_3d_dir, tmp_path):
     K = cam.pop("camera_matrix")
     size = cam.pop("image_size")
     (folder / "models").mkdir(exist_ok=True)
-    (folder / cam["model_file"]).write_text(json.dumps({
-        "schema": "metro.dlt_camera", "version": 1, "kind": "dlt_camera",
-        "params": {"camera_matrix": K, "distortion": [0.0] * 5, "T_world_camera": T,
-                   "image_size": [float(v) for v in size]}}))
+    (folder / cam["model_file"]).write_text(
+        json.dumps(
+            {
+                "schema": "metro.dlt_camera",
+                "version": 1,
+                "kind": "dlt_camera",
+                "params": {
+                    "camera_matrix": K,
+                    "distortion": [0.0] * 5,
+                    "T_world_camera": T,
+                    "image_size": [float(v) for v in size],
+                },
+            }
+        )
+    )
     path = record(results_3d, folder, tmp_path / "cell.rrd")
     np.testing.assert_allclose(
         recorded_columns(path, "/world/camera_left", "Transform3D:translation"),
-        [np.array(T)[:3, 3]], rtol=1e-6)
+        [np.array(T)[:3, 3]],
+        rtol=1e-6,
+    )
     assert "Pinhole:image_from_camera" in recorded_entities(path)["/world/camera_left/image"]
 
 
-@pytest.mark.parametrize("content, message", [
-    ("[1]", "not a metro camera model file"),
-    ("{", "not valid JSON"),
-    (json.dumps({"params": {"camera_matrix": "K", "T_world_camera": [[1.0]]}}),
-     "camera.camera_matrix: expected a list of 3"),
-])
-def test_a_broken_camera_model_file_is_named(results_3d, results_3d_dir, tmp_path, content,
-                                            message):
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("[1]", "not a metro camera model file"),
+        ("{", "not valid JSON"),
+        (
+            json.dumps({"params": {"camera_matrix": "K", "T_world_camera": [[1.0]]}}),
+            "camera.camera_matrix: expected a list of 3",
+        ),
+    ],
+)
+def test_a_broken_camera_model_file_is_named(
+    results_3d, results_3d_dir, tmp_path, content, message
+):
     import shutil
 
     from metro.errors import InputError

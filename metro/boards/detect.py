@@ -117,8 +117,10 @@ def as_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
     if img.ndim != 2:
         raise InputError(f"{name} must be a 2-D grey or 3-channel image, got shape {img.shape}")
     if min(img.shape) < 8:
-        raise InputError(f"{name} is {img.shape[1]}x{img.shape[0]} px: too small to hold a board "
-                         "(at least 8 px each way)")
+        raise InputError(
+            f"{name} is {img.shape[1]}x{img.shape[0]} px: too small to hold a board "
+            "(at least 8 px each way)"
+        )
     if img.dtype == np.uint16:
         img = (img / 257.0).round().astype(np.uint8)
     elif img.dtype != np.uint8:
@@ -146,7 +148,10 @@ def _not_found(board: Board, size, reason: str, method: str, **extra) -> Detecti
 
 
 def detect_board(
-    board: Board, image: np.ndarray, *, refinement: str = DEFAULT_REFINEMENT,
+    board: Board,
+    image: np.ndarray,
+    *,
+    refinement: str = DEFAULT_REFINEMENT,
     source: str | None = None,
 ) -> Detection:
     """Detect ``board`` in ``image``.
@@ -271,15 +276,21 @@ def wrong_size_reason(
     cols, rows = board.grid_shape
     extent = chessboard_extent(gray, px, cols, rows)
     if not extent.lattice:
-        return (f"the {cols}x{rows} corners found skip squares (not one square apart): the "
-                "board is not the spec's size (is COLSxROWS the count of inner corners?)", None)
+        return (
+            f"the {cols}x{rows} corners found skip squares (not one square apart): the "
+            "board is not the spec's size (is COLSxROWS the count of inner corners?)",
+            None,
+        )
     if extent.shape == (cols, rows):
         return None
     big, small = max(extent.shape), min(extent.shape)
     shape = (big, small) if cols >= rows else (small, big)
     likely = f"chessboard:{shape[0]}x{shape[1]}:{board.pitch_mm:g}"
-    return (f"the board continues beyond {cols}x{rows}: it looks like {likely} "
-            "(at least; corners outside the image are not counted)", likely)
+    return (
+        f"the board continues beyond {cols}x{rows}: it looks like {likely} "
+        "(at least; corners outside the image are not counted)",
+        likely,
+    )
 
 
 def grid_outliers(px: np.ndarray, cols: int, rows: int) -> np.ndarray:
@@ -623,9 +634,14 @@ def _larger_grid(board: Board, px: np.ndarray, blobs: np.ndarray) -> str | None:
 
 def _larger_grid_not_found(board: Board, size, what: str, likely: str, method: str) -> Detection:
     cols, rows = board.grid_shape
-    return _not_found(board, size, f"the image shows a larger {what} grid than {cols}x{rows}: "
-                      f"it looks like {likely} (is the board size right?)", method,
-                      likely_spec=likely)
+    return _not_found(
+        board,
+        size,
+        f"the image shows a larger {what} grid than {cols}x{rows}: "
+        f"it looks like {likely} (is the board size right?)",
+        method,
+        likely_spec=likely,
+    )
 
 
 def _acircles_spacing(px: np.ndarray, board: Board) -> np.ndarray:

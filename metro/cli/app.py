@@ -5,9 +5,17 @@ from __future__ import annotations
 import typer
 
 from metro import __version__
-from metro.cli import board, calibrate, calibrate_camera, calibrate_tsai, certify, points, report
-from metro.cli import convert  # files of other tools (issue 10)
-from metro.cli import stereo  # 3-D commands (issue 4)
+from metro.cli import (
+    board,
+    calibrate,
+    calibrate_camera,
+    calibrate_tsai,
+    certify,
+    convert,  # files of other tools (issue 10)
+    points,
+    report,
+    stereo,  # 3-D commands (issue 4)
+)
 
 app = typer.Typer(
     name="metro",
@@ -40,8 +48,11 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="Print the version and exit.")) -> None:
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
     """metro: calibration and metrology for vision-guided robot cells."""
 
 

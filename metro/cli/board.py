@@ -9,8 +9,10 @@ import typer
 
 from metro.cli.common import Refinement, handles_errors, note, stdout_is_terminal
 
-app = typer.Typer(help="Calibration boards: print them, find them in images, list their points.",
-                  no_args_is_help=True)
+app = typer.Typer(
+    help="Calibration boards: print them, find them in images, list their points.",
+    no_args_is_help=True,
+)
 
 
 def detect_images(board, paths: list[Path], refinement: str = "saddle"):
@@ -185,6 +187,7 @@ def points(
         raise typer.BadParameter(str(exc), param_hint="SPEC") from None
     check_writable(output, force)
     comments = [f"board: {board.spec}", "units: mm", "frame: board (nominal geometry)"]
-    write_points_csv(output, board.ids, board.points_mm, ["x", "y", "z"], force=force,
-                     comments=comments)
+    write_points_csv(
+        output, board.ids, board.points_mm, ["x", "y", "z"], force=force, comments=comments
+    )
     typer.echo(f"{board.spec}: {board.n_points} nominal points -> {output}")

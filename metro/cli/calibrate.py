@@ -9,33 +9,66 @@ import typer
 
 from metro.cli.common import handles_errors, note, print_table
 
-app = typer.Typer(help="Fit image->world models from image points and reference (CMM) points.",
-                  no_args_is_help=True)
+app = typer.Typer(
+    help="Fit image->world models from image points and reference (CMM) points.",
+    no_args_is_help=True,
+)
 
 
 @app.command("plane")
 @handles_errors
 def plane(
     output: Annotated[Path, typer.Option("-o", "--output", help="Model JSON to write.")],
-    image_points: Annotated[Path | None, typer.Option("--image-points", help="Image points CSV (id,u,v), px.")] = None,
-    reference: Annotated[Path | None, typer.Option("--reference", help="Reference CSV (id,x,y,z[,role]); rows with role 'check' are never fitted. With --board: the CMM file of the printed board.")] = None,
-    model: Annotated[str, typer.Option("--model", help="linear, affine, quadratic, poly:N (N=1..5), homography, tsai (Tsai's coplanar calibration), camera (needs --camera) or auto.")] = "auto",
-    board_spec: Annotated[str | None, typer.Option("--board", help="Detect this board in --image instead of reading --image-points.")] = None,
-    image: Annotated[Path | None, typer.Option("--image", help="Board image (with --board).")] = None,
-    camera: Annotated[Path | None, typer.Option("--camera", help="Camera model (metro JSON, OpenCV/ROS YAML, mrcal .cameramodel): enables the 'camera' plane model (auto includes it).")] = None,
-    allow_unmatched: Annotated[bool, typer.Option("--allow-unmatched", help="Fit on the matched ids when some image ids are not in the reference.")] = False,
+    image_points: Annotated[
+        Path | None, typer.Option("--image-points", help="Image points CSV (id,u,v), px.")
+    ] = None,
+    reference: Annotated[
+        Path | None,
+        typer.Option(
+            "--reference",
+            help="Reference CSV (id,x,y,z[,role]); rows with role 'check' are never fitted. With --board: the CMM file of the printed board.",
+        ),
+    ] = None,
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model",
+            help="linear, affine, quadratic, poly:N (N=1..5), homography, tsai (Tsai's coplanar calibration), camera (needs --camera) or auto.",
+        ),
+    ] = "auto",
+    board_spec: Annotated[
+        str | None,
+        typer.Option(
+            "--board", help="Detect this board in --image instead of reading --image-points."
+        ),
+    ] = None,
+    image: Annotated[
+        Path | None, typer.Option("--image", help="Board image (with --board).")
+    ] = None,
+    camera: Annotated[
+        Path | None,
+        typer.Option(
+            "--camera",
+            help="Camera model (metro JSON, OpenCV/ROS YAML, mrcal .cameramodel): enables the 'camera' plane model (auto includes it).",
+        ),
+    ] = None,
+    allow_unmatched: Annotated[
+        bool,
+        typer.Option(
+            "--allow-unmatched",
+            help="Fit on the matched ids when some image ids are not in the reference.",
+        ),
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
 ) -> None:
     """Fit a plane model (image px -> plane mm) and write it as a model JSON."""
     from metro.calibration import calibrate_plane
+    from metro.cli.board_plane import plane_candidates, plane_inputs_from_board
+    from metro.errors import InputError
     from metro.io.model_json import save_model
     from metro.io.output import check_writable, provenance
     from metro.io.points_csv import read_image_points, read_reference
     from metro.solvers.plane import plane_fitter
-
-    from metro.errors import InputError
-
-    from metro.cli.board_plane import plane_inputs_from_board, plane_candidates
 
     if model not in ("auto", "camera"):
         try:
@@ -43,9 +76,15 @@ def plane(
         except InputError as exc:
             raise typer.BadParameter(str(exc), param_hint="--model") from None
     if model == "camera" and camera is None:
-        raise typer.BadParameter("the camera model needs --camera CAMERA.json", param_hint="--model")
-    if (board_spec is None) == (image_points is None) or (board_spec is not None) != (image is not None):
-        raise typer.BadParameter("give either --image-points and --reference, or --board SPEC --image IMG")
+        raise typer.BadParameter(
+            "the camera model needs --camera CAMERA.json", param_hint="--model"
+        )
+    if (board_spec is None) == (image_points is None) or (board_spec is not None) != (
+        image is not None
+    ):
+        raise typer.BadParameter(
+            "give either --image-points and --reference, or --board SPEC --image IMG"
+        )
     if board_spec is None and reference is None:
         raise typer.BadParameter("--image-points needs --reference", param_hint="--reference")
     check_writable(output, force)
@@ -58,8 +97,13 @@ def plane(
     fit_model, candidates = plane_candidates(model, camera)
     if camera is not None:
         inputs.append(camera)
-    result = calibrate_plane(image_set, ref, model=fit_model, allow_unmatched=allow_unmatched,
-                             **({"candidates": candidates} if candidates else {}))
+    result = calibrate_plane(
+        image_set,
+        ref,
+        model=fit_model,
+        allow_unmatched=allow_unmatched,
+        **({"candidates": candidates} if candidates else {}),
+    )
     for text in result.notes:
         note(text)
     if result.selection is not None:
@@ -68,8 +112,10 @@ def plane(
     prov["calibration"] = result.summary()
     save_model(output, result.model, prov, force=force)
     info = result.model.fit_info
-    typer.echo(f"{result.model.spec}: fitted on {info.n_points} control points, residual RMS "
-               f"{info.residual_rms:.4f} mm, max {info.residual_max:.4f} mm -> {output}")
+    typer.echo(
+        f"{result.model.spec}: fitted on {info.n_points} control points, residual RMS "
+        f"{info.residual_rms:.4f} mm, max {info.residual_max:.4f} mm -> {output}"
+    )
 
 
 def print_selection(selection) -> None:
@@ -80,13 +126,22 @@ def print_selection(selection) -> None:
             return "-"
         return f"{c.excess_ms_mm2 * 1e6:+.1f} ± {c.excess_se_mm2 * 1e6:.1f}"
 
-    rows = [[c.spec, str(c.n_params or "-"),
-             "-" if c.score_rms_mm is None else f"{c.score_rms_mm:.4f}",
-             "-" if c.score_max_mm is None else f"{c.score_max_mm:.4f}", excess(c),
-             "<- chosen" if c is selection.best else (c.error or "")]
-            for c in selection.candidates]
-    print_table(f"Candidates scored on {selection.scored_on} (mm; excess: paired mean-square "
-                "excess over the lowest ± its standard error, µm²)",
-                ["model", "params", "rms", "max", "excess", ""], rows)
+    rows = [
+        [
+            c.spec,
+            str(c.n_params or "-"),
+            "-" if c.score_rms_mm is None else f"{c.score_rms_mm:.4f}",
+            "-" if c.score_max_mm is None else f"{c.score_max_mm:.4f}",
+            excess(c),
+            "<- chosen" if c is selection.best else (c.error or ""),
+        ]
+        for c in selection.candidates
+    ]
+    print_table(
+        f"Candidates scored on {selection.scored_on} (mm; excess: paired mean-square "
+        "excess over the lowest ± its standard error, µm²)",
+        ["model", "params", "rms", "max", "excess", ""],
+        rows,
+    )
     typer.echo(f"rule: {selection.rule}")
     typer.echo(f"chosen: {selection.reason}")

@@ -214,13 +214,14 @@ def _intrinsics_text(model) -> str:
     """fx, fy, cx, cy with their standard errors, or without when the fit cannot claim them."""
     from metro.solvers.camera import claimed_std
 
-    named = zip(("fx", "fy", "cx", "cy"), (model.fx, model.fy, *model.principal_point),
-                strict=True)
+    named = zip(("fx", "fy", "cx", "cy"), (model.fx, model.fy, *model.principal_point), strict=True)
     sd = claimed_std(model)
     if sd is None:
         text = ", ".join(f"{name} {value:.3f}" for name, value in named)
-        return (f"{text} px (no standard errors claimed: the views do not determine the "
-                f"intrinsics, condition number {model.fit_info.condition_number:.2g})")
+        return (
+            f"{text} px (no standard errors claimed: the views do not determine the "
+            f"intrinsics, condition number {model.fit_info.condition_number:.2g})"
+        )
     pairs = zip(named, sd[:4], strict=True)
     return ", ".join(f"{name} {value:.3f} ± {e:.3f}" for (name, value), e in pairs) + " px"
 

@@ -8,66 +8,130 @@ from typing import Annotated
 
 import typer
 
-from metro.cli.common import EXIT_OUT_OF_TOLERANCE, handles_errors, note, print_table, stdout_is_terminal
+from metro.cli.common import (
+    EXIT_OUT_OF_TOLERANCE,
+    handles_errors,
+    note,
+    print_table,
+    stdout_is_terminal,
+)
 
 
 def _summarise(results: dict, out: Path) -> None:
     plane, stereo = results["plane"], results["stereo"]
     tol = results["decision"]["tolerance_mm"]
     if plane is not None:
-        rows = [[r["model"], str(r["n_params"]), f"{r['check_rms_mm']:.4f}",
-                 f"{r['max_pos_mm'][0]:+.3f}", f"{r['max_neg_mm'][0]:+.3f}",
-                 f"{r['max_pos_mm'][1]:+.3f}", f"{r['max_neg_mm'][1]:+.3f}", r["verdict"].upper()]
-                for r in plane["comparison"]]
+        rows = [
+            [
+                r["model"],
+                str(r["n_params"]),
+                f"{r['check_rms_mm']:.4f}",
+                f"{r['max_pos_mm'][0]:+.3f}",
+                f"{r['max_neg_mm'][0]:+.3f}",
+                f"{r['max_pos_mm'][1]:+.3f}",
+                f"{r['max_neg_mm'][1]:+.3f}",
+                r["verdict"].upper(),
+            ]
+            for r in plane["comparison"]
+        ]
         n = plane["verification"]["statistics"]["n"]
-        print_table(f"2-D: deviation at {n} check points (mm); verdict at {tol:g} mm",
-                    ["model", "params", "rms", "max +X", "max -X", "max +Y", "max -Y", "verdict"], rows)
+        print_table(
+            f"2-D: deviation at {n} check points (mm); verdict at {tol:g} mm",
+            ["model", "params", "rms", "max +X", "max -X", "max +Y", "max -Y", "verdict"],
+            rows,
+        )
         typer.echo(f"certified model: {plane['chosen']} — {plane['reason']}")
         u = plane["uncertainty"]
         U = [p["U_mm"] for p in u["points"]]
-        typer.echo(f"uncertainty: {u['method']}, {u['trials']} trials, {_coverage(u)} of the "
-                   f"check deviations {_u_range(U)} mm (image noise {u['pixel_sigma_source']})")
+        typer.echo(
+            f"uncertainty: {u['method']}, {u['trials']} trials, {_coverage(u)} of the "
+            f"check deviations {_u_range(U)} mm (image noise {u['pixel_sigma_source']})"
+        )
     if stereo is not None:
         _print_stereo_frame(stereo)
         rows = []
         for r in stereo["comparison"]:
             ax = r["axis_rms_mm"]
             dl = "-" if r["length_max_abs_mm"] is None else f"{r['length_max_abs_mm']:.4f}"
-            rows.append([r["model"], " / ".join(f"{v:.3f}" for v in r["check_rms_px"].values()),
-                         f"{ax['x']:.4f}", f"{ax['y']:.4f}", f"{ax['z']:.4f}", f"{r['check_rms_mm']:.4f}",
-                         f"{r['max_radial_mm']:.4f}", dl,
-                         f"{r['verdict'].upper()} / {str(r['length_verdict']).upper()}"])
+            rows.append(
+                [
+                    r["model"],
+                    " / ".join(f"{v:.3f}" for v in r["check_rms_px"].values()),
+                    f"{ax['x']:.4f}",
+                    f"{ax['y']:.4f}",
+                    f"{ax['z']:.4f}",
+                    f"{r['check_rms_mm']:.4f}",
+                    f"{r['max_radial_mm']:.4f}",
+                    dl,
+                    f"{r['verdict'].upper()} / {str(r['length_verdict']).upper()}",
+                ]
+            )
         cams = " / ".join(c["name"] for c in stereo["cameras"])
-        print_table(f"3-D: cameras calibrated, check points triangulated ({stereo['method']}) (mm)",
-                    ["model", f"check px {cams}", "rms X", "rms Y", "rms Z", "rms 3-D", "max",
-                     "max |dL|", "verdict / lengths"], rows)
+        print_table(
+            f"3-D: cameras calibrated, check points triangulated ({stereo['method']}) (mm)",
+            [
+                "model",
+                f"check px {cams}",
+                "rms X",
+                "rms Y",
+                "rms Z",
+                "rms 3-D",
+                "max",
+                "max |dL|",
+                "verdict / lengths",
+            ],
+            rows,
+        )
         s = stereo["verification"]["statistics"]
-        rows = [[a, f"{v['mean']:+.4f}", f"{v['std']:.4f}", f"{v['rms']:.4f}", f"{v['max_pos']:+.4f}",
-                 f"{v['max_neg']:+.4f}"] for a, v in s["axes"].items()]
-        rows.append(["radial", "-", "-", f"{s['radial']['rms']:.4f}", f"{s['radial']['max']:.4f}", ""])
-        print_table(f"3-D: triangulated check points against the CMM, n = {s['n']} (mm)",
-                    ["axis", "mean", "std", "rms", "max +", "max -"], rows)
+        rows = [
+            [
+                a,
+                f"{v['mean']:+.4f}",
+                f"{v['std']:.4f}",
+                f"{v['rms']:.4f}",
+                f"{v['max_pos']:+.4f}",
+                f"{v['max_neg']:+.4f}",
+            ]
+            for a, v in s["axes"].items()
+        ]
+        rows.append(
+            ["radial", "-", "-", f"{s['radial']['rms']:.4f}", f"{s['radial']['max']:.4f}", ""]
+        )
+        print_table(
+            f"3-D: triangulated check points against the CMM, n = {s['n']} (mm)",
+            ["axis", "mean", "std", "rms", "max +", "max -"],
+            rows,
+        )
         u3 = stereo.get("uncertainty")
         if u3:
             U = [p["U_map_mm"] for p in u3["points"]]
             source = u3.get("pixel_sigma_source")
             noise = f" (image noise {source})" if source else ""
-            typer.echo(f"uncertainty: {u3['method']}, {u3['trials']} trials, {_coverage(u3)} of "
-                       f"the triangulated check points {_u_range(U)} mm{noise}")
+            typer.echo(
+                f"uncertainty: {u3['method']}, {u3['trials']} trials, {_coverage(u3)} of "
+                f"the triangulated check points {_u_range(U)} mm{noise}"
+            )
         lengths = stereo.get("lengths")
         if lengths:
             mpe = lengths.get("mpe")
-            judged = (f"MPE {mpe['A_mm']:g} + L/{mpe['K']:g} mm" if mpe
-                      else "no [stereo] mpe in the cell file")
+            judged = (
+                f"MPE {mpe['A_mm']:g} + L/{mpe['K']:g} mm"
+                if mpe
+                else "no [stereo] mpe in the cell file"
+            )
             U = [p["U_mm"] for p in lengths["pairs"] if "U_mm" in p]
             with_u = f", U (95 %, k = 1.96) {_u_range(U)} mm" if U else ""
-            typer.echo(f"lengths: max |dL| {lengths['max_abs_dL_mm']:.4f} mm over "
-                       f"{len(lengths['pairs'])} pairs{with_u}, {judged} -> "
-                       f"{str(lengths.get('verdict')).upper()}")
+            typer.echo(
+                f"lengths: max |dL| {lengths['max_abs_dL_mm']:.4f} mm over "
+                f"{len(lengths['pairs'])} pairs{with_u}, {judged} -> "
+                f"{str(lengths.get('verdict')).upper()}"
+            )
     if results.get("sections"):
-        print_table("verdict by section: each against its own tolerance, U at 95 % coverage",
-                    ["section", "tolerance", "max", "U", "U/T", "capability", "verdict"],
-                    [_section_row(sec) for sec in results["sections"]])
+        print_table(
+            "verdict by section: each against its own tolerance, U at 95 % coverage",
+            ["section", "tolerance", "max", "U", "U/T", "capability", "verdict"],
+            [_section_row(sec) for sec in results["sections"]],
+        )
         for sec in results["sections"]:
             if sec.get("risk"):
                 typer.echo(f"{sec['label']}: {sec['risk']}")
@@ -96,8 +160,11 @@ def _u_range(U: list[float]) -> str:
     from metro.metrology.expression import format_uncertainty
 
     lo, hi = min(U), max(U)
-    return format_uncertainty(lo) if format_uncertainty(lo) == format_uncertainty(hi) else (
-        f"{format_uncertainty(lo)} .. {format_uncertainty(hi)}")
+    return (
+        format_uncertainty(lo)
+        if format_uncertainty(lo) == format_uncertainty(hi)
+        else (f"{format_uncertainty(lo)} .. {format_uncertainty(hi)}")
+    )
 
 
 def _section_row(sec: dict) -> list[str]:
@@ -108,11 +175,20 @@ def _section_row(sec: dict) -> list[str]:
         result = f"|dL|/MPE {sec['max_over_mpe']:.2f}"
     else:
         result = f"{format_like(sec['max_mm'], sec['U_mm'])} mm"
-    return [sec["label"], sec["tolerance"], result, f"{format_uncertainty(sec['U_mm'])} mm",
-            f"{sec['U_over_T']:.2f}", sec["capability"], sec["verdict"].upper()]
+    return [
+        sec["label"],
+        sec["tolerance"],
+        result,
+        f"{format_uncertainty(sec['U_mm'])} mm",
+        f"{sec['U_over_T']:.2f}",
+        sec["capability"],
+        sec["verdict"].upper(),
+    ]
 
 
-def run_certify(cell_file: Path, output: Path, force: bool, cell_folder_label: str | None = None) -> dict:
+def run_certify(
+    cell_file: Path, output: Path, force: bool, cell_folder_label: str | None = None
+) -> dict:
     """Certify into ``output`` atomically; returns the results."""
     from metro.certify import certify
     from metro.io.cell_file import load_cell
@@ -151,9 +227,16 @@ def _write_extras(results: dict, folder: Path) -> None:
 
 @handles_errors
 def certify(
-    cell_file: Annotated[Path, typer.Argument(metavar="CELL.toml", help="The cell file (see README).")],
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="Results folder (default: <cell file stem>-results).")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Replace an existing results folder.")] = False,
+    cell_file: Annotated[
+        Path, typer.Argument(metavar="CELL.toml", help="The cell file (see README).")
+    ],
+    output: Annotated[
+        Path | None,
+        typer.Option("-o", "--output", help="Results folder (default: <cell file stem>-results)."),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace an existing results folder.")
+    ] = False,
 ) -> None:
     """Certify a cell: calibrate, verify on check points, uncertainty, decision, report, export.
 
@@ -168,9 +251,13 @@ def certify(
 
 @handles_errors
 def demo(
-    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for everything the demo writes.")] = Path("metro-demo"),
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Folder for everything the demo writes.")
+    ] = Path("metro-demo"),
     seed: Annotated[int, typer.Option("--seed", help="Seed of the simulation.")] = 2019,
-    force: Annotated[bool, typer.Option("--force", help="Replace an existing output folder.")] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace an existing output folder.")
+    ] = False,
 ) -> None:
     """Certify the simulated cell that ships with metro: the whole job, no hardware needed."""
     from metro.demo import write_demo_cell
@@ -178,30 +265,43 @@ def demo(
 
     with OutputDir(output, force) as tmp:
         cell_file = write_demo_cell(tmp / "cell", seed)
-        results = run_certify(cell_file, tmp / "results", force=False,
-                              cell_folder_label=str(output / "cell"))
+        results = run_certify(
+            cell_file, tmp / "results", force=False, cell_folder_label=str(output / "cell")
+        )
     meta = results["cell"]["metadata"]
-    typer.echo(f"{results['cell']['description']}; {meta['simulated_pixel_noise_px']} px image "
-               "noise. 3-D: two cameras over a stepped part measured on a CMM.")
+    typer.echo(
+        f"{results['cell']['description']}; {meta['simulated_pixel_noise_px']} px image "
+        "noise. 3-D: two cameras over a stepped part measured on a CMM."
+    )
     _summarise(results, output / "results")
-    typer.echo(f"noise floor of the 2-D cell (from its simulated noise): "
-               f"{meta['simulated_noise_floor_rms_mm']:.4f} mm RMS")
+    typer.echo(
+        f"noise floor of the 2-D cell (from its simulated noise): "
+        f"{meta['simulated_noise_floor_rms_mm']:.4f} mm RMS"
+    )
     if "simulated_stereo_noise_floor_rms_mm" in meta:
-        typer.echo(f"noise floor of the 3-D cell (its pixel noise propagated): "
-                   f"{meta['simulated_stereo_noise_floor_rms_mm']:.4f} mm RMS")
-    typer.echo(f"the cell's inputs are in {output}/cell/ (cell.toml, image_points.csv, reference.csv): "
-               f"try `metro certify {output}/cell/cell.toml`")
+        typer.echo(
+            f"noise floor of the 3-D cell (its pixel noise propagated): "
+            f"{meta['simulated_stereo_noise_floor_rms_mm']:.4f} mm RMS"
+        )
+    typer.echo(
+        f"the cell's inputs are in {output}/cell/ (cell.toml, image_points.csv, reference.csv): "
+        f"try `metro certify {output}/cell/cell.toml`"
+    )
 
 
 def _print_stereo_frame(stereo: dict) -> None:
     """A pair calibrated from board images: its calibration, and its alignment to the CMM frame."""
     cal, fa = stereo.get("calibration") or {}, stereo.get("frame_alignment")
     if cal.get("source") == "board":
-        typer.echo(f"3-D: pair calibrated from {cal['pairs_used']} board image pairs "
-                   f"({cal['board']}): RMS {cal['rms_px']:.4f} px, baseline "
-                   f"{cal['baseline_mm']:.3f} mm, epipolar RMS {cal['epipolar_rms_px']:.4f} px; "
-                   f"frame {cal['frame']}")
+        typer.echo(
+            f"3-D: pair calibrated from {cal['pairs_used']} board image pairs "
+            f"({cal['board']}): RMS {cal['rms_px']:.4f} px, baseline "
+            f"{cal['baseline_mm']:.3f} mm, epipolar RMS {cal['epipolar_rms_px']:.4f} px; "
+            f"frame {cal['frame']}"
+        )
     if fa:
-        typer.echo(f"3-D: {fa['from_frame']} aligned to the CMM frame on {fa['n_control']} "
-                   f"control points (rigid): residual RMS {fa['rms_mm']:.4f} mm, max "
-                   f"{fa['max_mm']:.4f} mm at {fa['worst_id']}; check points not used")
+        typer.echo(
+            f"3-D: {fa['from_frame']} aligned to the CMM frame on {fa['n_control']} "
+            f"control points (rigid): residual RMS {fa['rms_mm']:.4f} mm, max "
+            f"{fa['max_mm']:.4f} mm at {fa['worst_id']}; check points not used"
+        )

@@ -101,11 +101,15 @@ def handles_errors(func: Callable) -> Callable:
             raise  # Typer's own exits and usage errors (exit 2) reach Typer untouched
         except MemoryError:
             fail("out of memory: reduce the problem (points, trials) and try again")
-        except Exception as exc:  # last resort: a bug must still not greet the user with a traceback
+        except (
+            Exception
+        ) as exc:  # last resort: a bug must still not greet the user with a traceback
             if os.environ.get("METRO_DEBUG", "") not in ("", "0"):
                 raise  # METRO_DEBUG=1: the traceback, for whoever debugs it
-            fail(f"internal error, please report it (METRO_DEBUG=1 shows the traceback): "
-                 f"{type(exc).__name__}: {exc}")
+            fail(
+                f"internal error, please report it (METRO_DEBUG=1 shows the traceback): "
+                f"{type(exc).__name__}: {exc}"
+            )
 
     return wrapper
 
@@ -168,10 +172,19 @@ def print_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
         return
     widths = [max(len(str(c)), *(len(str(r[k])) for r in rows)) for k, c in enumerate(columns)]
     typer.echo(title)
-    typer.echo("  ".join(c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(columns, widths, strict=True))))
+    typer.echo(
+        "  ".join(
+            c.ljust(w) if k == 0 else c.rjust(w)
+            for k, (c, w) in enumerate(zip(columns, widths, strict=True))
+        )
+    )
     for row in rows:
-        typer.echo("  ".join(str(v).ljust(w) if k == 0 else str(v).rjust(w)
-                             for k, (v, w) in enumerate(zip(row, widths, strict=True))))
+        typer.echo(
+            "  ".join(
+                str(v).ljust(w) if k == 0 else str(v).rjust(w)
+                for k, (v, w) in enumerate(zip(row, widths, strict=True))
+            )
+        )
 
 
 def print_verification(verification, title: str = "Deviation at check points (mm)") -> None:
@@ -179,17 +192,35 @@ def print_verification(verification, title: str = "Deviation at check points (mm
     stats = verification.statistics
     rows = []
     for axis, s in stats["axes"].items():
-        rows.append([axis, format_mm(s["mean"]), format_mm(s["std"]), format_mm(s["rms"]),
-                     format_mm(s["max_pos"]), format_mm(s["max_neg"])])
+        rows.append(
+            [
+                axis,
+                format_mm(s["mean"]),
+                format_mm(s["std"]),
+                format_mm(s["rms"]),
+                format_mm(s["max_pos"]),
+                format_mm(s["max_neg"]),
+            ]
+        )
     r = stats["radial"]
-    rows.append(["radial", "-", "-", format_mm(r["rms"]), format_mm(r["max"]), f"p95 {r['p95']:.4f}"])
-    print_table(f"{title}, n = {stats['n']}", ["axis", "mean", "std", "rms", "max +", "max -"], rows)
+    rows.append(
+        ["radial", "-", "-", format_mm(r["rms"]), format_mm(r["max"]), f"p95 {r['p95']:.4f}"]
+    )
+    print_table(
+        f"{title}, n = {stats['n']}", ["axis", "mean", "std", "rms", "max +", "max -"], rows
+    )
     worst = ", ".join(f"{w['id']} ({w['radial']:.4f})" for w in stats["worst"])
     typer.echo(f"worst points: {worst}")
     tol = verification.tolerance_mm
     if tol is None:
         typer.echo("verdict: not judged (give --tolerance MM)")
     else:
-        extra = f"; {len(verification.failing_ids)} point(s) outside" if verification.failing_ids else ""
-        typer.echo(f"verdict: {verification.verdict.upper()} at tolerance {tol:g} mm "
-                   f"({verification.decision_rule}){extra}")
+        extra = (
+            f"; {len(verification.failing_ids)} point(s) outside"
+            if verification.failing_ids
+            else ""
+        )
+        typer.echo(
+            f"verdict: {verification.verdict.upper()} at tolerance {tol:g} mm "
+            f"({verification.decision_rule}){extra}"
+        )

@@ -43,8 +43,10 @@ def _output_format(output: Path, to: CameraFormat | None) -> str:
     fmt = FORMAT_BY_SUFFIX[suffix]
     if suffix in _AMBIGUOUS:
         other = _AMBIGUOUS[suffix]
-        note(f"writing {FORMAT_NAMES[fmt]} (the default for {suffix}; --to {other} for "
-             f"{FORMAT_NAMES[other]})")
+        note(
+            f"writing {FORMAT_NAMES[fmt]} (the default for {suffix}; --to {other} for "
+            f"{FORMAT_NAMES[other]})"
+        )
     return fmt
 
 
@@ -59,9 +61,7 @@ def convert(
             "point tables (several image point files = one view each).",
         ),
     ],
-    output: Annotated[
-        Path, typer.Option("-o", "--output", metavar="OUT", help="File to write.")
-    ],
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="OUT", help="File to write.")],
     to: Annotated[
         CameraFormat | None,
         typer.Option(
@@ -102,8 +102,9 @@ def convert(
             "one camera file, or point tables with --columns SPEC", param_hint="CAMERA_IN"
         )
     if columns is not None and to is not None:
-        raise typer.BadParameter("--to is for camera files; point tables become a metro CSV",
-                                 param_hint="--to")
+        raise typer.BadParameter(
+            "--to is for camera files; point tables become a metro CSV", param_hint="--to"
+        )
     if columns is not None:
         from metro.io.point_tables import parse_columns
 
@@ -115,8 +116,7 @@ def convert(
     check_writable(output, force)
     for source in sources:
         if output.resolve() == source.resolve():
-            raise InputError("is both an input and the output; write to another file",
-                             path=output)
+            raise InputError("is both an input and the output; write to another file", path=output)
     if columns is not None:
         _convert_points(sources, output, columns, kind, force)
     else:
@@ -143,19 +143,26 @@ def _convert_camera(source: Path, output: Path, fmt: str, force: bool) -> None:
     if fmt == "metro":
         save_model(output, camera, {**prov, "converted_from": FORMAT_NAMES[source_fmt]}, force)
     else:
-        stamp = (f"written by metro {prov['metro_version']} at {prov['created_utc']}: "
-                 f"{' '.join(prov['command_line'])}")
+        stamp = (
+            f"written by metro {prov['metro_version']} at {prov['created_utc']}: "
+            f"{' '.join(prov['command_line'])}"
+        )
         write_text_atomic(output, camera_text(camera, fmt, output, note=stamp), force)
     if camera.view_names and fmt != "metro":
-        note(f"{FORMAT_NAMES[fmt]} holds intrinsics only: the {len(camera.view_names)} board "
-             "poses and per-view residuals of the calibration are not written")
+        note(
+            f"{FORMAT_NAMES[fmt]} holds intrinsics only: the {len(camera.view_names)} board "
+            "poses and per-view residuals of the calibration are not written"
+        )
     w, h = camera.image_size
-    typer.echo(f"converted {source} ({FORMAT_NAMES[source_fmt]}, {camera.lens}, {w}x{h} px) -> "
-               f"{output} ({FORMAT_NAMES[fmt]})")
+    typer.echo(
+        f"converted {source} ({FORMAT_NAMES[source_fmt]}, {camera.lens}, {w}x{h} px) -> "
+        f"{output} ({FORMAT_NAMES[fmt]})"
+    )
 
 
-def _convert_points(sources: list[Path], output: Path, columns: str,
-                    kind: PointKind | None, force: bool) -> None:
+def _convert_points(
+    sources: list[Path], output: Path, columns: str, kind: PointKind | None, force: bool
+) -> None:
     import numpy as np
 
     from metro.errors import InputError
@@ -173,13 +180,12 @@ def _convert_points(sources: list[Path], output: Path, columns: str,
                 param_hint="--kind",
             )
         kind = PointKind.image if has_image else PointKind.reference
-    if (kind is PointKind.image and not has_image) or (kind is PointKind.reference
-                                                       and not has_ref):
+    if (kind is PointKind.image and not has_image) or (kind is PointKind.reference and not has_ref):
         need = "u,v" if kind is PointKind.image else "x,y"
-        raise typer.BadParameter(f"--kind {kind.value} needs {need} in --columns",
-                                 param_hint="--kind")
-    comments = [f"converted by metro from {', '.join(map(str, sources))}",
-                f"columns: {columns}"]
+        raise typer.BadParameter(
+            f"--kind {kind.value} needs {need} in --columns", param_hint="--kind"
+        )
+    comments = [f"converted by metro from {', '.join(map(str, sources))}", f"columns: {columns}"]
     if kind is PointKind.reference:
         if len(sources) != 1:
             raise InputError(f"a reference is one file; got {len(sources)} point tables")
@@ -190,18 +196,29 @@ def _convert_points(sources: list[Path], output: Path, columns: str,
         labels = {"role": list(ref.roles)} if "role" in names else None
         if "converted" in ref.metadata:
             comments.append(f"converted: {ref.metadata['converted']}")
-        write_points_csv(output, ref.ids, values, cols, force=force,
-                         comments=[*comments, "units: mm"], labels=labels)
+        write_points_csv(
+            output,
+            ref.ids,
+            values,
+            cols,
+            force=force,
+            comments=[*comments, "units: mm"],
+            labels=labels,
+        )
         typer.echo(f"{len(ref)} reference points (mm) -> {output}")
         return
     if len(sources) > 1 and ("view" in names or spec.view_rows):
-        raise InputError("several image point files are one view each; their --columns "
-                         "cannot also name views (view, view_rows=)")
+        raise InputError(
+            "several image point files are one view each; their --columns "
+            "cannot also name views (view, view_rows=)"
+        )
     names_seen: dict[str, Path] = {}
     for path in sources:
         if path.name in names_seen:
-            raise InputError(f"two image point files are named {path.name} (the view names): "
-                             f"{names_seen[path.name]} and {path}")
+            raise InputError(
+                f"two image point files are named {path.name} (the view names): "
+                f"{names_seen[path.name]} and {path}"
+            )
         names_seen[path.name] = path
     sets = [read_image_points(path, columns) for path in sources]
     if len(sources) > 1:
@@ -210,7 +227,14 @@ def _convert_points(sources: list[Path], output: Path, columns: str,
         views = list(sets[0].views) if sets[0].views else None
     ids = [pid for s in sets for pid in s.ids]
     uv = np.vstack([s.xyz for s in sets])
-    write_points_csv(output, ids, uv, ["u", "v"], force=force, comments=comments,
-                     labels={"view": views} if views else None)
+    write_points_csv(
+        output,
+        ids,
+        uv,
+        ["u", "v"],
+        force=force,
+        comments=comments,
+        labels={"view": views} if views else None,
+    )
     n_views = len(set(views)) if views else 1
     typer.echo(f"{len(ids)} image points in {n_views} view(s) -> {output}")

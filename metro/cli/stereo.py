@@ -43,7 +43,8 @@ def calibrate_dlt(
     image_size: Annotated[
         str | None,
         typer.Option(
-            "--image-size", help="WIDTHxHEIGHT px (default: the file's '# image_size:' line).",
+            "--image-size",
+            help="WIDTHxHEIGHT px (default: the file's '# image_size:' line).",
             callback=image_size_option,
         ),
     ] = None,
@@ -202,8 +203,10 @@ def triangulate(
         f"-> {output}"
     )
     if tri.frame != "world":
-        note(f"the points are in frame {tri.frame}, not the CMM frame: the cameras were "
-             "calibrated from board images (metro verify aligns them to CMM control points)")
+        note(
+            f"the points are in frame {tri.frame}, not the CMM frame: the cameras were "
+            "calibrated from board images (metro verify aligns them to CMM control points)"
+        )
 
 
 def frame_description(frame: str) -> str:
@@ -329,7 +332,8 @@ def calibrate_stereo(
     board: Annotated[
         str,
         typer.Option(
-            "--board", help="Chessboard: chessboard:COLSxROWS:SQUARE_MM (inner corners), e.g. chessboard:9x6:30."
+            "--board",
+            help="Chessboard: chessboard:COLSxROWS:SQUARE_MM (inner corners), e.g. chessboard:9x6:30.",
         ),
     ],
     left: Annotated[

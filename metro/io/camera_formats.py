@@ -88,8 +88,10 @@ def sniff_format(path: str | Path, text: str) -> str:
         except json.JSONDecodeError:
             lens_key = re.search(r"['\"](lensmodel|lens_model|distortion_model)['\"]", body)
             return "mrcal" if lens_key else "metro"
-        if isinstance(data, dict) and "schema" not in data and any(
-            k in data for k in _K_KEYS + _D_KEYS
+        if (
+            isinstance(data, dict)
+            and "schema" not in data
+            and any(k in data for k in _K_KEYS + _D_KEYS)
         ):
             return "opencv"
         return "metro"
@@ -133,13 +135,16 @@ def _intrinsics(K, dist, size, path, keys: tuple[str, str, str]) -> tuple:
     try:
         w, h = (int(v) for v in size)
     except (TypeError, ValueError, OverflowError):
-        raise InputError(f"{size_key}: expected two whole numbers (width, height)", path=path) \
-            from None
+        raise InputError(
+            f"{size_key}: expected two whole numbers (width, height)", path=path
+        ) from None
     if not (0 < w <= MAX_IMAGE_SIDE_PX and 0 < h <= MAX_IMAGE_SIDE_PX) or (w, h) != tuple(
         float(v) for v in size
     ):
-        raise InputError(f"{size_key}: expected two whole numbers in 1..{MAX_IMAGE_SIDE_PX}, "
-                         f"got {list(size)}", path=path)
+        raise InputError(
+            f"{size_key}: expected two whole numbers in 1..{MAX_IMAGE_SIDE_PX}, got {list(size)}",
+            path=path,
+        )
     return K, dist, lens, (w, h)
 
 
@@ -148,9 +153,15 @@ def camera_from_intrinsics(K, dist, lens: str, size, rms_px: float | None = None
     from metro.solvers.camera import CameraModel
 
     return CameraModel(
-        lens=lens, camera_matrix=K, distortion=dist, image_size=size,
-        rms_reprojection_px=rms_px, view_names=(), per_view_rms_px=np.zeros(0),
-        T_camera_board=np.zeros((0, 4, 4)), intrinsics_std=np.zeros(0),
+        lens=lens,
+        camera_matrix=K,
+        distortion=dist,
+        image_size=size,
+        rms_reprojection_px=rms_px,
+        view_names=(),
+        per_view_rms_px=np.zeros(0),
+        T_camera_board=np.zeros((0, 4, 4)),
+        intrinsics_std=np.zeros(0),
     )
 
 
@@ -249,8 +260,9 @@ def read_opencv(path: str | Path, text: str):
     K = _node_numbers(k_node, k_key, path)
     if K.size != 9:
         raise InputError(f"{k_key}: expected 3x3 numbers, got {K.size}", path=path)
-    K, dist, lens, size = _intrinsics(K.reshape(3, 3), _node_numbers(d_node, d_key, path), size,
-                                      path, (k_key, d_key, size_key))
+    K, dist, lens, size = _intrinsics(
+        K.reshape(3, 3), _node_numbers(d_node, d_key, path), size, path, (k_key, d_key, size_key)
+    )
     rms_key, rms_node = _find(fs, _RMS_KEYS)
     rms = None if rms_key is None else _number(rms_node, rms_key, path)
     return camera_from_intrinsics(K, dist, lens, size, rms)
@@ -264,8 +276,9 @@ def opencv_text(camera, suffix: str) -> str:
     fmt = {".json": cv2.FILE_STORAGE_FORMAT_JSON, ".xml": cv2.FILE_STORAGE_FORMAT_XML}.get(
         suffix.lower(), cv2.FILE_STORAGE_FORMAT_YAML
     )
-    fs = cv2.FileStorage("camera" + (suffix or ".yml"),
-                         cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | fmt)
+    fs = cv2.FileStorage(
+        "camera" + (suffix or ".yml"), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | fmt
+    )
     fs.write("image_width", int(camera.image_size[0]))
     fs.write("image_height", int(camera.image_size[1]))
     fs.write("camera_matrix", np.array(camera.camera_matrix))
@@ -297,20 +310,25 @@ def _ros_yaml(path, text: str) -> dict:
         def compose_node(self, parent, index):
             if self.check_event(yaml.AliasEvent):
                 event = self.peek_event()
-                raise yaml.composer.ComposerError(None, None, "aliases (*name) are not read",
-                                                  event.start_mark)
+                raise yaml.composer.ComposerError(
+                    None, None, "aliases (*name) are not read", event.start_mark
+                )
             return super().compose_node(parent, index)
 
     try:
         data = yaml.load(text, Loader=NoAliasLoader)  # noqa: S506 (a SafeLoader)
     except RecursionError:
-        raise InputError("not a readable ROS camera_info YAML file: nested too deeply",
-                         path=path) from None
+        raise InputError(
+            "not a readable ROS camera_info YAML file: nested too deeply", path=path
+        ) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or "not YAML"
-        raise InputError(f"not a readable ROS camera_info YAML file: {problem}", path=path,
-                         line=None if mark is None else mark.line + 1) from None
+        raise InputError(
+            f"not a readable ROS camera_info YAML file: {problem}",
+            path=path,
+            line=None if mark is None else mark.line + 1,
+        ) from None
     if not isinstance(data, dict):
         raise InputError("not a ROS camera_info YAML (expected keys: values)", path=path)
     return data
@@ -332,10 +350,15 @@ def _yaml_numbers(value, key: str, path) -> np.ndarray:
         values = np.asarray(value, dtype=np.float64)
     except OverflowError:
         raise InputError(f"{key}: a number is too large", path=path) from None
-    if shape is not None and all(isinstance(v, int) for v in shape) and \
-            shape[0] * shape[1] != len(values):
-        raise InputError(f"{key}: rows x cols is {shape[0]}x{shape[1]} but data has "
-                         f"{len(values)} numbers", path=path)
+    if (
+        shape is not None
+        and all(isinstance(v, int) for v in shape)
+        and shape[0] * shape[1] != len(values)
+    ):
+        raise InputError(
+            f"{key}: rows x cols is {shape[0]}x{shape[1]} but data has {len(values)} numbers",
+            path=path,
+        )
     return values
 
 
@@ -369,9 +392,13 @@ def read_ros(path: str | Path, text: str):
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise InputError(f"{key}: expected a number", path=path)
         size.append(value)
-    K, dist, lens, size = _intrinsics(K.reshape(3, 3), dist, size, path,
-                                      ("camera_matrix", "distortion_coefficients",
-                                       "image_width/image_height"))
+    K, dist, lens, size = _intrinsics(
+        K.reshape(3, 3),
+        dist,
+        size,
+        path,
+        ("camera_matrix", "distortion_coefficients", "image_width/image_height"),
+    )
     return camera_from_intrinsics(K, dist, lens, size)
 
 
@@ -429,13 +456,15 @@ def read_mrcal(path: str | Path, text: str):
         model = ast.literal_eval(_strip_comments(text).strip())
     except (ValueError, SyntaxError, MemoryError, RecursionError) as exc:
         line = getattr(exc, "lineno", None)
-        raise InputError("not an mrcal .cameramodel (expected a Python dict literal)",
-                         path=path, line=line) from None
+        raise InputError(
+            "not an mrcal .cameramodel (expected a Python dict literal)", path=path, line=line
+        ) from None
     if not isinstance(model, dict):
         raise InputError("not an mrcal .cameramodel (expected a dict { ... })", path=path)
     # Older mrcal wrote 'lens_model', older still 'distortion_model' with DISTORTION_ names.
-    lens_key = next((k for k in ("lensmodel", "lens_model", "distortion_model") if k in model),
-                    None)
+    lens_key = next(
+        (k for k in ("lensmodel", "lens_model", "distortion_model") if k in model), None
+    )
     for key in ("intrinsics", "imagersize"):
         if key not in model:
             raise InputError(f"mrcal model has no '{key}'", path=path)
@@ -444,8 +473,7 @@ def read_mrcal(path: str | Path, text: str):
     lensmodel = str(model[lens_key]).replace("DISTORTION_", "LENSMODEL_")
     if lensmodel not in _MRCAL_COUNTS:
         raise InputError(
-            f"{lens_key}: {lensmodel!r} is not supported (metro reads "
-            f"{', '.join(_MRCAL_COUNTS)})",
+            f"{lens_key}: {lensmodel!r} is not supported (metro reads {', '.join(_MRCAL_COUNTS)})",
             path=path,
         )
     try:
@@ -464,8 +492,9 @@ def read_mrcal(path: str | Path, text: str):
     size = model["imagersize"]
     if not isinstance(size, list | tuple) or len(size) != 2:
         raise InputError("imagersize: expected [width, height]", path=path)
-    K, dist, lens, size = _intrinsics(K, intrinsics[4:], size, path,
-                                      ("intrinsics", "intrinsics", "imagersize"))
+    K, dist, lens, size = _intrinsics(
+        K, intrinsics[4:], size, path, ("intrinsics", "intrinsics", "imagersize")
+    )
     return camera_from_intrinsics(K, dist, lens, size)
 
 
@@ -475,8 +504,12 @@ def mrcal_text(camera, note: str = "") -> str:
     if K[0, 1] != 0:
         raise InputError("mrcal models have no skew, and this camera matrix has K[0][1] != 0")
     dist = _coefficients(camera)
-    lensmodel = {0: "LENSMODEL_PINHOLE", 4: "LENSMODEL_OPENCV4", 5: "LENSMODEL_OPENCV5",
-                 8: "LENSMODEL_OPENCV8"}[len(dist)]
+    lensmodel = {
+        0: "LENSMODEL_PINHOLE",
+        4: "LENSMODEL_OPENCV4",
+        5: "LENSMODEL_OPENCV5",
+        8: "LENSMODEL_OPENCV8",
+    }[len(dist)]
     values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *dist]
     lines = [f"# {line}" for line in note.splitlines()] + [
         "{",

@@ -30,28 +30,74 @@ RESERVED_NAMES = ("plane", "stereo", "results", "camera")
 # The keys each table may hold: a typo (tolerence_mm) must not be ignored silently.
 KNOWN_KEYS = {
     "cell": {"id", "description", "operator", "location", "robot", "robot_serial", "customer"},
-    "artefact": {"serial", "certificate", "material", "description", "alpha_per_K",
-                 "temperature_C"},
+    "artefact": {
+        "serial",
+        "certificate",
+        "material",
+        "description",
+        "alpha_per_K",
+        "temperature_C",
+    },
     "cmm": {"model", "serial", "mpe", "temperature_C", "certificate", "traceability"},
     "reference": {"file"},
-    "plane": {"image_points", "compare", "certify", "tolerance_mm", "camera", "camera_serial",
-              "lens_serial"},
+    "plane": {
+        "image_points",
+        "compare",
+        "certify",
+        "tolerance_mm",
+        "camera",
+        "camera_serial",
+        "lens_serial",
+    },
     "plane.camera": {"board", "images", "lens"},
-    "stereo": {"cameras", "reference", "refine", "method", "tolerance_mm", "mpe", "alignment",
-               "board", "artefact"},
+    "stereo": {
+        "cameras",
+        "reference",
+        "refine",
+        "method",
+        "tolerance_mm",
+        "mpe",
+        "alignment",
+        "board",
+        "artefact",
+    },
     "stereo.artefact": {"serial", "material", "alpha_per_K", "temperature_C", "certificate"},
-    "stereo.cameras": {"name", "image_points", "image_size", "image", "serial", "lens_serial",
-                       "board_images"},
+    "stereo.cameras": {
+        "name",
+        "image_points",
+        "image_size",
+        "image",
+        "serial",
+        "lens_serial",
+        "board_images",
+    },
     "verification": {"tolerance_mm", "decision_rule", "capability_limit"},
-    "uncertainty": {"trials", "trials_3d", "seed", "pixel_sigma_px", "correct_temperature",
-                    "repeated_image_points"},
+    "uncertainty": {
+        "trials",
+        "trials_3d",
+        "seed",
+        "pixel_sigma_px",
+        "correct_temperature",
+        "repeated_image_points",
+    },
     # the certificate (ISO/IEC 17025 7.8): docs/certificate.md
     "laboratory": {"name", "address", "accreditation"},
     "customer": {"name", "address", "order"},
-    "certificate": {"calibration_date", "revision", "approver", "approver_role", "procedure",
-                    "recalibration_interval_months"},
-    "environment": {"ambient_temperature_C", "relative_humidity_percent", "pressure_hPa",
-                    "illuminance_lux", "notes"},
+    "certificate": {
+        "calibration_date",
+        "revision",
+        "approver",
+        "approver_role",
+        "procedure",
+        "recalibration_interval_months",
+    },
+    "environment": {
+        "ambient_temperature_C",
+        "relative_humidity_percent",
+        "pressure_hPa",
+        "illuminance_lux",
+        "notes",
+    },
 }
 # Text keys of the certificate tables (the two numbers and the date are checked on their own).
 CERTIFICATE_TEXT_KEYS = {
@@ -60,9 +106,12 @@ CERTIFICATE_TEXT_KEYS = {
     "certificate": ("approver", "approver_role", "procedure"),
     "environment": ("notes",),
 }
-ENVIRONMENT_NUMBERS = {"ambient_temperature_C": (-50.0, 100.0),
-                       "relative_humidity_percent": (0.0, 100.0),
-                       "pressure_hPa": (300.0, 1200.0), "illuminance_lux": (0.0, 1e6)}
+ENVIRONMENT_NUMBERS = {
+    "ambient_temperature_C": (-50.0, 100.0),
+    "relative_humidity_percent": (0.0, 100.0),
+    "pressure_hPa": (300.0, 1200.0),
+    "illuminance_lux": (0.0, 1e6),
+}
 MAX_RECALIBRATION_MONTHS = 120
 
 
@@ -161,10 +210,14 @@ class CellConfig:
         if self.stereo:
             if self.stereo.reference and self.stereo.reference != self.reference:
                 files.append((self.stereo.reference, "3-D reference (CMM)"))
-            files += [(c.image_points, f"image points, camera {c.name}") for c in self.stereo.cameras]
+            files += [
+                (c.image_points, f"image points, camera {c.name}") for c in self.stereo.cameras
+            ]
             for c in self.stereo.cameras:
-                files += [(p, f"board image (stereo calibration), camera {c.name}")
-                          for p in c.board_images]
+                files += [
+                    (p, f"board image (stereo calibration), camera {c.name}")
+                    for p in c.board_images
+                ]
         return files
 
 
@@ -269,13 +322,19 @@ class _Reader:
             return
         unknown = sorted(set(table) - allowed)
         if unknown:
-            self.fail(f"[{where}] {unknown[0]}", f"unknown key (expected one of: {', '.join(sorted(allowed))})")
+            self.fail(
+                f"[{where}] {unknown[0]}",
+                f"unknown key (expected one of: {', '.join(sorted(allowed))})",
+            )
 
     def number(self, table, tname, key, default=None, required=False, positive=False):
         """A finite float (optionally > 0)."""
         value = self.get(table, tname, key, float, default, required)
         if value is not None and (not math.isfinite(value) or (positive and value <= 0)):
-            self.fail(f"[{tname}] {key}", f"must be a finite number{' > 0' if positive else ''}, got {value}")
+            self.fail(
+                f"[{tname}] {key}",
+                f"must be a finite number{' > 0' if positive else ''}, got {value}",
+            )
         return value
 
     def get(self, table: dict | None, tname: str, key: str, kind, default=None, required=False):
@@ -288,7 +347,9 @@ class _Reader:
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value, ok = float(value), True
         if not ok:
-            names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+            names = (
+                kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+            )
             self.fail(f"[{tname}] {key}", f"expected {names}, got {value!r}")
         return value
 
@@ -312,8 +373,11 @@ class _Reader:
             except ValueError:
                 self.fail(f"[{tname}] {key}", f"expected a date YYYY-MM-DD, got {value!r}")
         if value > dt.datetime.now(dt.UTC).date():
-            self.fail(f"[{tname}] {key}", f"{value.isoformat()} is in the future: the date of "
-                      "calibration is when the cell was measured, on or before the date of issue")
+            self.fail(
+                f"[{tname}] {key}",
+                f"{value.isoformat()} is in the future: the date of "
+                "calibration is when the cell was measured, on or before the date of issue",
+            )
         return value
 
     def file(self, table: dict | None, tname: str, key: str, required=True) -> Path | None:
@@ -324,7 +388,9 @@ class _Reader:
         if path.is_dir():
             self.fail(f"[{tname}] {key}", f"{value} is a folder; expected a file")
         if not path.is_file():
-            self.fail(f"[{tname}] {key}", f"file not found: {value} (paths are relative to the cell file)")
+            self.fail(
+                f"[{tname}] {key}", f"file not found: {value} (paths are relative to the cell file)"
+            )
         return path
 
 
@@ -337,8 +403,21 @@ def load_cell(path: str | Path) -> CellConfig:
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML: {exc}", path=path) from None
     r = _Reader(path, data, text)
-    known = {"cell", "artefact", "cmm", "reference", "plane", "stereo", "verification", "uncertainty",
-             "metadata", "laboratory", "customer", "certificate", "environment"}
+    known = {
+        "cell",
+        "artefact",
+        "cmm",
+        "reference",
+        "plane",
+        "stereo",
+        "verification",
+        "uncertainty",
+        "metadata",
+        "laboratory",
+        "customer",
+        "certificate",
+        "environment",
+    }
     unknown = sorted(set(data) - known)
     if unknown:
         r.fail(f"[{unknown[0]}]", f"unknown table (expected one of: {', '.join(sorted(known))})")
@@ -384,13 +463,17 @@ def load_cell(path: str | Path) -> CellConfig:
             if len(names) < 3 or not all(isinstance(n, str) for n in names):
                 r.fail("[plane.camera] images", "expected a list of at least 3 image files")
             images = tuple(r.file({"images": n}, "plane.camera", "images") for n in names)
-            camera = CameraSection(board=spec, images=images,
-                                   lens=r.get(ct, "plane.camera", "lens", str, "opencv5"))
+            camera = CameraSection(
+                board=spec, images=images, lens=r.get(ct, "plane.camera", "lens", str, "opencv5")
+            )
         certify_spec = r.get(pt, "plane", "certify", str, "auto")
         if certify_spec == "tsai":
-            r.fail("[plane] certify", "'tsai' competes in compare lists only: the uncertainty "
-                   "would refit Tsai's calibration in every Monte Carlo trial, and a view nearly "
-                   "parallel to the plane leaves some refits undetermined (docs/tsai.md)")
+            r.fail(
+                "[plane] certify",
+                "'tsai' competes in compare lists only: the uncertainty "
+                "would refit Tsai's calibration in every Monte Carlo trial, and a view nearly "
+                "parallel to the plane leaves some refits undetermined (docs/tsai.md)",
+            )
         for spec in [*compare, certify_spec]:
             if spec == "camera" and camera is None:
                 r.fail("[plane] compare/certify", "model 'camera' needs a [plane.camera] table")
@@ -401,8 +484,10 @@ def load_cell(path: str | Path) -> CellConfig:
                     r.fail("[plane] compare/certify", exc.reason)
         plane = PlaneSection(
             image_points=r.file(pt, "plane", "image_points"),
-            compare=tuple(compare), certify=certify_spec,
-            tolerance_mm=r.number(pt, "plane", "tolerance_mm", positive=True), camera=camera,
+            compare=tuple(compare),
+            certify=certify_spec,
+            tolerance_mm=r.number(pt, "plane", "tolerance_mm", positive=True),
+            camera=camera,
             camera_serial=r.text_value(pt, "plane", "camera_serial"),
             lens_serial=r.text_value(pt, "plane", "lens_serial"),
         )
@@ -420,26 +505,40 @@ def load_cell(path: str | Path) -> CellConfig:
                 r.fail(f"[{where}]", "must be a table")
             r.check_keys(cam, "stereo.cameras", where)
             size = r.get(cam, where, "image_size", list)
-            if size is not None and (len(size) != 2 or not all(isinstance(s, int) and s > 0 for s in size)):
+            if size is not None and (
+                len(size) != 2 or not all(isinstance(s, int) and s > 0 for s in size)
+            ):
                 r.fail(f"[{where}] image_size", f"expected [width, height] in px, got {size!r}")
             name = r.get(cam, where, "name", str, f"cam{k}")
             if not CAMERA_NAME.fullmatch(name) or name in RESERVED_NAMES:
-                r.fail(f"[{where}] name", f"{name!r} cannot name a camera: use letters, digits, "
-                       f"'_', '-', '.' (not starting with '.' or '-'), not {', '.join(RESERVED_NAMES)}")
+                r.fail(
+                    f"[{where}] name",
+                    f"{name!r} cannot name a camera: use letters, digits, "
+                    f"'_', '-', '.' (not starting with '.' or '-'), not {', '.join(RESERVED_NAMES)}",
+                )
             image = r.file(cam, where, "image", required=False)
             if image is not None and image.suffix.lower() not in IMAGE_SUFFIXES:
-                r.fail(f"[{where}] image", f"{image.name} is not an image "
-                       f"(expected {', '.join(IMAGE_SUFFIXES)})")
+                r.fail(
+                    f"[{where}] image",
+                    f"{image.name} is not an image (expected {', '.join(IMAGE_SUFFIXES)})",
+                )
             board_names = r.get(cam, where, "board_images", list, [])
             if not all(isinstance(n, str) for n in board_names):
                 r.fail(f"[{where}] board_images", "expected a list of image files")
-            board_images = tuple(r.file({"board_images": n}, where, "board_images")
-                                 for n in board_names)
-            entries.append(CameraEntry(name=name, image_points=r.file(cam, where, "image_points"),
-                                       image_size=tuple(size) if size else None, image=image,
-                                       serial=r.text_value(cam, where, "serial"),
-                                       lens_serial=r.text_value(cam, where, "lens_serial"),
-                                       board_images=board_images))
+            board_images = tuple(
+                r.file({"board_images": n}, where, "board_images") for n in board_names
+            )
+            entries.append(
+                CameraEntry(
+                    name=name,
+                    image_points=r.file(cam, where, "image_points"),
+                    image_size=tuple(size) if size else None,
+                    image=image,
+                    serial=r.text_value(cam, where, "serial"),
+                    lens_serial=r.text_value(cam, where, "lens_serial"),
+                    board_images=board_images,
+                )
+            )
         names = [e.name for e in entries]
         if len(set(names)) != len(names):
             r.fail("[stereo] cameras", f"camera names must differ, got {names}")
@@ -447,8 +546,16 @@ def load_cell(path: str | Path) -> CellConfig:
         mpe_pair = None
         if mpe is not None:
             a, kk = mpe.get("A_mm"), mpe.get("K")
-            if not isinstance(a, int | float) or not isinstance(kk, int | float) or a < 0 or kk <= 0:
-                r.fail("[stereo] mpe", f"expected {{A_mm = >= 0, K = > 0}} (MPE = A + L/K), got {mpe!r}")
+            if (
+                not isinstance(a, int | float)
+                or not isinstance(kk, int | float)
+                or a < 0
+                or kk <= 0
+            ):
+                r.fail(
+                    "[stereo] mpe",
+                    f"expected {{A_mm = >= 0, K = > 0}} (MPE = A + L/K), got {mpe!r}",
+                )
             mpe_pair = (float(a), float(kk))
         art = r.get(st, "stereo", "artefact", dict)
         stereo_artefact = None
@@ -458,7 +565,8 @@ def load_cell(path: str | Path) -> CellConfig:
                 alpha_per_K=r.number(art, "stereo.artefact", "alpha_per_K"),
                 temperature_C=r.number(art, "stereo.artefact", "temperature_C"),
                 material=r.get(art, "stereo.artefact", "material", str),
-                serial=r.get(art, "stereo.artefact", "serial", str))
+                serial=r.get(art, "stereo.artefact", "serial", str),
+            )
             for key, value in art.items():
                 metadata[f"stereo_artefact_{key}"] = value
         stereo_ref = r.file(st, "stereo", "reference", required=False) or reference
@@ -475,12 +583,22 @@ def load_cell(path: str | Path) -> CellConfig:
         if alignment not in ("none", "rigid", "control"):
             r.fail("[stereo] alignment", f"expected none, rigid or control, got {alignment!r}")
         if board and alignment != "control":
-            r.fail("[stereo] alignment", "a pair calibrated from board images is not in the CMM "
-                   "frame: it is aligned on the control points (control, the default)")
-        stereo = StereoSection(cameras=tuple(entries), reference=stereo_ref, refine=refine,
-                               method=method, tolerance_mm=r.number(st, "stereo", "tolerance_mm", positive=True),
-                               mpe=mpe_pair, alignment=alignment, board=board,
-                               artefact=stereo_artefact)
+            r.fail(
+                "[stereo] alignment",
+                "a pair calibrated from board images is not in the CMM "
+                "frame: it is aligned on the control points (control, the default)",
+            )
+        stereo = StereoSection(
+            cameras=tuple(entries),
+            reference=stereo_ref,
+            refine=refine,
+            method=method,
+            tolerance_mm=r.number(st, "stereo", "tolerance_mm", positive=True),
+            mpe=mpe_pair,
+            alignment=alignment,
+            board=board,
+            artefact=stereo_artefact,
+        )
     if plane is None and stereo is None:
         r.fail("[plane] / [stereo]", "a cell file needs at least one of them")
 
@@ -493,13 +611,19 @@ def load_cell(path: str | Path) -> CellConfig:
     unc = r.table("uncertainty")
     repeats = r.get(unc, "uncertainty", "repeated_image_points", list, [])
     if repeats and (not all(isinstance(n, str) for n in repeats) or plane is None):
-        r.fail("[uncertainty] repeated_image_points",
-               "expected a list of image-point files (shots of the plane scene; needs [plane])")
-    repeat_files = tuple(r.file({"repeated_image_points": n}, "uncertainty",
-                                "repeated_image_points") for n in repeats)
+        r.fail(
+            "[uncertainty] repeated_image_points",
+            "expected a list of image-point files (shots of the plane scene; needs [plane])",
+        )
+    repeat_files = tuple(
+        r.file({"repeated_image_points": n}, "uncertainty", "repeated_image_points")
+        for n in repeats
+    )
     if repeats and unc.get("pixel_sigma_px") is not None:
-        r.fail("[uncertainty] repeated_image_points",
-               "give either pixel_sigma_px or repeated_image_points, not both")
+        r.fail(
+            "[uncertainty] repeated_image_points",
+            "give either pixel_sigma_px or repeated_image_points, not both",
+        )
     trials = r.get(unc, "uncertainty", "trials", int, 2000)
     trials_3d = r.get(unc, "uncertainty", "trials_3d", int, 200)
     for key, value in (("trials", trials), ("trials_3d", trials_3d)):
@@ -509,18 +633,31 @@ def load_cell(path: str | Path) -> CellConfig:
     t_art = r.number(artefact, "artefact", "temperature_C")
     correct = r.get(unc, "uncertainty", "correct_temperature", bool, False)
     if correct and (alpha is None or t_art is None):
-        r.fail("[uncertainty] correct_temperature", "needs [artefact] alpha_per_K and temperature_C")
+        r.fail(
+            "[uncertainty] correct_temperature", "needs [artefact] alpha_per_K and temperature_C"
+        )
     return CellConfig(
-        path=path.resolve(), cell_id=cell_id,
+        path=path.resolve(),
+        cell_id=cell_id,
         description=r.get(cell, "cell", "description", str, ""),
-        metadata=metadata, reference=reference, plane=plane, stereo=stereo,
-        tolerance_mm=tolerance, decision_rule=rule, trials=trials, trials_3d=trials_3d,
+        metadata=metadata,
+        reference=reference,
+        plane=plane,
+        stereo=stereo,
+        tolerance_mm=tolerance,
+        decision_rule=rule,
+        trials=trials,
+        trials_3d=trials_3d,
         seed=r.get(unc, "uncertainty", "seed", int, 0),
         pixel_sigma_px=r.number(unc, "uncertainty", "pixel_sigma_px", positive=True),
-        alpha_per_K=alpha, artefact_temperature_C=t_art,
+        alpha_per_K=alpha,
+        artefact_temperature_C=t_art,
         reference_temperature_C=r.number(cmm, "cmm", "temperature_C", 20.0),
-        correct_temperature=correct, certificate=_certificate_fields(r, cell),
-        repeated_image_points=repeat_files, capability_limit=capability, raw=data,
+        correct_temperature=correct,
+        certificate=_certificate_fields(r, cell),
+        repeated_image_points=repeat_files,
+        capability_limit=capability,
+        raw=data,
     )
 
 
@@ -530,8 +667,10 @@ def _stereo_board(r: _Reader, st: dict, entries: list[CameraEntry]) -> str | Non
     with_images = [k for k, e in enumerate(entries) if e.board_images]
     if board is None:
         if with_images:
-            r.fail(f"[stereo.cameras[{with_images[0]}]] board_images",
-                   "board images need [stereo] board (the chessboard they show)")
+            r.fail(
+                f"[stereo.cameras[{with_images[0]}]] board_images",
+                "board images need [stereo] board (the chessboard they show)",
+            )
         return None
     from metro.solvers.stereo_calibrate import parse_chessboard
 
@@ -540,27 +679,39 @@ def _stereo_board(r: _Reader, st: dict, entries: list[CameraEntry]) -> str | Non
     except InputError as exc:
         r.fail("[stereo] board", exc.reason)
     if len(entries) != 2:
-        r.fail("[stereo] board", f"stereo calibration from board images is for a pair of "
-               f"cameras, got {len(entries)}")
+        r.fail(
+            "[stereo] board",
+            f"stereo calibration from board images is for a pair of cameras, got {len(entries)}",
+        )
     if "refine" in st:
-        r.fail("[stereo] refine", "applies to cameras calibrated against the artefact (DLT); "
-               "a pair calibrated from board images has no refine step")
+        r.fail(
+            "[stereo] refine",
+            "applies to cameras calibrated against the artefact (DLT); "
+            "a pair calibrated from board images has no refine step",
+        )
     counts = [len(e.board_images) for e in entries]
     for k, n in enumerate(counts):
         if n < 3:
-            r.fail(f"[stereo.cameras[{k}]] board_images", f"expected at least 3 board images "
-                   f"(the pair is calibrated from them), got {n}")
+            r.fail(
+                f"[stereo.cameras[{k}]] board_images",
+                f"expected at least 3 board images (the pair is calibrated from them), got {n}",
+            )
     if counts[0] != counts[1]:
-        r.fail("[stereo.cameras[1]] board_images", f"{counts[1]} images for the other camera's "
-               f"{counts[0]}: give them pair for pair, in the same order")
+        r.fail(
+            "[stereo.cameras[1]] board_images",
+            f"{counts[1]} images for the other camera's "
+            f"{counts[0]}: give them pair for pair, in the same order",
+        )
     return board
 
 
 def _certificate_fields(r: _Reader, cell: dict) -> CertificateFields:
     """The [laboratory], [customer], [certificate] and [environment] tables, validated."""
     tables = {name: r.table(name) or {} for name in CERTIFICATE_TEXT_KEYS}
-    text = {name: {k: r.text_value(t, name, k) for k in CERTIFICATE_TEXT_KEYS[name] if k in t}
-            for name, t in tables.items()}
+    text = {
+        name: {k: r.text_value(t, name, k) for k in CERTIFICATE_TEXT_KEYS[name] if k in t}
+        for name, t in tables.items()
+    }
     customer = text["customer"]
     if "customer" in cell:
         if "name" in customer:
@@ -572,12 +723,16 @@ def _certificate_fields(r: _Reader, cell: dict) -> CertificateFields:
         r.fail("[certificate] revision", f"must be 0 or more, got {revision}")
     interval = r.get(cert, "certificate", "recalibration_interval_months", int)
     if interval is not None and not 1 <= interval <= MAX_RECALIBRATION_MONTHS:
-        r.fail("[certificate] recalibration_interval_months",
-               f"must be 1 .. {MAX_RECALIBRATION_MONTHS} months, got {interval}")
+        r.fail(
+            "[certificate] recalibration_interval_months",
+            f"must be 1 .. {MAX_RECALIBRATION_MONTHS} months, got {interval}",
+        )
     day = r.date(cert, "certificate", "calibration_date")
     if interval is not None and day is None:
-        r.fail("[certificate] recalibration_interval_months",
-               "needs [certificate] calibration_date to count the interval from")
+        r.fail(
+            "[certificate] recalibration_interval_months",
+            "needs [certificate] calibration_date to count the interval from",
+        )
     environment: dict[str, Any] = {}
     for key, (lo, hi) in ENVIRONMENT_NUMBERS.items():
         value = r.number(tables["environment"], "environment", key)
@@ -587,9 +742,14 @@ def _certificate_fields(r: _Reader, cell: dict) -> CertificateFields:
             environment[key] = value
     environment.update(text["environment"])
     return CertificateFields(
-        laboratory=text["laboratory"], customer=customer,
+        laboratory=text["laboratory"],
+        customer=customer,
         approver=text["certificate"].get("approver"),
         approver_role=text["certificate"].get("approver_role"),
-        procedure=text["certificate"].get("procedure"), revision=revision,
-        calibration_date=day, recalibration_interval_months=interval, environment=environment,
-        robot_serial=r.text_value(cell, "cell", "robot_serial"))
+        procedure=text["certificate"].get("procedure"),
+        revision=revision,
+        calibration_date=day,
+        recalibration_interval_months=interval,
+        environment=environment,
+        robot_serial=r.text_value(cell, "cell", "robot_serial"),
+    )

@@ -21,8 +21,13 @@ import numpy as np
 
 from metro.errors import InputError
 
-__all__ = ["DEFAULT_MAX_IMAGE_PIXELS", "MAX_PIXELS_ENV", "image_size", "max_image_pixels",
-           "read_image"]
+__all__ = [
+    "DEFAULT_MAX_IMAGE_PIXELS",
+    "MAX_PIXELS_ENV",
+    "image_size",
+    "max_image_pixels",
+    "read_image",
+]
 
 # 12 MP (4000 x 3000): every camera in metro's examples and data sets is below 5 MP. Detection
 # costs about 200 bytes of memory per pixel (bench/bench_memory.py), so 12 MP is ~2.4 GB.
@@ -41,8 +46,10 @@ def max_image_pixels() -> int:
     except ValueError:
         value = 0
     if value <= 0:
-        raise InputError(f"environment variable {MAX_PIXELS_ENV}={text!r}: expected a whole "
-                         f"number of pixels > 0 (default {DEFAULT_MAX_IMAGE_PIXELS})")
+        raise InputError(
+            f"environment variable {MAX_PIXELS_ENV}={text!r}: expected a whole "
+            f"number of pixels > 0 (default {DEFAULT_MAX_IMAGE_PIXELS})"
+        )
     return value
 
 
@@ -88,11 +95,11 @@ def _jpeg_size(data: bytes) -> tuple[int, int]:
         if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
             pos += 2
             continue
-        (length,) = struct.unpack(">H", data[pos + 2:pos + 4])
+        (length,) = struct.unpack(">H", data[pos + 2 : pos + 4])
         if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
             if pos + 9 > len(data):
                 break
-            h, w = struct.unpack(">HH", data[pos + 5:pos + 9])
+            h, w = struct.unpack(">HH", data[pos + 5 : pos + 9])
             return w, h
         if marker == 0xDA or length < 2:
             break
@@ -104,19 +111,19 @@ def _tiff_size(data: bytes) -> tuple[int, int]:
     e = "<" if data[:2] == b"II" else ">"
     if data[2:4] == struct.pack(e + "H", 43):  # BigTIFF
         (offset,) = struct.unpack(e + "Q", data[8:16])
-        (count,) = struct.unpack(e + "Q", data[offset:offset + 8])
+        (count,) = struct.unpack(e + "Q", data[offset : offset + 8])
         entry, start, fmt = 20, offset + 8, "HHQQ"
     else:
         (offset,) = struct.unpack(e + "I", data[4:8])
-        (count,) = struct.unpack(e + "H", data[offset:offset + 2])
+        (count,) = struct.unpack(e + "H", data[offset : offset + 2])
         entry, start, fmt = 12, offset + 2, "HHII"
     sizes = {}
     for k in range(min(count, 4096)):
         at = start + k * entry
-        tag, kind, _, value = struct.unpack(e + fmt, data[at:at + entry])
+        tag, kind, _, value = struct.unpack(e + fmt, data[at : at + entry])
         if tag in (256, 257):
             if kind == 3:  # SHORT, left-justified in the value field
-                (value,) = struct.unpack(e + "H", data[at + 8:at + 10])
+                (value,) = struct.unpack(e + "H", data[at + 8 : at + 10])
             sizes[tag] = value
     if 256 not in sizes or 257 not in sizes:
         raise ValueError("no ImageWidth/ImageLength tags")
@@ -131,12 +138,17 @@ def image_size(data: bytes) -> tuple[str, int, int]:
     readers = (
         (b"\x89PNG\r\n\x1a\n", "PNG", _png_size),
         (b"\xff\xd8", "JPEG", _jpeg_size),
-        (b"II*\x00", "TIFF", _tiff_size), (b"MM\x00*", "TIFF", _tiff_size),
-        (b"II+\x00", "TIFF", _tiff_size), (b"MM\x00+", "TIFF", _tiff_size),
+        (b"II*\x00", "TIFF", _tiff_size),
+        (b"MM\x00*", "TIFF", _tiff_size),
+        (b"II+\x00", "TIFF", _tiff_size),
+        (b"MM\x00+", "TIFF", _tiff_size),
         (b"BM", "BMP", _bmp_size),
-        (b"GIF87a", "GIF", _gif_size), (b"GIF89a", "GIF", _gif_size),
-        (b"P2", "PGM", _pnm_size), (b"P5", "PGM", _pnm_size),
-        (b"P3", "PPM", _pnm_size), (b"P6", "PPM", _pnm_size),
+        (b"GIF87a", "GIF", _gif_size),
+        (b"GIF89a", "GIF", _gif_size),
+        (b"P2", "PGM", _pnm_size),
+        (b"P5", "PGM", _pnm_size),
+        (b"P3", "PPM", _pnm_size),
+        (b"P6", "PPM", _pnm_size),
     )
     for magic, name, reader in readers:
         if data.startswith(magic):
@@ -215,7 +227,9 @@ def read_image(path: str | Path, max_pixels: int | None = None) -> np.ndarray:
         raise InputError(
             f"{kind} image of {width}x{height} px ({width * height / 1e6:.1f} MP) exceeds the "
             f"cap of {cap / 1e6:g} MP ({cap} px); raise it with the environment variable "
-            f"{MAX_PIXELS_ENV} if the image is genuine", path=p)
+            f"{MAX_PIXELS_ENV} if the image is genuine",
+            path=p,
+        )
     if _truncated(kind, raw):
         raise InputError(f"truncated {kind} file (it ends before the image does)", path=p)
     img, said = _decode_capturing_stderr(data)

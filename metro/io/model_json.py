@@ -23,8 +23,14 @@ def register(cls) -> type:
 def _load_registry() -> None:
     # Importing the model modules registers their classes; done lazily so `metro --help` is fast.
     import metro.solvers.plane  # noqa: F401
-    for optional in ("metro.solvers.camera", "metro.solvers.camera_plane", "metro.solvers.dlt",
-                     "metro.solvers.tsai", "metro.solvers.tsai_plane"):
+
+    for optional in (
+        "metro.solvers.camera",
+        "metro.solvers.camera_plane",
+        "metro.solvers.dlt",
+        "metro.solvers.tsai",
+        "metro.solvers.tsai_plane",
+    ):
         try:
             __import__(optional)
         except ModuleNotFoundError as exc:
@@ -72,8 +78,9 @@ def model_from_dict(d: dict, path: str | Path | None = None):
     key = (d.get("schema"), d.get("kind")) if isinstance(d, dict) else (None, None)
     if key not in _READERS:
         known = ", ".join(f"{s}/{k}" for s, k in sorted(_READERS))
-        raise InputError(f"not a metro model file (schema/kind {key[0]}/{key[1]}; known: {known})",
-                         path=path)
+        raise InputError(
+            f"not a metro model file (schema/kind {key[0]}/{key[1]}; known: {known})", path=path
+        )
     try:
         return _READERS[key](d)
     except SchemaError as exc:

@@ -54,7 +54,8 @@ def check_not_partial(path: str | Path) -> None:
         raise MetroError(
             f"{path}: {folder} is an unfinished results folder, left by a metro run that was "
             "stopped or is still running; it holds no results — run that command again (it "
-            "removes what a stopped run left)")
+            "removes what a stopped run left)"
+        )
 
 
 def check_writable(path: str | Path, force: bool) -> Path:
@@ -132,9 +133,15 @@ def write_json_atomic(path: str | Path, obj: dict, force: bool = False) -> Path:
     return write_text_atomic(path, to_json_text(obj), force)
 
 
-def write_points_csv(path: str | Path, ids: Sequence[str], values: np.ndarray,
-                     columns: Sequence[str], force: bool = False,
-                     comments: Sequence[str] = (), labels: dict | None = None) -> Path:
+def write_points_csv(
+    path: str | Path,
+    ids: Sequence[str],
+    values: np.ndarray,
+    columns: Sequence[str],
+    force: bool = False,
+    comments: Sequence[str] = (),
+    labels: dict | None = None,
+) -> Path:
     """Write ``[label columns,]id,<columns>`` rows at full precision (repr floats), in order.
 
     ``labels`` maps extra text column names (``view``, ``camera``) to one value per row.
@@ -205,17 +212,21 @@ class OutputDir:
     def _check_target(self) -> None:
         for item in self._inputs:
             if item == self.path or self.path in item.parents:
-                raise OutputExistsError(f"{self.given} holds the input {item}; choose another "
-                                        "output folder")
+                raise OutputExistsError(
+                    f"{self.given} holds the input {item}; choose another output folder"
+                )
         if self.path.exists() or self.path.is_symlink():
             if not self.force:
                 raise OutputExistsError(f"{self.given} exists; use --force to replace it")
             if not self.path.is_dir() or self.path.is_symlink():
-                raise OutputExistsError(f"{self.given} exists and is not a folder; not replacing it")
+                raise OutputExistsError(
+                    f"{self.given} exists and is not a folder; not replacing it"
+                )
             if any(self.path.iterdir()) and not (self.path / OUTPUT_MARKER).is_file():
                 raise OutputExistsError(
                     f"{self.given} is a folder metro did not write; not replacing it (even with "
-                    "--force)")
+                    "--force)"
+                )
 
     def _make_parents(self) -> None:
         missing = [p for p in (self.path.parent, *self.path.parent.parents) if not p.exists()]
@@ -232,8 +243,10 @@ class OutputDir:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 os.close(fd)
-                raise OutputExistsError(f"{self.given} is being written by another metro run; "
-                                        "wait for it, or choose another output folder") from None
+                raise OutputExistsError(
+                    f"{self.given} is being written by another metro run; "
+                    "wait for it, or choose another output folder"
+                ) from None
             try:  # the holder before us may have removed the file: lock the one on disk
                 same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:
@@ -257,11 +270,15 @@ class OutputDir:
 
     def _partial(self, infix: str = "") -> Path:
         """A new partial folder for this target, its marker naming the target."""
-        folder = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{self.path.name}.{infix}",
-                                       dir=self.path.parent))
+        folder = Path(
+            tempfile.mkdtemp(
+                prefix=f"{PARTIAL_PREFIX}{self.path.name}.{infix}", dir=self.path.parent
+            )
+        )
         (folder / PARTIAL_MARKER).write_text(
             f"target: {self.path.name}\nunfinished: written by metro {metro.__version__} "
-            f"(pid {os.getpid()})\n")
+            f"(pid {os.getpid()})\n"
+        )
         return folder
 
     def _remove_stale(self) -> None:
@@ -274,7 +291,7 @@ class OutputDir:
                 target = (stale / PARTIAL_MARKER).read_text().splitlines()[0]
                 ours = target == f"target: {self.path.name}"
             except (OSError, IndexError, UnicodeDecodeError):  # killed before its marker
-                rest = stale.name[len(f"{PARTIAL_PREFIX}{self.path.name}."):]
+                rest = stale.name[len(f"{PARTIAL_PREFIX}{self.path.name}.") :]
                 ours = len(rest) == 8 and "." not in rest
             if ours:
                 shutil.rmtree(stale, ignore_errors=True)

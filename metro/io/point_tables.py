@@ -70,8 +70,10 @@ def parse_columns(text: str) -> ColumnSpec:
         raise InputError(f"{where}: no column names (e.g. u,v or x,y,z,u,v or u,v,...)")
     for name in names:
         if name not in COLUMN_NAMES:
-            raise InputError(f"{where}: unknown column {name!r} (expected "
-                             f"{', '.join(COLUMN_NAMES)}, or a trailing ...)")
+            raise InputError(
+                f"{where}: unknown column {name!r} (expected "
+                f"{', '.join(COLUMN_NAMES)}, or a trailing ...)"
+            )
     real = [n for n in names if n != "-"]
     dupes = sorted({n for n in real if real.count(n) > 1})
     if dupes:
@@ -83,21 +85,27 @@ def parse_columns(text: str) -> ColumnSpec:
         key, sep, value = part.partition("=")
         key, value = key.strip().lower(), value.strip()
         if not sep or key not in ("skip", "rows", "view_rows", "units"):
-            raise InputError(f"{where}: unknown option {part!r} (expected skip=N, rows=N, "
-                             "view_rows=N, units=UNIT)")
+            raise InputError(
+                f"{where}: unknown option {part!r} (expected skip=N, rows=N, "
+                "view_rows=N, units=UNIT)"
+            )
         if key in options:
             raise InputError(f"{where}: option {key!r} given twice")
         if key == "units":
             from metro.io.points_csv import MM_PER_UNIT
 
             if value.lower() not in MM_PER_UNIT:
-                raise InputError(f"{where}: unknown unit {value!r} (expected one of "
-                                 f"{', '.join(sorted(set(MM_PER_UNIT)))})")
+                raise InputError(
+                    f"{where}: unknown unit {value!r} (expected one of "
+                    f"{', '.join(sorted(set(MM_PER_UNIT)))})"
+                )
             options[key] = value.lower()
             continue
         if not value.isdigit() or (key != "skip" and int(value) == 0):
-            raise InputError(f"{where}: {key} must be a whole number"
-                             f"{' >= 0' if key == 'skip' else ' > 0'}, got {value!r}")
+            raise InputError(
+                f"{where}: {key} must be a whole number"
+                f"{' >= 0' if key == 'skip' else ' > 0'}, got {value!r}"
+            )
         options[key] = int(value)
     return ColumnSpec(tuple(names), repeat, text=str(text), **options)
 
@@ -118,7 +126,7 @@ def read_columns(path: str | Path, spec: ColumnSpec, text: str):
     path = Path(path)
     lines = [(k, line.strip()) for k, line in enumerate(text.splitlines(), start=1)]
     lines = [(k, s) for k, s in lines if s and not s.startswith(("#", "%"))]
-    lines = lines[spec.skip:]
+    lines = lines[spec.skip :]
     numeric = [i for i, n in enumerate(spec.names) if n not in _TEXT_COLUMNS and n != "-"]
     if lines:
         first = [t for t in _SPLIT.split(lines[0][1]) if t]
@@ -126,8 +134,11 @@ def read_columns(path: str | Path, spec: ColumnSpec, text: str):
             lines = lines[1:]  # a header line (e.g. X_mm,Y_mm,Z_mm,u_px,v_px)
     if spec.rows is not None:
         if len(lines) < spec.rows:
-            raise InputError(f"--columns {spec.text!r}: rows={spec.rows} but only {len(lines)} "
-                             "data lines follow", path=path)
+            raise InputError(
+                f"--columns {spec.text!r}: rows={spec.rows} but only {len(lines)} "
+                "data lines follow",
+                path=path,
+            )
         lines = lines[: spec.rows]
     if not lines:
         raise InputError(f"no data lines for --columns {spec.text!r}", path=path)
@@ -137,11 +148,14 @@ def read_columns(path: str | Path, spec: ColumnSpec, text: str):
         tokens = [t for t in _SPLIT.split(line) if t]
         if len(tokens) != width and not (spec.repeat and tokens and len(tokens) % width == 0):
             expected = f"a multiple of {width}" if spec.repeat else str(width)
-            raise InputError(f"expected {expected} fields for --columns {spec.text!r}, got "
-                             f"{len(tokens)}", path=path, line=number)
+            raise InputError(
+                f"expected {expected} fields for --columns {spec.text!r}, got {len(tokens)}",
+                path=path,
+                line=number,
+            )
         view = str(row_idx // spec.view_rows + 1) if spec.view_rows else None
         for group in range(len(tokens) // width):
-            values = dict(zip(spec.names, tokens[group * width:(group + 1) * width], strict=True))
+            values = dict(zip(spec.names, tokens[group * width : (group + 1) * width], strict=True))
             values.pop("-", None)
             if view is not None:
                 values.setdefault("view", view)

@@ -44,8 +44,14 @@ MAX_ABS_VALUE = 1e9
 class _Table:
     """The parsed rows of a point CSV, with the file line number of each row."""
 
-    def __init__(self, path: Path, header: list[str], rows: list[tuple[int, list[str]]],
-                 metadata: dict[str, str], header_line: int):
+    def __init__(
+        self,
+        path: Path,
+        header: list[str],
+        rows: list[tuple[int, list[str]]],
+        metadata: dict[str, str],
+        header_line: int,
+    ):
         self.path, self.header, self.rows = path, header, rows
         self.metadata, self.header_line = metadata, header_line
         self.col = {name: idx for idx, name in enumerate(header)}
@@ -140,9 +146,12 @@ def _read_table(path: str | Path, columns: str | None = None) -> _Table:
 
     def parse(number: int, line_text: str) -> list[str]:
         if len(line_text) > MAX_LINE_CHARS:
-            raise InputError(f"line is {len(line_text)} characters long (a point file's lines "
-                             f"are at most {MAX_LINE_CHARS}): is this a point CSV?",
-                             path=path, line=number)
+            raise InputError(
+                f"line is {len(line_text)} characters long (a point file's lines "
+                f"are at most {MAX_LINE_CHARS}): is this a point CSV?",
+                path=path,
+                line=number,
+            )
         try:
             return next(csv.reader([line_text], delimiter=delimiter, skipinitialspace=True))
         except csv.Error as exc:
@@ -170,8 +179,11 @@ def _check_ids(table: _Table, ids: list[str]) -> None:
         if not pid:
             raise InputError("empty point id", path=table.path, line=line)
         if len(pid) > MAX_ID_CHARS:
-            raise InputError(f"point id is {len(pid)} characters long (at most {MAX_ID_CHARS})",
-                             path=table.path, line=line)
+            raise InputError(
+                f"point id is {len(pid)} characters long (at most {MAX_ID_CHARS})",
+                path=table.path,
+                line=line,
+            )
 
 
 def _check_unique(table: _Table, keys: list[tuple]) -> None:
@@ -206,16 +218,25 @@ def read_image_points(path: str | Path, columns: str | None = None) -> PointSet:
     for key in UNIT_KEYS:  # image points are pixels; a file that says otherwise is the wrong file
         unit = table.metadata.get(key, "px").strip().lower()
         if unit not in ("px", "pixel", "pixels"):
-            raise InputError(f"image points are in px, but the file declares '# {key}: {unit}' "
-                             "(is this a reference file?)", path=table.path)
+            raise InputError(
+                f"image points are in px, but the file declares '# {key}: {unit}' "
+                "(is this a reference file?)",
+                path=table.path,
+            )
     ids = table.strings("id")
     views, cameras = _optional(table, "view"), _optional(table, "camera")
     _check_ids(table, ids)
     n = len(ids)
     _check_unique(table, list(zip(views or [""] * n, cameras or [""] * n, ids, strict=True)))
     uv = np.column_stack([table.numbers("u"), table.numbers("v")])
-    return PointSet(ids=tuple(ids), xyz=uv, views=views, cameras=cameras,
-                    metadata=table.metadata, source=str(table.path))
+    return PointSet(
+        ids=tuple(ids),
+        xyz=uv,
+        views=views,
+        cameras=cameras,
+        metadata=table.metadata,
+        source=str(table.path),
+    )
 
 
 def read_reference(path: str | Path, columns: str | None = None) -> PointSet:
@@ -263,15 +284,24 @@ def read_reference(path: str | Path, columns: str | None = None) -> PointSet:
         sigma = np.column_stack([table.numbers(c) for c in ("u_x", "u_y", "u_z")]) * scale
         for (line, _), row in zip(table.rows, sigma, strict=True):
             if (row < 0).any():
-                raise InputError("uncertainties u_x,u_y,u_z must be >= 0", path=table.path,
-                                 line=line)
+                raise InputError(
+                    "uncertainties u_x,u_y,u_z must be >= 0", path=table.path, line=line
+                )
     roles = None
     if "role" in table.col:
         roles = [r.lower() or "control" for r in table.strings("role")]
         for (line, _), role in zip(table.rows, roles, strict=True):
             if role not in ROLES:
-                raise InputError(f"role must be control, validation or check, got {role!r}", path=table.path,
-                                 line=line)
-    return PointSet(ids=tuple(ids), xyz=xyz, sigma=sigma,
-                    roles=tuple(roles) if roles else ("control",) * len(ids),
-                    metadata=metadata, source=str(table.path))
+                raise InputError(
+                    f"role must be control, validation or check, got {role!r}",
+                    path=table.path,
+                    line=line,
+                )
+    return PointSet(
+        ids=tuple(ids),
+        xyz=xyz,
+        sigma=sigma,
+        roles=tuple(roles) if roles else ("control",) * len(ids),
+        metadata=metadata,
+        source=str(table.path),
+    )

@@ -55,8 +55,11 @@ def read_sensor(path: str | Path) -> TsaiSensor:
         fail(unknown[0], f"unknown key (expected: {', '.join(REQUIRED + OPTIONAL)})")
     missing = [k for k in REQUIRED if k not in data]
     if missing:
-        raise InputError(f"missing key(s) {', '.join(missing)} (Tsai's sensor constants: "
-                         f"{', '.join(REQUIRED)} are required)", path=path)
+        raise InputError(
+            f"missing key(s) {', '.join(missing)} (Tsai's sensor constants: "
+            f"{', '.join(REQUIRED)} are required)",
+            path=path,
+        )
     values = {}
     for key in (*REQUIRED, "dpx", "dpy", "sx"):
         if key not in data:
@@ -76,9 +79,13 @@ def read_sensor(path: str | Path) -> TsaiSensor:
         values.setdefault(key, expected)
     size = data.get("image_size")
     if size is not None:
-        if (not isinstance(size, list) or len(size) != 2
-                or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
-            fail("image_size", f"expected [width, height] in pixels (two integers > 0), "
-                               f"got {size!r}")
+        if (
+            not isinstance(size, list)
+            or len(size) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)
+        ):
+            fail(
+                "image_size", f"expected [width, height] in pixels (two integers > 0), got {size!r}"
+            )
         size = (size[0], size[1])
     return TsaiSensor(**values, image_size=size)

@@ -29,8 +29,9 @@ RULES = {
 _ORDER = ("pass", "conditional pass", "conditional fail", "fail")
 
 
-def point_decisions(radial_mm, tolerance_mm: float, rule: str = "simple",
-                    expanded_uncertainty_mm=None) -> list[str]:
+def point_decisions(
+    radial_mm, tolerance_mm: float, rule: str = "simple", expanded_uncertainty_mm=None
+) -> list[str]:
     """The decision at each point: ``pass``, ``fail`` or (guard-banded) a conditional one."""
     if rule not in RULES:
         raise InputError(f"unknown decision rule {rule!r}; expected one of: {', '.join(RULES)}")
@@ -65,9 +66,15 @@ def overall_verdict(decisions: list[str]) -> str:
 CAPABILITY_LIMIT = 1 / 3  # U/T above this: the measurement capability is marginal
 
 
-def capability(section: str, measured_abs_mm, tolerance_mm, expanded_uncertainty_mm,
-               rule: str = "simple", limit: float = CAPABILITY_LIMIT,
-               items: str = "point(s)") -> dict:
+def capability(
+    section: str,
+    measured_abs_mm,
+    tolerance_mm,
+    expanded_uncertainty_mm,
+    rule: str = "simple",
+    limit: float = CAPABILITY_LIMIT,
+    items: str = "point(s)",
+) -> dict:
     """How well a measurement with uncertainty U can decide conformity to a tolerance T.
 
     ``U/T`` is taken at the worst point (largest U relative to its own T). Above ``limit``
@@ -105,24 +112,44 @@ def capability(section: str, measured_abs_mm, tolerance_mm, expanded_uncertainty
     at_risk = int(np.sum(accepted & (d > T - U)))
     findings = []
     if status == "inadequate":
-        findings.append({"kind": "no acceptance possible", "message": (
-            f"{section}: U/T = {ratio:.2f} (U >= T): T - U < 0, so no point can be accepted "
-            "under the guard-banded rule; more control points (a smaller calibration term), "
-            "less image noise or a more accurate CMM reference would help")})
+        findings.append(
+            {
+                "kind": "no acceptance possible",
+                "message": (
+                    f"{section}: U/T = {ratio:.2f} (U >= T): T - U < 0, so no point can be accepted "
+                    "under the guard-banded rule; more control points (a smaller calibration term), "
+                    "less image noise or a more accurate CMM reference would help"
+                ),
+            }
+        )
     elif status == "marginal":
-        findings.append({"kind": "capability marginal", "message": (
-            f"{section}: U/T = {ratio:.2f}, above {limit:.2g}: the measurement capability is "
-            f"marginal (U takes {ratio:.0%} of the tolerance)")})
+        findings.append(
+            {
+                "kind": "capability marginal",
+                "message": (
+                    f"{section}: U/T = {ratio:.2f}, above {limit:.2g}: the measurement capability is "
+                    f"marginal (U takes {ratio:.0%} of the tolerance)"
+                ),
+            }
+        )
     risk = None
     if rule == "simple":
         n = int(accepted.sum())
-        risk = (f"simple acceptance takes the risk: {at_risk} of {n} accepted {items} lie "
-                "within U of the tolerance (T - U < |d| <= T) and could be out of tolerance"
-                if at_risk else
-                f"simple acceptance: none of the {n} accepted {items} lies within U of the "
-                "tolerance")
-    return {"U_over_T": ratio, "limit": limit, "status": status, "at_risk": at_risk,
-            "risk": risk, "findings": findings}
+        risk = (
+            f"simple acceptance takes the risk: {at_risk} of {n} accepted {items} lie "
+            "within U of the tolerance (T - U < |d| <= T) and could be out of tolerance"
+            if at_risk
+            else f"simple acceptance: none of the {n} accepted {items} lies within U of the "
+            "tolerance"
+        )
+    return {
+        "U_over_T": ratio,
+        "limit": limit,
+        "status": status,
+        "at_risk": at_risk,
+        "risk": risk,
+        "findings": findings,
+    }
 
 
 def _is_number(value) -> bool:
@@ -180,11 +207,14 @@ def earned_verdict(verification: dict) -> tuple[str, list[str]]:
     radial = np.array([p["radial_mm"] for p in points], dtype=float)
     U = None
     if rule == "guard-banded":
-        no_u = [k for k, p in enumerate(points)
-                if not (_is_number(p.get("U_mm")) and p["U_mm"] >= 0)]
+        no_u = [
+            k for k, p in enumerate(points) if not (_is_number(p.get("U_mm")) and p["U_mm"] >= 0)
+        ]
         if no_u:
-            return "not judged", [f"rule 'guard-banded' needs a finite U_mm >= 0 at every point; "
-                                  f"missing or invalid at {_ids(points, no_u)}"]
+            return "not judged", [
+                f"rule 'guard-banded' needs a finite U_mm >= 0 at every point; "
+                f"missing or invalid at {_ids(points, no_u)}"
+            ]
         U = np.array([p["U_mm"] for p in points], dtype=float)
     decisions = point_decisions(radial, tol, rule, U)
     verdict = overall_verdict(decisions)
@@ -198,20 +228,30 @@ def earned_verdict(verification: dict) -> tuple[str, list[str]]:
         else:
             why = f"every point is within tolerance {tol:g} mm"
         problems.append(f"verdict is {stated!r} but its points give {verdict!r}: {why}")
-    wrong = [k for k, (p, d) in enumerate(zip(points, decisions, strict=True))
-             if "decision" in p and p["decision"] != d]
+    wrong = [
+        k
+        for k, (p, d) in enumerate(zip(points, decisions, strict=True))
+        if "decision" in p and p["decision"] != d
+    ]
     if wrong:
-        problems.append(f"the points {_ids(points, wrong)} are not decided "
-                        f"{decisions[wrong[0]]!r} (the first), as their radial_mm gives")
-    wrong = [k for k, p in enumerate(points) if p.get("within_tolerance") is not None
-             and p["within_tolerance"] != bool(radial[k] <= tol)]
+        problems.append(
+            f"the points {_ids(points, wrong)} are not decided "
+            f"{decisions[wrong[0]]!r} (the first), as their radial_mm gives"
+        )
+    wrong = [
+        k
+        for k, p in enumerate(points)
+        if p.get("within_tolerance") is not None and p["within_tolerance"] != bool(radial[k] <= tol)
+    ]
     if wrong:
         problems.append(f"within_tolerance contradicts radial_mm at {_ids(points, wrong)}")
     failing = [str(p.get("id")) for p, d in zip(points, decisions, strict=True) if d != "pass"]
     if sorted(map(str, verification.get("failing_ids") or [])) != sorted(failing):
         listed = ", ".join(map(str, (verification.get("failing_ids") or [])[:5])) or "empty"
-        problems.append(f"failing_ids ({listed}) are not the points that fail "
-                        f"({', '.join(failing[:5]) or 'none'})")
+        problems.append(
+            f"failing_ids ({listed}) are not the points that fail "
+            f"({', '.join(failing[:5]) or 'none'})"
+        )
     stats = verification.get("statistics") or {}
     if stats.get("n") != len(points):
         problems.append(f"statistics.n is {stats.get('n')!r} but there are {len(points)} points")
@@ -226,8 +266,10 @@ def earned_verdict(verification: dict) -> tuple[str, list[str]]:
         problems.append(f"radial_mm is not |measured_mm - reference_mm| at {_ids(points, off)}")
     stated_max = (stats.get("radial") or {}).get("max")
     if _is_number(stated_max) and not abs(stated_max - radial.max()) <= 1e-9 * (1.0 + stated_max):
-        problems.append(f"statistics.radial.max is {stated_max!r} but the largest radial_mm is "
-                        f"{float(radial.max())!r}")
+        problems.append(
+            f"statistics.radial.max is {stated_max!r} but the largest radial_mm is "
+            f"{float(radial.max())!r}"
+        )
     return verdict, problems
 
 
@@ -240,11 +282,16 @@ def earned_length_verdict(lengths: dict) -> tuple[str, list[str]]:
     if not mpe or not pairs:
         return stated or "not judged", []
     limit = [mpe["A_mm"] + p["L_mm"] / mpe["K"] for p in pairs]
-    failing = [k for k, (p, lim) in enumerate(zip(pairs, limit, strict=True))
-               if not abs(p["dL_mm"]) <= lim]
+    failing = [
+        k for k, (p, lim) in enumerate(zip(pairs, limit, strict=True)) if not abs(p["dL_mm"]) <= lim
+    ]
     verdict = "fail" if failing else "pass"
     if stated != verdict:
-        why = (f"|dL_mm| > MPE at {len(failing)} pair(s), first {pairs[failing[0]]['a']}-"
-               f"{pairs[failing[0]]['b']}" if failing else "every |dL_mm| is within the MPE")
+        why = (
+            f"|dL_mm| > MPE at {len(failing)} pair(s), first {pairs[failing[0]]['a']}-"
+            f"{pairs[failing[0]]['b']}"
+            if failing
+            else "every |dL_mm| is within the MPE"
+        )
         return verdict, [f"verdict is {stated!r} but its pairs give {verdict!r}: {why}"]
     return verdict, []

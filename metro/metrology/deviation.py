@@ -13,9 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from metro.errors import InputError
-from metro.points import as_points
-
 from metro.metrology.decision import RULES, overall_verdict, point_decisions
+from metro.points import as_points
 
 AXES = ("x", "y", "z")
 SIMPLE_ACCEPTANCE = RULES["simple"]
@@ -69,7 +68,11 @@ def deviation_statistics(ids: Sequence[str], deviations_mm, n_worst: int = 5) ->
             "p95": float(np.percentile(radial, 95)),
         },
         "worst": [
-            {"id": ids[i], "radial": float(radial[i]), **{a: float(d[i, k]) for k, a in enumerate(axes)}}
+            {
+                "id": ids[i],
+                "radial": float(radial[i]),
+                **{a: float(d[i, k]) for k, a in enumerate(axes)},
+            }
             for i in order
         ],
     }
@@ -146,10 +149,14 @@ class Verification:
                     "reference_mm": self.reference_mm[k].tolist(),
                     "deviation_mm": dict(zip(axes, self.deviations_mm[k].tolist(), strict=True)),
                     "radial_mm": float(radial[k]),
-                    "within_tolerance": None if self.tolerance_mm is None
+                    "within_tolerance": None
+                    if self.tolerance_mm is None
                     else bool(radial[k] <= self.tolerance_mm),
-                    **({} if self.expanded_uncertainty_mm is None
-                       else {"U_mm": float(self.expanded_uncertainty_mm[k])}),
+                    **(
+                        {}
+                        if self.expanded_uncertainty_mm is None
+                        else {"U_mm": float(self.expanded_uncertainty_mm[k])}
+                    ),
                     **({"decision": self.decisions[k]} if self.decisions else {}),
                 }
                 for k, pid in enumerate(self.ids)
@@ -157,9 +164,15 @@ class Verification:
         }
 
 
-def verify_points(ids: Sequence[str], measured_mm, reference_mm, tolerance_mm: float | None = None,
-                  context: dict | None = None, rule: str = "simple",
-                  expanded_uncertainty_mm=None) -> Verification:
+def verify_points(
+    ids: Sequence[str],
+    measured_mm,
+    reference_mm,
+    tolerance_mm: float | None = None,
+    context: dict | None = None,
+    rule: str = "simple",
+    expanded_uncertainty_mm=None,
+) -> Verification:
     """Compare measured points with reference points and judge them by a decision rule.
 
     Parameters
@@ -185,7 +198,9 @@ def verify_points(ids: Sequence[str], measured_mm, reference_mm, tolerance_mm: f
     measured = as_points(measured_mm, dim, "measured_mm", "mm")
     reference = as_points(reference_mm, dim, "reference_mm", "mm")
     if not (len(ids) == len(measured) == len(reference)):
-        raise InputError(f"{len(ids)} ids, {len(measured)} measured, {len(reference)} reference points")
+        raise InputError(
+            f"{len(ids)} ids, {len(measured)} measured, {len(reference)} reference points"
+        )
     if len(ids) == 0:
         raise InputError("no check points to verify against")
     if tolerance_mm is not None and not tolerance_mm > 0:
@@ -195,7 +210,9 @@ def verify_points(ids: Sequence[str], measured_mm, reference_mm, tolerance_mm: f
     radial = np.linalg.norm(deviations, axis=1)
     U = None
     if expanded_uncertainty_mm is not None:
-        U = np.array(np.broadcast_to(np.asarray(expanded_uncertainty_mm, dtype=float), radial.shape))
+        U = np.array(
+            np.broadcast_to(np.asarray(expanded_uncertainty_mm, dtype=float), radial.shape)
+        )
         U.flags.writeable = False
     if tolerance_mm is None:
         verdict, failing, decisions = "not judged", (), ()
@@ -204,8 +221,17 @@ def verify_points(ids: Sequence[str], measured_mm, reference_mm, tolerance_mm: f
         failing = tuple(pid for pid, d in zip(ids, decisions, strict=True) if d != "pass")
         verdict = overall_verdict(list(decisions))
     return Verification(
-        ids=ids, measured_mm=measured, reference_mm=reference, deviations_mm=deviations,
-        statistics=stats, tolerance_mm=tolerance_mm, decision_rule=RULES[rule] if rule in RULES else rule,
-        verdict=verdict, failing_ids=failing, context=dict(context or {}), rule=rule,
-        expanded_uncertainty_mm=U, decisions=decisions,
+        ids=ids,
+        measured_mm=measured,
+        reference_mm=reference,
+        deviations_mm=deviations,
+        statistics=stats,
+        tolerance_mm=tolerance_mm,
+        decision_rule=RULES[rule] if rule in RULES else rule,
+        verdict=verdict,
+        failing_ids=failing,
+        context=dict(context or {}),
+        rule=rule,
+        expanded_uncertainty_mm=U,
+        decisions=decisions,
     )

@@ -54,12 +54,16 @@ def invert_plane_model(model, plane_mm, guess_px) -> np.ndarray:
         try:
             u = u - np.linalg.solve(J, r[:, :, None])[:, :, 0]
         except np.linalg.LinAlgError:
-            raise FitError(f"could not invert the {model.spec} model on the work area grid: "
-                           "it is singular there (it maps a neighbourhood of some point to a "
-                           "line or a point)") from None
+            raise FitError(
+                f"could not invert the {model.spec} model on the work area grid: "
+                "it is singular there (it maps a neighbourhood of some point to a "
+                "line or a point)"
+            ) from None
     worst = float(np.max(np.abs(model.apply(u) - X)))
-    raise FitError(f"could not invert the {model.spec} model on the work area grid "
-                   f"(residual {worst:.3g} mm after {INVERT_MAX_ITER} steps)")
+    raise FitError(
+        f"could not invert the {model.spec} model on the work area grid "
+        f"(residual {worst:.3g} mm after {INVERT_MAX_ITER} steps)"
+    )
 
 
 def _inside_hull(points: np.ndarray, hull_of: np.ndarray) -> np.ndarray:
@@ -68,8 +72,14 @@ def _inside_hull(points: np.ndarray, hull_of: np.ndarray) -> np.ndarray:
     return Delaunay(hull_of).find_simplex(points) >= 0
 
 
-def plane_drift(new_model, old_model, control_image_px, control_plane_mm,
-                work_area: dict, pitch_mm: float = 10.0) -> dict:
+def plane_drift(
+    new_model,
+    old_model,
+    control_image_px,
+    control_plane_mm,
+    work_area: dict,
+    pitch_mm: float = 10.0,
+) -> dict:
     """Shift of mapped points between two plane transforms over the work area.
 
     Parameters
@@ -125,8 +135,9 @@ def plane_drift(new_model, old_model, control_image_px, control_plane_mm,
     shift = np.linalg.norm(old_model.apply(u) - new_model.apply(u), axis=1)
     full = np.full(len(grid), np.nan)
     full[inside] = shift
-    table = [[None if not np.isfinite(v) else float(v) for v in row]
-             for row in full.reshape(gx.shape)]
+    table = [
+        [None if not np.isfinite(v) else float(v) for v in row] for row in full.reshape(gx.shape)
+    ]
     return {
         "rms_mm": float(np.sqrt(np.mean(shift**2))),
         "max_mm": float(shift.max()),

@@ -172,13 +172,16 @@ def pixel_sigma_from_repeats(shots: Sequence[PointSet]) -> PixelSigma:
     0.1
     """
     if len(shots) < 2:
-        raise InputError("repeated shots: need at least 2 shots of the same scene, "
-                         f"got {len(shots)}")
+        raise InputError(
+            f"repeated shots: need at least 2 shots of the same scene, got {len(shots)}"
+        )
     by_id: dict[str, list[np.ndarray]] = {}
     for shot in shots:
         if shot.dim != 2:
-            raise InputError(f"repeated shots: image points must be (u, v), got {shot.dim} columns",
-                             path=shot.source)
+            raise InputError(
+                f"repeated shots: image points must be (u, v), got {shot.dim} columns",
+                path=shot.source,
+            )
         for pid, uv in zip(shot.ids, shot.xyz, strict=True):
             by_id.setdefault(pid, []).append(uv)
     sse, dof, n_points = 0.0, 0, 0
@@ -192,14 +195,21 @@ def pixel_sigma_from_repeats(shots: Sequence[PointSet]) -> PixelSigma:
     if dof == 0:
         raise InputError("repeated shots: no point id is seen in two or more shots")
     sigma = float(np.sqrt(sse / dof))
-    return PixelSigma(sigma_px=sigma, source="repeated shots", dof=dof,
-                      statement=(f"{format_uncertainty(sigma)} px, the scatter of {n_points} "
-                                 f"points over {len(shots)} repeated shots of the same scene "
-                                 f"({dof} degrees of freedom)"))
+    return PixelSigma(
+        sigma_px=sigma,
+        source="repeated shots",
+        dof=dof,
+        statement=(
+            f"{format_uncertainty(sigma)} px, the scatter of {n_points} "
+            f"points over {len(shots)} repeated shots of the same scene "
+            f"({dof} degrees of freedom)"
+        ),
+    )
 
 
-def noise_floor_pixel_sigma(fits: Sequence[tuple[str, Callable]], control_image_px,
-                            control_plane_mm, cmm_sigma_mm=0.0) -> PixelSigma:
+def noise_floor_pixel_sigma(
+    fits: Sequence[tuple[str, Callable]], control_image_px, control_plane_mm, cmm_sigma_mm=0.0
+) -> PixelSigma:
     """Image noise from the candidate model that reaches the noise floor.
 
     Every candidate is fitted on the control points and its residual variance per degree of
@@ -238,10 +248,17 @@ def noise_floor_pixel_sigma(fits: Sequence[tuple[str, Callable]], control_image_
     limit = floor[0] * (1 + np.sqrt(2 / floor[4]))
     _, _, spec, model, dof = min((f for f in fitted if f[0] <= limit), key=lambda f: f[1])
     sigma = estimate_pixel_sigma(model, image_px, plane_mm, cmm_sigma_mm)
-    return PixelSigma(sigma_px=sigma, source="noise-floor candidate", dof=dof, candidate=spec,
-                      statement=(f"{format_uncertainty(sigma)} px, from the residuals of "
-                                 f"{spec}, the simplest candidate at the noise floor "
-                                 f"(SSE / (2n - p), {dof} degrees of freedom)"))
+    return PixelSigma(
+        sigma_px=sigma,
+        source="noise-floor candidate",
+        dof=dof,
+        candidate=spec,
+        statement=(
+            f"{format_uncertainty(sigma)} px, from the residuals of "
+            f"{spec}, the simplest candidate at the noise floor "
+            f"(SSE / (2n - p), {dof} degrees of freedom)"
+        ),
+    )
 
 
 def deviation_covariance(measured_cov_mm2, reference_sigma_mm=None) -> np.ndarray:
@@ -286,8 +303,14 @@ def _linear_design(model: PlaneModel, image_px: np.ndarray) -> np.ndarray:
     raise InputError(f"linear propagation needs a model linear in its parameters, not {model.spec}")
 
 
-def linear_propagation(model: PlaneModel, control_image_px, pixel_sigma_px: float,
-                       cmm_sigma_mm, points_px, k: float = 2.0) -> MappedUncertainty:
+def linear_propagation(
+    model: PlaneModel,
+    control_image_px,
+    pixel_sigma_px: float,
+    cmm_sigma_mm,
+    points_px,
+    k: float = 2.0,
+) -> MappedUncertainty:
     """GUM first-order propagation of control-point noise and the point's own image noise.
 
     Parameters
@@ -321,9 +344,17 @@ def linear_propagation(model: PlaneModel, control_image_px, pixel_sigma_px: floa
     return MappedUncertainty(covariance_mm2=cov, k=k, method="linear propagation (GUM)")
 
 
-def monte_carlo(fit: Callable[[np.ndarray, np.ndarray], PlaneModel], control_image_px,
-                control_plane_mm, pixel_sigma_px: float, cmm_sigma_mm, points_px,
-                rng: np.random.Generator, trials: int = 2000, k: float = 2.0) -> MappedUncertainty:
+def monte_carlo(
+    fit: Callable[[np.ndarray, np.ndarray], PlaneModel],
+    control_image_px,
+    control_plane_mm,
+    pixel_sigma_px: float,
+    cmm_sigma_mm,
+    points_px,
+    rng: np.random.Generator,
+    trials: int = 2000,
+    k: float = 2.0,
+) -> MappedUncertainty:
     """JCGM 101 Monte Carlo: perturb, refit, map; covariance of the mapped points.
 
     Parameters
@@ -368,11 +399,14 @@ def monte_carlo(fit: Callable[[np.ndarray, np.ndarray], PlaneModel], control_ima
 
         mapped = _mc_homography(ideal(ctrl + d_ctrl), plane + d_plane, ideal(pts + d_pts))
     else:
-        mapped = np.stack([fit(ctrl + d_ctrl[t], plane + d_plane[t]).apply(pts + d_pts[t])
-                           for t in range(trials)])
+        mapped = np.stack(
+            [fit(ctrl + d_ctrl[t], plane + d_plane[t]).apply(pts + d_pts[t]) for t in range(trials)]
+        )
     centred = mapped - mapped.mean(axis=0)
     cov = np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)
-    return MappedUncertainty(covariance_mm2=cov, k=k, method="Monte Carlo (JCGM 101)", trials=trials)
+    return MappedUncertainty(
+        covariance_mm2=cov, k=k, method="Monte Carlo (JCGM 101)", trials=trials
+    )
 
 
 def _project(h: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -382,8 +416,9 @@ def _project(h: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return w[..., :2] / w[..., 2:3]
 
 
-def _mc_homography(ctrl: np.ndarray, plane: np.ndarray, pts: np.ndarray,
-                   iterations: int = 30) -> np.ndarray:
+def _mc_homography(
+    ctrl: np.ndarray, plane: np.ndarray, pts: np.ndarray, iterations: int = 30
+) -> np.ndarray:
     """Fit and map every trial at once with the estimator of :meth:`HomographyModel.fit`.
 
     Normalised DLT per trial (batched SVD), then Gauss-Newton on the distances in plane mm with
@@ -395,10 +430,34 @@ def _mc_homography(ctrl: np.ndarray, plane: np.ndarray, pts: np.ndarray,
     u = (ctrl - off_i) * s_i
     p = (plane - off_p) * s_p
     zeros, ones = np.zeros((T, n)), np.ones((T, n))
-    ax = np.stack([-u[..., 0], -u[..., 1], -ones, zeros, zeros, zeros,
-                   p[..., 0] * u[..., 0], p[..., 0] * u[..., 1], p[..., 0]], axis=-1)
-    ay = np.stack([zeros, zeros, zeros, -u[..., 0], -u[..., 1], -ones,
-                   p[..., 1] * u[..., 0], p[..., 1] * u[..., 1], p[..., 1]], axis=-1)
+    ax = np.stack(
+        [
+            -u[..., 0],
+            -u[..., 1],
+            -ones,
+            zeros,
+            zeros,
+            zeros,
+            p[..., 0] * u[..., 0],
+            p[..., 0] * u[..., 1],
+            p[..., 0],
+        ],
+        axis=-1,
+    )
+    ay = np.stack(
+        [
+            zeros,
+            zeros,
+            zeros,
+            -u[..., 0],
+            -u[..., 1],
+            -ones,
+            p[..., 1] * u[..., 0],
+            p[..., 1] * u[..., 1],
+            p[..., 1],
+        ],
+        axis=-1,
+    )
     _, _, vt = np.linalg.svd(np.concatenate([ax, ay], axis=1), full_matrices=False)
     h = vt[:, -1, :]
     h = h / h[:, 8:9]
@@ -412,8 +471,9 @@ def _mc_homography(ctrl: np.ndarray, plane: np.ndarray, pts: np.ndarray,
         J[:, :, 0, 6:8] = -x1[..., :2] * (w[..., 0:1] / w[..., 2:3] ** 2)
         J[:, :, 1, 6:8] = -x1[..., :2] * (w[..., 1:2] / w[..., 2:3] ** 2)
         J = J.reshape(T, 2 * n, 8)
-        step = np.linalg.solve(np.einsum("tki,tkj->tij", J, J),
-                               -np.einsum("tki,tk->ti", J, r)[..., None])[..., 0]
+        step = np.linalg.solve(
+            np.einsum("tki,tkj->tij", J, J), -np.einsum("tki,tk->ti", J, r)[..., None]
+        )[..., 0]
         h[:, :8] += step
         if np.abs(step).max() < 1e-13:
             break

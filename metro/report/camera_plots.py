@@ -27,9 +27,17 @@ UNCERTAINTY_CLIP = 4.0
 def _image_plot(size, title: str, right_margin: int = 20) -> Plot:
     """A plot over the image, data y = -v so v grows downwards; v ticks drawn by hand."""
     w, h = size
-    p = Plot((-0.5, w - 0.5), (-(h - 0.5), 0.5), width=520, height=int(520 * h / w) + 60,
-             equal_aspect=True, title=title, x_label="u (px)", y_label="v (px)",
-             margins=(56, right_margin, 30, 40))
+    p = Plot(
+        (-0.5, w - 0.5),
+        (-(h - 0.5), 0.5),
+        width=520,
+        height=int(520 * h / w) + 60,
+        equal_aspect=True,
+        title=title,
+        x_label="u (px)",
+        y_label="v (px)",
+        margins=(56, right_margin, 30, 40),
+    )
     p.axes(y_ticks=[], grid=False)
     for v in nice_ticks(0, h):
         p.text(p.left - 5, p.sy(-v) + 3.5, fmt(v), anchor="end", size=10, px=True)
@@ -42,24 +50,43 @@ def per_view_rms(ev: dict) -> Markup:
     rule = ev["outlier_rule"]
     values = np.array([v["rms_px"] for v in views], dtype=float)
     top = max(values.max(), rule["limit_px"]) * 1.12
-    p = Plot((-0.5, len(values) - 0.5), (0, top), width=680, height=280,
-             title="Reprojection RMS per view", y_label="px", margins=(56, 20, 30, 64))
+    p = Plot(
+        (-0.5, len(values) - 0.5),
+        (0, top),
+        width=680,
+        height=280,
+        title="Reprojection RMS per view",
+        y_label="px",
+        margins=(56, 20, 30, 64),
+    )
     p.axes(x_ticks=[])
     for k, v in enumerate(views):
         bad = v["flagged"]
-        p.rect(k - 0.38, 0, k + 0.38, v["rms_px"], ACCENT if bad else BLUE,
-               title=f"{v['view']}: {v['rms_px']:.4f} px" + (" (flagged)" if bad else ""))
+        p.rect(
+            k - 0.38,
+            0,
+            k + 0.38,
+            v["rms_px"],
+            ACCENT if bad else BLUE,
+            title=f"{v['view']}: {v['rms_px']:.4f} px" + (" (flagged)" if bad else ""),
+        )
         X, Y = p.sx(k), p.top + p.plot_height + 8
-        p.parts.append(f'<text x="{X:.2f}" y="{Y:.2f}" font-size="9" fill="{INK}" '
-                       f'text-anchor="end" transform="rotate(-45 {X:.2f} {Y:.2f})">'
-                       f'{_esc(str(v["view"]))}</text>')
+        p.parts.append(
+            f'<text x="{X:.2f}" y="{Y:.2f}" font-size="9" fill="{INK}" '
+            f'text-anchor="end" transform="rotate(-45 {X:.2f} {Y:.2f})">'
+            f"{_esc(str(v['view']))}</text>"
+        )
     lim = rule["limit_px"]
     p.line(-0.5, lim, len(values) - 0.5, lim, stroke=ACCENT, dash="5 3", width=1.3)
-    p.text(p.sx(-0.4), p.sy(lim) - 4,
-           f"outlier limit {rule['factor']:g} x median = {lim:.3f} px", size=10, fill=ACCENT,
-           px=True)
-    p.line(-0.5, rule["median_px"], len(values) - 0.5, rule["median_px"], stroke=GREY,
-           dash="2 2")
+    p.text(
+        p.sx(-0.4),
+        p.sy(lim) - 4,
+        f"outlier limit {rule['factor']:g} x median = {lim:.3f} px",
+        size=10,
+        fill=ACCENT,
+        px=True,
+    )
+    p.line(-0.5, rule["median_px"], len(values) - 0.5, rule["median_px"], stroke=GREY, dash="2 2")
     return p.to_svg()
 
 
@@ -101,14 +128,23 @@ def coverage_map(ev: dict) -> Markup:
     cov = ev["coverage"]
     cx, cy = cov["cells"]
     grid = np.array(cov["covered"], dtype=bool)
-    p = _image_plot((w, h), f"Image coverage by detected points: {100 * cov['fraction']:.0f} % "
-                    f"of {cx}x{cy} cells")
+    p = _image_plot(
+        (w, h),
+        f"Image coverage by detected points: {100 * cov['fraction']:.0f} % of {cx}x{cy} cells",
+    )
     for iy in range(cy):
         for ix in range(cx):
             u0, u1 = ix * w / cx - 0.5, (ix + 1) * w / cx - 0.5
             v0, v1 = iy * h / cy - 0.5, (iy + 1) * h / cy - 0.5
-            p.rect(u0, -v0, u1, -v1, COVERED if grid[iy, ix] else UNCOVERED, stroke="#fff",
-                   title=f"cell ({ix}, {iy}): {'covered' if grid[iy, ix] else 'no point'}")
+            p.rect(
+                u0,
+                -v0,
+                u1,
+                -v1,
+                COVERED if grid[iy, ix] else UNCOVERED,
+                stroke="#fff",
+                title=f"cell ({ix}, {iy}): {'covered' if grid[iy, ix] else 'no point'}",
+            )
     return p.to_svg()
 
 
@@ -119,8 +155,11 @@ def uncertainty_map(ev: dict) -> Markup:
     u = np.array(pu["u_px"], dtype=float)
     v = np.array(pu["v_px"], dtype=float)
     z = np.array(pu["std_px"], dtype=float)
-    p = _image_plot((w, h), f"Projection uncertainty at {pu['distance_mm']:.0f} mm (1 sigma, "
-                    "worst direction)", right_margin=80)
+    p = _image_plot(
+        (w, h),
+        f"Projection uncertainty at {pu['distance_mm']:.0f} mm (1 sigma, worst direction)",
+        right_margin=80,
+    )
     du = np.diff(u).mean() if len(u) > 1 else w
     dv = np.diff(v).mean() if len(v) > 1 else h
     # The corners, far from any board point, can be 100x the centre: a linear scale up to the
@@ -131,8 +170,14 @@ def uncertainty_map(ev: dict) -> Markup:
     for iy, vv in enumerate(v):
         for ix, uu in enumerate(u):
             t = (z[iy, ix] - lo) / (hi - lo) if hi > lo else 0.5
-            p.rect(uu - du / 2, -(vv - dv / 2), uu + du / 2, -(vv + dv / 2), colour(t),
-                   title=f"({uu:.0f}, {vv:.0f}) px: {z[iy, ix]:.4f} px")
+            p.rect(
+                uu - du / 2,
+                -(vv - dv / 2),
+                uu + du / 2,
+                -(vv + dv / 2),
+                colour(t),
+                title=f"({uu:.0f}, {vv:.0f}) px: {z[iy, ix]:.4f} px",
+            )
     p.colour_bar(lo, hi, "px")
     return p.to_svg()
 
@@ -158,16 +203,31 @@ def pose_view(ev: dict) -> Markup:
     w, h = ev["image_size"]
     fx = next(i["value"] for i in ev["intrinsics"] if i["name"] == "fx")
     half = np.array([w / 2, h / 2]) / fx * fr
-    frustum = to2d([[0, 0, 0], [-half[0], -half[1], fr], [half[0], -half[1], fr],
-                    [half[0], half[1], fr], [-half[0], half[1], fr]])
+    frustum = to2d(
+        [
+            [0, 0, 0],
+            [-half[0], -half[1], fr],
+            [half[0], -half[1], fr],
+            [half[0], half[1], fr],
+            [-half[0], half[1], fr],
+        ]
+    )
     everything = np.vstack([*boards, frustum])
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     pad = 0.06 * (hi - lo).max()
-    p = Plot((lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad), width=560, height=420,
-             equal_aspect=True, title="Board poses (camera frame, seen from above and beside)",
-             margins=(20, 20, 30, 20))
-    p.parts.append(f'<rect x="{p.left}" y="{p.top}" width="{p.plot_width:.1f}" '
-                   f'height="{p.plot_height:.1f}" fill="none" stroke="{INK}"/>')
+    p = Plot(
+        (lo[0] - pad, hi[0] + pad),
+        (lo[1] - pad, hi[1] + pad),
+        width=560,
+        height=420,
+        equal_aspect=True,
+        title="Board poses (camera frame, seen from above and beside)",
+        margins=(20, 20, 30, 20),
+    )
+    p.parts.append(
+        f'<rect x="{p.left}" y="{p.top}" width="{p.plot_width:.1f}" '
+        f'height="{p.plot_height:.1f}" fill="none" stroke="{INK}"/>'
+    )
     p.text(p.left, p.top - 10, p.title, size=12, bold=True, px=True)
     for k, (b, pose) in enumerate(zip(boards, ev["poses"], strict=True)):
         c = colour(k / max(len(boards) - 1, 1))
@@ -192,8 +252,17 @@ def camera_context(camera: dict | None) -> dict | None:
         return None
     ev: dict[str, Any] = camera["evidence"]
     quiver, scale = residual_quiver(ev)
-    return {"c": camera, "ev": ev, "views_plot": per_view_rms(ev), "pose_plot": pose_view(ev),
-            "quiver_plot": quiver, "quiver_scale": scale, "coverage_plot": coverage_map(ev),
-            "uncertainty_plot": uncertainty_map(ev), "uncertainty_clip": UNCERTAINTY_CLIP,
-            "uncertainty_max_px": float(np.nanmax(np.array(
-                ev["projection_uncertainty"]["std_px"], dtype=float)))}
+    return {
+        "c": camera,
+        "ev": ev,
+        "views_plot": per_view_rms(ev),
+        "pose_plot": pose_view(ev),
+        "quiver_plot": quiver,
+        "quiver_scale": scale,
+        "coverage_plot": coverage_map(ev),
+        "uncertainty_plot": uncertainty_map(ev),
+        "uncertainty_clip": UNCERTAINTY_CLIP,
+        "uncertainty_max_px": float(
+            np.nanmax(np.array(ev["projection_uncertainty"]["std_px"], dtype=float))
+        ),
+    }

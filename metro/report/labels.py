@@ -35,8 +35,19 @@ LABELS = {
 }
 # CMM files' "# key: value" lines reach the metadata as reference_<key> / stereo_reference_<key>.
 PREFIXES = {"reference_": "CMM file: ", "stereo_reference_": "3-D CMM file: "}
-UNITS = {"_C": "°C", "_K": "K", "_per_K": "1/K", "_mm": "mm", "_um": "µm", "_px": "px",
-         "_percent": "%", "_hPa": "hPa", "_lux": "lx", "_deg": "°", "_s": "s"}
+UNITS = {
+    "_C": "°C",
+    "_K": "K",
+    "_per_K": "1/K",
+    "_mm": "mm",
+    "_um": "µm",
+    "_px": "px",
+    "_percent": "%",
+    "_hPa": "hPa",
+    "_lux": "lx",
+    "_deg": "°",
+    "_s": "s",
+}
 ACRONYMS = {"cmm": "CMM", "mpe": "MPE", "rms": "RMS", "id": "id", "sn": "SN"}
 
 
@@ -55,7 +66,7 @@ def label(key: object) -> str:
         return LABELS[text]
     for prefix, shown in PREFIXES.items():
         if text.startswith(prefix) and len(text) > len(prefix):
-            rest = label(text[len(prefix):])
+            rest = label(text[len(prefix) :])
             return shown + rest[:1].lower() + rest[1:]
     unit = ""
     for suffix in sorted(UNITS, key=len, reverse=True):

@@ -23,8 +23,9 @@ def _span(values: np.ndarray, pad: float = 0.04) -> tuple[float, float]:
     return lo - pad * d, hi + pad * d
 
 
-def _area(work_area: dict | None,
-          xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+def _area(
+    work_area: dict | None, xy: np.ndarray
+) -> tuple[tuple[float, float], tuple[float, float]]:
     if work_area:
         (x0, x1), (y0, y1) = work_area["x_mm"], work_area["y_mm"]
         pad = 0.03 * max(x1 - x0, y1 - y0)
@@ -38,8 +39,9 @@ def _work_area_outline(p: Plot, work_area: dict | None) -> None:
         p.polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], stroke=GREY, width=1.0)
 
 
-def deviation_scale(reference_xy: np.ndarray, deviation_xy: np.ndarray,
-                    work_area: dict | None) -> float:
+def deviation_scale(
+    reference_xy: np.ndarray, deviation_xy: np.ndarray, work_area: dict | None
+) -> float:
     """The round factor the deviation arrows are magnified by (e.g. 500)."""
     (x0, x1), (y0, y1) = _area(work_area, reference_xy)
     longest = float(np.max(np.linalg.norm(deviation_xy, axis=1)))
@@ -48,9 +50,15 @@ def deviation_scale(reference_xy: np.ndarray, deviation_xy: np.ndarray,
     return nice_number(ARROW_SHARE * max(x1 - x0, y1 - y0) / longest)
 
 
-def deviation_vectors(ids: Sequence[str], reference_xy, deviation_xy, tolerance_mm: float | None,
-                      work_area: dict | None = None, title_suffix: str = "",
-                      radial_mm=None) -> Markup:
+def deviation_vectors(
+    ids: Sequence[str],
+    reference_xy,
+    deviation_xy,
+    tolerance_mm: float | None,
+    work_area: dict | None = None,
+    title_suffix: str = "",
+    radial_mm=None,
+) -> Markup:
     """Deviation arrows (magnified) at each check point over the work area, with a scale arrow.
 
     Parameters
@@ -70,9 +78,17 @@ def deviation_vectors(ids: Sequence[str], reference_xy, deviation_xy, tolerance_
     dev = np.asarray(deviation_xy, dtype=float)
     scale = deviation_scale(ref, dev, work_area)
     xr, yr = _area(work_area, ref)
-    p = Plot(xr, yr, width=680, height=470, equal_aspect=True, x_label="x (mm)", y_label="y (mm)",
-             title=f"Deviation at check points, arrows magnified x{fmt(scale)}{title_suffix}",
-             margins=(64, 20, 30, 70))
+    p = Plot(
+        xr,
+        yr,
+        width=680,
+        height=470,
+        equal_aspect=True,
+        x_label="x (mm)",
+        y_label="y (mm)",
+        title=f"Deviation at check points, arrows magnified x{fmt(scale)}{title_suffix}",
+        margins=(64, 20, 30, 70),
+    )
     p.axes()
     _work_area_outline(p, work_area)
     radial = np.linalg.norm(dev, axis=1) if radial_mm is None else np.asarray(radial_mm, float)
@@ -88,15 +104,23 @@ def deviation_vectors(ids: Sequence[str], reference_xy, deviation_xy, tolerance_
     y_px = p.height - 22
     length_px = ref_len * scale * p.px_per_unit_x()
     x_px = p.sx(x_start)
-    p.parts.append(f'<line x1="{x_px:.2f}" y1="{y_px}" x2="{x_px + length_px:.2f}" '
-                   f'y2="{y_px}" stroke="{BLUE}" stroke-width="2.5"/>')
-    p.text(p.sx(x_start) + length_px + 8, y_px + 4,
-           f"scale: this arrow = {fmt(ref_len)} mm of deviation (x{fmt(scale)})", px=True, size=10)
+    p.parts.append(
+        f'<line x1="{x_px:.2f}" y1="{y_px}" x2="{x_px + length_px:.2f}" '
+        f'y2="{y_px}" stroke="{BLUE}" stroke-width="2.5"/>'
+    )
+    p.text(
+        p.sx(x_start) + length_px + 8,
+        y_px + 4,
+        f"scale: this arrow = {fmt(ref_len)} mm of deviation (x{fmt(scale)})",
+        px=True,
+        size=10,
+    )
     return p.to_svg()
 
 
-def hull_heat_map(reference_xy, radial_mm, work_area: dict | None = None,
-                  cells: int = 60) -> Markup:
+def hull_heat_map(
+    reference_xy, radial_mm, work_area: dict | None = None, cells: int = 60
+) -> Markup:
     """|deviation| interpolated (linearly, Delaunay) inside the convex hull of the check points.
 
     Outside the hull nothing is drawn: the deviation there was not measured.
@@ -107,9 +131,17 @@ def hull_heat_map(reference_xy, radial_mm, work_area: dict | None = None,
     ref = np.asarray(reference_xy, dtype=float)
     r = np.asarray(radial_mm, dtype=float)
     xr, yr = _area(work_area, ref)
-    p = Plot(xr, yr, width=680, height=450, equal_aspect=True, x_label="x (mm)", y_label="y (mm)",
-             title="|deviation| inside the hull of the check points (mm)",
-             margins=(64, 80, 30, 46))
+    p = Plot(
+        xr,
+        yr,
+        width=680,
+        height=450,
+        equal_aspect=True,
+        x_label="x (mm)",
+        y_label="y (mm)",
+        title="|deviation| inside the hull of the check points (mm)",
+        margins=(64, 80, 30, 46),
+    )
     p.axes(grid=False)
     _work_area_outline(p, work_area)
     lo, hi = float(r.min()), float(r.max())
@@ -125,8 +157,13 @@ def hull_heat_map(reference_xy, radial_mm, work_area: dict | None = None,
             v = z[iy, ix]
             if np.isfinite(v):
                 t = (v - lo) / (hi - lo) if hi > lo else 0.5
-                p.rect(gx[ix] - step / 2, gy[iy] - step / 2, gx[ix] + step / 2, gy[iy] + step / 2,
-                       colour(t))
+                p.rect(
+                    gx[ix] - step / 2,
+                    gy[iy] - step / 2,
+                    gx[ix] + step / 2,
+                    gy[iy] + step / 2,
+                    colour(t),
+                )
     hull = ref[ConvexHull(ref).vertices]
     p.polygon(hull.tolist(), stroke=INK, width=1.0)
     for x, y in ref:
@@ -140,9 +177,16 @@ def histogram(values_mm, axis: str, tolerance_mm: float | None = None, bins: int
     v = np.asarray(values_mm, dtype=float)
     counts, edges = np.histogram(v, bins=bins)
     lim = max(abs(edges[0]), abs(edges[-1]), tolerance_mm or 0.0) * 1.05
-    p = Plot((-lim, lim), (0, counts.max() * 1.1), width=330, height=240,
-             title=f"{axis} deviation (mm)", x_label=f"d{axis} (mm)", y_label="points",
-             margins=(44, 10, 28, 40))
+    p = Plot(
+        (-lim, lim),
+        (0, counts.max() * 1.1),
+        width=330,
+        height=240,
+        title=f"{axis} deviation (mm)",
+        x_label=f"d{axis} (mm)",
+        y_label="points",
+        margins=(44, 10, 28, 40),
+    )
     p.axes()
     for c, a, b in zip(counts, edges[:-1], edges[1:], strict=True):
         if c:
@@ -150,13 +194,15 @@ def histogram(values_mm, axis: str, tolerance_mm: float | None = None, bins: int
     p.line(v.mean(), 0, v.mean(), counts.max() * 1.1, stroke=INK, dash="3 2")
     if tolerance_mm is not None:
         for s in (-1, 1):
-            p.line(s * tolerance_mm, 0, s * tolerance_mm, counts.max() * 1.1, stroke=ACCENT,
-                   width=1.5)
+            p.line(
+                s * tolerance_mm, 0, s * tolerance_mm, counts.max() * 1.1, stroke=ACCENT, width=1.5
+            )
     return p.to_svg()
 
 
-def sorted_deviations(ids: Sequence[str], radial_mm, tolerance_mm: float | None,
-                      U_mm=None, guard_banded: bool = False) -> Markup:
+def sorted_deviations(
+    ids: Sequence[str], radial_mm, tolerance_mm: float | None, U_mm=None, guard_banded: bool = False
+) -> Markup:
     """Every check point's |deviation|, sorted, with the tolerance (and guard band) lines.
 
     With ``U_mm`` each point gets a bar [|d| - U, |d| + U]; when ``guard_banded`` the acceptance
@@ -166,9 +212,16 @@ def sorted_deviations(ids: Sequence[str], radial_mm, tolerance_mm: float | None,
     order = np.argsort(r, kind="stable")
     U = None if U_mm is None else np.asarray(U_mm, dtype=float)
     top = max(r.max() + (0 if U is None else U.max()), tolerance_mm or 0.0) * 1.12
-    p = Plot((-0.5, len(r) - 0.5), (0, top), width=680, height=300,
-             title="Check points sorted by |deviation|", x_label="check points, sorted",
-             y_label="|d| (mm)", margins=(64, 20, 30, 40))
+    p = Plot(
+        (-0.5, len(r) - 0.5),
+        (0, top),
+        width=680,
+        height=300,
+        title="Check points sorted by |deviation|",
+        x_label="check points, sorted",
+        y_label="|d| (mm)",
+        margins=(64, 20, 30, 40),
+    )
     p.axes(x_ticks=[])
     for k, i in enumerate(order):
         bad = tolerance_mm is not None and r[i] > tolerance_mm
@@ -180,21 +233,40 @@ def sorted_deviations(ids: Sequence[str], radial_mm, tolerance_mm: float | None,
     if tolerance_mm is not None:
         p.line(-0.5, tolerance_mm, len(r) - 0.5, tolerance_mm, stroke=ACCENT, width=1.5)
         # labels at the left, where the sorted points are smallest and leave room
-        p.text(p.sx(-0.3), p.sy(tolerance_mm) - 4, f"tolerance {fmt(tolerance_mm)} mm",
-               size=10, fill=ACCENT, px=True)
+        p.text(
+            p.sx(-0.3),
+            p.sy(tolerance_mm) - 4,
+            f"tolerance {fmt(tolerance_mm)} mm",
+            size=10,
+            fill=ACCENT,
+            px=True,
+        )
         if guard_banded and U is not None:
             g = tolerance_mm - float(U.max())
             p.line(-0.5, g, len(r) - 0.5, g, stroke=ACCENT, dash="5 3")
-            p.text(p.sx(-0.3), p.sy(g) + 12, f"acceptance limit tol - U = {fmt(g)} mm",
-                   size=10, fill=ACCENT, px=True)
+            p.text(
+                p.sx(-0.3),
+                p.sy(g) + 12,
+                f"acceptance limit tol - U = {fmt(g)} mm",
+                size=10,
+                fill=ACCENT,
+                px=True,
+            )
     return p.to_svg()
 
 
 def bar_chart(labels: Sequence[str], values, title: str, unit: str) -> Markup:
     """Bars with their labels (reprojection RMS per view)."""
     v = np.asarray(values, dtype=float)
-    p = Plot((-0.5, len(v) - 0.5), (0, v.max() * 1.15 if v.max() > 0 else 1), width=680,
-             height=260, title=title, y_label=unit, margins=(64, 20, 30, 50))
+    p = Plot(
+        (-0.5, len(v) - 0.5),
+        (0, v.max() * 1.15 if v.max() > 0 else 1),
+        width=680,
+        height=260,
+        title=title,
+        y_label=unit,
+        margins=(64, 20, 30, 50),
+    )
     p.axes(x_ticks=[])
     for k, (lab, val) in enumerate(zip(labels, v, strict=True)):
         p.rect(k - 0.35, 0, k + 0.35, val, BLUE, title=f"{lab}: {val:.4f} {unit}")
@@ -209,9 +281,16 @@ def length_errors(L_mm, dL_mm, A_mm: float, K: float, labels: Sequence[str] = ()
     Lmax = L.max() * 1.05
     mpe_max = A_mm + Lmax / K
     lim = max(np.abs(dL).max(), mpe_max) * 1.15
-    p = Plot((0, Lmax), (-lim, lim), width=680, height=320, x_label="L (mm)",
-             y_label="dL (mm)", title=f"Length error, MPE = {fmt(A_mm)} mm + L/{fmt(K)}",
-             margins=(64, 20, 30, 46))
+    p = Plot(
+        (0, Lmax),
+        (-lim, lim),
+        width=680,
+        height=320,
+        x_label="L (mm)",
+        y_label="dL (mm)",
+        title=f"Length error, MPE = {fmt(A_mm)} mm + L/{fmt(K)}",
+        margins=(64, 20, 30, 46),
+    )
     p.axes()
     band = [(0, A_mm), (Lmax, mpe_max), (Lmax, -mpe_max), (0, -A_mm)]
     p.polygon(band, fill="#2e8b57", opacity=0.15, stroke="#2e8b57")
@@ -223,21 +302,32 @@ def length_errors(L_mm, dL_mm, A_mm: float, K: float, labels: Sequence[str] = ()
     return p.to_svg()
 
 
-def grid_map(x_mm, y_mm, values_mm, title: str, label: str,
-             work_area: dict | None = None) -> Markup:
+def grid_map(
+    x_mm, y_mm, values_mm, title: str, label: str, work_area: dict | None = None
+) -> Markup:
     """A map of a quantity on a regular grid, ``values_mm[iy][ix]`` (uncertainty, drift)."""
     x = np.asarray(x_mm, dtype=float)
     y = np.asarray(y_mm, dtype=float)
     z = np.array(values_mm, dtype=float)  # None (outside a hull) becomes NaN: not drawn
     if z.shape != (len(y), len(x)):
-        raise ValueError(f"grid values must have shape (len(y), len(x)) = {(len(y), len(x))}, "
-                         f"got {z.shape}")
+        raise ValueError(
+            f"grid values must have shape (len(y), len(x)) = {(len(y), len(x))}, got {z.shape}"
+        )
     dx = np.diff(x).mean() if len(x) > 1 else 1.0
     dy = np.diff(y).mean() if len(y) > 1 else 1.0
     xr = (x[0] - dx / 2, x[-1] + dx / 2)
     yr = (y[0] - dy / 2, y[-1] + dy / 2)
-    p = Plot(xr, yr, width=680, height=450, equal_aspect=True, x_label="x (mm)",
-             y_label="y (mm)", title=title, margins=(64, 80, 30, 46))
+    p = Plot(
+        xr,
+        yr,
+        width=680,
+        height=450,
+        equal_aspect=True,
+        x_label="x (mm)",
+        y_label="y (mm)",
+        title=title,
+        margins=(64, 80, 30, 46),
+    )
     p.axes(grid=False)
     finite = z[np.isfinite(z)]
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
@@ -246,8 +336,14 @@ def grid_map(x_mm, y_mm, values_mm, title: str, label: str,
             v = z[iy, ix]
             if np.isfinite(v):
                 t = (v - lo) / (hi - lo) if hi > lo else 0.5
-                p.rect(x[ix] - dx / 2, y[iy] - dy / 2, x[ix] + dx / 2, y[iy] + dy / 2, colour(t),
-                       title=f"({x[ix]:.1f}, {y[iy]:.1f}) mm: {v:.4f} mm")
+                p.rect(
+                    x[ix] - dx / 2,
+                    y[iy] - dy / 2,
+                    x[ix] + dx / 2,
+                    y[iy] + dy / 2,
+                    colour(t),
+                    title=f"({x[ix]:.1f}, {y[iy]:.1f}) mm: {v:.4f} mm",
+                )
     _work_area_outline(p, work_area)
     p.colour_bar(lo, hi, label)
     return p.to_svg()

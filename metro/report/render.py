@@ -29,8 +29,12 @@ SCHEMA = "metro.certification"
 VERSION = 1
 REFERENCE_TEMPERATURE_C = 20.0  # ISO 1: the reference temperature of dimensional measurement
 
-VERDICT_CLASS = {"pass": "pass", "fail": "fail", "conditional pass": "cond",
-                 "conditional fail": "cond"}
+VERDICT_CLASS = {
+    "pass": "pass",
+    "fail": "fail",
+    "conditional pass": "cond",
+    "conditional fail": "cond",
+}
 
 
 def css_string(value: Any) -> Markup:
@@ -77,23 +81,52 @@ def _points_table(verification: dict) -> dict:
         decision = p.get("decision")
         if decision is None and p.get("within_tolerance") is not None:
             decision = "within" if p["within_tolerance"] else "outside"
-        rows.append({"id": p["id"], "ref": [_mm(v, 3) for v in p["reference_mm"]],
-                     "dev": [_signed(p["deviation_mm"][a]) for a in axes], "radial": _mm(r),
-                     "U": _mm(p.get("U_mm")) if has_u else None, "decision": decision or "–",
-                     "bad": p.get("within_tolerance") is False})
-    return {"axes": axes, "ids": ids, "ref": ref, "dev": dev, "radial": radial,
-            "U": np.array([p["U_mm"] for p in pts], dtype=float) if has_u else None,
-            "rows": rows}
+        rows.append(
+            {
+                "id": p["id"],
+                "ref": [_mm(v, 3) for v in p["reference_mm"]],
+                "dev": [_signed(p["deviation_mm"][a]) for a in axes],
+                "radial": _mm(r),
+                "U": _mm(p.get("U_mm")) if has_u else None,
+                "decision": decision or "–",
+                "bad": p.get("within_tolerance") is False,
+            }
+        )
+    return {
+        "axes": axes,
+        "ids": ids,
+        "ref": ref,
+        "dev": dev,
+        "radial": radial,
+        "U": np.array([p["U_mm"] for p in pts], dtype=float) if has_u else None,
+        "rows": rows,
+    }
 
 
 def _stats_rows(verification: dict) -> list[dict]:
     s = verification["statistics"]
-    rows = [{"axis": a, "mean": _signed(v["mean"]), "std": _mm(v["std"]), "rms": _mm(v["rms"]),
-             "max_pos": _signed(v["max_pos"]), "max_neg": _signed(v["max_neg"])}
-            for a, v in s["axes"].items()]
+    rows = [
+        {
+            "axis": a,
+            "mean": _signed(v["mean"]),
+            "std": _mm(v["std"]),
+            "rms": _mm(v["rms"]),
+            "max_pos": _signed(v["max_pos"]),
+            "max_neg": _signed(v["max_neg"]),
+        }
+        for a, v in s["axes"].items()
+    ]
     r = s["radial"]
-    rows.append({"axis": "radial", "mean": "–", "std": "–", "rms": _mm(r["rms"]),
-                 "max_pos": _mm(r["max"]), "max_neg": f"p95 {_mm(r['p95'])}"})
+    rows.append(
+        {
+            "axis": "radial",
+            "mean": "–",
+            "std": "–",
+            "rms": _mm(r["rms"]),
+            "max_pos": _mm(r["max"]),
+            "max_neg": f"p95 {_mm(r['p95'])}",
+        }
+    )
     return rows
 
 
@@ -104,9 +137,14 @@ def _verification_plots(table: dict, verification: dict, rule: str, work_area) -
     if len(table["ids"]) >= 3:
         xy, dxy = table["ref"][:, :2], table["dev"][:, :2]
         out["vectors"] = plots.deviation_vectors(
-            table["ids"], xy, dxy, tol, work_area,
+            table["ids"],
+            xy,
+            dxy,
+            tol,
+            work_area,
             title_suffix=" (x-y projection; colour by 3-D |d|)" if three_d else "",
-            radial_mm=table["radial"])
+            radial_mm=table["radial"],
+        )
     if not three_d and len(table["ids"]) >= 3:
         # Only for a plane: a 3-D artefact's points overlap in x-y, so a 2-D map would mislead.
         from scipy.spatial import QhullError
@@ -114,12 +152,15 @@ def _verification_plots(table: dict, verification: dict, rule: str, work_area) -
         try:
             out["heat"] = plots.hull_heat_map(xy, table["radial"], work_area)
         except QhullError as exc:  # check points on a line: they bound no area to map
-            out["heat_missing"] = ("no heat map: the check points span no area "
-                                   f"({type(exc).__name__})")
-    out["histograms"] = [plots.histogram(table["dev"][:, k], a, tol)
-                         for k, a in enumerate(table["axes"])]
-    out["sorted"] = plots.sorted_deviations(table["ids"], table["radial"], tol, table["U"],
-                                            guard_banded=rule == "guard-banded")
+            out["heat_missing"] = (
+                f"no heat map: the check points span no area ({type(exc).__name__})"
+            )
+    out["histograms"] = [
+        plots.histogram(table["dev"][:, k], a, tol) for k, a in enumerate(table["axes"])
+    ]
+    out["sorted"] = plots.sorted_deviations(
+        table["ids"], table["radial"], tol, table["U"], guard_banded=rule == "guard-banded"
+    )
     return out
 
 
@@ -144,8 +185,10 @@ def _transform_section(results: dict, base_dir: Path) -> dict | None:
 
             doc = read_json(path)
             if not isinstance(doc, dict) or not isinstance(doc.get("model", {}), dict):
-                raise InputError("not a metro.verified_transform file (expected a JSON object "
-                                 "with a model)", path=path)
+                raise InputError(
+                    "not a metro.verified_transform file (expected a JSON object with a model)",
+                    path=path,
+                )
             info["doc"] = doc
             info["model"] = doc.get("model", info["model"])
             info["hash_ok"] = content_sha256(doc) == doc.get("sha256")
@@ -193,13 +236,20 @@ def _section_rows(results: dict) -> list[dict]:
             result = f"max |d| {format_like(sec['max_mm'], U)} mm"
         else:
             result = f"max |d| {_mm(sec.get('max_mm'))} mm"
-        rows.append({"label": sec.get("label", sec.get("section")),
-                     "tolerance": sec.get("tolerance"),
-                     "result": result, "U": f"{format_uncertainty(U)} mm" if U else "–",
-                     "U_over_T": _mm(sec.get("U_over_T"), 2), "capability": sec.get("capability"),
-                     "verdict": sec.get("verdict"), "risk": sec.get("risk"),
-                     "n": sec.get("n"),
-                     "verdict_class": VERDICT_CLASS.get(sec.get("verdict"), "cond")})
+        rows.append(
+            {
+                "label": sec.get("label", sec.get("section")),
+                "tolerance": sec.get("tolerance"),
+                "result": result,
+                "U": f"{format_uncertainty(U)} mm" if U else "–",
+                "U_over_T": _mm(sec.get("U_over_T"), 2),
+                "capability": sec.get("capability"),
+                "verdict": sec.get("verdict"),
+                "risk": sec.get("risk"),
+                "n": sec.get("n"),
+                "verdict_class": VERDICT_CLASS.get(sec.get("verdict"), "cond"),
+            }
+        )
     return rows
 
 
@@ -207,6 +257,7 @@ def _section_rows(results: dict) -> list[dict]:
 #
 # A small schema: each spec checks one value and names where it is (``plane.verification.
 # points[3].radial_mm``) and what was expected. Keys not listed are allowed (and ignored).
+
 
 def _kind(value: Any) -> str:
     if value is None:
@@ -254,8 +305,9 @@ class _Type(_Spec):
         self.types, self.what = types, what
 
     def ok(self, value):
-        return isinstance(value, self.types) and not (isinstance(value, bool)
-                                                      and bool not in self.types)
+        return isinstance(value, self.types) and not (
+            isinstance(value, bool) and bool not in self.types
+        )
 
 
 class _Opt(_Spec):
@@ -271,22 +323,34 @@ class _Opt(_Spec):
                 self.spec.check(value, where)
             except SchemaError as exc:
                 if str(exc).startswith(f"{where}: expected "):  # this level failed: say "or null"
-                    raise SchemaError(f"{where}: expected {self.what}, "
-                                      f"got {_kind(value)}") from None
+                    raise SchemaError(
+                        f"{where}: expected {self.what}, got {_kind(value)}"
+                    ) from None
                 raise
 
 
 class _List(_Spec):
     def __init__(self, item: _Spec, min_len: int = 0, max_len: int | None = None):
         self.item, self.min_len, self.max_len = item, min_len, max_len
-        size = (f" of {min_len}" if max_len == min_len else
-                f" of {min_len} to {max_len}" if max_len is not None else
-                " (non-empty)" if min_len == 1 else f" of at least {min_len}" if min_len else "")
+        size = (
+            f" of {min_len}"
+            if max_len == min_len
+            else f" of {min_len} to {max_len}"
+            if max_len is not None
+            else " (non-empty)"
+            if min_len == 1
+            else f" of at least {min_len}"
+            if min_len
+            else ""
+        )
         self.what = f"a list{size}" + ("" if type(item) is _Spec else f", each {item.what}")
 
     def check(self, value, where):
-        if not isinstance(value, list) or len(value) < self.min_len or (
-                self.max_len is not None and len(value) > self.max_len):
+        if (
+            not isinstance(value, list)
+            or len(value) < self.min_len
+            or (self.max_len is not None and len(value) > self.max_len)
+        ):
             raise SchemaError(f"{where}: expected {self.what}, got {_kind(value)}")
         for k, v in enumerate(value):
             self.item.check(v, f"{where}[{k}]")
@@ -336,7 +400,7 @@ MATRIX_4 = _List(_List(NUM, 4, 4), 4, 4)
 
 
 class _Pose(_Spec):
-    what = "a rigid transform ({\"matrix\": 4x4}) or a 4x4 matrix"
+    what = 'a rigid transform ({"matrix": 4x4}) or a 4x4 matrix'
 
     def check(self, value, where):
         (MATRIX_4 if isinstance(value, list) else _Obj({"matrix": MATRIX_4})).check(value, where)
@@ -344,96 +408,190 @@ class _Pose(_Spec):
 
 VERIFICATION = _Obj(
     required={
-        "points": _List(_Obj(
-            required={"id": ID, "reference_mm": XY, "measured_mm": XY,
-                      "deviation_mm": _Map(NUM), "radial_mm": NUM},
-            optional={"U_mm": _Opt(NUM), "decision": _Opt(STR), "within_tolerance": _Opt(BOOL)}),
-            min_len=1),
-        "statistics": _Obj(required={
-            "n": INT,
-            "axes": _Map(_Obj(required={k: NUM for k in ("mean", "std", "rms", "max_pos",
-                                                         "max_neg")})),
-            "radial": _Obj(required={"rms": NUM, "max": NUM, "p95": NUM})}),
+        "points": _List(
+            _Obj(
+                required={
+                    "id": ID,
+                    "reference_mm": XY,
+                    "measured_mm": XY,
+                    "deviation_mm": _Map(NUM),
+                    "radial_mm": NUM,
+                },
+                optional={"U_mm": _Opt(NUM), "decision": _Opt(STR), "within_tolerance": _Opt(BOOL)},
+            ),
+            min_len=1,
+        ),
+        "statistics": _Obj(
+            required={
+                "n": INT,
+                "axes": _Map(
+                    _Obj(required={k: NUM for k in ("mean", "std", "rms", "max_pos", "max_neg")})
+                ),
+                "radial": _Obj(required={"rms": NUM, "max": NUM, "p95": NUM}),
+            }
+        ),
     },
-    optional={"tolerance_mm": _Opt(NUM), "verdict": _Opt(STR)})
-GRID_U = _Obj(required={"x_mm": _List(NUM, 1), "y_mm": _List(NUM, 1),
-                        "U_mm": _List(_List(_Opt(NUM)), 1)})
-GRID_SHIFT = _Obj(required={"x_mm": _List(NUM, 1), "y_mm": _List(NUM, 1),
-                            "shift_mm": _List(_List(_Opt(NUM)), 1)})
+    optional={"tolerance_mm": _Opt(NUM), "verdict": _Opt(STR)},
+)
+GRID_U = _Obj(
+    required={"x_mm": _List(NUM, 1), "y_mm": _List(NUM, 1), "U_mm": _List(_List(_Opt(NUM)), 1)}
+)
+GRID_SHIFT = _Obj(
+    required={"x_mm": _List(NUM, 1), "y_mm": _List(NUM, 1), "shift_mm": _List(_List(_Opt(NUM)), 1)}
+)
 WORK_AREA = _Obj(required={"x_mm": _List(NUM, 2, 2), "y_mm": _List(NUM, 2, 2)})
 MODEL = _Obj(optional={"params": _Map(ANY), "frames": _Opt(_Map(ANY)), "units": _Opt(_Map(ANY))})
-TEMPERATURE = _Obj(optional={"artefact_C": _Opt(NUM), "alpha_per_K": _Opt(NUM),
-                             "reference_C": _Opt(NUM), "expansion_mm": _Opt(NUM),
-                             "extent_mm": _Opt(NUM), "statement": _Opt(STR)})
+TEMPERATURE = _Obj(
+    optional={
+        "artefact_C": _Opt(NUM),
+        "alpha_per_K": _Opt(NUM),
+        "reference_C": _Opt(NUM),
+        "expansion_mm": _Opt(NUM),
+        "extent_mm": _Opt(NUM),
+        "statement": _Opt(STR),
+    }
+)
 PLANE = _Obj(
     required={"verification": VERIFICATION},
     optional={
-        "model": _Opt(MODEL), "model_file": _Opt(STR), "notes": _Opt(_List(ANY)),
-        "comparison": _Opt(_List(_Obj(
-            required={"max_pos_mm": _List(NUM, 2), "max_neg_mm": _List(NUM, 2)},
-            optional={"check_rms_mm": _Opt(NUM), "max_radial_mm": _Opt(NUM)}))),
-        "control_points": _Opt(_List(_Obj(required={"id": ID, "x": NUM, "y": NUM},
-                                          optional={"u": NUM, "v": NUM, "z": NUM}))),
+        "model": _Opt(MODEL),
+        "model_file": _Opt(STR),
+        "notes": _Opt(_List(ANY)),
+        "comparison": _Opt(
+            _List(
+                _Obj(
+                    required={"max_pos_mm": _List(NUM, 2), "max_neg_mm": _List(NUM, 2)},
+                    optional={"check_rms_mm": _Opt(NUM), "max_radial_mm": _Opt(NUM)},
+                )
+            )
+        ),
+        "control_points": _Opt(
+            _List(
+                _Obj(
+                    required={"id": ID, "x": NUM, "y": NUM}, optional={"u": NUM, "v": NUM, "z": NUM}
+                )
+            )
+        ),
         "residuals_per_view": _Opt(_List(_Obj(required={"view": ANY, "rms_px": NUM}))),
-        "uncertainty": _Opt(_Obj(optional={"k": _Opt(NUM), "pixel_sigma_px": _Opt(NUM),
-                                           "grid": _Opt(GRID_U)})),
+        "uncertainty": _Opt(
+            _Obj(optional={"k": _Opt(NUM), "pixel_sigma_px": _Opt(NUM), "grid": _Opt(GRID_U)})
+        ),
         "work_area": _Opt(WORK_AREA),
-    })
-CAMERA = _Obj(optional={
-    "name": ANY, "model_file": _Opt(STR), "rms_reprojection_px": _Opt(NUM),
-    "camera_matrix": _Opt(MATRIX_3), "image_size": _Opt(_List(NUM, 2, 2)),
-    "T_world_camera": _Opt(_Pose()), "image": _Opt(STR),
-    "points": _Opt(_List(_Obj(required={"id": ID, "u": NUM, "v": NUM})))})
+    },
+)
+CAMERA = _Obj(
+    optional={
+        "name": ANY,
+        "model_file": _Opt(STR),
+        "rms_reprojection_px": _Opt(NUM),
+        "camera_matrix": _Opt(MATRIX_3),
+        "image_size": _Opt(_List(NUM, 2, 2)),
+        "T_world_camera": _Opt(_Pose()),
+        "image": _Opt(STR),
+        "points": _Opt(_List(_Obj(required={"id": ID, "u": NUM, "v": NUM}))),
+    }
+)
 STEREO = _Obj(
     required={"verification": VERIFICATION, "cameras": _List(CAMERA)},
     optional={
         "temperature": _Opt(TEMPERATURE),
-        "lengths": _Opt(_Obj(optional={
-            "pairs": _Opt(_List(_Obj(required={"a": ID, "b": ID, "L_mm": NUM, "dL_mm": NUM}))),
-            "mpe": _Opt(_Obj(required={"A_mm": NUM, "K": NUM})),
-            "max_abs_dL_mm": _Opt(NUM)})),
-        "comparison": _Opt(_List(_Obj(
-            required={"axis_rms_mm": _Map(_Opt(NUM))},
-            optional={"check_rms_px": _Map(_Opt(NUM)), "check_rms_mm": _Opt(NUM),
-                      "max_radial_mm": _Opt(NUM), "length_max_abs_mm": _Opt(NUM)}))),
-    })
+        "lengths": _Opt(
+            _Obj(
+                optional={
+                    "pairs": _Opt(
+                        _List(_Obj(required={"a": ID, "b": ID, "L_mm": NUM, "dL_mm": NUM}))
+                    ),
+                    "mpe": _Opt(_Obj(required={"A_mm": NUM, "K": NUM})),
+                    "max_abs_dL_mm": _Opt(NUM),
+                }
+            )
+        ),
+        "comparison": _Opt(
+            _List(
+                _Obj(
+                    required={"axis_rms_mm": _Map(_Opt(NUM))},
+                    optional={
+                        "check_rms_px": _Map(_Opt(NUM)),
+                        "check_rms_mm": _Opt(NUM),
+                        "max_radial_mm": _Opt(NUM),
+                        "length_max_abs_mm": _Opt(NUM),
+                    },
+                )
+            )
+        ),
+    },
+)
 TEXT = _Opt(STR)
-CERTIFICATE = _Obj(optional={
-    "laboratory": _Opt(_Map(TEXT)), "customer": _Opt(_Map(TEXT)),
-    "items": _Opt(_List(_Obj(required={"item": STR, "identification": TEXT}))),
-    "calibration_date": TEXT, "issue_date": TEXT, "recalibration_due": TEXT,
-    "revision": _Opt(INT), "procedure": TEXT, "method": _Opt(_List(STR)),
-    "approver": _Opt(_Obj(optional={"name": TEXT, "role": TEXT})),
-    "environment": _Opt(_Map(ANY)), "statements": _Opt(_List(STR)),
-    "results": _Opt(_List(_Obj(required={"title": STR},
-                               optional={"max_mm": _Opt(NUM), "U_max_mm": _Opt(NUM),
-                                         "tolerance_mm": _Opt(NUM), "k": _Opt(NUM),
-                                         "coverage_probability": _Opt(NUM)}))),
-    "traceability": _Opt(_Obj(optional={"statement": TEXT})),
-    "decision_rule": _Opt(_Obj(optional={"rule": TEXT, "statement": TEXT})),
-    "missing": _Opt(_List(STR)),
-})
-RESULTS = _Obj(optional={
-    "command_line": _Opt(_List(ANY)),
-    "cell": _Opt(_Obj(optional={"metadata": _Opt(_Map(ANY))})),
-    "inputs": _Opt(_List(_Map(ANY))),
-    "decision": _Opt(_Obj(optional={"rule": _Opt(STR), "tolerance_mm": _Opt(NUM)})),
-    "verdict": _Opt(STR),
-    "certificate": _Opt(CERTIFICATE),
-    "temperature": _Opt(TEMPERATURE),
-    "findings": _Opt(_List(_Obj(required={"message": STR}))),
-    "sections": _Opt(_List(_Obj(
-        required={"section": STR, "tolerance": STR, "verdict": STR},
-        optional={"label": STR, "max_mm": _Opt(NUM), "U_mm": _Opt(NUM), "U_over_T": _Opt(NUM),
-                  "max_over_mpe": _Opt(NUM), "capability": _Opt(STR), "risk": _Opt(STR),
-                  "n": _Opt(INT)}))),
-    "plane": _Opt(PLANE),
-    "stereo": _Opt(STEREO),
-    "drift": _Opt(_Obj(optional={"grid": _Opt(GRID_SHIFT), "rms_mm": _Opt(NUM),
-                                 "max_mm": _Opt(NUM)})),
-    "export": _Opt(_Obj(optional={"file": _Opt(STR), "sha256": _Opt(STR),
-                                  "refused": _Opt(STR)})),
-})
+CERTIFICATE = _Obj(
+    optional={
+        "laboratory": _Opt(_Map(TEXT)),
+        "customer": _Opt(_Map(TEXT)),
+        "items": _Opt(_List(_Obj(required={"item": STR, "identification": TEXT}))),
+        "calibration_date": TEXT,
+        "issue_date": TEXT,
+        "recalibration_due": TEXT,
+        "revision": _Opt(INT),
+        "procedure": TEXT,
+        "method": _Opt(_List(STR)),
+        "approver": _Opt(_Obj(optional={"name": TEXT, "role": TEXT})),
+        "environment": _Opt(_Map(ANY)),
+        "statements": _Opt(_List(STR)),
+        "results": _Opt(
+            _List(
+                _Obj(
+                    required={"title": STR},
+                    optional={
+                        "max_mm": _Opt(NUM),
+                        "U_max_mm": _Opt(NUM),
+                        "tolerance_mm": _Opt(NUM),
+                        "k": _Opt(NUM),
+                        "coverage_probability": _Opt(NUM),
+                    },
+                )
+            )
+        ),
+        "traceability": _Opt(_Obj(optional={"statement": TEXT})),
+        "decision_rule": _Opt(_Obj(optional={"rule": TEXT, "statement": TEXT})),
+        "missing": _Opt(_List(STR)),
+    }
+)
+RESULTS = _Obj(
+    optional={
+        "command_line": _Opt(_List(ANY)),
+        "cell": _Opt(_Obj(optional={"metadata": _Opt(_Map(ANY))})),
+        "inputs": _Opt(_List(_Map(ANY))),
+        "decision": _Opt(_Obj(optional={"rule": _Opt(STR), "tolerance_mm": _Opt(NUM)})),
+        "verdict": _Opt(STR),
+        "certificate": _Opt(CERTIFICATE),
+        "temperature": _Opt(TEMPERATURE),
+        "findings": _Opt(_List(_Obj(required={"message": STR}))),
+        "sections": _Opt(
+            _List(
+                _Obj(
+                    required={"section": STR, "tolerance": STR, "verdict": STR},
+                    optional={
+                        "label": STR,
+                        "max_mm": _Opt(NUM),
+                        "U_mm": _Opt(NUM),
+                        "U_over_T": _Opt(NUM),
+                        "max_over_mpe": _Opt(NUM),
+                        "capability": _Opt(STR),
+                        "risk": _Opt(STR),
+                        "n": _Opt(INT),
+                    },
+                )
+            )
+        ),
+        "plane": _Opt(PLANE),
+        "stereo": _Opt(STEREO),
+        "drift": _Opt(
+            _Obj(optional={"grid": _Opt(GRID_SHIFT), "rms_mm": _Opt(NUM), "max_mm": _Opt(NUM)})
+        ),
+        "export": _Opt(
+            _Obj(optional={"file": _Opt(STR), "sha256": _Opt(STR), "refused": _Opt(STR)})
+        ),
+    }
+)
 
 
 def _check_verification_shapes(ver: dict, where: str) -> None:
@@ -441,13 +599,17 @@ def _check_verification_shapes(ver: dict, where: str) -> None:
     dims = {len(p["reference_mm"]) for p in pts} | {len(p["measured_mm"]) for p in pts}
     axes = {tuple(p["deviation_mm"]) for p in pts}
     if len(dims) != 1 or len(axes) != 1 or len(next(iter(axes))) != next(iter(dims)):
-        raise SchemaError(f"{where}.points: expected every point with the same 2 or 3 axes in "
-                          "reference_mm, measured_mm and deviation_mm")
+        raise SchemaError(
+            f"{where}.points: expected every point with the same 2 or 3 axes in "
+            "reference_mm, measured_mm and deviation_mm"
+        )
 
 
 def _check_grid(grid: dict | None, values: str, where: str) -> None:
-    if grid and (len(grid[values]) != len(grid["y_mm"])
-                 or any(len(row) != len(grid["x_mm"]) for row in grid[values])):
+    if grid and (
+        len(grid[values]) != len(grid["y_mm"])
+        or any(len(row) != len(grid["x_mm"]) for row in grid[values])
+    ):
         raise SchemaError(f"{where}.{values}: expected len(y_mm) rows of len(x_mm) values")
 
 
@@ -463,16 +625,19 @@ def check_results(results: dict) -> None:
     if results.get("schema") != SCHEMA:
         raise SchemaError(f"not a {SCHEMA} results dict (schema {results.get('schema')!r})")
     if results.get("version") != VERSION:
-        raise SchemaError(f"{SCHEMA} version {results.get('version')} is not known "
-                          f"(expected {VERSION})")
+        raise SchemaError(
+            f"{SCHEMA} version {results.get('version')} is not known (expected {VERSION})"
+        )
     RESULTS.check(results, "")
     for section in ("plane", "stereo"):
         if results.get(section):
-            _check_verification_shapes(results[section]["verification"],
-                                       f"{section}.verification")
+            _check_verification_shapes(results[section]["verification"], f"{section}.verification")
     if results.get("plane"):
-        _check_grid((results["plane"].get("uncertainty") or {}).get("grid"), "U_mm",
-                    "plane.uncertainty.grid")
+        _check_grid(
+            (results["plane"].get("uncertainty") or {}).get("grid"),
+            "U_mm",
+            "plane.uncertainty.grid",
+        )
     if results.get("drift"):
         _check_grid(results["drift"].get("grid"), "shift_mm", "drift.grid")
 
@@ -490,8 +655,10 @@ def check_verdicts(results: dict) -> None:
 
     def contradicted(key: str, problems: list[str]) -> None:
         if problems:
-            raise SchemaError(f"{key}: {'; '.join(problems)} (the file contradicts itself: was "
-                              "it edited by hand?)")
+            raise SchemaError(
+                f"{key}: {'; '.join(problems)} (the file contradicts itself: was "
+                "it edited by hand?)"
+            )
 
     earned = {}
     for section in ("plane", "stereo"):
@@ -506,18 +673,30 @@ def check_verdicts(results: dict) -> None:
     tolerance = (results.get("decision") or {}).get("tolerance_mm")
     plane_tolerance = (results.get("plane") or {}).get("verification", {}).get("tolerance_mm")
     if tolerance is not None and "plane" in earned and plane_tolerance != tolerance:
-        contradicted("plane.verification.tolerance_mm",
-                     [f"is {plane_tolerance!r} but decision.tolerance_mm is {tolerance!r}"])
+        contradicted(
+            "plane.verification.tolerance_mm",
+            [f"is {plane_tolerance!r} but decision.tolerance_mm is {tolerance!r}"],
+        )
     judged = [v for v in earned.values() if v != "not judged"]
     overall = overall_verdict(judged) if judged else "not judged"
     if results.get("verdict") is not None and results["verdict"] != overall:
-        contradicted("verdict", [f"is {results['verdict']!r} but its sections give {overall!r} "
-                                 f"({', '.join(f'{k} {v}' for k, v in earned.items())})"])
+        contradicted(
+            "verdict",
+            [
+                f"is {results['verdict']!r} but its sections give {overall!r} "
+                f"({', '.join(f'{k} {v}' for k, v in earned.items())})"
+            ],
+        )
     exported = (results.get("export") or {}).get("file")
     if exported and earned.get("plane") != "pass":
-        contradicted("export.file", [f"names {exported!r} but the plane verdict is "
-                                     f"{earned.get('plane', 'missing')!r}: only a passed "
-                                     "transform is exported"])
+        contradicted(
+            "export.file",
+            [
+                f"names {exported!r} but the plane verdict is "
+                f"{earned.get('plane', 'missing')!r}: only a passed "
+                "transform is exported"
+            ],
+        )
 
 
 def results_file(results_dir: str | Path, name: Any, key: str) -> Path:
@@ -537,9 +716,11 @@ def results_file(results_dir: str | Path, name: Any, key: str) -> Path:
     folder = Path(results_dir).resolve()
     path = (folder / str(name)).resolve()
     if not path.is_relative_to(folder):
-        raise InputError(f"{key}: {str(name)!r} lies outside the results folder; results name "
-                         "only files inside their own folder",
-                         path=Path(results_dir) / "results.json")
+        raise InputError(
+            f"{key}: {str(name)!r} lies outside the results folder; results name "
+            "only files inside their own folder",
+            path=Path(results_dir) / "results.json",
+        )
     return path
 
 
@@ -569,8 +750,9 @@ def load_results(results_dir: str | Path) -> dict:
     return results
 
 
-def drift_against(results: dict, previous_dir: str | Path,
-                  results_dir: str | Path | None = None) -> dict:
+def drift_against(
+    results: dict, previous_dir: str | Path, results_dir: str | Path | None = None
+) -> dict:
     """The ``drift`` section for ``results`` against the certification in ``previous_dir``.
 
     Both results must have a plane section; the shift is computed by
@@ -593,17 +775,28 @@ def drift_against(results: dict, previous_dir: str | Path,
     new_plane, old_plane = results.get("plane"), previous.get("plane")
     for plane, path, which in ((new_plane, new_path, "new"), (old_plane, old_path, "previous")):
         if not plane or not plane.get("model"):
-            raise InputError(f"drift needs a plane section with its model in both results; the "
-                             f"{which} results have none", path=path)
+            raise InputError(
+                f"drift needs a plane section with its model in both results; the "
+                f"{which} results have none",
+                path=path,
+            )
     control = new_plane.get("control_points") or []
-    if (len(control) < 3 or not new_plane.get("work_area")
-            or not all("u" in p and "v" in p for p in control)):
-        raise InputError("the new results have no control points (with u, v) or work area to "
-                         "compare over", path=new_path)
-    drift = plane_drift(model_from_dict(new_plane["model"], path=new_path),
-                        model_from_dict(old_plane["model"], path=old_path),
-                        [[p["u"], p["v"]] for p in control], [[p["x"], p["y"]] for p in control],
-                        new_plane["work_area"])
+    if (
+        len(control) < 3
+        or not new_plane.get("work_area")
+        or not all("u" in p and "v" in p for p in control)
+    ):
+        raise InputError(
+            "the new results have no control points (with u, v) or work area to compare over",
+            path=new_path,
+        )
+    drift = plane_drift(
+        model_from_dict(new_plane["model"], path=new_path),
+        model_from_dict(old_plane["model"], path=old_path),
+        [[p["u"], p["v"]] for p in control],
+        [[p["x"], p["y"]] for p in control],
+        new_plane["work_area"],
+    )
     return {"previous": str(old_path), "previous_report_id": previous.get("report_id"), **drift}
 
 
@@ -618,14 +811,19 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
         "cell": results.get("cell") or {},
         "decision": decision,
         "verdict_class": VERDICT_CLASS.get(results.get("verdict"), "cond"),
-        "temperature": _temperature(results.get("temperature"),
-                                    (results.get("plane") or {}).get("work_area")),
+        "temperature": _temperature(
+            results.get("temperature"), (results.get("plane") or {}).get("work_area")
+        ),
         "stereo_temperature": _temperature((results.get("stereo") or {}).get("temperature")),
         "sections": _section_rows(results),
-        "findings": [str(f.get("message", "")) if isinstance(f, dict) else str(f)
-                     for f in results.get("findings") or []],
+        "findings": [
+            str(f.get("message", "")) if isinstance(f, dict) else str(f)
+            for f in results.get("findings") or []
+        ],
         "certificate": results.get("certificate"),
-        "plane": None, "stereo": None, "drift": None,
+        "plane": None,
+        "stereo": None,
+        "drift": None,
     }
     plane = results.get("plane")
     if plane:
@@ -634,20 +832,31 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
         unc = plane.get("uncertainty")
         views = plane.get("residuals_per_view")
         ctx["plane"] = {
-            "p": plane, "table": table, "stats": _stats_rows(ver),
+            "p": plane,
+            "table": table,
+            "stats": _stats_rows(ver),
             "n_control": len(plane.get("control_points") or []),
             "n_check": ver["statistics"]["n"],
             "plots": _verification_plots(table, ver, rule, plane.get("work_area")),
-            "views_plot": plots.bar_chart([str(v["view"]) for v in views],
-                                          [v["rms_px"] for v in views],
-                                          "Reprojection residual RMS per view", "px")
-            if views else None,
+            "views_plot": plots.bar_chart(
+                [str(v["view"]) for v in views],
+                [v["rms_px"] for v in views],
+                "Reprojection residual RMS per view",
+                "px",
+            )
+            if views
+            else None,
             "uncertainty": unc,
-            "u_plot": plots.grid_map(unc["grid"]["x_mm"], unc["grid"]["y_mm"],
-                                     unc["grid"]["U_mm"],
-                                     f"Expanded uncertainty U (k = {unc.get('k', 2):.3g}) over the "
-                                     "work area", "U mm", plane.get("work_area"))
-            if unc and unc.get("grid") else None,
+            "u_plot": plots.grid_map(
+                unc["grid"]["x_mm"],
+                unc["grid"]["y_mm"],
+                unc["grid"]["U_mm"],
+                f"Expanded uncertainty U (k = {unc.get('k', 2):.3g}) over the work area",
+                "U mm",
+                plane.get("work_area"),
+            )
+            if unc and unc.get("grid")
+            else None,
             "camera": camera_context(plane.get("camera")),
         }
     stereo = results.get("stereo")
@@ -656,23 +865,38 @@ def build_context(results: dict, base_dir: str | Path) -> dict:
         table = _points_table(ver)
         lengths = stereo.get("lengths")
         ctx["stereo"] = {
-            "s": stereo, "table": table, "stats": _stats_rows(ver),
+            "s": stereo,
+            "table": table,
+            "stats": _stats_rows(ver),
             "plots": _verification_plots(table, ver, rule, None),
             "lengths": lengths,
             "cameras": [c for c in (camera_context(cam) for cam in stereo["cameras"]) if c],
             "length_plot": plots.length_errors(
-                [p["L_mm"] for p in lengths["pairs"]], [p["dL_mm"] for p in lengths["pairs"]],
-                lengths["mpe"]["A_mm"], lengths["mpe"]["K"],
-                [f"{p['a']}-{p['b']}" for p in lengths["pairs"]])
-            if lengths and lengths.get("pairs") and lengths.get("mpe") else None,
+                [p["L_mm"] for p in lengths["pairs"]],
+                [p["dL_mm"] for p in lengths["pairs"]],
+                lengths["mpe"]["A_mm"],
+                lengths["mpe"]["K"],
+                [f"{p['a']}-{p['b']}" for p in lengths["pairs"]],
+            )
+            if lengths and lengths.get("pairs") and lengths.get("mpe")
+            else None,
         }
     drift = results.get("drift")
     if drift:
         grid = drift.get("grid")
-        ctx["drift"] = {"d": drift, "plot": plots.grid_map(
-            grid["x_mm"], grid["y_mm"], grid["shift_mm"],
-            "Shift of mapped points, new transform against the previous one", "mm",
-            (plane or {}).get("work_area")) if grid else None}
+        ctx["drift"] = {
+            "d": drift,
+            "plot": plots.grid_map(
+                grid["x_mm"],
+                grid["y_mm"],
+                grid["shift_mm"],
+                "Shift of mapped points, new transform against the previous one",
+                "mm",
+                (plane or {}).get("work_area"),
+            )
+            if grid
+            else None,
+        }
     ctx["transform"] = _transform_section(results, base_dir)
     return ctx
 
@@ -681,8 +905,13 @@ def _environment():
     from jinja2 import Environment, PackageLoader, StrictUndefined
 
     # autoescape=True for every template whatever its name: nothing a user typed is ever markup.
-    env = Environment(loader=PackageLoader("metro.report", "templates"), autoescape=True,
-                      undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+    env = Environment(
+        loader=PackageLoader("metro.report", "templates"),
+        autoescape=True,
+        undefined=StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
     env.filters["css_string"] = css_string
     env.filters["mm"] = _mm
     env.filters["signed"] = _signed

@@ -18,14 +18,25 @@ from markupsafe import Markup, escape
 
 # Perceptually ordered colours (dark blue -> yellow) sampled from the viridis colour map; the
 # map is interpolated linearly between them.
-_VIRIDIS = np.array([
-    [68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
-    [31, 158, 137], [53, 183, 121], [110, 206, 88], [181, 222, 43], [253, 231, 37],
-], dtype=float)
+_VIRIDIS = np.array(
+    [
+        [68, 1, 84],
+        [72, 40, 120],
+        [62, 74, 137],
+        [49, 104, 142],
+        [38, 130, 142],
+        [31, 158, 137],
+        [53, 183, 121],
+        [110, 206, 88],
+        [181, 222, 43],
+        [253, 231, 37],
+    ],
+    dtype=float,
+)
 
 INK = "#222"
 GRID = "#ddd"
-ACCENT = "#c0392b"   # tolerance lines, failing points
+ACCENT = "#c0392b"  # tolerance lines, failing points
 BLUE = "#1f5fa8"
 GREY = "#888"
 
@@ -101,9 +112,19 @@ class Plot:
         Same scale on both axes (maps of the work area), the window is widened to fit.
     """
 
-    def __init__(self, x_range, y_range, *, width: int = 640, height: int = 360, title: str = "",
-                 x_label: str = "", y_label: str = "", equal_aspect: bool = False,
-                 margins: tuple[int, int, int, int] = (64, 20, 30, 46)):
+    def __init__(
+        self,
+        x_range,
+        y_range,
+        *,
+        width: int = 640,
+        height: int = 360,
+        title: str = "",
+        x_label: str = "",
+        y_label: str = "",
+        equal_aspect: bool = False,
+        margins: tuple[int, int, int, int] = (64, 20, 30, 46),
+    ):
         self.width, self.height = width, height
         self.left, self.right, self.top, self.bottom = margins
         x0, x1 = map(float, x_range)
@@ -142,57 +163,79 @@ class Plot:
     # --- primitives, data coordinates -------------------------------------------------
     def line(self, x0, y0, x1, y1, stroke=INK, width=1.0, dash: str | None = None, title=None):
         d = f' stroke-dasharray="{dash}"' if dash else ""
-        self._add(f'<line x1="{_n(self.sx(x0))}" y1="{_n(self.sy(y0))}" x2="{_n(self.sx(x1))}" '
-                  f'y2="{_n(self.sy(y1))}" stroke="{stroke}" stroke-width="{width}"{d}>', title,
-                  "line")
+        self._add(
+            f'<line x1="{_n(self.sx(x0))}" y1="{_n(self.sy(y0))}" x2="{_n(self.sx(x1))}" '
+            f'y2="{_n(self.sy(y1))}" stroke="{stroke}" stroke-width="{width}"{d}>',
+            title,
+            "line",
+        )
 
     def polyline(self, xs: Sequence[float], ys: Sequence[float], stroke=INK, width=1.0):
         pts = " ".join(f"{_n(self.sx(x))},{_n(self.sy(y))}" for x, y in zip(xs, ys, strict=True))
-        self.parts.append(f'<polyline points="{pts}" fill="none" stroke="{stroke}" '
-                          f'stroke-width="{width}"/>')
+        self.parts.append(
+            f'<polyline points="{pts}" fill="none" stroke="{stroke}" stroke-width="{width}"/>'
+        )
 
-    def polygon(self, xy: Sequence[Sequence[float]], fill="none", stroke="none", opacity=1.0,
-                width=1.0):
+    def polygon(
+        self, xy: Sequence[Sequence[float]], fill="none", stroke="none", opacity=1.0, width=1.0
+    ):
         pts = " ".join(f"{_n(self.sx(x))},{_n(self.sy(y))}" for x, y in xy)
-        self.parts.append(f'<polygon points="{pts}" fill="{fill}" fill-opacity="{opacity}" '
-                          f'stroke="{stroke}" stroke-width="{width}"/>')
+        self.parts.append(
+            f'<polygon points="{pts}" fill="{fill}" fill-opacity="{opacity}" '
+            f'stroke="{stroke}" stroke-width="{width}"/>'
+        )
 
     def circle(self, x, y, r_px=2.5, fill=BLUE, stroke="none", title=None):
-        self._add(f'<circle cx="{_n(self.sx(x))}" cy="{_n(self.sy(y))}" r="{r_px}" '
-                  f'fill="{fill}" stroke="{stroke}">', title, "circle")
+        self._add(
+            f'<circle cx="{_n(self.sx(x))}" cy="{_n(self.sy(y))}" r="{r_px}" '
+            f'fill="{fill}" stroke="{stroke}">',
+            title,
+            "circle",
+        )
 
     def rect(self, x0, y0, x1, y1, fill, title=None, stroke="none"):
         """A data-space rectangle (cells of a map, bars)."""
         left, right = sorted((self.sx(x0), self.sx(x1)))
         top, bottom = sorted((self.sy(y0), self.sy(y1)))
-        self._add(f'<rect x="{_n(left)}" y="{_n(top)}" width="{_n(right - left)}" '
-                  f'height="{_n(bottom - top)}" fill="{fill}" stroke="{stroke}" '
-                  'shape-rendering="crispEdges">', title, "rect")
+        self._add(
+            f'<rect x="{_n(left)}" y="{_n(top)}" width="{_n(right - left)}" '
+            f'height="{_n(bottom - top)}" fill="{fill}" stroke="{stroke}" '
+            'shape-rendering="crispEdges">',
+            title,
+            "rect",
+        )
 
     def arrow(self, x0, y0, x1, y1, stroke=INK, width=1.2, head_px=5.0, title=None):
         """An arrow from (x0, y0) to (x1, y1), its head drawn as a triangle (no markers/ids)."""
         a, b = np.array([self.sx(x0), self.sy(y0)]), np.array([self.sx(x1), self.sy(y1)])
         length = float(np.linalg.norm(b - a))
-        parts = [f'<line x1="{_n(a[0])}" y1="{_n(a[1])}" x2="{_n(b[0])}" y2="{_n(b[1])}" '
-                 f'stroke="{stroke}" stroke-width="{width}"/>']
+        parts = [
+            f'<line x1="{_n(a[0])}" y1="{_n(a[1])}" x2="{_n(b[0])}" y2="{_n(b[1])}" '
+            f'stroke="{stroke}" stroke-width="{width}"/>'
+        ]
         if length > 1e-6:
             u = (b - a) / length
             h = min(head_px, length * 0.6)
             n = np.array([-u[1], u[0]])
             p1, p2 = b - u * h + n * h * 0.45, b - u * h - n * h * 0.45
-            parts.append(f'<polygon points="{_n(b[0])},{_n(b[1])} {_n(p1[0])},{_n(p1[1])} '
-                         f'{_n(p2[0])},{_n(p2[1])}" fill="{stroke}"/>')
+            parts.append(
+                f'<polygon points="{_n(b[0])},{_n(b[1])} {_n(p1[0])},{_n(p1[1])} '
+                f'{_n(p2[0])},{_n(p2[1])}" fill="{stroke}"/>'
+            )
         inner = "".join(parts)
         tip = f"<title>{escape(title)}</title>" if title else ""
         self.parts.append(f"<g>{tip}{inner}</g>")
 
-    def text(self, x, y, s: str, anchor="start", size=11, fill=INK, px: bool = False,
-             bold: bool = False):
+    def text(
+        self, x, y, s: str, anchor="start", size=11, fill=INK, px: bool = False, bold: bool = False
+    ):
         """Text at data (x, y), or at SVG pixels when ``px``; ``s`` is escaped."""
         X, Y = (x, y) if px else (self.sx(x), self.sy(y))
         weight = ' font-weight="bold"' if bold else ""
-        self.parts.append(f'<text x="{_n(X)}" y="{_n(Y)}" font-size="{size}" fill="{fill}" '
-                          f'text-anchor="{anchor}"{weight}>{escape(s)}</text>')
+        self.parts.append(
+            f'<text x="{_n(X)}" y="{_n(Y)}" font-size="{size}" fill="{fill}" '
+            f'text-anchor="{anchor}"{weight}>{escape(s)}</text>'
+        )
 
     def _add(self, open_tag: str, title, name: str) -> None:
         # A <title> child gives a tooltip on screen; the ids in it are user strings: escaped.
@@ -213,27 +256,39 @@ class Plot:
             X = self.sx(x)
             if grid:
                 out.append(f'<line x1="{_n(X)}" y1="{T}" x2="{_n(X)}" y2="{B}" stroke="{GRID}"/>')
-            out.append(f'<text x="{_n(X)}" y="{B + 14}" font-size="10" text-anchor="middle" '
-                       f'fill="{INK}">{escape(fmt(x))}</text>')
+            out.append(
+                f'<text x="{_n(X)}" y="{B + 14}" font-size="10" text-anchor="middle" '
+                f'fill="{INK}">{escape(fmt(x))}</text>'
+            )
         for y in yt:
             Y = self.sy(y)
             if grid:
                 out.append(f'<line x1="{L}" y1="{_n(Y)}" x2="{R}" y2="{_n(Y)}" stroke="{GRID}"/>')
-            out.append(f'<text x="{L - 5}" y="{_n(Y + 3.5)}" font-size="10" text-anchor="end" '
-                       f'fill="{INK}">{escape(fmt(y))}</text>')
-        out.append(f'<rect x="{L}" y="{T}" width="{_n(self.plot_width)}" '
-                   f'height="{_n(self.plot_height)}" fill="none" stroke="{INK}"/>')
+            out.append(
+                f'<text x="{L - 5}" y="{_n(Y + 3.5)}" font-size="10" text-anchor="end" '
+                f'fill="{INK}">{escape(fmt(y))}</text>'
+            )
+        out.append(
+            f'<rect x="{L}" y="{T}" width="{_n(self.plot_width)}" '
+            f'height="{_n(self.plot_height)}" fill="none" stroke="{INK}"/>'
+        )
         if self.x_label:
-            out.append(f'<text x="{_n((L + R) / 2)}" y="{self.height - 8}" font-size="11" '
-                       f'text-anchor="middle" fill="{INK}">{escape(self.x_label)}</text>')
+            out.append(
+                f'<text x="{_n((L + R) / 2)}" y="{self.height - 8}" font-size="11" '
+                f'text-anchor="middle" fill="{INK}">{escape(self.x_label)}</text>'
+            )
         if self.y_label:
             cy = (T + B) / 2
-            out.append(f'<text x="14" y="{_n(cy)}" font-size="11" text-anchor="middle" '
-                       f'fill="{INK}" transform="rotate(-90 14 {_n(cy)})">'
-                       f'{escape(self.y_label)}</text>')
+            out.append(
+                f'<text x="14" y="{_n(cy)}" font-size="11" text-anchor="middle" '
+                f'fill="{INK}" transform="rotate(-90 14 {_n(cy)})">'
+                f"{escape(self.y_label)}</text>"
+            )
         if self.title:
-            out.append(f'<text x="{L}" y="{T - 10}" font-size="12" font-weight="bold" '
-                       f'fill="{INK}">{escape(self.title)}</text>')
+            out.append(
+                f'<text x="{L}" y="{T - 10}" font-size="12" font-weight="bold" '
+                f'fill="{INK}">{escape(self.title)}</text>'
+            )
         self.parts[:0] = out
 
     def colour_bar(self, lo: float, hi: float, label: str) -> None:
@@ -243,14 +298,19 @@ class Plot:
         n = 32
         for k in range(n):
             t = 1 - (k + 0.5) / n
-            self.parts.append(f'<rect x="{x}" y="{_n(top + k * h / n)}" width="12" '
-                              f'height="{_n(h / n + 0.5)}" fill="{colour(t)}"/>')
+            self.parts.append(
+                f'<rect x="{x}" y="{_n(top + k * h / n)}" width="12" '
+                f'height="{_n(h / n + 0.5)}" fill="{colour(t)}"/>'
+            )
         for v in nice_ticks(lo, hi, 4):
             Y = top + (1 - (v - lo) / (hi - lo)) * h if hi > lo else top + h
-            self.parts.append(f'<text x="{x + 16}" y="{_n(Y + 3.5)}" font-size="9" '
-                              f'fill="{INK}">{escape(fmt(v))}</text>')
-        self.parts.append(f'<text x="{x}" y="{top - 4}" font-size="9" fill="{INK}">'
-                          f'{escape(label)}</text>')
+            self.parts.append(
+                f'<text x="{x + 16}" y="{_n(Y + 3.5)}" font-size="9" '
+                f'fill="{INK}">{escape(fmt(v))}</text>'
+            )
+        self.parts.append(
+            f'<text x="{x}" y="{top - 4}" font-size="9" fill="{INK}">{escape(label)}</text>'
+        )
 
     def to_svg(self, label: str = "") -> Markup:
         """The finished ``<svg>`` element (safe to insert into the HTML as it is)."""

@@ -58,8 +58,9 @@ class UnverifiedTransformError(MetroError):
 
 def canonical_json(doc: dict) -> str:
     """The canonical serialisation the hash is computed over (see the module docstring)."""
-    return json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=False,
-                      allow_nan=False)
+    return json.dumps(
+        doc, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
+    )
 
 
 def content_sha256(doc: dict) -> str:
@@ -147,9 +148,12 @@ def _sample_inputs_px(model: Any, region_mm: np.ndarray) -> np.ndarray | None:
 
 
 def _degenerate(what: str, path: str | Path | None) -> DegenerateInputError:
-    return DegenerateInputError(f"degenerate transform: {what}; it would send the robot to one "
-                                "line or one spot whatever the image shows — refit it on "
-                                "reference points spread over the work area", path=path)
+    return DegenerateInputError(
+        f"degenerate transform: {what}; it would send the robot to one "
+        "line or one spot whatever the image shows — refit it on "
+        "reference points spread over the work area",
+        path=path,
+    )
 
 
 def check_not_degenerate(model: Any, points_mm, path: str | Path | None = None) -> None:
@@ -199,17 +203,23 @@ def check_not_degenerate(model: Any, points_mm, path: str | Path | None = None) 
     largest = float(sv[:, 0].max())
     magnitude = float(np.abs(model.apply(px)).max()) + 1.0
     if not largest * extent_px > DEGENERATE_RTOL * magnitude:
-        raise _degenerate(f"it maps the image region it is used on (about {extent_px:.0f} px "
-                          f"across) into {largest * extent_px:.2g} mm", path)
+        raise _degenerate(
+            f"it maps the image region it is used on (about {extent_px:.0f} px "
+            f"across) into {largest * extent_px:.2g} mm",
+            path,
+        )
     worst = int(np.argmin(sv[:, 1]))
     if not sv[worst, 1] > DEGENERATE_RTOL * largest:
-        raise _degenerate(f"its Jacobian is singular at ({px[worst, 0]:.1f}, {px[worst, 1]:.1f}) "
-                          f"px (singular values {sv[worst, 0]:.3g} and {sv[worst, 1]:.3g} mm/px)",
-                          path)
+        raise _degenerate(
+            f"its Jacobian is singular at ({px[worst, 0]:.1f}, {px[worst, 1]:.1f}) "
+            f"px (singular values {sv[worst, 0]:.3g} and {sv[worst, 1]:.3g} mm/px)",
+            path,
+        )
 
 
-def check_region_not_degenerate(model: Any, region: dict | None,
-                                path: str | Path | None = None) -> None:
+def check_region_not_degenerate(
+    model: Any, region: dict | None, path: str | Path | None = None
+) -> None:
     """A plane transform's verified region must span an area, and the map be regular over it."""
     from metro.solvers.plane import PlaneModel
 
@@ -224,8 +234,11 @@ def check_region_not_degenerate(model: Any, region: dict | None,
         where = f"{path}: " if path is not None else ""
         raise SchemaError(f"{where}validity_region is malformed ({exc})") from None
     if hull is None:
-        raise _degenerate(f"it was verified at {region.get('n_points')} point(s) that span no "
-                          f"area (min {box.get('min')}, max {box.get('max')} mm)", path)
+        raise _degenerate(
+            f"it was verified at {region.get('n_points')} point(s) that span no "
+            f"area (min {box.get('min')}, max {box.get('max')} mm)",
+            path,
+        )
     check_not_degenerate(model, np.vstack([hull, hull.mean(axis=0)]), path)
 
 
@@ -236,11 +249,12 @@ def _is_number(value: Any) -> bool:
 def _check_verification_structure(ver: Any, path: str | Path | None) -> None:
     """Refuse, naming the file, a verification dict whose structure export relies on is wrong."""
     if not isinstance(ver, dict):
-        raise InputError(f"not a metro.verification file (a JSON {type(ver).__name__}, "
-                         "expected an object)", path=path)
+        raise InputError(
+            f"not a metro.verification file (a JSON {type(ver).__name__}, expected an object)",
+            path=path,
+        )
     if ver.get("schema") != "metro.verification":
-        raise InputError(f"not a metro.verification file (schema {ver.get('schema')!r})",
-                         path=path)
+        raise InputError(f"not a metro.verification file (schema {ver.get('schema')!r})", path=path)
 
     def bad(what: str) -> InputError:
         return InputError(f"verification file is inconsistent: {what}", path=path)
@@ -252,13 +266,20 @@ def _check_verification_structure(ver: Any, path: str | Path | None) -> None:
         if not isinstance(pt, dict):
             raise bad(f"points[{k}] must be an object, got {type(pt).__name__}")
         ref = pt.get("reference_mm")
-        if (not isinstance(ref, list) or len(ref) not in (2, 3)
-                or not all(_is_number(v) and np.isfinite(v) for v in ref)):
+        if (
+            not isinstance(ref, list)
+            or len(ref) not in (2, 3)
+            or not all(_is_number(v) and np.isfinite(v) for v in ref)
+        ):
             raise bad(f"points[{k}].reference_mm must be 2 or 3 finite numbers, got {ref!r}")
-        if not (_is_number(pt.get("radial_mm")) and np.isfinite(pt["radial_mm"])
-                and pt["radial_mm"] >= 0):
-            raise bad(f"points[{k}].radial_mm must be a finite number >= 0, "
-                      f"got {pt.get('radial_mm')!r}")
+        if not (
+            _is_number(pt.get("radial_mm"))
+            and np.isfinite(pt["radial_mm"])
+            and pt["radial_mm"] >= 0
+        ):
+            raise bad(
+                f"points[{k}].radial_mm must be a finite number >= 0, got {pt.get('radial_mm')!r}"
+            )
     if len({len(pt["reference_mm"]) for pt in points}) != 1:
         raise bad("the points' reference_mm do not all have the same dimension")
     stats = ver.get("statistics")
@@ -266,8 +287,10 @@ def _check_verification_structure(ver: Any, path: str | Path | None) -> None:
         raise bad("'statistics' must be an object (with 'n' and 'radial')")
     for key, kind in (("failing_ids", list), ("context", dict), ("provenance", dict)):
         if ver.get(key) is not None and not isinstance(ver[key], kind):
-            raise bad(f"{key!r} must be a{'n object' if kind is dict else ' list'}, "
-                      f"got {type(ver[key]).__name__}")
+            raise bad(
+                f"{key!r} must be a{'n object' if kind is dict else ' list'}, "
+                f"got {type(ver[key]).__name__}"
+            )
 
 
 def _check_pass_is_earned(ver: dict, path: str | Path | None) -> None:
@@ -276,8 +299,9 @@ def _check_pass_is_earned(ver: dict, path: str | Path | None) -> None:
 
     _, contradictions = earned_verdict(ver)
     if contradictions:
-        raise InputError(f"verification file is inconsistent: {'; '.join(contradictions)}",
-                         path=path)
+        raise InputError(
+            f"verification file is inconsistent: {'; '.join(contradictions)}", path=path
+        )
 
 
 def _names_the_model(ver: dict, model_sha256: str) -> bool:
@@ -286,7 +310,8 @@ def _names_the_model(ver: dict, model_sha256: str) -> bool:
         return True
     inputs = (ver.get("provenance") or {}).get("inputs")
     return isinstance(inputs, list) and any(
-        isinstance(i, dict) and i.get("sha256") == model_sha256 for i in inputs)
+        isinstance(i, dict) and i.get("sha256") == model_sha256 for i in inputs
+    )
 
 
 def _verified_frame(model_dict: dict) -> tuple[str, int | None]:
@@ -300,11 +325,17 @@ def _verified_frame(model_dict: dict) -> tuple[str, int | None]:
     return frames.get("to", "world"), None
 
 
-def export_transform(model_dict: dict, verification_dict: dict | None, *,
-                     model_sha256: str | None = None, verification_sha256: str | None = None,
-                     force: bool = False, created_utc: str | None = None,
-                     model_path: str | Path | None = None,
-                     verification_path: str | Path | None = None) -> dict:
+def export_transform(
+    model_dict: dict,
+    verification_dict: dict | None,
+    *,
+    model_sha256: str | None = None,
+    verification_sha256: str | None = None,
+    force: bool = False,
+    created_utc: str | None = None,
+    model_path: str | Path | None = None,
+    verification_path: str | Path | None = None,
+) -> dict:
     """Build the verified-transform document for a model and its verification.
 
     Parameters
@@ -348,8 +379,10 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
     model = model_from_dict(model_dict, path=model_path)  # proves metro can load it back
     for key in ("frames", "units"):
         if model_dict.get(key) is not None and not isinstance(model_dict[key], dict):
-            raise InputError(f"the model's {key!r} must be an object, got "
-                             f"{type(model_dict[key]).__name__}", path=model_path)
+            raise InputError(
+                f"the model's {key!r} must be an object, got {type(model_dict[key]).__name__}",
+                path=model_path,
+            )
     problems = []
     if verification_dict is None:
         problems.append("the model has no verification")
@@ -365,23 +398,31 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
         checked = context.get("model")
         spec = model_dict.get("spec")
         if checked is not None and spec is not None and checked != spec:
-            raise InputError(f"the verification is of model {checked!r}, not of this {spec!r} "
-                             "model: give the verification of the model being exported",
-                             path=verification_path)
+            raise InputError(
+                f"the verification is of model {checked!r}, not of this {spec!r} "
+                "model: give the verification of the model being exported",
+                path=verification_path,
+            )
         if model_sha256 is not None and not _names_the_model(ver, model_sha256):
-            problems.append("the verification is of another model (or the model was changed "
-                            f"since): it records no sha256 equal to the model file's "
-                            f"({model_sha256[:12]}...)")
+            problems.append(
+                "the verification is of another model (or the model was changed "
+                f"since): it records no sha256 equal to the model file's "
+                f"({model_sha256[:12]}...)"
+            )
         if "held_out" in context and context["held_out"] is not True:
-            problems.append("the verification's points were used in the fit (context.held_out "
-                            f"is {context['held_out']!r}): it does not prove accuracy on "
-                            "points the fit did not see")
+            problems.append(
+                "the verification's points were used in the fit (context.held_out "
+                f"is {context['held_out']!r}): it does not prove accuracy on "
+                "points the fit did not see"
+            )
     problem = "; ".join(problems) or None
     if problem is not None and not force:
         blamed = verification_path if verification_dict is not None else model_path
         where = "" if blamed is None else f"{blamed}: "
-        raise UnverifiedTransformError(f"{where}refusing to export: {problem}; use --force to "
-                                       "export anyway (the file then records that it was forced)")
+        raise UnverifiedTransformError(
+            f"{where}refusing to export: {problem}; use --force to "
+            "export anyway (the file then records that it was forced)"
+        )
     frames = model_dict.get("frames") or {}
     region = None
     verification = None
@@ -389,9 +430,11 @@ def export_transform(model_dict: dict, verification_dict: dict | None, *,
         ref = np.array([p["reference_mm"] for p in verification_dict["points"]], dtype=np.float64)
         frame, out_dim = _verified_frame(model_dict)
         if out_dim is not None and ref.shape[1] != out_dim:
-            raise InputError(f"the verification's points are {ref.shape[1]}-D but the model "
-                             f"maps to {out_dim}-D {frame}: it is not this model's verification",
-                             path=verification_path)
+            raise InputError(
+                f"the verification's points are {ref.shape[1]}-D but the model "
+                f"maps to {out_dim}-D {frame}: it is not this model's verification",
+                path=verification_path,
+            )
         region = validity_region(ref, frame)
         check_region_not_degenerate(model, region, path=model_path)  # even with force
         stats = verification_dict["statistics"]
@@ -492,12 +535,16 @@ def check_document(doc: dict, allow_forced: bool = False, path: str | Path | Non
         raise SchemaError(f"{where}missing key(s): {', '.join(sorted(missing))}")
     actual = content_sha256(doc)
     if actual != doc["sha256"]:
-        raise InputError(f"sha256 mismatch: the file says {doc['sha256']}, its content hashes to "
-                         f"{actual}; it was changed after export — do not use it", path=path)
+        raise InputError(
+            f"sha256 mismatch: the file says {doc['sha256']}, its content hashes to "
+            f"{actual}; it was changed after export — do not use it",
+            path=path,
+        )
     if (doc["forced"] or doc["verdict"] != PASS) and not allow_forced:
         reason = doc.get("forced_reason") or f"verdict {doc['verdict']!r}"
-        raise UnverifiedTransformError(f"{where}this transform is not verified ({reason}); "
-                                       "refusing to load it")
+        raise UnverifiedTransformError(
+            f"{where}this transform is not verified ({reason}); refusing to load it"
+        )
 
 
 class _NonCanonicalNumber(ValueError):
@@ -525,9 +572,11 @@ def _read_strict_json(path: str | Path) -> dict:
     try:
         return json.loads(text, parse_float=_canonical_float)
     except _NonCanonicalNumber as exc:
-        raise InputError(f"the number {exc} is not spelled as metro writes it (repr, shortest "
-                         "round trip): the file was edited after export — do not use it",
-                         path=path) from None
+        raise InputError(
+            f"the number {exc} is not spelled as metro writes it (repr, shortest "
+            "round trip): the file was edited after export — do not use it",
+            path=path,
+        ) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
 

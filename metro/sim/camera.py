@@ -76,7 +76,9 @@ class SimCamera:
         if distort:
             xy = distort_normalized(xy, np.asarray(self.distortion))
         K = self.camera_matrix
-        return np.column_stack([K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2], K[1, 1] * xy[:, 1] + K[1, 2]])
+        return np.column_stack(
+            [K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2], K[1, 1] * xy[:, 1] + K[1, 2]]
+        )
 
     @property
     def projection_matrix(self) -> np.ndarray:
@@ -102,7 +104,9 @@ def look_at(eye_mm, target_mm, up_hint=(0.0, -1.0, 0.0)) -> RigidTransform:
     return RigidTransform.from_components(eye, Rotation.from_matrix(R))
 
 
-def undistort_normalized(xy_d: np.ndarray, distortion: np.ndarray, iterations: int = 50) -> np.ndarray:
+def undistort_normalized(
+    xy_d: np.ndarray, distortion: np.ndarray, iterations: int = 50
+) -> np.ndarray:
     """Invert :func:`distort_normalized` by Newton iteration (converges to ~1e-15 for mild lenses).
 
     Parameters
@@ -114,8 +118,14 @@ def undistort_normalized(xy_d: np.ndarray, distortion: np.ndarray, iterations: i
     eps = 1e-7
     for _ in range(iterations):
         f = distort_normalized(xy, distortion) - xy_d
-        jx = (distort_normalized(xy + [eps, 0], distortion) - distort_normalized(xy - [eps, 0], distortion)) / (2 * eps)
-        jy = (distort_normalized(xy + [0, eps], distortion) - distort_normalized(xy - [0, eps], distortion)) / (2 * eps)
+        jx = (
+            distort_normalized(xy + [eps, 0], distortion)
+            - distort_normalized(xy - [eps, 0], distortion)
+        ) / (2 * eps)
+        jy = (
+            distort_normalized(xy + [0, eps], distortion)
+            - distort_normalized(xy - [0, eps], distortion)
+        ) / (2 * eps)
         det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
         step_x = (f[:, 0] * jy[:, 1] - f[:, 1] * jy[:, 0]) / det
         step_y = (jx[:, 0] * f[:, 1] - jx[:, 1] * f[:, 0]) / det

@@ -127,10 +127,20 @@ def _camera(spec: PlaneCellSpec) -> SimCamera:
     tilt = Rotation.from_euler("x", np.deg2rad(spec.tilt_deg))
     yaw = Rotation.from_euler("z", np.deg2rad(spec.yaw_deg))
     R = yaw * tilt * T.rotation
-    K = np.array([[spec.focal_px, 0, spec.principal_point_px[0]],
-                  [0, spec.focal_px, spec.principal_point_px[1]], [0, 0, 1.0]])
-    return SimCamera(K, np.array(spec.distortion, dtype=float),
-                     RigidTransform.from_components(eye, R), spec.image_size, "cam")
+    K = np.array(
+        [
+            [spec.focal_px, 0, spec.principal_point_px[0]],
+            [0, spec.focal_px, spec.principal_point_px[1]],
+            [0, 0, 1.0],
+        ]
+    )
+    return SimCamera(
+        K,
+        np.array(spec.distortion, dtype=float),
+        RigidTransform.from_components(eye, R),
+        spec.image_size,
+        "cam",
+    )
 
 
 def _observe(camera: SimCamera, ids, world, spec: PlaneCellSpec, rng: np.random.Generator):
@@ -165,7 +175,7 @@ def simulate_plane_cell(spec: PlaneCellSpec, rng: np.random.Generator) -> PlaneC
     control = _observe(camera, grid_ids, grid, spec, rng)
     checks = _observe(camera, check_ids, check, spec, rng)
     for pts in (control, checks):
-        inside = ((pts.image_true_px >= 0) & (pts.image_true_px <= np.array(spec.image_size) - 1))
+        inside = (pts.image_true_px >= 0) & (pts.image_true_px <= np.array(spec.image_size) - 1)
         if not inside.all():
             raise ValueError("the plate does not fit in the image: change the cell spec")
     return PlaneCell(spec=spec, camera=camera, control=control, check=checks)

@@ -59,8 +59,9 @@ def _rms(predicted_mm: np.ndarray, reference_mm: np.ndarray) -> float:
 
 def _check_over_fresh(apply, check, fresh) -> float:
     """RMS of a map (image px -> plane mm) at the check points over its RMS at the fresh ones."""
-    return (_rms(apply(check.image_px), check.world_cmm_mm)
-            / _rms(apply(fresh.image_px), fresh.world_cmm_mm))
+    return _rms(apply(check.image_px), check.world_cmm_mm) / _rms(
+        apply(fresh.image_px), fresh.world_cmm_mm
+    )
 
 
 def near_tie_study(
@@ -106,14 +107,20 @@ def near_tie_study(
         truth_ratio = _check_over_fresh(cell.camera.backproject_to_plane, cell.check, fresh)
         for rule in rules:
             if rule == "cross-validation":
-                sel = select_plane_model(*control, candidates=candidates,
-                                         rng=np.random.default_rng(seed + i))
+                sel = select_plane_model(
+                    *control, candidates=candidates, rng=np.random.default_rng(seed + i)
+                )
             else:
-                sel = select_plane_model(*control, *check, candidates=candidates,
-                                         tie_se=0.0 if rule.endswith("lowest") else 1.0)
+                sel = select_plane_model(
+                    *control,
+                    *check,
+                    candidates=candidates,
+                    tie_se=0.0 if rule.endswith("lowest") else 1.0,
+                )
             r = _check_over_fresh(sel.model.apply, cell.check, fresh)
             chosen[rule].append(sel.best.spec)
             ratio[rule].append(r)
             paired[rule].append(r - truth_ratio)
-    return {r: RuleOutcome(r, tuple(chosen[r]), np.array(ratio[r]), np.array(paired[r]))
-            for r in rules}
+    return {
+        r: RuleOutcome(r, tuple(chosen[r]), np.array(ratio[r]), np.array(paired[r])) for r in rules
+    }

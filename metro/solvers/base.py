@@ -59,9 +59,17 @@ class FitInfo:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_residuals(cls, residuals, unit: str, *, n_params: int, rank: int,
-                       condition_number: float, extra: dict | None = None,
-                       n_points: int | None = None) -> FitInfo:
+    def from_residuals(
+        cls,
+        residuals,
+        unit: str,
+        *,
+        n_params: int,
+        rank: int,
+        condition_number: float,
+        extra: dict | None = None,
+        n_points: int | None = None,
+    ) -> FitInfo:
         """Diagnostics with RMS and max taken from per-point residual distances (in ``unit``)."""
         residuals = np.asarray(residuals, dtype=np.float64)
         return cls(
@@ -177,7 +185,9 @@ class Model:
                 f"got {d['schema']!r} kind {d['kind']!r}"
             )
         if d["version"] != cls.version:
-            raise SchemaError(f"{cls.schema} version {d['version']} is not known (expected {cls.version})")
+            raise SchemaError(
+                f"{cls.schema} version {d['version']} is not known (expected {cls.version})"
+            )
         names = {f.name for f in dataclasses.fields(cls)} - {"fit_info"}
         check_keys(d["params"], names, f"{cls.schema} params")
         return names
@@ -191,9 +201,10 @@ class Model:
                 try:
                     params[f.name] = np.array(params[f.name], dtype=np.float64)
                 except (TypeError, ValueError) as exc:  # a string, or rows of unequal length
-                    raise SchemaError(f"{cls.schema} {cls.kind}: bad parameters: params."
-                                      f"{f.name} must be numbers in a regular array ({exc})"
-                                      ) from None
+                    raise SchemaError(
+                        f"{cls.schema} {cls.kind}: bad parameters: params."
+                        f"{f.name} must be numbers in a regular array ({exc})"
+                    ) from None
         try:
             fit_info = None if d["fit_info"] is None else FitInfo.from_dict(d["fit_info"])
             model = cls(**params, fit_info=fit_info)

@@ -75,8 +75,12 @@ DUPLICATE_VIEW_PX = 2.0
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
 
 
-def duplicate_views(board_mm: Sequence[np.ndarray], image_px: Sequence[np.ndarray],
-                    names: Sequence[str], tol_px: float = DUPLICATE_VIEW_PX) -> dict[str, str]:
+def duplicate_views(
+    board_mm: Sequence[np.ndarray],
+    image_px: Sequence[np.ndarray],
+    names: Sequence[str],
+    tol_px: float = DUPLICATE_VIEW_PX,
+) -> dict[str, str]:
     """Views that repeat an earlier view: {repeating view: the view it repeats}.
 
     Each view's homography (board x, y mm -> image px) maps the corners and centre of the
@@ -97,8 +101,15 @@ def duplicate_views(board_mm: Sequence[np.ndarray], image_px: Sequence[np.ndarra
     """
     xy = np.vstack([np.asarray(b, dtype=np.float64)[:, :2] for b in board_mm])
     lo, hi = xy.min(axis=0), xy.max(axis=0)
-    probe = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]],
-                      [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2]])
+    probe = np.array(
+        [
+            [lo[0], lo[1]],
+            [hi[0], lo[1]],
+            [hi[0], hi[1]],
+            [lo[0], hi[1]],
+            [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2],
+        ]
+    )
     mapped = []
     for b, u in zip(board_mm, image_px, strict=True):
         H, _ = cv2.findHomography(np.asarray(b, np.float64)[:, :2], np.asarray(u, np.float64), 0)
@@ -112,8 +123,9 @@ def duplicate_views(board_mm: Sequence[np.ndarray], image_px: Sequence[np.ndarra
     for i, m in enumerate(mapped):
         if m is None:
             continue  # no homography: OpenCV's own checks judge this view
-        same = next((k for k in kept if np.linalg.norm(mapped[k] - m, axis=1).max() <= tol_px),
-                    None)
+        same = next(
+            (k for k in kept if np.linalg.norm(mapped[k] - m, axis=1).max() <= tol_px), None
+        )
         if same is None:
             kept.append(i)
         else:
@@ -132,12 +144,15 @@ def _drop_duplicate_views(obj, img, names):
         raise DegenerateInputError(
             f"the views are not distinct ({said}: the board lies within {DUPLICATE_VIEW_PX:g} px "
             f"in each): {len(keep)} distinct view(s), camera calibration needs at least "
-            f"{MIN_VIEWS} — move or tilt the board between images")
-    warnings.warn(f"dropped {len(repeats)} repeated view(s) ({said}: the board lies within "
-                  f"{DUPLICATE_VIEW_PX:g} px); calibrated on the {len(keep)} distinct ones",
-                  ConditioningWarning, stacklevel=3)
-    return ([obj[i] for i in keep], [img[i] for i in keep], tuple(names[i] for i in keep),
-            repeats)
+            f"{MIN_VIEWS} — move or tilt the board between images"
+        )
+    warnings.warn(
+        f"dropped {len(repeats)} repeated view(s) ({said}: the board lies within "
+        f"{DUPLICATE_VIEW_PX:g} px); calibrated on the {len(keep)} distinct ones",
+        ConditioningWarning,
+        stacklevel=3,
+    )
+    return ([obj[i] for i in keep], [img[i] for i in keep], tuple(names[i] for i in keep), repeats)
 
 
 def _check_view_spread(board_mm: np.ndarray, name: str) -> None:
@@ -149,7 +164,8 @@ def _check_view_spread(board_mm: np.ndarray, name: str) -> None:
     except DegenerateInputError:
         raise DegenerateInputError(
             f"view {name}: its {len(board_mm)} board points lie on one line (or one spot); a "
-            "view needs points spread over the board") from None
+            "view needs points spread over the board"
+        ) from None
 
 
 def claimed_std(model) -> np.ndarray | None:
@@ -160,8 +176,12 @@ def claimed_std(model) -> np.ndarray | None:
     intrinsics) they look confident about parameters the data do not fix, so none are claimed.
     """
     info = model.fit_info
-    if info is None or not np.isfinite(info.condition_number) \
-            or info.condition_number > CONDITION_WARN or info.rank < info.n_params:
+    if (
+        info is None
+        or not np.isfinite(info.condition_number)
+        or info.condition_number > CONDITION_WARN
+        or info.rank < info.n_params
+    ):
         return None
     return model.intrinsics_std
 
@@ -173,8 +193,9 @@ _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-
 def undistort_px(camera_matrix, distortion, image_px) -> np.ndarray:
     """Image px (n, 2) -> ideal normalised coordinates (n, 2) (x/z, y/z) through K and distortion."""
     pts = as_points(image_px, 2, "image_px", "px")
-    out = cv2.undistortPointsIter(pts.reshape(-1, 1, 2), camera_matrix, distortion, None, None,
-                                  _UNDISTORT_CRITERIA)
+    out = cv2.undistortPointsIter(
+        pts.reshape(-1, 1, 2), camera_matrix, distortion, None, None, _UNDISTORT_CRITERIA
+    )
     return out.reshape(-1, 2)
 
 
@@ -448,8 +469,9 @@ class CameraModel(Model):
 
 def _with_extra(model: CameraModel, **extra) -> CameraModel:
     info = model.fit_info
-    return dataclasses.replace(model, fit_info=dataclasses.replace(
-        info, extra={**info.extra, **extra}))
+    return dataclasses.replace(
+        model, fit_info=dataclasses.replace(info, extra={**info.extra, **extra})
+    )
 
 
 def _calibrate(obj, img, size, flags, lens, names, fix_aspect, fix_principal_point) -> CameraModel:
@@ -528,7 +550,11 @@ def _calibrate_serial(obj, img, size, flags, lens, names, fix_aspect, fix_princi
             stacklevel=3,
         )
     info = FitInfo.from_residuals(
-        residuals, "px", n_params=n_params, rank=rank, condition_number=cond,
+        residuals,
+        "px",
+        n_params=n_params,
+        rank=rank,
+        condition_number=cond,
         extra={"n_views": len(names), "opencv_flags": int(flags), "median_view_rms_px": median},
     )
     return CameraModel(

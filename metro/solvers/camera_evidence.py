@@ -32,8 +32,14 @@ import numpy as np
 
 from metro.solvers.camera import _DIST_NAMES, LENS_MODELS, OUTLIER_RMS_FACTOR, CameraModel
 
-__all__ = ["camera_evidence", "projection_uncertainty", "parameter_covariance",
-           "MIN_VIEWS_RECOMMENDED", "MIN_NORMAL_SPREAD_DEG", "MIN_COVERAGE"]
+__all__ = [
+    "camera_evidence",
+    "projection_uncertainty",
+    "parameter_covariance",
+    "MIN_VIEWS_RECOMMENDED",
+    "MIN_NORMAL_SPREAD_DEG",
+    "MIN_COVERAGE",
+]
 
 # Fewer views than this are warned about: OpenCV's calibration tutorial asks for at least 10,
 # and with fewer the distortion terms' standard errors grow quickly (Bouguet: 20 -> 5 views
@@ -79,8 +85,9 @@ def _residuals(model: CameraModel, board_mm, image_px) -> list[np.ndarray]:
     out = []
     for T, b, u in zip(model.T_camera_board, board_mm, image_px, strict=True):
         r, t = _rvec_tvec(T)
-        proj, _ = cv2.projectPoints(np.asarray(b, np.float64).reshape(-1, 1, 3), r, t,
-                                    model.camera_matrix, model.distortion)
+        proj, _ = cv2.projectPoints(
+            np.asarray(b, np.float64).reshape(-1, 1, 3), r, t, model.camera_matrix, model.distortion
+        )
         out.append(np.asarray(u, np.float64) - proj.reshape(-1, 2))
     return out
 
@@ -103,8 +110,9 @@ def parameter_covariance(model: CameraModel, board_mm, image_px):
     blocks, res = [], []
     for T, b, u in zip(model.T_camera_board, board_mm, image_px, strict=True):
         r, t = _rvec_tvec(T)
-        proj, jac = cv2.projectPoints(np.asarray(b, np.float64).reshape(-1, 1, 3), r, t,
-                                      model.camera_matrix, model.distortion)
+        proj, jac = cv2.projectPoints(
+            np.asarray(b, np.float64).reshape(-1, 1, 3), r, t, model.camera_matrix, model.distortion
+        )
         res.append((np.asarray(u, np.float64) - proj.reshape(-1, 2)).reshape(-1))
         intr = jac[:, 6 : 6 + len(free)]
         if model.fix_aspect:
@@ -128,8 +136,9 @@ def parameter_covariance(model: CameraModel, board_mm, image_px):
     return sigma**2 * np.linalg.inv(JtJ), free, sigma
 
 
-def _mean_frames_projection(model: CameraModel, theta: np.ndarray, p_board: np.ndarray,
-                            free: np.ndarray) -> np.ndarray:
+def _mean_frames_projection(
+    model: CameraModel, theta: np.ndarray, p_board: np.ndarray, free: np.ndarray
+) -> np.ndarray:
     """Project points given in every board frame (n_views, n, 3) with parameters ``theta``."""
     intr = _intrinsics_vector(model)
     k = int(free.sum()) - (1 if model.fix_aspect else 0)
@@ -166,9 +175,15 @@ def _theta(model: CameraModel, free: np.ndarray) -> np.ndarray:
     return np.concatenate([head, *poses])
 
 
-def projection_uncertainty(model: CameraModel, board_mm, image_px, image_px_query,
-                           distance_mm: float, cov: np.ndarray | None = None,
-                           free: np.ndarray | None = None) -> np.ndarray:
+def projection_uncertainty(
+    model: CameraModel,
+    board_mm,
+    image_px,
+    image_px_query,
+    distance_mm: float,
+    cov: np.ndarray | None = None,
+    free: np.ndarray | None = None,
+) -> np.ndarray:
     """Covariance (n, 2, 2) px^2 of the projection of the points seen at ``image_px_query``.
 
     Each query pixel is unprojected to the point at ``distance_mm`` (z in the camera frame);
@@ -189,8 +204,10 @@ def projection_uncertainty(model: CameraModel, board_mm, image_px, image_px_quer
         hi, lo = theta.copy(), theta.copy()
         hi[j] += step[j]
         lo[j] -= step[j]
-        G[:, :, j] = (_mean_frames_projection(model, hi, p_board, free)
-                      - _mean_frames_projection(model, lo, p_board, free)) / (2 * step[j])
+        G[:, :, j] = (
+            _mean_frames_projection(model, hi, p_board, free)
+            - _mean_frames_projection(model, lo, p_board, free)
+        ) / (2 * step[j])
     return np.einsum("nai,ij,nbj->nab", G, cov, G)
 
 
@@ -207,9 +224,14 @@ def _normal_spread_deg(T: np.ndarray) -> tuple[np.ndarray, float]:
     return tilt, float(np.degrees(np.arccos(cosines.min())))
 
 
-def camera_evidence(model: CameraModel, board_mm: Sequence, image_px: Sequence, *,
-                    board_size_mm: tuple[float, float] | None = None,
-                    distance_mm: float | None = None) -> dict:
+def camera_evidence(
+    model: CameraModel,
+    board_mm: Sequence,
+    image_px: Sequence,
+    *,
+    board_size_mm: tuple[float, float] | None = None,
+    distance_mm: float | None = None,
+) -> dict:
     """The evidence of a board calibration, as a JSON-ready dict (``docs/results-format.md``).
 
     Parameters
@@ -250,8 +272,11 @@ def camera_evidence(model: CameraModel, board_mm: Sequence, image_px: Sequence, 
     covered[iy, ix] = True
     # projection uncertainty over the imager
     T = model.T_camera_board
-    dist = float(np.median(np.linalg.norm(T[:, :3, 3], axis=1))) if distance_mm is None \
+    dist = (
+        float(np.median(np.linalg.norm(T[:, :3, 3], axis=1)))
+        if distance_mm is None
         else float(distance_mm)
+    )
     gx = np.linspace(0.0, w - 1.0, UNCERTAINTY_GRID[0])
     gy = np.linspace(0.0, h - 1.0, UNCERTAINTY_GRID[1])
     grid = np.column_stack([a.ravel() for a in np.meshgrid(gx, gy)])
@@ -262,49 +287,76 @@ def camera_evidence(model: CameraModel, board_mm: Sequence, image_px: Sequence, 
         lo, hi = flat[:, :2].min(axis=0), flat[:, :2].max(axis=0)
     else:
         lo, hi = np.zeros(2), np.asarray(board_size_mm, dtype=np.float64)
-    outline = np.array([[lo[0], lo[1], 0], [hi[0], lo[1], 0], [hi[0], hi[1], 0],
-                        [lo[0], hi[1], 0]])
-    vectors = np.vstack([np.column_stack([np.asarray(u, np.float64), r])
-                         for u, r in zip(image_px, res, strict=True)])
+    outline = np.array([[lo[0], lo[1], 0], [hi[0], lo[1], 0], [hi[0], hi[1], 0], [lo[0], hi[1], 0]])
+    vectors = np.vstack(
+        [
+            np.column_stack([np.asarray(u, np.float64), r])
+            for u, r in zip(image_px, res, strict=True)
+        ]
+    )
     stride = max(1, int(np.ceil(len(vectors) / MAX_RESIDUAL_VECTORS)))
     warnings = []
     if len(model.view_names) < MIN_VIEWS_RECOMMENDED:
-        warnings.append(f"only {len(model.view_names)} board views (at least "
-                        f"{MIN_VIEWS_RECOMMENDED} are recommended): the lens distortion is "
-                        "poorly determined")
+        warnings.append(
+            f"only {len(model.view_names)} board views (at least "
+            f"{MIN_VIEWS_RECOMMENDED} are recommended): the lens distortion is "
+            "poorly determined"
+        )
     if spread < MIN_NORMAL_SPREAD_DEG:
-        warnings.append(f"the board views are too alike: the largest angle between two boards' "
-                        f"normals is {spread:.1f} deg (below {MIN_NORMAL_SPREAD_DEG:g} deg); "
-                        "tilt the board more, in different directions")
+        warnings.append(
+            f"the board views are too alike: the largest angle between two boards' "
+            f"normals is {spread:.1f} deg (below {MIN_NORMAL_SPREAD_DEG:g} deg); "
+            "tilt the board more, in different directions"
+        )
     if covered.mean() < MIN_COVERAGE:
-        warnings.append(f"the detected points cover {100 * covered.mean():.0f} % of the image "
-                        f"(below {100 * MIN_COVERAGE:.0f} %): the lens model is extrapolated "
-                        "over the rest")
+        warnings.append(
+            f"the detected points cover {100 * covered.mean():.0f} % of the image "
+            f"(below {100 * MIN_COVERAGE:.0f} %): the lens model is extrapolated "
+            "over the rest"
+        )
     return {
-        "lens": model.lens, "image_size": [int(w), int(h)],
-        "n_views": len(model.view_names), "n_points": int(len(pts)),
+        "lens": model.lens,
+        "image_size": [int(w), int(h)],
+        "n_views": len(model.view_names),
+        "n_points": int(len(pts)),
         "rms_reprojection_px": float(model.rms_reprojection_px),
         "residual_sigma_px": sigma,
-        "intrinsics": [{"name": n, "value": float(v), "std": float(s), "free": bool(f)}
-                       for n, v, s, f in zip(names, values, std, free, strict=True)],
-        "per_view": [{"view": n, "rms_px": r, "flagged": bool(r > OUTLIER_RMS_FACTOR * median)}
-                     for n, r in zip(model.view_names, per_view, strict=True)],
-        "outlier_rule": {"factor": OUTLIER_RMS_FACTOR, "median_px": median,
-                         "limit_px": OUTLIER_RMS_FACTOR * median,
-                         "statement": f"a view whose RMS exceeds {OUTLIER_RMS_FACTOR:g} x the "
-                                      "median of the views is flagged"},
-        "poses": [{"view": n, "T_camera_board": T[i].tolist(), "tilt_deg": float(tilt[i])}
-                  for i, n in enumerate(model.view_names)],
+        "intrinsics": [
+            {"name": n, "value": float(v), "std": float(s), "free": bool(f)}
+            for n, v, s, f in zip(names, values, std, free, strict=True)
+        ],
+        "per_view": [
+            {"view": n, "rms_px": r, "flagged": bool(r > OUTLIER_RMS_FACTOR * median)}
+            for n, r in zip(model.view_names, per_view, strict=True)
+        ],
+        "outlier_rule": {
+            "factor": OUTLIER_RMS_FACTOR,
+            "median_px": median,
+            "limit_px": OUTLIER_RMS_FACTOR * median,
+            "statement": f"a view whose RMS exceeds {OUTLIER_RMS_FACTOR:g} x the "
+            "median of the views is flagged",
+        },
+        "poses": [
+            {"view": n, "T_camera_board": T[i].tolist(), "tilt_deg": float(tilt[i])}
+            for i, n in enumerate(model.view_names)
+        ],
         "board_outline_mm": outline.tolist(),
         "normal_spread_deg": spread,
-        "residual_vectors": {"stride": stride,
-                             "u_v_du_dv_px": np.round(vectors[::stride], 4).tolist()},
-        "coverage": {"cells": list(COVERAGE_CELLS), "covered": covered.astype(int).tolist(),
-                     "fraction": float(covered.mean())},
+        "residual_vectors": {
+            "stride": stride,
+            "u_v_du_dv_px": np.round(vectors[::stride], 4).tolist(),
+        },
+        "coverage": {
+            "cells": list(COVERAGE_CELLS),
+            "covered": covered.astype(int).tolist(),
+            "fraction": float(covered.mean()),
+        },
         "projection_uncertainty": {
             "method": "linearised, mrcal mean-frames: parameter covariance sigma^2 (J^T J)^-1 "
-                      "propagated to the projection of a point at the working distance",
-            "distance_mm": dist, "u_px": gx.tolist(), "v_px": gy.tolist(),
+            "propagated to the projection of a point at the working distance",
+            "distance_mm": dist,
+            "u_px": gx.tolist(),
+            "v_px": gy.tolist(),
             "std_px": unc.reshape(len(gy), len(gx)).tolist(),
             "statistic": "worst-direction standard deviation (1 sigma), px",
         },

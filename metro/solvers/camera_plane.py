@@ -104,9 +104,14 @@ class CameraPlaneModel(PlaneModel):
         H = HomographyModel.fit(xy, plane_mm)
         model = cls(camera_matrix=K, distortion=dist, homography=H.matrix)
         res = model.residuals_mm(image_px, plane_mm)
-        info = FitInfo.from_residuals(res, "mm", n_params=8, rank=H.fit_info.rank,
-                                      condition_number=H.fit_info.condition_number,
-                                      extra={"homography": H.fit_info.extra})
+        info = FitInfo.from_residuals(
+            res,
+            "mm",
+            n_params=8,
+            rank=H.fit_info.rank,
+            condition_number=H.fit_info.condition_number,
+            extra={"homography": H.fit_info.extra},
+        )
         return cls(camera_matrix=K, distortion=dist, homography=H.matrix, fit_info=info)
 
 

@@ -342,13 +342,20 @@ class DLTCamera(Model):
         T = self._require("T_world_camera", (4, 4))
         size = self._require("image_size", (2,))
         if not (K[0, 0] > 0 and K[1, 1] > 0 and K[1, 0] == 0 and np.array_equal(K[2], [0, 0, 1])):
-            raise SchemaError("dlt_camera model: camera_matrix must be [[fx, s, cx], [0, fy, cy], "
-                              "[0, 0, 1]] with fx, fy > 0")
+            raise SchemaError(
+                "dlt_camera model: camera_matrix must be [[fx, s, cx], [0, fy, cy], "
+                "[0, 0, 1]] with fx, fy > 0"
+            )
         R = T[:3, :3]
-        if not (np.array_equal(T[3], [0, 0, 0, 1]) and np.allclose(R.T @ R, np.eye(3), atol=1e-6)
-                and np.linalg.det(R) > 0):
-            raise SchemaError("dlt_camera model: T_world_camera must be a rigid transform (a "
-                              "rotation and a translation, last row 0 0 0 1)")
+        if not (
+            np.array_equal(T[3], [0, 0, 0, 1])
+            and np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+            and np.linalg.det(R) > 0
+        ):
+            raise SchemaError(
+                "dlt_camera model: T_world_camera must be a rigid transform (a "
+                "rotation and a translation, last row 0 0 0 1)"
+            )
         if not (size > 0).all():
             raise SchemaError(f"dlt_camera model: image_size must be > 0 px, got {size.tolist()}")
 

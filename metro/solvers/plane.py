@@ -78,14 +78,22 @@ def check_spread_2d(points: np.ndarray, name: str = "image points") -> None:
     if s[0] <= COLLINEAR_RTOL * np.abs(points).max(initial=0.0) * np.sqrt(len(points)):
         raise DegenerateInputError(
             f"{name} all coincide (at ({centre[0]:.6g}, {centre[1]:.6g})): a plane model needs "
-            "points spread over an area")
+            "points spread over an area"
+        )
     if s[-1] / s[0] < COLLINEAR_RTOL:
         raise DegenerateInputError(f"{name} are collinear: a plane model needs 2-D spread")
 
 
-def _fit_info(model: PlaneModel, image_px, plane_mm, design: np.ndarray | None, n_params: int,
-              extra: dict | None = None, per_axis: bool = False,
-              singular_values: np.ndarray | None = None) -> FitInfo:
+def _fit_info(
+    model: PlaneModel,
+    image_px,
+    plane_mm,
+    design: np.ndarray | None,
+    n_params: int,
+    extra: dict | None = None,
+    per_axis: bool = False,
+    singular_values: np.ndarray | None = None,
+) -> FitInfo:
     """Diagnostics; ``per_axis`` says ``design`` is shared by both axes (rank counts twice)."""
     res = model.residuals_mm(image_px, plane_mm)
     if design is not None:
@@ -94,8 +102,15 @@ def _fit_info(model: PlaneModel, image_px, plane_mm, design: np.ndarray | None, 
         cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     else:
         rank, cond = n_params, float("nan")
-    return FitInfo.from_residuals(res, "mm", n_params=n_params, rank=rank, condition_number=cond,
-                                  extra=extra, n_points=len(image_px))
+    return FitInfo.from_residuals(
+        res,
+        "mm",
+        n_params=n_params,
+        rank=rank,
+        condition_number=cond,
+        extra=extra,
+        n_points=len(image_px),
+    )
 
 
 def _prepare(image_px, plane_mm, min_points: int, spec: str):
@@ -114,7 +129,9 @@ def _prepare(image_px, plane_mm, min_points: int, spec: str):
     return image_px, plane_mm
 
 
-def _solve_design(design: np.ndarray, target: np.ndarray, spec: str) -> tuple[np.ndarray, np.ndarray]:
+def _solve_design(
+    design: np.ndarray, target: np.ndarray, spec: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Least squares through one thin SVD, which also gives the rank and conditioning checks.
 
     Returns the solution and the singular values. Raises :class:`DegenerateInputError` when the
@@ -252,9 +269,11 @@ class LinearModel(_MatrixModel):
         A = A_n * (s_i / s_p)
         t = off_p + (np.array([c, d]) - A_n @ (s_i * off_i)) / s_p
         model = cls(matrix=A, translation=t)
-        return cls(matrix=A, translation=t,
-                   fit_info=_fit_info(model, image_px, plane_mm, design, 4,
-                                      {"mirrored": mirror < 0}))
+        return cls(
+            matrix=A,
+            translation=t,
+            fit_info=_fit_info(model, image_px, plane_mm, design, 4, {"mirrored": mirror < 0}),
+        )
 
 
 @register
@@ -274,8 +293,11 @@ class AffineModel(_MatrixModel):
         c = poly.coefficients_px()  # rows: 1, u, v
         model = cls(matrix=c[1:3].T, translation=c[0])
         info = poly.fit_info
-        return cls(matrix=model.matrix, translation=model.translation,
-                   fit_info=FitInfo(**{**info.to_dict(), "n_params": 6}))
+        return cls(
+            matrix=model.matrix,
+            translation=model.translation,
+            fit_info=FitInfo(**{**info.to_dict(), "n_params": 6}),
+        )
 
 
 def monomial_exponents(degree: int) -> list[tuple[int, int]]:
@@ -313,13 +335,23 @@ class PolynomialModel(PlaneModel):
     fit_info: FitInfo | None = None
 
     def _check(self) -> None:
-        if not (isinstance(self.degree, int | np.integer) and not isinstance(self.degree, bool)
-                and 1 <= self.degree <= self.MAX_DEGREE):
-            raise SchemaError(f"poly model: degree must be 1..{self.MAX_DEGREE}, got {self.degree!r}")
+        if not (
+            isinstance(self.degree, int | np.integer)
+            and not isinstance(self.degree, bool)
+            and 1 <= self.degree <= self.MAX_DEGREE
+        ):
+            raise SchemaError(
+                f"poly model: degree must be 1..{self.MAX_DEGREE}, got {self.degree!r}"
+            )
         self._require("input_offset", (2,))
-        if not (isinstance(self.input_scale, float | int) and np.isfinite(self.input_scale)
-                and self.input_scale > 0):
-            raise SchemaError(f"poly model: input_scale must be a number > 0, got {self.input_scale!r}")
+        if not (
+            isinstance(self.input_scale, float | int)
+            and np.isfinite(self.input_scale)
+            and self.input_scale > 0
+        ):
+            raise SchemaError(
+                f"poly model: input_scale must be a number > 0, got {self.input_scale!r}"
+            )
         self._require("coefficients", (len(monomial_exponents(int(self.degree))), 2))
 
     @property
@@ -332,7 +364,10 @@ class PolynomialModel(PlaneModel):
 
     def apply(self, image_px) -> np.ndarray:
         image_px = as_points(image_px, 2, "image_px", "px")
-        return monomials((image_px - self.input_offset) * self.input_scale, self.degree) @ self.coefficients
+        return (
+            monomials((image_px - self.input_offset) * self.input_scale, self.degree)
+            @ self.coefficients
+        )
 
     def inverse(self) -> PlaneModel:
         raise NotInvertibleError(
@@ -356,8 +391,14 @@ class PolynomialModel(PlaneModel):
         for (i, j), coef in zip(exps, self.coefficients, strict=True):
             for a in range(i + 1):
                 for b in range(j + 1):
-                    factor = (comb(i, a) * s**a * (-s * cu) ** (i - a)
-                              * comb(j, b) * s**b * (-s * cv) ** (j - b))
+                    factor = (
+                        comb(i, a)
+                        * s**a
+                        * (-s * cu) ** (i - a)
+                        * comb(j, b)
+                        * s**b
+                        * (-s * cv) ** (j - b)
+                    )
                     out[where[(a, b)]] += factor * coef
         return out
 
@@ -372,11 +413,25 @@ class PolynomialModel(PlaneModel):
         offset, scale = similarity_normalization(image_px)
         design = monomials((image_px - offset) * scale, degree)
         coefficients, singular_values = _solve_design(design, plane_mm, spec)
-        model = cls(degree=degree, input_offset=offset, input_scale=scale, coefficients=coefficients)
-        info = _fit_info(model, image_px, plane_mm, design, 2 * n_terms, per_axis=True,
-                         singular_values=singular_values)
-        return cls(degree=degree, input_offset=offset, input_scale=scale,
-                   coefficients=coefficients, fit_info=info)
+        model = cls(
+            degree=degree, input_offset=offset, input_scale=scale, coefficients=coefficients
+        )
+        info = _fit_info(
+            model,
+            image_px,
+            plane_mm,
+            design,
+            2 * n_terms,
+            per_axis=True,
+            singular_values=singular_values,
+        )
+        return cls(
+            degree=degree,
+            input_offset=offset,
+            input_scale=scale,
+            coefficients=coefficients,
+            fit_info=info,
+        )
 
 
 @register
@@ -419,10 +474,32 @@ class HomographyModel(PlaneModel):
         p = (plane_mm - off_p) * s_p
         n = len(u)
         zeros, ones = np.zeros(n), np.ones(n)
-        ax = np.column_stack([-u[:, 0], -u[:, 1], -ones, zeros, zeros, zeros,
-                              p[:, 0] * u[:, 0], p[:, 0] * u[:, 1], p[:, 0]])
-        ay = np.column_stack([zeros, zeros, zeros, -u[:, 0], -u[:, 1], -ones,
-                              p[:, 1] * u[:, 0], p[:, 1] * u[:, 1], p[:, 1]])
+        ax = np.column_stack(
+            [
+                -u[:, 0],
+                -u[:, 1],
+                -ones,
+                zeros,
+                zeros,
+                zeros,
+                p[:, 0] * u[:, 0],
+                p[:, 0] * u[:, 1],
+                p[:, 0],
+            ]
+        )
+        ay = np.column_stack(
+            [
+                zeros,
+                zeros,
+                zeros,
+                -u[:, 0],
+                -u[:, 1],
+                -ones,
+                p[:, 1] * u[:, 0],
+                p[:, 1] * u[:, 1],
+                p[:, 1],
+            ]
+        )
         design = np.vstack([ax, ay])
         _, s, vt = np.linalg.svd(design, full_matrices=False)
         if s[-2] < s[0] * 1e-12:
@@ -450,8 +527,15 @@ class HomographyModel(PlaneModel):
 
         extra = {}
         if refine and n > 4:
-            sol = least_squares(residual, Hn.ravel() / np.linalg.norm(Hn), jac=jacobian,
-                                method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+            sol = least_squares(
+                residual,
+                Hn.ravel() / np.linalg.norm(Hn),
+                jac=jacobian,
+                method="lm",
+                xtol=1e-15,
+                ftol=1e-15,
+                gtol=1e-15,
+            )
             if not np.all(np.isfinite(sol.x)):
                 raise FitError("homography refinement diverged")
             Hn = sol.x.reshape(3, 3)

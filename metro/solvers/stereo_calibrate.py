@@ -30,7 +30,9 @@ def parse_chessboard(spec: str) -> tuple[int, int, float]:
 
     The ``chessboard:`` prefix is the board spec of ``metro board`` (see metro.boards).
     """
-    m = re.fullmatch(r"\s*(?:chessboard:)?\s*(\d+)\s*x\s*(\d+)\s*:\s*([0-9.eE+-]+)\s*(mm)?\s*", spec or "")
+    m = re.fullmatch(
+        r"\s*(?:chessboard:)?\s*(\d+)\s*x\s*(\d+)\s*:\s*([0-9.eE+-]+)\s*(mm)?\s*", spec or ""
+    )
     try:
         cols, rows, square = int(m.group(1)), int(m.group(2)), float(m.group(3))
     except (AttributeError, ValueError):
@@ -137,7 +139,8 @@ def _check_distinct_pairs(object_mm: np.ndarray, left_px: Sequence[np.ndarray]) 
         said = "; ".join(f"{a} repeats {b}" for a, b in repeats.items())
         raise DegenerateInputError(
             f"the board pairs are not distinct ({said}): {len(left_px) - len(repeats)} distinct "
-            "pair(s), stereo calibration needs at least 3 — move or tilt the board between shots")
+            "pair(s), stereo calibration needs at least 3 — move or tilt the board between shots"
+        )
 
 
 def stereo_calibrate_points(

@@ -63,14 +63,25 @@ from metro.io.model_json import register
 from metro.points import as_points
 from metro.solvers.base import FitInfo, Model
 
-__all__ = ["TsaiSensor", "TsaiModel", "OPTIMISE", "OBJECTIVES", "rpy_angles", "rpy_matrix",
-           "undistorted_to_distorted_mm"]
+__all__ = [
+    "TsaiSensor",
+    "TsaiModel",
+    "OPTIMISE",
+    "OBJECTIVES",
+    "rpy_angles",
+    "rpy_matrix",
+    "undistorted_to_distorted_mm",
+]
 
 OPTIMISE = ("basic", "full")
 OBJECTIVES = ("sensor", "pixel")
 # Fewest points (Willson's FAQ): basic coplanar 5, basic non-coplanar 7, fully optimised 11.
-MIN_POINTS = {("coplanar", "basic"): 5, ("noncoplanar", "basic"): 7,
-              ("coplanar", "full"): 11, ("noncoplanar", "full"): 11}
+MIN_POINTS = {
+    ("coplanar", "basic"): 5,
+    ("noncoplanar", "basic"): 7,
+    ("coplanar", "full"): 11,
+    ("noncoplanar", "full"): 11,
+}
 # |z| below this fraction of the target's extent counts as z = 0 (a coplanar target): a plate
 # measured on a CMM is not exactly flat (0.02 mm noise over 350 mm is 6e-5).
 PLANAR_Z_RTOL = 1e-3
@@ -145,8 +156,18 @@ class TsaiSensor:
     @classmethod
     def photometrics_star_i(cls) -> TsaiSensor:
         """The constants of Willson's sample data (``initialize_photometrics_parms``)."""
-        return cls(Ncx=576, Nfx=576, dx=0.023, dy=0.023, dpx=0.023 * 576 / 576, dpy=0.023,
-                   Cx=258.0, Cy=204.0, sx=1.0, image_size=(576, 384))
+        return cls(
+            Ncx=576,
+            Nfx=576,
+            dx=0.023,
+            dy=0.023,
+            dpx=0.023 * 576 / 576,
+            dpy=0.023,
+            Cx=258.0,
+            Cy=204.0,
+            sx=1.0,
+            image_size=(576, 384),
+        )
 
 
 def rpy_matrix(angles) -> np.ndarray:
@@ -263,12 +284,17 @@ class TsaiModel(Model):
         if not isinstance(self.coplanar, bool):
             raise SchemaError(f"tsai model: coplanar must be true or false, got {self.coplanar!r}")
         if self.optimise not in OPTIMISE or self.objective not in OBJECTIVES:
-            raise SchemaError(f"tsai model: optimise/objective {self.optimise!r}/"
-                              f"{self.objective!r} not in {OPTIMISE}/{OBJECTIVES}")
+            raise SchemaError(
+                f"tsai model: optimise/objective {self.optimise!r}/"
+                f"{self.objective!r} not in {OPTIMISE}/{OBJECTIVES}"
+            )
         for name in ("Ncx", "Nfx", "dx", "dy", "dpx", "dpy", "Cx", "Cy", "sx", "f_mm", "kappa1"):
             value = getattr(self, name)
-            if (isinstance(value, bool) or not isinstance(value, int | float)
-                    or not np.isfinite(value)):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not np.isfinite(value)
+            ):
                 raise SchemaError(f"tsai model: {name} must be a finite number, got {value!r}")
             object.__setattr__(self, name, float(value))
         R = self._require("R", (3, 3))
@@ -280,9 +306,18 @@ class TsaiModel(Model):
     # -- the model's maps ---------------------------------------------------------------------
     @property
     def sensor(self) -> TsaiSensor:
-        return TsaiSensor(Ncx=self.Ncx, Nfx=self.Nfx, dx=self.dx, dy=self.dy, dpx=self.dpx,
-                          dpy=self.dpy, Cx=self.Cx, Cy=self.Cy, sx=self.sx,
-                          image_size=self.image_size)
+        return TsaiSensor(
+            Ncx=self.Ncx,
+            Nfx=self.Nfx,
+            dx=self.dx,
+            dy=self.dy,
+            dpx=self.dpx,
+            dpy=self.dpy,
+            Cx=self.Cx,
+            Cy=self.Cy,
+            sx=self.sx,
+            image_size=self.image_size,
+        )
 
     @property
     def rpy_rad(self) -> np.ndarray:
@@ -300,13 +335,15 @@ class TsaiModel(Model):
     def image_to_sensor_mm(self, image_px) -> np.ndarray:
         """Frame-buffer px (n, 2) -> distorted sensor (Xd, Yd), mm."""
         u = as_points(image_px, 2, "image_px", "px")
-        return np.column_stack([self.dpx * (u[:, 0] - self.Cx) / self.sx,
-                                self.dpy * (u[:, 1] - self.Cy)])
+        return np.column_stack(
+            [self.dpx * (u[:, 0] - self.Cx) / self.sx, self.dpy * (u[:, 1] - self.Cy)]
+        )
 
     def sensor_to_image_px(self, xy_d) -> np.ndarray:
         """Distorted sensor (n, 2) mm -> frame-buffer px."""
-        return np.column_stack([xy_d[:, 0] * self.sx / self.dpx + self.Cx,
-                                xy_d[:, 1] / self.dpy + self.Cy])
+        return np.column_stack(
+            [xy_d[:, 0] * self.sx / self.dpx + self.Cx, xy_d[:, 1] / self.dpy + self.Cy]
+        )
 
     def undistort_sensor_mm(self, image_px) -> np.ndarray:
         """Measured px (n, 2) -> undistorted sensor (Xu, Yu), mm (Tsai's direction, exact)."""
@@ -339,25 +376,29 @@ class TsaiModel(Model):
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (z_mm - centre[2]) / rays[:, 2]
         if not np.all(np.isfinite(t)) or np.any(t <= 0):
-            raise InputError(f"a line of sight does not meet the plane z = {z_mm} mm in front "
-                             "of the camera")
+            raise InputError(
+                f"a line of sight does not meet the plane z = {z_mm} mm in front of the camera"
+            )
         return centre + t[:, None] * rays
 
     def sensor_residuals_mm(self, image_px, world_mm) -> np.ndarray:
         """Per point: distance on the undistorted sensor plane (mm), Willson's objective."""
         pc = self.camera_mm(world_mm)
-        return np.linalg.norm(self.f_mm * pc[:, :2] / pc[:, 2:3]
-                              - self.undistort_sensor_mm(image_px), axis=1)
+        return np.linalg.norm(
+            self.f_mm * pc[:, :2] / pc[:, 2:3] - self.undistort_sensor_mm(image_px), axis=1
+        )
 
     def residuals_px(self, image_px, world_mm) -> np.ndarray:
         """Per point: reprojection distance in the frame buffer (distorted image plane), px."""
-        return np.linalg.norm(self.apply(world_mm) - as_points(image_px, 2, "image_px", "px"),
-                              axis=1)
+        return np.linalg.norm(
+            self.apply(world_mm) - as_points(image_px, 2, "image_px", "px"), axis=1
+        )
 
     def objective_value(self, image_px, world_mm) -> float:
         """The fitted objective: sum of squared residuals, mm^2 (sensor) or px^2 (pixel)."""
         r = (self.sensor_residuals_mm if self.objective == "sensor" else self.residuals_px)(
-            image_px, world_mm)
+            image_px, world_mm
+        )
         return float(np.sum(r**2))
 
     def error_statistics(self, image_px, world_mm) -> dict:
@@ -387,11 +428,17 @@ class TsaiModel(Model):
         object_space = np.linalg.norm(pc - ray * t[:, None], axis=1)
         est = pc[:, 2:3] * xy_u2 / self.f_mm
         fu, fv = self.sx * self.f_mm / self.dpx, self.f_mm / self.dpy
-        nce = np.sqrt(np.sum((est - pc[:, :2]) ** 2, axis=1)
-                      / (pc[:, 2] ** 2 * (1 / fu**2 + 1 / fv**2) / 12))
-        out = {name: _stats(e) for name, e in (("distorted_image_plane_px", distorted),
-                                               ("undistorted_image_plane_px", undistorted),
-                                               ("object_space_mm", object_space))}
+        nce = np.sqrt(
+            np.sum((est - pc[:, :2]) ** 2, axis=1) / (pc[:, 2] ** 2 * (1 / fu**2 + 1 / fv**2) / 12)
+        )
+        out = {
+            name: _stats(e)
+            for name, e in (
+                ("distorted_image_plane_px", distorted),
+                ("undistorted_image_plane_px", undistorted),
+                ("object_space_mm", object_space),
+            )
+        }
         n = _stats(nce)
         out["normalized_calibration_error"] = {"mean": n["mean"], "stddev": n["stddev"]}
         return out
@@ -419,27 +466,41 @@ class TsaiModel(Model):
         r2 = np.sum(ideal**2, axis=1)
         # distorted = ideal (1 + k1 r2 + k2 r2^2 + k3 r2^3): linear in k, per coordinate; rows
         # weighted by (fx, fy) so the residuals are pixels.
-        design = np.vstack([ideal[:, :1] * fx * np.column_stack([r2, r2**2, r2**3]),
-                            ideal[:, 1:] * fy * np.column_stack([r2, r2**2, r2**3])])
-        target = np.concatenate([(distorted[:, 0] - ideal[:, 0]) * fx,
-                                 (distorted[:, 1] - ideal[:, 1]) * fy])
+        design = np.vstack(
+            [
+                ideal[:, :1] * fx * np.column_stack([r2, r2**2, r2**3]),
+                ideal[:, 1:] * fy * np.column_stack([r2, r2**2, r2**3]),
+            ]
+        )
+        target = np.concatenate(
+            [(distorted[:, 0] - ideal[:, 0]) * fx, (distorted[:, 1] - ideal[:, 1]) * fy]
+        )
         k = np.zeros(3) if self.kappa1 == 0 else np.linalg.lstsq(design, target, rcond=None)[0]
         dist = np.array([k[0], k[1], 0.0, 0.0, k[2]])
-        err = np.linalg.norm(distort(ideal, dist) * [fx, fy] + [self.Cx, self.Cy] - lattice_px,
-                             axis=1)
-        approximation = {"rms_px": float(np.sqrt(np.mean(err**2))), "max_px": float(err.max()),
-                         "grid": [grid, grid], "over": f"the whole {w}x{h} image",
-                         "distortion": "OpenCV k1 k2 p1 p2 k3 (p1 = p2 = 0) fitted to "
-                                       "Tsai's kappa1"}
+        err = np.linalg.norm(
+            distort(ideal, dist) * [fx, fy] + [self.Cx, self.Cy] - lattice_px, axis=1
+        )
+        approximation = {
+            "rms_px": float(np.sqrt(np.mean(err**2))),
+            "max_px": float(err.max()),
+            "grid": [grid, grid],
+            "over": f"the whole {w}x{h} image",
+            "distortion": "OpenCV k1 k2 p1 p2 k3 (p1 = p2 = 0) fitted to Tsai's kappa1",
+        }
         return K, dist, approximation
 
     def _converted_info(self, projected_px, image_px, approximation: dict) -> FitInfo:
         reproj = np.linalg.norm(projected_px - as_points(image_px, 2, "image_px", "px"), axis=1)
         return FitInfo.from_residuals(
-            reproj, "px", n_params=self.n_params, rank=self.n_params,
-            condition_number=float("nan") if self.fit_info is None
+            reproj,
+            "px",
+            n_params=self.n_params,
+            rank=self.n_params,
+            condition_number=float("nan")
+            if self.fit_info is None
             else self.fit_info.condition_number,
-            extra={"converted_from": "tsai", "approximation_px": approximation})
+            extra={"converted_from": "tsai", "approximation_px": approximation},
+        )
 
     def to_camera(self, image_px, world_mm, grid: int = 41):
         """metro's :class:`~metro.solvers.camera.CameraModel` approximating this model.
@@ -459,14 +520,23 @@ class TsaiModel(Model):
         K, dist, approximation = self.opencv_intrinsics(grid)
         pose = np.eye(4)
         pose[:3, :3], pose[:3, 3] = self.R, self.T
-        kwargs = dict(lens="opencv5", camera_matrix=K, distortion=dist, image_size=self.image_size,
-                      view_names=("tsai",), T_camera_board=pose[None], intrinsics_std=np.zeros(9))
+        kwargs = dict(
+            lens="opencv5",
+            camera_matrix=K,
+            distortion=dist,
+            image_size=self.image_size,
+            view_names=("tsai",),
+            T_camera_board=pose[None],
+            intrinsics_std=np.zeros(9),
+        )
         proto = CameraModel(rms_reprojection_px=0.0, per_view_rms_px=np.zeros(1), **kwargs)
-        info = self._converted_info(proto.project(self.camera_mm(world_mm)), image_px,
-                                    approximation)
+        info = self._converted_info(
+            proto.project(self.camera_mm(world_mm)), image_px, approximation
+        )
         rms = info.residual_rms
-        camera = CameraModel(rms_reprojection_px=rms, per_view_rms_px=np.array([rms]),
-                             fit_info=info, **kwargs)
+        camera = CameraModel(
+            rms_reprojection_px=rms, per_view_rms_px=np.array([rms]), fit_info=info, **kwargs
+        )
         return camera, approximation
 
     def to_world_camera(self, image_px, world_mm, grid: int = 41):
@@ -485,23 +555,43 @@ class TsaiModel(Model):
         K, dist, approximation = self.opencv_intrinsics(grid)
         T_world_camera = np.eye(4)
         T_world_camera[:3, :3], T_world_camera[:3, 3] = self.R.T, -self.R.T @ self.T
-        kwargs = dict(camera_matrix=K, distortion=dist, T_world_camera=T_world_camera,
-                      image_size=np.array(self.image_size, dtype=np.float64), method="tsai")
+        kwargs = dict(
+            camera_matrix=K,
+            distortion=dist,
+            T_world_camera=T_world_camera,
+            image_size=np.array(self.image_size, dtype=np.float64),
+            method="tsai",
+        )
         proto = DLTCamera(**kwargs)
-        info = self._converted_info(proto.project(as_points(world_mm, 3, "world_mm", "mm")),
-                                    image_px, approximation)
+        info = self._converted_info(
+            proto.project(as_points(world_mm, 3, "world_mm", "mm")), image_px, approximation
+        )
         return DLTCamera(**kwargs, fit_info=info), approximation
 
     def describe(self) -> dict:
         rx, ry, rz = np.degrees(self.rpy_rad)
         return {
-            "frames": {"R, T": "world mm -> camera mm (p_c = R p_w + T)",
-                       "image": "px, (0,0) = centre of top-left pixel"},
-            "units": {"f_mm": "mm", "kappa1": "1/mm^2 (undistorted = distorted (1 + kappa1 rd^2))",
-                      "Cx, Cy": "px", "T": "mm", "dx, dy": "mm/sel", "dpx, dpy": "mm/px",
-                      "objective": "mm^2 (sensor) or px^2 (pixel)"},
-            "summary": {"Tx": float(self.T[0]), "Ty": float(self.T[1]), "Tz": float(self.T[2]),
-                        "Rx_deg": float(rx), "Ry_deg": float(ry), "Rz_deg": float(rz)},
+            "frames": {
+                "R, T": "world mm -> camera mm (p_c = R p_w + T)",
+                "image": "px, (0,0) = centre of top-left pixel",
+            },
+            "units": {
+                "f_mm": "mm",
+                "kappa1": "1/mm^2 (undistorted = distorted (1 + kappa1 rd^2))",
+                "Cx, Cy": "px",
+                "T": "mm",
+                "dx, dy": "mm/sel",
+                "dpx, dpy": "mm/px",
+                "objective": "mm^2 (sensor) or px^2 (pixel)",
+            },
+            "summary": {
+                "Tx": float(self.T[0]),
+                "Ty": float(self.T[1]),
+                "Tz": float(self.T[2]),
+                "Rx_deg": float(rx),
+                "Ry_deg": float(ry),
+                "Rz_deg": float(rz),
+            },
         }
 
     @classmethod
@@ -519,9 +609,17 @@ class TsaiModel(Model):
 
     # -- fitting ------------------------------------------------------------------------------
     @classmethod
-    def fit(cls, image_px, world_mm, sensor: TsaiSensor, *, coplanar: bool | None = None,
-            optimise: str = "basic", objective: str = "sensor",
-            start_depth_scale: float = 1.0) -> TsaiModel:
+    def fit(
+        cls,
+        image_px,
+        world_mm,
+        sensor: TsaiSensor,
+        *,
+        coplanar: bool | None = None,
+        optimise: str = "basic",
+        objective: str = "sensor",
+        start_depth_scale: float = 1.0,
+    ) -> TsaiModel:
         """Calibrate by Tsai's two stages, then (``optimise="full"``) refine every parameter.
 
         Parameters
@@ -558,28 +656,42 @@ class TsaiModel(Model):
         image_px = as_points(image_px, 2, "image_px", "px")
         world_mm = as_points(world_mm, 3, "world_mm", "mm")
         if len(image_px) != len(world_mm):
-            raise InputError(f"image_px has {len(image_px)} points but world_mm has "
-                             f"{len(world_mm)}")
+            raise InputError(
+                f"image_px has {len(image_px)} points but world_mm has {len(world_mm)}"
+            )
         coplanar = _check_target(world_mm, coplanar)
         need = MIN_POINTS[("coplanar" if coplanar else "noncoplanar", optimise)]
         if len(image_px) < need:
             raise DegenerateInputError(
                 f"Tsai's {'coplanar' if coplanar else 'non-coplanar'} {optimise} calibration needs "
-                f"at least {need} points, got {len(image_px)}")
-        size = sensor.image_size or (int(np.ceil(image_px[:, 0].max() + 1)),
-                                     int(np.ceil(image_px[:, 1].max() + 1)))
+                f"at least {need} points, got {len(image_px)}"
+            )
+        size = sensor.image_size or (
+            int(np.ceil(image_px[:, 0].max() + 1)),
+            int(np.ceil(image_px[:, 1].max() + 1)),
+        )
         if not (np.isfinite(start_depth_scale) and start_depth_scale > 0):
             raise InputError(f"start_depth_scale must be > 0, got {start_depth_scale!r}")
         start = _radial_alignment(image_px, world_mm, sensor, coplanar)
         start["f_mm"] *= start_depth_scale
         start["T"] = start["T"] * [1.0, 1.0, start_depth_scale]
-        proto = dict(coplanar=coplanar, optimise=optimise, objective=objective, Ncx=sensor.Ncx,
-                     Nfx=sensor.Nfx, dx=sensor.dx, dy=sensor.dy, dpx=sensor.dpx, dpy=sensor.dpy,
-                     image_size=size)
+        proto = dict(
+            coplanar=coplanar,
+            optimise=optimise,
+            objective=objective,
+            Ncx=sensor.Ncx,
+            Nfx=sensor.Nfx,
+            dx=sensor.dx,
+            dy=sensor.dy,
+            dpx=sensor.dpx,
+            dpy=sensor.dpy,
+            image_size=size,
+        )
         model = cls(**proto, **start)
         try:
-            model, basic_info = _refine(model, image_px, world_mm, ("f_mm", "Tz", "kappa1"),
-                                        final=optimise == "basic")
+            model, basic_info = _refine(
+                model, image_px, world_mm, ("f_mm", "Tz", "kappa1"), final=optimise == "basic"
+            )
         except DegenerateInputError as exc:
             if optimise == "basic":
                 raise
@@ -595,16 +707,25 @@ class TsaiModel(Model):
         if model.f_mm <= 0:
             raise FitError(f"Tsai calibration ended with f = {model.f_mm:.6g} mm <= 0")
         residuals = (model.sensor_residuals_mm if objective == "sensor" else model.residuals_px)(
-            image_px, world_mm)
+            image_px, world_mm
+        )
         n_free = stages["full" if optimise == "full" else "basic"]["n_free"]
-        extra = {"objective": objective, "objective_value": float(np.sum(residuals**2)),
-                 "objective_unit": "mm^2" if objective == "sensor" else "px^2",
-                 "stages": stages, "start": {k: _to_float(v) for k, v in start.items()},
-                 "error_statistics": model.error_statistics(image_px, world_mm)}
+        extra = {
+            "objective": objective,
+            "objective_value": float(np.sum(residuals**2)),
+            "objective_unit": "mm^2" if objective == "sensor" else "px^2",
+            "stages": stages,
+            "start": {k: _to_float(v) for k, v in start.items()},
+            "error_statistics": model.error_statistics(image_px, world_mm),
+        }
         info = FitInfo.from_residuals(
-            residuals, "mm" if objective == "sensor" else "px", n_params=n_free,
-            rank=stages[optimise]["rank"], condition_number=stages[optimise]["condition_number"],
-            extra=extra)
+            residuals,
+            "mm" if objective == "sensor" else "px",
+            n_params=n_free,
+            rank=stages[optimise]["rank"],
+            condition_number=stages[optimise]["condition_number"],
+            extra=extra,
+        )
         return dataclasses.replace(model, fit_info=info)
 
 
@@ -632,19 +753,27 @@ def _check_target(world_mm: np.ndarray, coplanar: bool | None) -> bool:
         raise DegenerateInputError(
             f"coplanar Tsai calibration needs every point at z = 0, but z spans "
             f"{world_mm[:, 2].min():.6g} .. {world_mm[:, 2].max():.6g} mm: calibrate them as "
-            "non-coplanar, or express a planar target in a frame where its plane is z = 0")
+            "non-coplanar, or express a planar target in a frame where its plane is z = 0"
+        )
     if not coplanar and flat:
         where = "at z = 0" if at_z0 else "on one plane"
         raise DegenerateInputError(
             f"non-coplanar Tsai calibration needs points spanning a volume, but these lie "
-            f"{where}: " + ("use the coplanar calibration" if at_z0 else
-                            "express them in a frame where that plane is z = 0 and use the "
-                            "coplanar calibration"))
+            f"{where}: "
+            + (
+                "use the coplanar calibration"
+                if at_z0
+                else "express them in a frame where that plane is z = 0 and use the "
+                "coplanar calibration"
+            )
+        )
     if coplanar and len(world_mm) >= 3:
         s2 = np.linalg.svd(centred[:, :2], compute_uv=False)
         if s2[0] == 0 or s2[-1] / s2[0] < COLLINEAR_RTOL:
-            raise DegenerateInputError("the target points are collinear: Tsai's calibration "
-                                       "needs a 2-D spread on the plane")
+            raise DegenerateInputError(
+                "the target points are collinear: Tsai's calibration "
+                "needs a 2-D spread on the plane"
+            )
     return bool(coplanar)
 
 
@@ -673,8 +802,9 @@ def _radial_alignment(image_px, world_mm, sensor: TsaiSensor, coplanar: bool) ->
     if coplanar:
         H = np.column_stack([Yd * x, Yd * y, Yd * size, -Xd * x, -Xd * y, -Xd * size])
     else:
-        H = np.column_stack([Yd * x, Yd * y, Yd * z, Yd * size, -Xd * x, -Xd * y, -Xd * z,
-                             -Xd * size])
+        H = np.column_stack(
+            [Yd * x, Yd * y, Yd * z, Yd * size, -Xd * x, -Xd * y, -Xd * z, -Xd * size]
+        )
     v = np.linalg.svd(H / size)[2][-1]
     rot = np.delete(v, [len(v) // 2 - 1, len(v) - 1])
     ty_rel = abs(v[-1]) / max(np.linalg.norm(rot) / np.sqrt(2), 1e-300)
@@ -683,13 +813,18 @@ def _radial_alignment(image_px, world_mm, sensor: TsaiSensor, coplanar: bool) ->
             f"Ty ~ 0 ({ty_rel:.2g} of the target's size): the world origin lies on or near the "
             "camera's x-z plane (for a coplanar target, near the optical axis), where Tsai's "
             "radial alignment cannot be solved; shift the world origin (add an offset to x, y) "
-            "so it is away from the centre of the view")
+            "so it is away from the centre of the view"
+        )
     if coplanar:
         M = np.column_stack([Yd * x, Yd * y, Yd, -Xd * x, -Xd * y])
     else:
         M = np.column_stack([Yd * x, Yd * y, Yd * z, Yd, -Xd * x, -Xd * y, -Xd * z])
-    U, cond_rac = _scaled_lstsq(M, Xd, "the radial alignment constraint (are the image points "
-                                       "spread around the image centre Cx, Cy?)")
+    U, cond_rac = _scaled_lstsq(
+        M,
+        Xd,
+        "the radial alignment constraint (are the image points "
+        "spread around the image centre Cx, Cy?)",
+    )
     r_sq = Xd**2 + Yd**2
     far = int(np.argmax(r_sq))
     if coplanar:
@@ -709,8 +844,9 @@ def _radial_alignment(image_px, world_mm, sensor: TsaiSensor, coplanar: bool) ->
             sr = r1p**2 + r2p**2 + r4p**2 + r5p**2
             det = r1p * r5p - r4p * r2p
             ty2 = (sr - np.sqrt(max(sr**2 - 4 * det**2, 0.0))) / (2 * det**2)
-        ty = _ty_sign(np.sqrt(ty2), (r1p, r2p, 0.0, txp, r4p, r5p, 0.0), world_mm[far],
-                      Xd[far], Yd[far])
+        ty = _ty_sign(
+            np.sqrt(ty2), (r1p, r2p, 0.0, txp, r4p, r5p, 0.0), world_mm[far], Xd[far], Yd[far]
+        )
         r1, r2, tx, r4, r5 = np.array([r1p, r2p, txp, r4p, r5p]) * ty
         r3 = np.sqrt(max(1 - r1**2 - r2**2, 0.0))
         r6 = np.sqrt(max(1 - r4**2 - r5**2, 0.0))
@@ -718,8 +854,9 @@ def _radial_alignment(image_px, world_mm, sensor: TsaiSensor, coplanar: bool) ->
             r6 = -r6
         rows = np.array([[r1, r2, r3], [r4, r5, r6]])
     else:
-        ty = _ty_sign(1 / np.sqrt(U[4] ** 2 + U[5] ** 2 + U[6] ** 2), U, world_mm[far], Xd[far],
-                      Yd[far])
+        ty = _ty_sign(
+            1 / np.sqrt(U[4] ** 2 + U[5] ** 2 + U[6] ** 2), U, world_mm[far], Xd[far], Yd[far]
+        )
         sx = float(np.linalg.norm(U[:3]) * abs(ty))
         # Tx = a4 Ty / sx (Tsai 1987). Willson's ncc_compute_Tx_and_Ty omits the / sx, which
         # leaves Tx off by the factor sx (1.000175 on his sample data: 0.018 mm).
@@ -733,12 +870,21 @@ def _radial_alignment(image_px, world_mm, sensor: TsaiSensor, coplanar: bool) ->
         R = R * np.array([[1, 1, -1], [1, 1, -1], [-1, -1, 1]])
         f, tz = _f_and_tz(R, ty, world_mm, Yd)
         if f < 0:
-            raise DegenerateInputError("f < 0 for both solutions of the rotation: a handedness "
-                                       "problem (the world frame must be right-handed, image x "
-                                       "along the columns and y along the rows)")
+            raise DegenerateInputError(
+                "f < 0 for both solutions of the rotation: a handedness "
+                "problem (the world frame must be right-handed, image x "
+                "along the columns and y along the rows)"
+            )
     T[2] = tz
-    return {"Cx": sensor.Cx, "Cy": sensor.Cy, "sx": sx, "f_mm": float(f), "kappa1": 0.0,
-            "R": R, "T": T}
+    return {
+        "Cx": sensor.Cx,
+        "Cy": sensor.Cy,
+        "sx": sx,
+        "f_mm": float(f),
+        "kappa1": 0.0,
+        "R": R,
+        "T": T,
+    }
 
 
 def _ty_sign(ty_abs: float, U, p_far, xd_far, yd_far) -> float:
@@ -770,14 +916,26 @@ def _f_and_tz(R, ty, world_mm, Yd) -> tuple[float, float]:
     """Linear f, Tz (kappa1 = 0): f yc - Tz Yd = (r7 x + r8 y + r9 z) Yd, least squares."""
     yc = world_mm @ R[1] + ty
     wc = world_mm @ R[2]
-    sol, _ = _scaled_lstsq(np.column_stack([yc, -Yd]), wc * Yd,
-                           "the linear estimate of f and Tz (is the target parallel to the image "
-                           "plane? f and Tz need depth variation: tilt it by 30 degrees or more)")
+    sol, _ = _scaled_lstsq(
+        np.column_stack([yc, -Yd]),
+        wc * Yd,
+        "the linear estimate of f and Tz (is the target parallel to the image "
+        "plane? f and Tz need depth variation: tilt it by 30 degrees or more)",
+    )
     return float(sol[0]), float(sol[1])
 
 
-_PARAM_SIZE = {"rotation": 3, "Tx": 1, "Ty": 1, "Tz": 1, "f_mm": 1, "kappa1": 1, "Cx": 1,
-               "Cy": 1, "sx": 1}
+_PARAM_SIZE = {
+    "rotation": 3,
+    "Tx": 1,
+    "Ty": 1,
+    "Tz": 1,
+    "f_mm": 1,
+    "kappa1": 1,
+    "Cx": 1,
+    "Cy": 1,
+    "sx": 1,
+}
 
 
 def _with(model: TsaiModel, free, x, R0) -> TsaiModel:
@@ -823,13 +981,16 @@ def _refine(model: TsaiModel, image_px, world_mm, free, final: bool) -> tuple[Ts
         raise DegenerateInputError(
             "the closed-form stage puts target points behind the camera: a handedness problem "
             "(the world frame must be right-handed, image x along the columns and y along the "
-            "rows) or wrong sensor constants / Cx, Cy")
+            "rows) or wrong sensor constants / Cx, Cy"
+        )
     if model.objective == "sensor":
+
         def residual(x):
             m = _with(model, free, x, R0)
             pc = m.camera_mm(world_mm)
             return (m.f_mm * pc[:, :2] / pc[:, 2:3] - m.undistort_sensor_mm(image_px)).ravel()
     else:
+
         def residual(x):
             m = _with(model, free, x, R0)
             pc = m.camera_mm(world_mm)
@@ -839,8 +1000,17 @@ def _refine(model: TsaiModel, image_px, world_mm, free, final: bool) -> tuple[Ts
 
     x0 = _start_vector(model, free)
     with np.errstate(all="ignore"):
-        sol = least_squares(residual, x0, method="lm", x_scale="jac", jac="3-point",
-                            ftol=1e-15, xtol=1e-15, gtol=1e-15, max_nfev=2000 * len(x0))
+        sol = least_squares(
+            residual,
+            x0,
+            method="lm",
+            x_scale="jac",
+            jac="3-point",
+            ftol=1e-15,
+            xtol=1e-15,
+            gtol=1e-15,
+            max_nfev=2000 * len(x0),
+        )
     if not np.all(np.isfinite(sol.x)) or not np.all(np.isfinite(sol.fun)):
         raise FitError(f"Tsai refinement of {', '.join(free)} diverged")
     fitted = _with(model, free, sol.x, R0)
@@ -849,11 +1019,14 @@ def _refine(model: TsaiModel, image_px, world_mm, free, final: bool) -> tuple[Ts
         # (-f, -r7, -r8, -Tz) project identically: where the f-Tz valley is flat (a target
         # nearly parallel to the image plane) the search can end on the mirror solution.
         flip = np.array([[1, 1, -1], [1, 1, -1], [-1, -1, 1]])
-        fitted = dataclasses.replace(fitted, f_mm=-fitted.f_mm, R=fitted.R * flip,
-                                     T=fitted.T * [1, 1, -1])
+        fitted = dataclasses.replace(
+            fitted, f_mm=-fitted.f_mm, R=fitted.R * flip, T=fitted.T * [1, 1, -1]
+        )
     if np.any(fitted.camera_mm(world_mm)[:, 2] <= 0):
-        raise FitError(f"Tsai refinement of {', '.join(free)} put target points behind the "
-                       "camera (the f-Tz valley is too flat: give the target more tilt or depth)")
+        raise FitError(
+            f"Tsai refinement of {', '.join(free)} put target points behind the "
+            "camera (the f-Tz valley is too flat: give the target more tilt or depth)"
+        )
     J = sol.jac / np.where(np.linalg.norm(sol.jac, axis=0) > 0, np.linalg.norm(sol.jac, axis=0), 1)
     s = np.linalg.svd(J, compute_uv=False)
     rank = int((s > s[0] * max(J.shape) * np.finfo(float).eps).sum())
@@ -863,13 +1036,22 @@ def _refine(model: TsaiModel, image_px, world_mm, free, final: bool) -> tuple[Ts
             f"Tsai's non-linear stage ({', '.join(free)}) is undetermined (condition number "
             f"{cond:.2g}): f and Tz cannot be separated when the target is (nearly) parallel to "
             "the image plane or too far for perspective to show; tilt a coplanar target by 30 "
-            "degrees or more, give a non-coplanar one more depth")
+            "degrees or more, give a non-coplanar one more depth"
+        )
     if cond > REFINE_CONDITION_WARN and final:
-        warnings.warn(f"Tsai calibration is poorly determined (condition number {cond:.2g} over "
-                      f"{', '.join(free)}): give the target more tilt or depth",
-                      ConditioningWarning, stacklevel=4)
-    info = {"free": list(free), "n_free": len(x0), "status": int(sol.status), "nfev": int(sol.nfev),
-            "objective_value": float(np.sum(sol.fun**2)),
-            "condition_number": cond,
-            "rank": rank}
+        warnings.warn(
+            f"Tsai calibration is poorly determined (condition number {cond:.2g} over "
+            f"{', '.join(free)}): give the target more tilt or depth",
+            ConditioningWarning,
+            stacklevel=4,
+        )
+    info = {
+        "free": list(free),
+        "n_free": len(x0),
+        "status": int(sol.status),
+        "nfev": int(sol.nfev),
+        "objective_value": float(np.sum(sol.fun**2)),
+        "condition_number": cond,
+        "rank": rank,
+    }
     return fitted, info

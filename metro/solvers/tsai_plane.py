@@ -109,21 +109,34 @@ class TsaiPlaneModel(PlaneModel):
         image_px, plane_mm = _prepare(image_px, plane_mm, 11, "tsai")
         if sensor is None:
             mid = (image_px.min(axis=0) + image_px.max(axis=0)) / 2
-            sensor = TsaiSensor(Ncx=1, Nfx=1, dx=PIXEL_SIZE_MM, dy=PIXEL_SIZE_MM,
-                                dpx=PIXEL_SIZE_MM, dpy=PIXEL_SIZE_MM, Cx=float(mid[0]),
-                                Cy=float(mid[1]), sx=1.0)
+            sensor = TsaiSensor(
+                Ncx=1,
+                Nfx=1,
+                dx=PIXEL_SIZE_MM,
+                dy=PIXEL_SIZE_MM,
+                dpx=PIXEL_SIZE_MM,
+                dpy=PIXEL_SIZE_MM,
+                Cx=float(mid[0]),
+                Cy=float(mid[1]),
+                sx=1.0,
+            )
         lo, hi = plane_mm.min(axis=0), plane_mm.max(axis=0)
         extent = hi - lo
         reasons = []
-        corners = ((lo - extent), (np.array([hi[0], lo[1]]) + [1, -1] * extent),
-                   (hi + extent), (np.array([lo[0], hi[1]]) + [-1, 1] * extent))
+        corners = (
+            (lo - extent),
+            (np.array([hi[0], lo[1]]) + [1, -1] * extent),
+            (hi + extent),
+            (np.array([lo[0], hi[1]]) + [-1, 1] * extent),
+        )
         attempts = [(corner, scale) for scale in START_DEPTH_SCALES for corner in corners]
         for corner, scale in attempts:
             offset = -corner
             world = np.column_stack([plane_mm + offset, np.zeros(len(plane_mm))])
             try:
-                model = TsaiModel.fit(image_px, world, sensor, coplanar=True, optimise="full",
-                                      start_depth_scale=scale)
+                model = TsaiModel.fit(
+                    image_px, world, sensor, coplanar=True, optimise="full", start_depth_scale=scale
+                )
                 break
             except (DegenerateInputError, FitError) as exc:
                 reasons.append(str(exc))
@@ -131,8 +144,12 @@ class TsaiPlaneModel(PlaneModel):
             raise DegenerateInputError(f"tsai: no world origin off the target works: {reasons[0]}")
         proto = cls(camera=model.params_dict(), offset_mm=offset)
         res = proto.residuals_mm(image_px, plane_mm)
-        info = FitInfo.from_residuals(res, "mm", n_params=model.n_params,
-                                      rank=model.fit_info.rank,
-                                      condition_number=model.fit_info.condition_number,
-                                      extra={"tsai": model.fit_info.to_dict()})
+        info = FitInfo.from_residuals(
+            res,
+            "mm",
+            n_params=model.n_params,
+            rank=model.fit_info.rank,
+            condition_number=model.fit_info.condition_number,
+            extra={"tsai": model.fit_info.to_dict()},
+        )
         return cls(camera=proto.camera, offset_mm=offset, fit_info=info)

@@ -108,8 +108,11 @@ class LengthErrors:
                     "length_mm": float(self.length_mm[k]),
                     "error_mm": float(self.error_mm[k]),
                     "mpe_mm": None if limit is None else float(limit[k]),
-                    **({} if self.expanded_uncertainty_mm is None
-                       else {"U_mm": float(self.expanded_uncertainty_mm[k])}),
+                    **(
+                        {}
+                        if self.expanded_uncertainty_mm is None
+                        else {"U_mm": float(self.expanded_uncertainty_mm[k])}
+                    ),
                     **({"decision": self.decisions[k]} if self.decisions else {}),
                 }
                 for k, p in enumerate(self.pairs)
@@ -117,8 +120,9 @@ class LengthErrors:
         }
 
 
-def length_uncertainty_mm(pairs_idx, samples_mm, reference_mm, reference_sigma_mm=None,
-                          k: float = 1.96) -> np.ndarray:
+def length_uncertainty_mm(
+    pairs_idx, samples_mm, reference_mm, reference_sigma_mm=None, k: float = 1.96
+) -> np.ndarray:
     """Expanded uncertainty U of each pair's length error (mm), from Monte Carlo samples.
 
     The measured length's variance is taken over the trials (each trial a full recalibration and
@@ -224,13 +228,21 @@ def length_errors(
     if mpe is not None:
         limit = mpe_mm(L, *mpe)
         # Each pair against its own MPE: |dL| / MPE against 1, U scaled alike.
-        decisions = tuple(point_decisions(np.abs(dL) / limit, 1.0, rule,
-                                          None if U is None else U / limit))
+        decisions = tuple(
+            point_decisions(np.abs(dL) / limit, 1.0, rule, None if U is None else U / limit)
+        )
         failing = tuple(p for p, d in zip(pair_ids, decisions, strict=True) if d != "pass")
         verdict = overall_verdict(list(decisions))
     return LengthErrors(
-        pairs=pair_ids, length_mm=L, error_mm=dL, mpe=mpe, verdict=verdict, failing_pairs=failing,
-        rule=rule, expanded_uncertainty_mm=U, decisions=decisions,
+        pairs=pair_ids,
+        length_mm=L,
+        error_mm=dL,
+        mpe=mpe,
+        verdict=verdict,
+        failing_pairs=failing,
+        rule=rule,
+        expanded_uncertainty_mm=U,
+        decisions=decisions,
     )
 
 

@@ -281,10 +281,11 @@ def triangulate(
             raise InputError(f"camera {name!r}: an id occurs more than once (one view per camera)")
     frames = {c.world_frame for c in cameras}
     if len(frames) > 1:
-        listed = ", ".join(f"{n!r} in {c.world_frame}"
-                           for n, c in zip(names, cameras, strict=True))
-        raise InputError(f"the cameras are in different frames ({listed}): triangulation needs "
-                         "cameras calibrated together or against the same CMM points")
+        listed = ", ".join(f"{n!r} in {c.world_frame}" for n, c in zip(names, cameras, strict=True))
+        raise InputError(
+            f"the cameras are in different frames ({listed}): triangulation needs "
+            "cameras calibrated together or against the same CMM points"
+        )
     ids, rows, dropped = _match(image_points, names, allow_unmatched)
     observed = []
     for cam, pts, row, name in zip(cameras, image_points, rows, names, strict=True):

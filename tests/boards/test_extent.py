@@ -26,9 +26,19 @@ def rendered(spec: str, rx: float, ry: float, seed: int = 0):
     board = parse_board(spec)
     R = Rotation.from_euler("xyz", [rx, ry, 5], degrees=True)
     T = RigidTransform.from_components(
-        np.array([0.0, 0.0, 700.0]) - R.apply(board.points_mm.mean(axis=0)), R)
-    return render_board(board, K, DIST, (640, 480), T, np.random.default_rng(seed),
-                        lighting="front", noise_sigma=1.5, shot_noise=1.5).image
+        np.array([0.0, 0.0, 700.0]) - R.apply(board.points_mm.mean(axis=0)), R
+    )
+    return render_board(
+        board,
+        K,
+        DIST,
+        (640, 480),
+        T,
+        np.random.default_rng(seed),
+        lighting="front",
+        noise_sigma=1.5,
+        shot_noise=1.5,
+    ).image
 
 
 @pytest.mark.parametrize("tilt", [(0, 0), (25, -15), (-20, 30)])
@@ -76,10 +86,13 @@ def test_bouguet_wrong_spec_refused_with_the_likely_spec_named():
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("folder, spec, pattern", [
-    ("bouguet-calib-example", "chessboard:13x12:30", "Image*.tif"),
-    ("opencv-stereo-bouguet", "chessboard:9x6:30", "*.jpg"),
-])
+@pytest.mark.parametrize(
+    "folder, spec, pattern",
+    [
+        ("bouguet-calib-example", "chessboard:13x12:30", "Image*.tif"),
+        ("opencv-stereo-bouguet", "chessboard:9x6:30", "*.jpg"),
+    ],
+)
 def test_real_sets_right_spec_never_refused(folder, spec, pattern):
     board = parse_board(spec)
     for path in sorted(shared_data(folder).glob(pattern)):

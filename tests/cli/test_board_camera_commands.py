@@ -606,14 +606,16 @@ def test_calibrate_camera_wrong_spec_on_bouguet_refused_naming_the_spec(tmp_path
     d = shared_data("bouguet-calib-example")
     images = [str(d / f"Image{i}.tif") for i in (1, 8, 14, 22)]
     out = tmp_path / "cam.json"
-    r = runner.invoke(app, ["calibrate", "camera", "--board", "chessboard:12x11:30", *images,
-                            "-o", str(out)])
+    r = runner.invoke(
+        app, ["calibrate", "camera", "--board", "chessboard:12x11:30", *images, "-o", str(out)]
+    )
     assert r.exit_code == 1, r.output
     assert "it looks like chessboard:13x12:30" in r.stderr and "Traceback" not in r.output
     assert not out.exists()
     # twin: the right spec calibrates, at the detector's usual RMS
-    r = runner.invoke(app, ["calibrate", "camera", "--board", "chessboard:13x12:30", *images,
-                            "-o", str(out)])
+    r = runner.invoke(
+        app, ["calibrate", "camera", "--board", "chessboard:13x12:30", *images, "-o", str(out)]
+    )
     assert r.exit_code == 0, r.output
     rms = json.loads(out.read_text())["params"]["rms_reprojection_px"]
     assert rms < 0.2, rms

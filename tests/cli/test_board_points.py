@@ -9,8 +9,13 @@ from metro.cli.app import app
 from metro.io.points_csv import read_reference
 
 runner = CliRunner()
-SPECS = ["chessboard:9x6:30", "circles:7x5:25.5", "acircles:4x11:20", "charuco:5x7:30:22",
-         "dots:8x6:20:8"]
+SPECS = [
+    "chessboard:9x6:30",
+    "circles:7x5:25.5",
+    "acircles:4x11:20",
+    "charuco:5x7:30:22",
+    "dots:8x6:20:8",
+]
 
 
 def run(*args):

@@ -31,10 +31,19 @@ def write_views(folder, two_cameras: bool):
         K = np.array([[f, 0, 319.5], [0, f, 239.5], [0, 0, 1.0]])
         R = Rotation.from_euler("xyz", [rx, ry, 5], degrees=True)
         T = RigidTransform.from_components(
-            np.array([0.0, 0.0, 700.0 * f / 800]) - R.apply(BOARD.points_mm.mean(axis=0)), R)
-        view = render_board(BOARD, K, np.array([k1, 0, 0, 0, 0.0]), (640, 480), T,
-                            np.random.default_rng(k), lighting="front", noise_sigma=1.5,
-                            shot_noise=1.5)
+            np.array([0.0, 0.0, 700.0 * f / 800]) - R.apply(BOARD.points_mm.mean(axis=0)), R
+        )
+        view = render_board(
+            BOARD,
+            K,
+            np.array([k1, 0, 0, 0, 0.0]),
+            (640, 480),
+            T,
+            np.random.default_rng(k),
+            lighting="front",
+            noise_sigma=1.5,
+            shot_noise=1.5,
+        )
         path = folder / f"view{k}.png"
         cv2.imwrite(str(path), view.image)
         paths.append(str(path))
@@ -58,7 +67,8 @@ def test_implausible_rms_not_written_without_force(tmp_path):
 def test_one_camera_calibrates_and_is_written(tmp_path):
     images = write_views(tmp_path, two_cameras=False)
     out = tmp_path / "camera.json"
-    r = runner.invoke(app, ["calibrate", "camera", "--board", "chessboard:9x6:30", *images,
-                            "-o", str(out)])
+    r = runner.invoke(
+        app, ["calibrate", "camera", "--board", "chessboard:9x6:30", *images, "-o", str(out)]
+    )
     assert r.exit_code == 0, r.output
     assert json.loads(out.read_text())["params"]["rms_reprojection_px"] < 0.1

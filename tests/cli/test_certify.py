@@ -46,11 +46,15 @@ def test_certify_passes_and_writes_results(demo_cell, tmp_path):
     assert results["plane"]["scored_on"] == "5-fold cross-validation over 150 control points"
     assert {c["spec"]: c["n_params"] for c in selection["candidates"]}["camera"] == 17
     report = " ".join((out / "report.html").read_text().split())
-    assert "chosen among the candidates by 5-fold cross-validation over 150 control points" in report
+    assert (
+        "chosen among the candidates by 5-fold cross-validation over 150 control points" in report
+    )
     assert "check points that neither fitted nor chose it" in report
-    assert any("chosen by 5-fold cross-validation over 150 control points, verified at 150 check "
-               "points that neither fitted nor chose it" in line
-               for line in results["certificate"]["method"]), results["certificate"]["method"]
+    assert any(
+        "chosen by 5-fold cross-validation over 150 control points, verified at 150 check "
+        "points that neither fitted nor chose it" in line
+        for line in results["certificate"]["method"]
+    ), results["certificate"]["method"]
     assert {i["what"] for i in results["inputs"]} >= {"cell file", "reference (CMM)"}
     unc = results["plane"]["uncertainty"]
     assert unc["trials"] == 500 and len(unc["grid"]["U_mm"]) == 16
@@ -85,7 +89,9 @@ def test_guard_band_gives_conditional_zones(demo_cell, tmp_path):
 
 @pytest.mark.slow
 def test_temperature_correction_scales_the_reference(demo_cell, tmp_path):
-    hot = edited(demo_cell, tmp_path, "temperature_C = 20.0\n\n[cmm]", "temperature_C = 30.0\n\n[cmm]")
+    hot = edited(
+        demo_cell, tmp_path, "temperature_C = 20.0\n\n[cmm]", "temperature_C = 30.0\n\n[cmm]"
+    )
     corrected = edited(hot, tmp_path, "seed = 0", "seed = 0\ncorrect_temperature = true")
     runner.invoke(app, ["certify", str(hot), "-o", str(tmp_path / "a")])
     runner.invoke(app, ["certify", str(corrected), "-o", str(tmp_path / "b")])
@@ -103,10 +109,18 @@ def test_temperature_correction_scales_the_reference(demo_cell, tmp_path):
 
 
 BAD_CELLS = [
-    ("[verification]\ntolerance_mm = 0.1", "[verification]\n", "[verification] tolerance_mm: missing key"),
+    (
+        "[verification]\ntolerance_mm = 0.1",
+        "[verification]\n",
+        "[verification] tolerance_mm: missing key",
+    ),
     ('file = "reference.csv"', 'file = "nope.csv"', "[reference] file: file not found: nope.csv"),
     ("tolerance_mm = 0.1", 'tolerance_mm = "tight"', "[verification] tolerance_mm: expected float"),
-    ('decision_rule = "simple"', 'decision_rule = "lenient"', "expected one of simple, guard-banded"),
+    (
+        'decision_rule = "simple"',
+        'decision_rule = "lenient"',
+        "expected one of simple, guard-banded",
+    ),
     ('certify = "auto"', 'certify = "cubic"', "unknown plane model 'cubic'"),
     ("[cell]", "[cel]\n[cell]", "[cel]: unknown table"),
     ("[cell]", "[cell\n", "not valid TOML"),
@@ -186,15 +200,20 @@ def test_camera_model_needs_its_board_images(demo_cell, tmp_path):
     bad_board = demo_cell.with_name("bad-board.toml")
     bad_board.write_text(text.replace('board = "chessboard:11x8:20"', 'board = "chessboard:11x8"'))
     r = runner.invoke(app, ["certify", str(bad_board), "-o", str(tmp_path / "b")])
-    assert r.exit_code == 1 and "[plane.camera] board" in r.stderr and "chessboard:COLSxROWS:SQUARE_MM" in r.stderr
+    assert (
+        r.exit_code == 1
+        and "[plane.camera] board" in r.stderr
+        and "chessboard:COLSxROWS:SQUARE_MM" in r.stderr
+    )
 
 
 def test_camera_with_a_wrong_board_spec_fails_certify(demo_cell, tmp_path):
     """A [plane] camera board one row and column short: certify fails naming the table and why
     (on the demo's renders SB finds no sub-grid; on real images the likely spec is named, see
     tests/boards/test_extent.py), and writes nothing."""
-    wrong = edited(demo_cell, tmp_path, 'board = "chessboard:11x8:20"',
-                   'board = "chessboard:10x7:20"')
+    wrong = edited(
+        demo_cell, tmp_path, 'board = "chessboard:11x8:20"', 'board = "chessboard:10x7:20"'
+    )
     out = tmp_path / "wrong"
     r = runner.invoke(app, ["certify", str(wrong), "-o", str(out)])
     assert r.exit_code == 1, r.output

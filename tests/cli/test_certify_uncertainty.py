@@ -63,16 +63,19 @@ def test_quadratic_u_is_the_noise_not_its_model_error(plane_cell_file, tmp_path)
 
 
 def test_twin_a_model_at_the_noise_floor_has_no_model_error_finding(plane_cell_file, tmp_path):
-    _, res = certify(variant(plane_cell_file, "cubic", ('certify = "auto"', 'certify = "poly:3"')),
-                     tmp_path / "c")
+    _, res = certify(
+        variant(plane_cell_file, "cubic", ('certify = "auto"', 'certify = "poly:3"')),
+        tmp_path / "c",
+    )
     assert "model error dominates" not in [f["kind"] for f in res["findings"]]
     unc = res["plane"]["uncertainty"]
     assert unc["certified_residual_sigma_px"] / unc["pixel_sigma_px"] < 1.5
 
 
 def test_pixel_sigma_from_the_cell_file(plane_cell_file, tmp_path):
-    cell = variant(plane_cell_file, "given", QUADRATIC,
-                   ("seed = 0", "seed = 0\npixel_sigma_px = 0.6"))
+    cell = variant(
+        plane_cell_file, "given", QUADRATIC, ("seed = 0", "seed = 0\npixel_sigma_px = 0.6")
+    )
     _, res = certify(cell, tmp_path / "g")
     unc = res["plane"]["uncertainty"]
     assert unc["pixel_sigma_px"] == 0.6 and unc["pixel_sigma_from"] == "cell file"
@@ -91,12 +94,17 @@ def test_pixel_sigma_from_repeated_shots(plane_cell_file, tmp_path):
     for k in range(3):
         name = f"shot{k}.csv"
         uv = image.xyz + rng.normal(0.0, TRUE_PIXEL_SIGMA, image.xyz.shape)
-        lines = ["id,u,v"] + [f"{pid},{u:.17g},{v:.17g}"
-                              for pid, (u, v) in zip(image.ids, uv, strict=True)]
+        lines = ["id,u,v"] + [
+            f"{pid},{u:.17g},{v:.17g}" for pid, (u, v) in zip(image.ids, uv, strict=True)
+        ]
         plane_cell_file.with_name(name).write_text("\n".join(lines) + "\n")
         names.append(f'"{name}"')
-    cell = variant(plane_cell_file, "shots", QUADRATIC,
-                   ("seed = 0", f"seed = 0\nrepeated_image_points = [{', '.join(names)}]"))
+    cell = variant(
+        plane_cell_file,
+        "shots",
+        QUADRATIC,
+        ("seed = 0", f"seed = 0\nrepeated_image_points = [{', '.join(names)}]"),
+    )
     _, res = certify(cell, tmp_path / "s")
     unc = res["plane"]["uncertainty"]
     assert unc["pixel_sigma_from"] == "repeated shots" and unc["pixel_sigma_dof"] == 300 * 2 * 2
@@ -105,11 +113,14 @@ def test_pixel_sigma_from_repeated_shots(plane_cell_file, tmp_path):
     assert {i["what"] for i in res["inputs"]} >= {"repeated shot (image noise)"}
 
 
-@pytest.mark.parametrize(("edit", "message"), [
-    ('repeated_image_points = ["image_points.csv"]\npixel_sigma_px = 0.05', "not both"),
-    ('repeated_image_points = ["nope.csv"]', "file not found: nope.csv"),
-    ("capability_limit = -1", "capability_limit: must be a finite number > 0"),
-])
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        ('repeated_image_points = ["image_points.csv"]\npixel_sigma_px = 0.05', "not both"),
+        ('repeated_image_points = ["nope.csv"]', "file not found: nope.csv"),
+        ("capability_limit = -1", "capability_limit: must be a finite number > 0"),
+    ],
+)
 def test_bad_noise_keys(plane_cell_file, tmp_path, edit, message):
     table = "[verification]" if edit.startswith("capability") else "seed = 0"
     cell = variant(plane_cell_file, "bad", (table, f"{table}\n{edit}"))
@@ -128,9 +139,13 @@ def test_anisotropic_cmm_uncertainty_of_check_points(plane_cell_file, tmp_path):
             f[4:7] = ["0.0", "0.0", "0.0"] if f[-1] == "control" else ["0.03", "0.01", "0.0"]
         lines.append(",".join(f))
     plane_cell_file.with_name("aniso.csv").write_text("\n".join(lines) + "\n")
-    cell = variant(plane_cell_file, "aniso", ('file = "reference.csv"', 'file = "aniso.csv"'),
-                   ('certify = "auto"', 'certify = "poly:3"'),
-                   ("seed = 0", "seed = 0\npixel_sigma_px = 1e-7"))
+    cell = variant(
+        plane_cell_file,
+        "aniso",
+        ('file = "reference.csv"', 'file = "aniso.csv"'),
+        ('certify = "auto"', 'certify = "poly:3"'),
+        ("seed = 0", "seed = 0\npixel_sigma_px = 1e-7"),
+    )
     _, res = certify(cell, tmp_path / "a")
     U = np.array([p["U_mm"] for p in res["plane"]["verification"]["points"]])
     k = res["plane"]["uncertainty"]["k"]

@@ -37,8 +37,8 @@ def certify(cell, out):
 
 def page_one(out) -> str:
     html = (out / "report.html").read_text()
-    cover = html[html.index('<section class="cover"'):]
-    return cover[:cover.index("</section>")]
+    cover = html[html.index('<section class="cover"') :]
+    return cover[: cover.index("</section>")]
 
 
 GUARD = ('decision_rule = "simple"', 'decision_rule = "guard-banded"')
@@ -54,13 +54,18 @@ def test_every_section_has_its_tolerance_u_and_verdict(cell_file, tmp_path):
     for s in sections.values():
         assert s["U_over_T"] > 0 and s["capability"] in ("adequate", "marginal", "inadequate")
     # U/T printed for every section, and each tolerance on page 1 of the report.
-    table = r.stdout[r.stdout.index("verdict by section"):]
+    table = r.stdout[r.stdout.index("verdict by section") :]
     for label in ("2-D points", "3-D points", "lengths"):
         row = next(line for line in table.splitlines() if line.startswith(label))
         assert re.search(r"\s\d\.\d\d\s", row), row
     cover = page_one(tmp_path / "a")
-    for text in ("|d| &lt;= 0.1 mm", "|d| &lt;= 0.25 mm", "MPE = 0.2 mm + L/1000", "U/T",
-                 "coverage probability of 95 %"):
+    for text in (
+        "|d| &lt;= 0.1 mm",
+        "|d| &lt;= 0.25 mm",
+        "MPE = 0.2 mm + L/1000",
+        "U/T",
+        "coverage probability of 95 %",
+    ):
         assert text in cover, text
     # Simple acceptance states the risk it takes.
     assert sections["plane"]["risk"].startswith("simple acceptance")
@@ -86,8 +91,15 @@ def test_guard_banded_lengths_take_their_u_into_account(cell_file, tmp_path):
     assert all(p["U_mm"] > 0 for p in pairs)
     for p in pairs:
         dl, u, mpe = abs(p["dL_mm"]), p["U_mm"], p["mpe_mm"]
-        expected = ("pass" if dl + u <= mpe else "fail" if dl - u > mpe
-                    else "conditional pass" if dl <= mpe else "conditional fail")
+        expected = (
+            "pass"
+            if dl + u <= mpe
+            else "fail"
+            if dl - u > mpe
+            else "conditional pass"
+            if dl <= mpe
+            else "conditional fail"
+        )
         assert p["decision"] == expected
     assert {"conditional pass", "pass"} <= {p["decision"] for p in pairs}
     lengths_row = next(s for s in res["sections"] if s["section"] == "lengths")
@@ -106,28 +118,38 @@ def test_no_acceptance_possible_when_u_exceeds_t(cell_file, tmp_path):
 
 
 def test_temperature_rows_say_what_was_done(cell_file, tmp_path):
-    cell = variant(cell_file, "warm",
-                   ("temperature_C = 20.0\n\n[cmm]", "temperature_C = 20.4\n\n[cmm]"),
-                   ("temperature_C = 20.0\n\n[metadata]", "temperature_C = 20.1\n\n[metadata]"),
-                   ("alpha_per_K = 11.5e-6, temperature_C = 20.0",
-                    "alpha_per_K = 11.5e-6, temperature_C = 22.0"),
-                   ("seed = 0", "seed = 0\ncorrect_temperature = true"))
+    cell = variant(
+        cell_file,
+        "warm",
+        ("temperature_C = 20.0\n\n[cmm]", "temperature_C = 20.4\n\n[cmm]"),
+        ("temperature_C = 20.0\n\n[metadata]", "temperature_C = 20.1\n\n[metadata]"),
+        (
+            "alpha_per_K = 11.5e-6, temperature_C = 20.0",
+            "alpha_per_K = 11.5e-6, temperature_C = 22.0",
+        ),
+        ("seed = 0", "seed = 0\ncorrect_temperature = true"),
+    )
     _, res = certify(cell, tmp_path / "e")
     plane_t, stereo_t = res["temperature"], res["stereo"]["temperature"]
-    assert plane_t["statement"].startswith("CMM coordinates expanded to the artefact's 20.4 °C "
-                                           "from the CMM's 20.1 °C")
+    assert plane_t["statement"].startswith(
+        "CMM coordinates expanded to the artefact's 20.4 °C from the CMM's 20.1 °C"
+    )
     assert plane_t["scale"] == pytest.approx(1 + 23.1e-6 * 0.3)
     # The 3-D artefact has its own material and temperature ([stereo] artefact).
     assert stereo_t["alpha_per_K"] == 11.5e-6 and stereo_t["artefact_C"] == 22.0
-    assert stereo_t["statement"].startswith("CMM coordinates expanded to the 3-D artefact's "
-                                            "22 °C from the CMM's 20.1 °C")
+    assert stereo_t["statement"].startswith(
+        "CMM coordinates expanded to the 3-D artefact's 22 °C from the CMM's 20.1 °C"
+    )
     cover = page_one(tmp_path / "e")
     assert "from the CMM&#39;s 20.1 °C" in cover and "22 °C" in cover
 
 
 def test_twin_uncorrected_temperature_says_so(cell_file, tmp_path):
-    cell = variant(cell_file, "warm-uncorrected",
-                   ("temperature_C = 20.0\n\n[cmm]", "temperature_C = 20.4\n\n[cmm]"))
+    cell = variant(
+        cell_file,
+        "warm-uncorrected",
+        ("temperature_C = 20.0\n\n[cmm]", "temperature_C = 20.4\n\n[cmm]"),
+    )
     _, res = certify(cell, tmp_path / "f")
     statement = res["temperature"]["statement"]
     assert statement.startswith("not corrected: at 20.4 °C against the CMM's 20 °C")
@@ -138,8 +160,9 @@ def test_twin_uncorrected_temperature_says_so(cell_file, tmp_path):
 
 def test_linear_dlt_certified_takes_the_noise_from_the_floor(cell_file, tmp_path):
     """3-D: the linear DLT's reprojection residuals hold the distortion it cannot model."""
-    r, res = certify(variant(cell_file, "dlt", ('refine = "distortion"', 'refine = "none"')),
-                     tmp_path / "g")
+    r, res = certify(
+        variant(cell_file, "dlt", ('refine = "distortion"', 'refine = "none"')), tmp_path / "g"
+    )
     unc = res["stereo"]["uncertainty"]
     assert unc["pixel_sigma_from"] == "noise-floor candidate"
     assert "DLT + distortion" in unc["pixel_sigma_source"]

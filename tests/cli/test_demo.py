@@ -31,9 +31,16 @@ def test_demo_certifies_the_simulated_cell(tmp_path):
     views = results["plane"]["camera"]["views"]
     assert len(views) == 4 and all(v["detection"].startswith("found") for v in views)
     assert results["plane"]["camera"]["rms_reprojection_px"] < 0.05
-    for name in ("cell/cell.toml", "cell/image_points.csv", "cell/reference.csv",
-                 "results/models/plane.json", "results/verification/plane.json",
-                 "results/report.html", "results/cell.rrd", "results/cell.transform.json"):
+    for name in (
+        "cell/cell.toml",
+        "cell/image_points.csv",
+        "cell/reference.csv",
+        "results/models/plane.json",
+        "results/verification/plane.json",
+        "results/report.html",
+        "results/cell.rrd",
+        "results/cell.transform.json",
+    ):
         assert (out / name).is_file(), name
     assert results["stereo"]["verification"]["verdict"] == "pass"
     # The CMM file's "# artefact: ..." line reaches the report's traceability section.

@@ -29,6 +29,7 @@ def run(*args):
 
 # --- report --------------------------------------------------------------------------------
 
+
 def test_report_writes_html_and_refuses_to_overwrite(results_dir, tmp_path):
     out = tmp_path / "report.html"
     r = run("report", results_dir, "-o", out)
@@ -44,11 +45,14 @@ def test_report_default_output_is_in_the_results_folder(results_dir):
     assert (results_dir / "report.html").is_file()
 
 
-@pytest.mark.parametrize("breakage, message", [
-    ("missing", "results.json: file not found"),
-    ("not json", "not valid JSON"),
-    ("wrong schema", "not a metro.certification"),
-])
+@pytest.mark.parametrize(
+    "breakage, message",
+    [
+        ("missing", "results.json: file not found"),
+        ("not json", "not valid JSON"),
+        ("wrong schema", "not a metro.certification"),
+    ],
+)
 def test_report_bad_results_exit_1_with_one_message(results_dir, breakage, message):
     path = results_dir / "results.json"
     if breakage == "missing":
@@ -64,6 +68,7 @@ def test_report_bad_results_exit_1_with_one_message(results_dir, breakage, messa
 
 # --- view ----------------------------------------------------------------------------------
 
+
 def test_view_writes_a_recording(results_dir, tmp_path):
     pytest.importorskip("rerun")
     from metro.viz import recorded_entities
@@ -76,6 +81,7 @@ def test_view_writes_a_recording(results_dir, tmp_path):
 
 
 # --- export --------------------------------------------------------------------------------
+
 
 @pytest.fixture
 def model_and_verification_files(results_dir, results_2d, tmp_path):
@@ -168,13 +174,17 @@ def _refused(r, out, *words):
         assert w in r.output, r.output
 
 
-def test_export_refuses_a_verification_of_another_model_file(model_and_verification_files,
-                                                             tmp_path):
+def test_export_refuses_a_verification_of_another_model_file(
+    model_and_verification_files, tmp_path
+):
     model, ver, _ = model_and_verification_files
     other = _edited(ver, tmp_path, lambda d: d["context"].update(model_sha256="0" * 64))
     out = tmp_path / "t.json"
-    _refused(run("export", model, "--verification", other, "-o", out), out,
-             "of another model (or the model was changed since)")
+    _refused(
+        run("export", model, "--verification", other, "-o", out),
+        out,
+        "of another model (or the model was changed since)",
+    )
     # the model changed after it was verified: same refusal
     changed = tmp_path / "changed.json"
     changed.write_text(model.read_text() + "\n")
@@ -185,62 +195,92 @@ def test_export_refuses_a_verification_of_another_model_file(model_and_verificat
     assert "of another model" in json.loads(out.read_text())["forced_reason"]
 
 
-def test_export_accepts_the_model_named_in_provenance_inputs(model_and_verification_files,
-                                                             tmp_path):
+def test_export_accepts_the_model_named_in_provenance_inputs(
+    model_and_verification_files, tmp_path
+):
     model, ver, _ = model_and_verification_files
 
     def via_provenance(d):
         del d["context"]["model_sha256"]
         d["provenance"] = {"inputs": [{"path": str(model), "sha256": sha256_file(model)}]}
 
-    r = run("export", model, "--verification", _edited(ver, tmp_path, via_provenance),
-            "-o", tmp_path / "t.json")
+    r = run(
+        "export",
+        model,
+        "--verification",
+        _edited(ver, tmp_path, via_provenance),
+        "-o",
+        tmp_path / "t.json",
+    )
     assert r.exit_code == 0, r.output
+
     # negative twin: provenance of other files only
     def other_inputs(d):
         via_provenance(d)
         d["provenance"]["inputs"][0]["sha256"] = "f" * 64
 
     out = tmp_path / "t2.json"
-    _refused(run("export", model, "--verification", _edited(ver, tmp_path, other_inputs, "o.json"),
-                 "-o", out), out, "of another model")
+    _refused(
+        run(
+            "export",
+            model,
+            "--verification",
+            _edited(ver, tmp_path, other_inputs, "o.json"),
+            "-o",
+            out,
+        ),
+        out,
+        "of another model",
+    )
 
 
 def test_export_refuses_points_used_in_the_fit(model_and_verification_files, tmp_path):
     model, ver, _ = model_and_verification_files
     out = tmp_path / "t.json"
     used = _edited(ver, tmp_path, lambda d: d["context"].update(held_out=False))
-    _refused(run("export", model, "--verification", used, "-o", out), out, f"{used}: refusing",
-             "used in the fit")
+    _refused(
+        run("export", model, "--verification", used, "-o", out),
+        out,
+        f"{used}: refusing",
+        "used in the fit",
+    )
     held = _edited(ver, tmp_path, lambda d: d["context"].update(held_out=True), "held.json")
     assert run("export", model, "--verification", held, "-o", out).exit_code == 0
 
 
-@pytest.mark.parametrize("edit, words", [
-    (lambda d: d.update(tolerance_mm=None), ["inconsistent", "tolerance_mm"]),
-    (lambda d: d.update(tolerance_mm=float("nan")), ["inconsistent", "tolerance_mm"]),
-    (lambda d: d.update(tolerance_mm=-0.1), ["inconsistent", "tolerance_mm"]),
-    (lambda d: d.update(tolerance_mm="0.1"), ["inconsistent", "tolerance_mm"]),
-    (lambda d: d["points"][3].update(radial_mm=5.0), ["inconsistent", "radial_mm > tolerance"]),
-    (lambda d: d.update(failing_ids=["C000"]), ["inconsistent", "failing_ids"]),
-    (lambda d: d["statistics"].update(n=1), ["inconsistent", "statistics.n"]),
-    (lambda d: d["points"].pop(), ["inconsistent", "statistics.n"]),
-    (lambda d: d.update(points="x"), ["inconsistent", "'points'"]),
-    (lambda d: d.update(points=["x"]), ["inconsistent", "points[0]"]),
-    (lambda d: d.update(statistics="x"), ["inconsistent", "'statistics'"]),
-    (lambda d: d.update(context="x"), ["inconsistent", "'context'"]),
-    (lambda d: d.update(rule="lenient"), ["inconsistent", "'lenient'"]),
-    (lambda d: d.update(schema="metro.plane_model"),
-     ["not a metro.verification file (schema 'metro.plane_model')"]),
-])
-def test_export_rechecks_the_verdict_and_names_the_file(model_and_verification_files, tmp_path,
-                                                         edit, words):
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (lambda d: d.update(tolerance_mm=None), ["inconsistent", "tolerance_mm"]),
+        (lambda d: d.update(tolerance_mm=float("nan")), ["inconsistent", "tolerance_mm"]),
+        (lambda d: d.update(tolerance_mm=-0.1), ["inconsistent", "tolerance_mm"]),
+        (lambda d: d.update(tolerance_mm="0.1"), ["inconsistent", "tolerance_mm"]),
+        (lambda d: d["points"][3].update(radial_mm=5.0), ["inconsistent", "radial_mm > tolerance"]),
+        (lambda d: d.update(failing_ids=["C000"]), ["inconsistent", "failing_ids"]),
+        (lambda d: d["statistics"].update(n=1), ["inconsistent", "statistics.n"]),
+        (lambda d: d["points"].pop(), ["inconsistent", "statistics.n"]),
+        (lambda d: d.update(points="x"), ["inconsistent", "'points'"]),
+        (lambda d: d.update(points=["x"]), ["inconsistent", "points[0]"]),
+        (lambda d: d.update(statistics="x"), ["inconsistent", "'statistics'"]),
+        (lambda d: d.update(context="x"), ["inconsistent", "'context'"]),
+        (lambda d: d.update(rule="lenient"), ["inconsistent", "'lenient'"]),
+        (
+            lambda d: d.update(schema="metro.plane_model"),
+            ["not a metro.verification file (schema 'metro.plane_model')"],
+        ),
+    ],
+)
+def test_export_rechecks_the_verdict_and_names_the_file(
+    model_and_verification_files, tmp_path, edit, words
+):
     model, ver, _ = model_and_verification_files
     bad = _edited(ver, tmp_path, edit)
     out = tmp_path / "t.json"
     _refused(run("export", model, "--verification", bad, "-o", out), out, f"{bad}: ", *words)
-    assert "string indices" not in run("export", model, "--verification", bad, "-o", out,
-                                       "--force").output
+    assert (
+        "string indices"
+        not in run("export", model, "--verification", bad, "-o", out, "--force").output
+    )
 
 
 def test_export_of_a_json_array_names_the_file(model_and_verification_files, tmp_path):
@@ -248,18 +288,25 @@ def test_export_of_a_json_array_names_the_file(model_and_verification_files, tmp
     bad = tmp_path / "v.json"
     bad.write_text("[1, 2]")
     out = tmp_path / "t.json"
-    _refused(run("export", model, "--verification", bad, "-o", out), out,
-             f"{bad}: not a metro.verification file")
+    _refused(
+        run("export", model, "--verification", bad, "-o", out),
+        out,
+        f"{bad}: not a metro.verification file",
+    )
     _refused(run("export", bad, "--verification", bad, "-o", out), out, f"{bad}: not a metro model")
 
 
-def test_export_model_with_malformed_frames_names_the_model_file(model_and_verification_files,
-                                                                 tmp_path):
+def test_export_model_with_malformed_frames_names_the_model_file(
+    model_and_verification_files, tmp_path
+):
     model, ver, _ = model_and_verification_files
     bad = _edited(model, tmp_path, lambda d: d.update(frames="x"), "model.json")
     out = tmp_path / "t.json"
-    _refused(run("export", bad, "--verification", ver, "-o", out, "--force"), out,
-             f"{bad}: the model's 'frames' must be an object")
+    _refused(
+        run("export", bad, "--verification", ver, "-o", out, "--force"),
+        out,
+        f"{bad}: the model's 'frames' must be an object",
+    )
 
 
 def test_export_prints_the_frame_of_the_verified_points(model_and_verification_files, tmp_path):
@@ -277,6 +324,7 @@ def test_help_has_no_space_before_a_full_stop_and_says_defaults():
 
 # --- malformed results.json ----------------------------------------------------------------
 
+
 def _break(results_dir, edit):
     path = results_dir / "results.json"
     doc = json.loads(path.read_text())
@@ -288,33 +336,50 @@ def _break(results_dir, edit):
 MALFORMED = [
     (lambda d: d.update(plane="x"), "plane: expected an object or null, got a string"),
     (lambda d: d.update(plane=[]), "plane: expected an object or null, got a list"),
-    (lambda d: d.update(stereo={"cameras": "x", "verification": d["plane"]["verification"]}),
-     "stereo.cameras: expected a list"),
+    (
+        lambda d: d.update(stereo={"cameras": "x", "verification": d["plane"]["verification"]}),
+        "stereo.cameras: expected a list",
+    ),
     (lambda d: d["plane"].pop("verification"), "plane: missing key(s) verification"),
-    (lambda d: d["plane"]["verification"].update(points="x"),
-     "plane.verification.points: expected a list (non-empty)"),
-    (lambda d: d["plane"]["verification"]["points"][2].update(radial_mm="0.1"),
-     "plane.verification.points[2].radial_mm: expected a number"),
-    (lambda d: d["plane"]["verification"]["points"][0].pop("reference_mm"),
-     "plane.verification.points[0]: missing key(s) reference_mm"),
-    (lambda d: d["plane"]["verification"]["statistics"].update(radial=None),
-     "plane.verification.statistics.radial: expected an object"),
-    (lambda d: d["plane"].update(work_area={"x_mm": [0], "y_mm": [0, 1]}),
-     "plane.work_area.x_mm: expected a list of 2"),
-    (lambda d: d["plane"].update(control_points=[{"id": "a"}]),
-     "plane.control_points[0]: missing key(s) x, y"),
+    (
+        lambda d: d["plane"]["verification"].update(points="x"),
+        "plane.verification.points: expected a list (non-empty)",
+    ),
+    (
+        lambda d: d["plane"]["verification"]["points"][2].update(radial_mm="0.1"),
+        "plane.verification.points[2].radial_mm: expected a number",
+    ),
+    (
+        lambda d: d["plane"]["verification"]["points"][0].pop("reference_mm"),
+        "plane.verification.points[0]: missing key(s) reference_mm",
+    ),
+    (
+        lambda d: d["plane"]["verification"]["statistics"].update(radial=None),
+        "plane.verification.statistics.radial: expected an object",
+    ),
+    (
+        lambda d: d["plane"].update(work_area={"x_mm": [0], "y_mm": [0, 1]}),
+        "plane.work_area.x_mm: expected a list of 2",
+    ),
+    (
+        lambda d: d["plane"].update(control_points=[{"id": "a"}]),
+        "plane.control_points[0]: missing key(s) x, y",
+    ),
     (lambda d: d.update(cell="CELL-7"), "cell: expected an object or null"),
     (lambda d: d.update(verdict=["pass"]), "verdict: expected a string or null"),
-    (lambda d: d.update(temperature={"artefact_C": "warm"}),
-     "temperature.artefact_C: expected a number or null"),
+    (
+        lambda d: d.update(temperature={"artefact_C": "warm"}),
+        "temperature.artefact_C: expected a number or null",
+    ),
     (lambda d: d.update(export={"file": 3}), "export.file: expected a string or null"),
 ]
 
 
 @pytest.mark.parametrize("command", ["report", "view"])
 @pytest.mark.parametrize("edit, message", MALFORMED)
-def test_malformed_results_give_one_error_line_naming_the_file(results_dir, tmp_path, command,
-                                                               edit, message):
+def test_malformed_results_give_one_error_line_naming_the_file(
+    results_dir, tmp_path, command, edit, message
+):
     if command == "view":
         pytest.importorskip("rerun")
     path = _break(results_dir, edit)
@@ -346,8 +411,12 @@ def test_previous_without_a_plane_blames_the_right_folder(results_dir, tmp_path)
     # (verdict and export go with the plane: a file that keeps them contradicts itself)
     _break(old, lambda d: d.update(plane=None, verdict=None, export=None))
     out = tmp_path / "r.html"
-    _refused(run("report", results_dir, "-o", out, "--previous", old), out,
-             f"{old / 'results.json'}: ", "the previous results have none")
+    _refused(
+        run("report", results_dir, "-o", out, "--previous", old),
+        out,
+        f"{old / 'results.json'}: ",
+        "the previous results have none",
+    )
     # and the other way round: the new results lack it
     _break(old, lambda d: None)
     new = tmp_path / "new"
@@ -355,8 +424,12 @@ def test_previous_without_a_plane_blames_the_right_folder(results_dir, tmp_path)
     _break(new, lambda d: d.update(plane=None, stereo=None, verdict=None, export=None))
     shutil.rmtree(old)
     shutil.copytree(results_dir, old)
-    _refused(run("report", new, "-o", out, "--previous", old), out,
-             f"{new / 'results.json'}: ", "the new results have none")
+    _refused(
+        run("report", new, "-o", out, "--previous", old),
+        out,
+        f"{new / 'results.json'}: ",
+        "the new results have none",
+    )
 
 
 @pytest.mark.slow
@@ -364,8 +437,11 @@ def test_a_broken_exported_transform_is_named_not_a_traceback(results_dir, tmp_p
     _break(results_dir, lambda d: d.update(export={"file": "cell.transform.json", "sha256": "x"}))
     (results_dir / "cell.transform.json").write_text("[")
     out = tmp_path / "r.html"
-    _refused(run("report", results_dir, "-o", out), out,
-             f"{results_dir / 'cell.transform.json'}, line 1: not valid JSON")
+    _refused(
+        run("report", results_dir, "-o", out),
+        out,
+        f"{results_dir / 'cell.transform.json'}, line 1: not valid JSON",
+    )
     (results_dir / "cell.transform.json").write_text("[]")
     _refused(run("report", results_dir, "-o", out), out, "not a metro.verified_transform file")
 
@@ -380,11 +456,37 @@ def test_verify_then_export_end_to_end(plane_cell, tmp_path):
     models = {}
     for spec in ("poly:3", "quadratic"):
         models[spec] = tmp_path / f"{spec.replace(':', '')}.json"
-        assert run("calibrate", "plane", "--image-points", pts, "--reference", ref, "--model",
-                   spec, "-o", models[spec]).exit_code == 0
+        assert (
+            run(
+                "calibrate",
+                "plane",
+                "--image-points",
+                pts,
+                "--reference",
+                ref,
+                "--model",
+                spec,
+                "-o",
+                models[spec],
+            ).exit_code
+            == 0
+        )
     ver = tmp_path / "v.json"
-    assert run("verify", models["poly:3"], "--image-points", pts, "--reference", ref,
-               "--tolerance", "0.15", "-o", ver).exit_code == 0
+    assert (
+        run(
+            "verify",
+            models["poly:3"],
+            "--image-points",
+            pts,
+            "--reference",
+            ref,
+            "--tolerance",
+            "0.15",
+            "-o",
+            ver,
+        ).exit_code
+        == 0
+    )
     out = tmp_path / "t.json"
     r = run("export", models["poly:3"], "--verification", ver, "-o", out)
     assert r.exit_code == 0, r.output
@@ -393,7 +495,16 @@ def test_verify_then_export_end_to_end(plane_cell, tmp_path):
     r = run("export", models["quadratic"], "--verification", ver, "-o", out2)
     assert r.exit_code == 1 and not out2.exists() and "not of this 'quadratic'" in r.output
     # same spec, but the model was refitted / edited after it was verified
-    changed = _edited(models["poly:3"], tmp_path, lambda d: d["params"]["coefficients"][0]
-                      .__setitem__(0, d["params"]["coefficients"][0][0] + 1e-3), "p3b.json")
-    _refused(run("export", changed, "--verification", ver, "-o", out2), out2,
-             "of another model (or the model was changed since)")
+    changed = _edited(
+        models["poly:3"],
+        tmp_path,
+        lambda d: d["params"]["coefficients"][0].__setitem__(
+            0, d["params"]["coefficients"][0][0] + 1e-3
+        ),
+        "p3b.json",
+    )
+    _refused(
+        run("export", changed, "--verification", ver, "-o", out2),
+        out2,
+        "of another model (or the model was changed since)",
+    )

@@ -40,8 +40,9 @@ def bouguet() -> Path:
     return folder
 
 
-def write_board_cell(folder: Path, data: Path, board: str = "chessboard:9x6:30",
-                     held_out: str = HELD_OUT) -> Path:
+def write_board_cell(
+    folder: Path, data: Path, board: str = "chessboard:9x6:30", held_out: str = HELD_OUT
+) -> Path:
     """A cell file: the pair calibrated from 12 board pairs; the 13th board is the artefact,
     its nominal corners the reference (border corners control, interior corners check)."""
     import cv2
@@ -54,13 +55,17 @@ def write_board_cell(folder: Path, data: Path, board: str = "chessboard:9x6:30",
         corners = detect_chessboard(gray, (9, 6))
         rows = "".join(f"P{k:02d},{u!r},{v!r}\n" for k, (u, v) in enumerate(corners.tolist()))
         (folder / f"{side}.csv").write_text(f"# image_size: 640x480\nid,u,v\n{rows}")
+
     def role(k):  # the border corners fit the alignment, the interior ones are checked
         return "control" if k % 9 in (0, 8) or k // 9 in (0, 5) else "check"
 
-    ref = "".join(f"P{k:02d},{x!r},{y!r},0,{role(k)}\n"
-                  for k, (x, y, _) in enumerate(board_points_mm((9, 6), SQUARE_MM).tolist()))
-    (folder / "board.csv").write_text("# artefact: the nominal 9x6 board of OpenCV's stereo "
-                                      f"sample\nid,x,y,z,role\n{ref}")
+    ref = "".join(
+        f"P{k:02d},{x!r},{y!r},0,{role(k)}\n"
+        for k, (x, y, _) in enumerate(board_points_mm((9, 6), SQUARE_MM).tolist())
+    )
+    (folder / "board.csv").write_text(
+        f"# artefact: the nominal 9x6 board of OpenCV's stereo sample\nid,x,y,z,role\n{ref}"
+    )
     pairs = [p.name[4:] for p in sorted(data.glob("left*.jpg")) if p.name != f"left{held_out}.jpg"]
 
     def images(side):
@@ -117,10 +122,22 @@ def test_board_calibrated_pair_is_certified_with_the_length_test(tmp_path):
         model = json.loads((out / "models" / f"{name}.json").read_text())
         assert model["params"]["world_frame"] == "world"
     xyz = tmp_path / "xyz.csv"
-    r = runner.invoke(app, ["triangulate", "--camera", str(out / "models" / "left.json"),
-                            "--image-points", str(cell.parent / "left.csv"),
-                            "--camera", str(out / "models" / "right.json"),
-                            "--image-points", str(cell.parent / "right.csv"), "-o", str(xyz)])
+    r = runner.invoke(
+        app,
+        [
+            "triangulate",
+            "--camera",
+            str(out / "models" / "left.json"),
+            "--image-points",
+            str(cell.parent / "left.csv"),
+            "--camera",
+            str(out / "models" / "right.json"),
+            "--image-points",
+            str(cell.parent / "right.csv"),
+            "-o",
+            str(xyz),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "# frame: world (CMM)" in xyz.read_text()
     html = (out / "report.html").read_text()
@@ -152,20 +169,43 @@ def test_calibrate_stereo_models_triangulate_in_the_left_camera_frame(tmp_path):
     assert r.exit_code == 0, r.output
     assert "frame camera_left" in r.stdout
     xyz = tmp_path / "xyz.csv"
-    r = runner.invoke(app, ["triangulate", "--camera", str(tmp_path / "pair" / "left.json"),
-                            "--image-points", str(cell.parent / "left.csv"),
-                            "--camera", str(tmp_path / "pair" / "right.json"),
-                            "--image-points", str(cell.parent / "right.csv"), "-o", str(xyz)])
+    r = runner.invoke(
+        app,
+        [
+            "triangulate",
+            "--camera",
+            str(tmp_path / "pair" / "left.json"),
+            "--image-points",
+            str(cell.parent / "left.csv"),
+            "--camera",
+            str(tmp_path / "pair" / "right.json"),
+            "--image-points",
+            str(cell.parent / "right.csv"),
+            "-o",
+            str(xyz),
+        ],
+    )
     assert r.exit_code == 0, r.output
     text = xyz.read_text()
     assert "# frame: camera_left" in text and "world (CMM)" not in text
     assert "not the CMM frame" in r.stderr
+
     def verify(*extra):
-        return runner.invoke(app, ["verify", str(tmp_path / "pair" / "left.json"),
-                                   str(tmp_path / "pair" / "right.json"),
-                                   "--image-points", str(cell.parent / "left.csv"),
-                                   "--image-points", str(cell.parent / "right.csv"),
-                                   "--reference", str(cell.parent / "board.csv"), *extra])
+        return runner.invoke(
+            app,
+            [
+                "verify",
+                str(tmp_path / "pair" / "left.json"),
+                str(tmp_path / "pair" / "right.json"),
+                "--image-points",
+                str(cell.parent / "left.csv"),
+                "--image-points",
+                str(cell.parent / "right.csv"),
+                "--reference",
+                str(cell.parent / "board.csv"),
+                *extra,
+            ],
+        )
 
     # verify aligns them on the control points by itself (no --alignment needed)
     r = verify("--mpe", "1.0,1000")
@@ -177,7 +217,7 @@ def test_calibrate_stereo_models_triangulate_in_the_left_camera_frame(tmp_path):
 
 # --- the cell file's [stereo] board: validated with the file and the line -----------------
 
-CELL = '''[cell]
+CELL = """[cell]
 id = "X"
 [stereo]
 reference = "ref.csv"
@@ -192,13 +232,22 @@ image_points = "r.csv"
 board_images = ["b1.png", "b2.png", "b3.png"]
 [verification]
 tolerance_mm = 1
-'''
+"""
 
 
 @pytest.fixture
 def board_cell(tmp_path):
-    for name in ("ref.csv", "l.csv", "r.csv", "a1.png", "a2.png", "a3.png", "b1.png", "b2.png",
-                 "b3.png"):
+    for name in (
+        "ref.csv",
+        "l.csv",
+        "r.csv",
+        "a1.png",
+        "a2.png",
+        "a3.png",
+        "b1.png",
+        "b2.png",
+        "b3.png",
+    ):
         (tmp_path / name).write_text("")
 
     def _cell(text=CELL):
@@ -216,17 +265,28 @@ def test_board_cell_is_read(board_cell):
     assert len(load_cell(board_cell()).input_files()) == 10
 
 
-@pytest.mark.parametrize(("old", "new", "message", "at"), [
-    ('board = "chessboard:9x6:30"\n', "", "board images need [stereo] board", "a1.png"),
-    ('"b3.png"]', '"b3.png", "b2.png"]', "4 images for the other camera's 3", "b1.png"),
-    ('["a1.png", "a2.png", "a3.png"]', '["a1.png"]', "at least 3 board images", "a1.png"),
-    ('board = "chessboard:9x6:30"', 'board = "chessboard:9x6:30"\nrefine = "none"',
-     "[stereo] refine: applies to cameras calibrated against the artefact", "refine ="),
-    ('board = "chessboard:9x6:30"', 'board = "chessboard:9x6:30"\nalignment = "none"',
-     "is not in the CMM frame", "alignment ="),
-    ('board = "chessboard:9x6:30"', 'board = "9x6"', "COLSxROWS:SQUARE_MM", "board ="),
-    ('"a2.png"', '"a9.png"', "file not found: a9.png", "a9.png"),
-])
+@pytest.mark.parametrize(
+    ("old", "new", "message", "at"),
+    [
+        ('board = "chessboard:9x6:30"\n', "", "board images need [stereo] board", "a1.png"),
+        ('"b3.png"]', '"b3.png", "b2.png"]', "4 images for the other camera's 3", "b1.png"),
+        ('["a1.png", "a2.png", "a3.png"]', '["a1.png"]', "at least 3 board images", "a1.png"),
+        (
+            'board = "chessboard:9x6:30"',
+            'board = "chessboard:9x6:30"\nrefine = "none"',
+            "[stereo] refine: applies to cameras calibrated against the artefact",
+            "refine =",
+        ),
+        (
+            'board = "chessboard:9x6:30"',
+            'board = "chessboard:9x6:30"\nalignment = "none"',
+            "is not in the CMM frame",
+            "alignment =",
+        ),
+        ('board = "chessboard:9x6:30"', 'board = "9x6"', "COLSxROWS:SQUARE_MM", "board ="),
+        ('"a2.png"', '"a9.png"', "file not found: a9.png", "a9.png"),
+    ],
+)
 def test_bad_board_cells(board_cell, old, new, message, at):
     text = CELL.replace(old, new)
     path = board_cell(text)

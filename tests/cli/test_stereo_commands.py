@@ -326,14 +326,16 @@ def test_calibrate_stereo_on_bouguet_pairs(tmp_path):
 
 @pytest.mark.slow
 def test_demo_stereo_refined_dlt_reaches_the_noise_floor(tmp_path):
+    import dataclasses
+
     from metro.certify import certify
     from metro.demo import write_demo_cell
     from metro.io.cell_file import load_cell
 
-    import dataclasses
-
     # Few Monte Carlo trials: this checks the cameras and verdicts, not the uncertainty.
-    config = dataclasses.replace(load_cell(write_demo_cell(tmp_path / "cell")), trials=200, trials_3d=10)
+    config = dataclasses.replace(
+        load_cell(write_demo_cell(tmp_path / "cell")), trials=200, trials_3d=10
+    )
     (tmp_path / "out").mkdir()
     results = certify(config, tmp_path / "out").results
     stereo = results["stereo"]
@@ -346,8 +348,12 @@ def test_demo_stereo_refined_dlt_reaches_the_noise_floor(tmp_path):
     # Negative twin: the linear DLT (no distortion) misses the same bound and fails.
     assert linear["check_rms_mm"] > 1.2 * floor and linear["verdict"] == "fail"
     assert stereo["verification"]["statistics"]["radial"]["rms"] == refined["check_rms_mm"]
-    for name in ("models/left.json", "models/right.json", "verification/stereo.json",
-                 "images/left.png"):
+    for name in (
+        "models/left.json",
+        "models/right.json",
+        "verification/stereo.json",
+        "images/left.png",
+    ):
         assert (tmp_path / "out" / name).is_file(), name
 
 
@@ -489,8 +495,19 @@ def test_check_point_outside_the_image_and_repeated_ids_are_refused(files, tmp_p
 
 def test_the_same_camera_twice_is_refused_cleanly(files, tmp_path):
     model, _ = calibrate(files, tmp_path, "left")
-    r = run("triangulate", "--camera", model, "--image-points", files["left"], "--camera", model,
-            "--image-points", files["left"], "-o", tmp_path / "xyz.csv")
+    r = run(
+        "triangulate",
+        "--camera",
+        model,
+        "--image-points",
+        files["left"],
+        "--camera",
+        model,
+        "--image-points",
+        files["left"],
+        "-o",
+        tmp_path / "xyz.csv",
+    )
     assert r.exit_code == 1 and "rays are parallel" in r.stderr
     assert "Warning" not in r.output and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "xyz.csv").exists()

@@ -35,11 +35,14 @@ image_size = [576, 384]
 
 def write_points(folder, world, image, ids=None, roles=None):
     ids = ids or [f"p{i:03d}" for i in range(len(world))]
-    img = "id,u,v\n" + "".join(f"{i},{u!r},{v!r}\n" for i, (u, v) in
-                               zip(ids, image.tolist(), strict=True))
+    img = "id,u,v\n" + "".join(
+        f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(ids, image.tolist(), strict=True)
+    )
     head = "id,x,y,z" + (",role" if roles else "") + "\n"
-    ref = head + "".join(f"{i},{x!r},{y!r},{z!r}" + (f",{roles[k]}" if roles else "") + "\n"
-                         for k, (i, (x, y, z)) in enumerate(zip(ids, world.tolist(), strict=True)))
+    ref = head + "".join(
+        f"{i},{x!r},{y!r},{z!r}" + (f",{roles[k]}" if roles else "") + "\n"
+        for k, (i, (x, y, z)) in enumerate(zip(ids, world.tolist(), strict=True))
+    )
     (folder / "image.csv").write_text(img)
     (folder / "reference.csv").write_text(ref)
     return folder / "image.csv", folder / "reference.csv"
@@ -55,8 +58,19 @@ def willson(tmp_path):
 
 
 def args(image, reference, sensor, out, *extra):
-    return ["calibrate", "tsai", "--image-points", str(image), "--reference", str(reference),
-            "--sensor", str(sensor), "-o", str(out), *extra]
+    return [
+        "calibrate",
+        "tsai",
+        "--image-points",
+        str(image),
+        "--reference",
+        str(reference),
+        "--sensor",
+        str(sensor),
+        "-o",
+        str(out),
+        *extra,
+    ]
 
 
 @pytest.mark.realdata
@@ -70,15 +84,21 @@ def test_calibrate_tsai_on_willsons_data(willson, tmp_path):
     assert isinstance(model, TsaiModel) and model.optimise == "full" and model.objective == "sensor"
     saved = json.loads(out.read_text())
     assert saved["fit_info"]["extra"]["error_statistics"]["object_space_mm"]["mean"] == (
-        pytest.approx(0.053606, abs=1e-6))
+        pytest.approx(0.053606, abs=1e-6)
+    )
     assert {"f_mm", "kappa1", "Cx", "Cy", "sx", "R", "T"} <= set(saved["params"])
     camera = load_model(cam)
     assert isinstance(camera, CameraModel)
     approx = json.loads(cam.read_text())["provenance"]["approximation_px"]
     assert approx["max_px"] < 0.01  # measured 0.0041 px over the 576 x 384 image
     # the converted camera reprojects like Tsai's model
-    assert abs(camera.rms_reprojection_px
-               - np.sqrt(np.mean(model.residuals_px(*_points(willson)) ** 2))) < 1e-3
+    assert (
+        abs(
+            camera.rms_reprojection_px
+            - np.sqrt(np.mean(model.residuals_px(*_points(willson)) ** 2))
+        )
+        < 1e-3
+    )
 
 
 def _points(willson):
@@ -90,14 +110,29 @@ def _points(willson):
 def test_converted_camera_feeds_the_camera_plane_model(willson, tmp_path):
     # the z = 0 layer of Willson's volume, mapped to the plane through the converted camera
     cam = tmp_path / "camera.json"
-    r = runner.invoke(app, args(*willson, tmp_path / "t.json", "--optimise", "full",
-                                "--camera-out", str(cam)))
+    r = runner.invoke(
+        app, args(*willson, tmp_path / "t.json", "--optimise", "full", "--camera-out", str(cam))
+    )
     assert r.exit_code == 0, r.output
     d = np.loadtxt(shared_data("tsai-willson") / "ncc_cd.dat")[:100]
     image, reference = write_points(tmp_path, d[:, :3], d[:, 3:])
-    r = runner.invoke(app, ["calibrate", "plane", "--image-points", str(image), "--reference",
-                            str(reference), "--model", "camera", "--camera", str(cam), "-o",
-                            str(tmp_path / "plane.json")])
+    r = runner.invoke(
+        app,
+        [
+            "calibrate",
+            "plane",
+            "--image-points",
+            str(image),
+            "--reference",
+            str(reference),
+            "--model",
+            "camera",
+            "--camera",
+            str(cam),
+            "-o",
+            str(tmp_path / "plane.json"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert load_model(tmp_path / "plane.json").spec == "camera"
 
@@ -109,8 +144,9 @@ def test_check_points_are_held_out(tmp_path):
     roles = ["check" if k % 5 == 0 else "control" for k in range(len(world))]
     img, ref = write_points(tmp_path, world, image, roles=roles)
     sensor = tmp_path / "sensor.toml"
-    sensor.write_text("Ncx = 640\nNfx = 640\ndx = 0.01\ndy = 0.01\nCx = 320\nCy = 240\n"
-                      "image_size = [640, 480]\n")
+    sensor.write_text(
+        "Ncx = 640\nNfx = 640\ndx = 0.01\ndy = 0.01\nCx = 320\nCy = 240\nimage_size = [640, 480]\n"
+    )
     assert read_sensor(sensor) == SENSOR
     r = runner.invoke(app, args(img, ref, sensor, tmp_path / "t.json", "--objective", "pixel"))
     assert r.exit_code == 0, r.output
@@ -123,8 +159,21 @@ def test_calibrate_plane_model_tsai(tmp_path, plane_cell):
     c = plane_cell.control
     img, ref = write_points(tmp_path, c.world_cmm_mm, c.image_px)
     out = tmp_path / "plane.json"
-    r = runner.invoke(app, ["calibrate", "plane", "--image-points", str(img), "--reference",
-                            str(ref), "--model", "tsai", "-o", str(out)])
+    r = runner.invoke(
+        app,
+        [
+            "calibrate",
+            "plane",
+            "--image-points",
+            str(img),
+            "--reference",
+            str(ref),
+            "--model",
+            "tsai",
+            "-o",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert r.stdout.startswith("tsai: fitted on") and load_model(out).spec == "tsai"
 
@@ -142,8 +191,9 @@ def test_the_catalogues_valid_run_calibrates(tmp_path, plane_cell):
     files = write_cell_files(plane_cell, tmp_path)
     sensor = tmp_path / "sensor.toml"
     sensor.write_text(SENSOR)
-    r = runner.invoke(app, args(files["image_points"], files["reference"], sensor,
-                                tmp_path / "t.json"))
+    r = runner.invoke(
+        app, args(files["image_points"], files["reference"], sensor, tmp_path / "t.json")
+    )
     assert r.exit_code == 0, r.output
     assert load_model(tmp_path / "t.json").coplanar
 
@@ -163,8 +213,9 @@ def test_two_tsai_cameras_triangulate(tmp_path):
     from tests.solvers.test_tsai import data
 
     sensor = tmp_path / "sensor.toml"
-    sensor.write_text("Ncx = 640\nNfx = 640\ndx = 0.01\ndy = 0.01\nCx = 320\nCy = 240\n"
-                      "image_size = [640, 480]\n")
+    sensor.write_text(
+        "Ncx = 640\nNfx = 640\ndx = 0.01\ndy = 0.01\nCx = 320\nCy = 240\nimage_size = [640, 480]\n"
+    )
     cams, world = [], None
     for name, T in (("left", (-60.0, -45.0, 520.0)), ("right", (-20.0, -45.0, 540.0))):
         folder = tmp_path / name
@@ -172,17 +223,44 @@ def test_two_tsai_cameras_triangulate(tmp_path):
         truth, world, image = data(False, T=T)
         img, ref = write_points(folder, world, image)
         cam = folder / "camera.json"
-        r = runner.invoke(app, args(img, ref, sensor, folder / "tsai.json", "--optimise", "full",
-                                    "--world-camera-out", str(cam)))
+        r = runner.invoke(
+            app,
+            args(
+                img,
+                ref,
+                sensor,
+                folder / "tsai.json",
+                "--optimise",
+                "full",
+                "--world-camera-out",
+                str(cam),
+            ),
+        )
         assert r.exit_code == 0, r.output
         cams.append((cam, img))
     out = tmp_path / "xyz.csv"
-    r = runner.invoke(app, ["triangulate", "--camera", str(cams[0][0]), "--image-points",
-                            str(cams[0][1]), "--camera", str(cams[1][0]), "--image-points",
-                            str(cams[1][1]), "-o", str(out)])
+    r = runner.invoke(
+        app,
+        [
+            "triangulate",
+            "--camera",
+            str(cams[0][0]),
+            "--image-points",
+            str(cams[0][1]),
+            "--camera",
+            str(cams[1][0]),
+            "--image-points",
+            str(cams[1][1]),
+            "-o",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
-    rows = [line.split(",") for line in out.read_text().splitlines()
-            if line and not line.startswith(("#", "id,"))]
+    rows = [
+        line.split(",")
+        for line in out.read_text().splitlines()
+        if line and not line.startswith(("#", "id,"))
+    ]
     by_id = {r[0]: [float(v) for v in r[1:4]] for r in rows}
     got = np.array([by_id[f"p{k:03d}"] for k in range(len(world))])
     # noise-free views: what is left is the OpenCV approximation of kappa1 (< 0.01 px)

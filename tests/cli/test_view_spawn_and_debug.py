@@ -61,12 +61,16 @@ def test_spawn_without_a_display_is_an_error_before_any_work(results_dir, monkey
 def test_a_viewer_that_dies_at_start_is_exit_1(results_dir, monkeypatch):
     pytest.importorskip("rerun")
     monkeypatch.setenv("DISPLAY", ":99")
-    monkeypatch.setattr(report.subprocess, "Popen",
-                        FakeViewer(101, b"starting\nError: failed to open display :99\n"))
+    monkeypatch.setattr(
+        report.subprocess,
+        "Popen",
+        FakeViewer(101, b"starting\nError: failed to open display :99\n"),
+    )
     r = run("view", results_dir, "--spawn")
     assert r.exit_code == 1
-    assert "the rerun viewer exited with code 101 at start (Error: failed to open display" \
-        in r.stderr
+    assert (
+        "the rerun viewer exited with code 101 at start (Error: failed to open display" in r.stderr
+    )
     assert (results_dir / "cell.rrd").is_file()  # the recording itself is kept
 
 

@@ -98,8 +98,9 @@ def data(name: str, content: bytes) -> Builder:
     return build
 
 
-def edit(source: str, change: Callable[[str], str], name: str | None = None,
-         key: str = "bad") -> Builder:
+def edit(
+    source: str, change: Callable[[str], str], name: str | None = None, key: str = "bad"
+) -> Builder:
     """A copy of the valid file ``source`` (an attribute of Valid) with ``change`` applied."""
 
     def build(tmp: Path, valid) -> dict[str, Path]:
@@ -114,8 +115,9 @@ def edit(source: str, change: Callable[[str], str], name: str | None = None,
     return build
 
 
-def edit_json(source: str, change: Callable[[dict], object], name: str | None = None,
-              key: str = "bad") -> Builder:
+def edit_json(
+    source: str, change: Callable[[dict], object], name: str | None = None, key: str = "bad"
+) -> Builder:
     """A copy of the valid JSON file ``source`` after ``change(d)`` edited ``d`` in place
     (or returned a replacement)."""
 
@@ -145,8 +147,11 @@ def cell_edit(change: Callable[[str], str] | None = None, name: str = "cell.toml
 
     def build(tmp: Path, valid) -> dict[str, Path]:
         text_ = valid.cell.read_text(encoding="utf-8")
-        text_ = re.sub(r'= "((?:stereo/)?[\w.]+\.csv)"',
-                       lambda m: f'= "{(valid.root / m.group(1)).as_posix()}"', text_)
+        text_ = re.sub(
+            r'= "((?:stereo/)?[\w.]+\.csv)"',
+            lambda m: f'= "{(valid.root / m.group(1)).as_posix()}"',
+            text_,
+        )
         if change is not None:
             text_ = change(text_)
         path = tmp / name

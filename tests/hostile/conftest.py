@@ -29,12 +29,12 @@ def _chessboard_png(path: Path, cols: int = 9, rows: int = 6, square_px: int = 2
         for c in range(cols + 1):
             if (r + c) % 2 == 0:
                 y, x = margin + r * square_px, margin + c * square_px
-                img[y:y + square_px, x:x + square_px] = 0
+                img[y : y + square_px, x : x + square_px] = 0
     cv2.imwrite(str(path), img)
     return path
 
 
-CELL_TOML = '''[cell]
+CELL_TOML = """[cell]
 id = "HOSTILE-CELL"
 description = "a small plane + stereo cell for the hostile catalogue"
 
@@ -69,7 +69,7 @@ decision_rule = "simple"
 trials = 20
 trials_3d = 4
 seed = 0
-'''
+"""
 
 
 class Valid:
@@ -85,11 +85,31 @@ class Valid:
         files = write_cell_files(cell, root)
         self.image_points, self.reference = files["image_points"], files["reference"]
         self.plane_model = root / "plane.json"
-        _run("calibrate", "plane", "--image-points", self.image_points,
-             "--reference", self.reference, "--model", "affine", "-o", self.plane_model)
+        _run(
+            "calibrate",
+            "plane",
+            "--image-points",
+            self.image_points,
+            "--reference",
+            self.reference,
+            "--model",
+            "affine",
+            "-o",
+            self.plane_model,
+        )
         self.verification = root / "verification.json"
-        _run("verify", self.plane_model, "--image-points", self.image_points,
-             "--reference", self.reference, "--tolerance", "2", "-o", self.verification)
+        _run(
+            "verify",
+            self.plane_model,
+            "--image-points",
+            self.image_points,
+            "--reference",
+            self.reference,
+            "--tolerance",
+            "2",
+            "-o",
+            self.verification,
+        )
 
         scell = stereo_cell()
         (root / "stereo").mkdir()
@@ -101,8 +121,18 @@ class Valid:
             csv_path = root / "stereo" / f"{cam.name}.csv"
             csv_path.write_text(image_points_csv_text(scell.ids, px, cam))
             model = root / "stereo" / f"{cam.name}.json"
-            _run("calibrate", "dlt", "--image-points", csv_path, "--reference", self.cmm,
-                 "--refine", "none", "-o", model)
+            _run(
+                "calibrate",
+                "dlt",
+                "--image-points",
+                csv_path,
+                "--reference",
+                self.cmm,
+                "--refine",
+                "none",
+                "-o",
+                model,
+            )
             self.cameras[cam.name] = (csv_path, model)
         (self.left_points, self.left_model) = self.cameras["left"]
         (self.right_points, self.right_model) = self.cameras["right"]

@@ -39,23 +39,35 @@ def snapshot(root: Path) -> dict[str, bytes | None]:
     out: dict[str, bytes | None] = {}
     for path in sorted(root.rglob("*")):
         rel = str(path.relative_to(root))
-        out[rel] = None if path.is_dir() and not path.is_symlink() else (
-            path.read_bytes() if path.is_file() else b"<special>")
+        out[rel] = (
+            None
+            if path.is_dir() and not path.is_symlink()
+            else (path.read_bytes() if path.is_file() else b"<special>")
+        )
     return out
 
 
 def listing(root: Path) -> dict[str, tuple[int, int]]:
-    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
-            for p in sorted(root.rglob("*"))}
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+    }
 
 
 def run_case(case: Case, places: dict[str, Path], tmp: Path) -> tuple[int, str]:
-    argv = [word.format(**{k: str(v) for k, v in places.items()})
-            for word in shlex.split(case.argv)]
+    argv = [
+        word.format(**{k: str(v) for k, v in places.items()}) for word in shlex.split(case.argv)
+    ]
     if case.subprocess:
         env = {**os.environ, **case.env, "PYTHONPATH": str(REPO)}
-        proc = subprocess.run([sys.executable, "-m", "metro", *argv], cwd=tmp, env=env,
-                              capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "metro", *argv],
+            cwd=tmp,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         return proc.returncode, proc.stderr
     result = CliRunner().invoke(app, argv, env=case.env or None)
     if result.exception is not None and not isinstance(result.exception, SystemExit):
@@ -100,17 +112,28 @@ def check_case(case: Case, valid, tmp_path, monkeypatch, capfd) -> None:
     assert listing(valid.root) == valid_before, "the shared valid inputs changed"
 
 
-@pytest.mark.parametrize("case", [
-    # writes its output: "nothing written" must catch it
-    Case("twin-writes", "board render chessboard:9x6:30 -o {tmp}/b.svg", exit=0),
-    # exits 1 but the message does not name the file
-    Case("twin-unnamed", "apply {plane_model} --image-points {tmp}/absent.csv -o {tmp}/o.csv",
-         stderr=r"not found", blame="plane_model"),
-    # overwrites an existing output with --force
-    Case("twin-overwrites", "board render chessboard:9x6:30 -o {existing} --force",
-         lambda tmp, valid: {"existing": (tmp / "b.svg", (tmp / "b.svg").write_text("x"))[0]},
-         exit=0),
-], ids=lambda c: c.id)
+@pytest.mark.parametrize(
+    "case",
+    [
+        # writes its output: "nothing written" must catch it
+        Case("twin-writes", "board render chessboard:9x6:30 -o {tmp}/b.svg", exit=0),
+        # exits 1 but the message does not name the file
+        Case(
+            "twin-unnamed",
+            "apply {plane_model} --image-points {tmp}/absent.csv -o {tmp}/o.csv",
+            stderr=r"not found",
+            blame="plane_model",
+        ),
+        # overwrites an existing output with --force
+        Case(
+            "twin-overwrites",
+            "board render chessboard:9x6:30 -o {existing} --force",
+            lambda tmp, valid: {"existing": (tmp / "b.svg", (tmp / "b.svg").write_text("x"))[0]},
+            exit=0,
+        ),
+    ],
+    ids=lambda c: c.id,
+)
 def test_the_checks_can_fail(case, valid, tmp_path, monkeypatch, capfd):
     """Negative twins: rows that break the promise must fail the checks."""
     with pytest.raises(AssertionError):

@@ -32,13 +32,48 @@ from metro.errors import MetroError  # noqa: E402
 # and verification readers (not understood yet); byte-level mutations cover JSON meanwhile.
 JSON_EDITS = os.environ.get("METRO_FUZZ_JSON_EDITS") == "1"
 EXAMPLES = int(os.environ.get("METRO_FUZZ_EXAMPLES", "300"))
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=False,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+FUZZ = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    database=None,
+    derandomize=False,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 
-INSERTS = [b",", b";", b"\t", b"\n", b"\r", b'"', b"'", b"#", b"=", b":", b"[", b"]", b"{", b"}",
-           b"\x00", b"\xff", b"1e308", b"-1e309", b"nan", b"inf", b"9" * 400, b"-0", b"1_0",
-           "é".encode(), "\u202e".encode(), "\ufeff".encode(), "💥".encode(), b"\\u0000",
-           b"true", b"null", b"[[[[[[[[", b"]]]]"]
+INSERTS = [
+    b",",
+    b";",
+    b"\t",
+    b"\n",
+    b"\r",
+    b'"',
+    b"'",
+    b"#",
+    b"=",
+    b":",
+    b"[",
+    b"]",
+    b"{",
+    b"}",
+    b"\x00",
+    b"\xff",
+    b"1e308",
+    b"-1e309",
+    b"nan",
+    b"inf",
+    b"9" * 400,
+    b"-0",
+    b"1_0",
+    "é".encode(),
+    "\u202e".encode(),
+    "\ufeff".encode(),
+    "💥".encode(),
+    b"\\u0000",
+    b"true",
+    b"null",
+    b"[[[[[[[[",
+    b"]]]]",
+]
 
 
 def mutated(seed: bytes, rng) -> bytes:
@@ -54,9 +89,9 @@ def mutated(seed: bytes, rng) -> bytes:
         elif kind == "insert":
             data[at:at] = rng.choice(INSERTS)
         elif kind == "delete":
-            del data[at:at + rng.randint(1, 40)]
+            del data[at : at + rng.randint(1, 40)]
         elif kind == "duplicate" and data:
-            data[at:at] = data[at:min(len(data), at + rng.randint(1, 200))]
+            data[at:at] = data[at : min(len(data), at + rng.randint(1, 200))]
     return bytes(data)
 
 
@@ -64,8 +99,24 @@ def json_edited(seed: bytes, rng) -> bytes:
     """``seed`` (a JSON document) with values of another type put at random places, or keys
     dropped (``rng``: a ``random.Random`` that Hypothesis seeds)."""
     doc = json.loads(seed)
-    odd = [None, True, 0, -1, 1e308, -1e308, 1e-320, 2**70, "", "x" * 300, "\u202e", [], {},
-           [1.0, "a"], {"": None}, [[0.0] * 3] * 2]
+    odd = [
+        None,
+        True,
+        0,
+        -1,
+        1e308,
+        -1e308,
+        1e-320,
+        2**70,
+        "",
+        "x" * 300,
+        "\u202e",
+        [],
+        {},
+        [1.0, "a"],
+        {"": None},
+        [[0.0] * 3] * 2,
+    ]
     for _ in range(rng.randint(1, 3)):
         node, parent, key = doc, None, None
         for _ in range(rng.randint(0, 6)):
@@ -105,12 +156,14 @@ def outcome(read, path: Path) -> None:
 @pytest.fixture(scope="module")
 def seeds(valid, results_2d_dir, tmp_path_factory):
     """Small valid files (the first rows of the big ones keep every example fast)."""
+
     def head(path: Path, rows: int) -> bytes:
         return b"".join(path.read_bytes().splitlines(keepends=True)[:rows])
 
     folder = tmp_path_factory.mktemp("fuzz")
-    cell = valid.cell.read_text().replace('"image_points.csv"',
-                                          f'"{(valid.root / "image_points.csv").as_posix()}"')
+    cell = valid.cell.read_text().replace(
+        '"image_points.csv"', f'"{(valid.root / "image_points.csv").as_posix()}"'
+    )
     for rel in ("reference.csv", "stereo/reference.csv", "stereo/left.csv", "stereo/right.csv"):
         cell = cell.replace(f'"{rel}"', f'"{(valid.root / rel).as_posix()}"')
     results = folder / "results"
@@ -153,8 +206,10 @@ test_reference_csv = _csv_test("read_reference", "reference")
 test_cmm_csv = _csv_test("read_reference", "cmm")
 
 
-@pytest.mark.skip(reason="Hypothesis reports FlakyStrategyDefinition here in the full suite "
-                  "(passes alone); to be understood before it runs again")
+@pytest.mark.skip(
+    reason="Hypothesis reports FlakyStrategyDefinition here in the full suite "
+    "(passes alone); to be understood before it runs again"
+)
 @FUZZ
 @given(data=st.data())
 def test_cell_file(seeds, data):
@@ -182,12 +237,18 @@ def test_verification_json(seeds, data):
     model = seeds["model_path"]
 
     def read(path: Path):
-        return export_transform(read_json(model), read_json(path),
-                                model_sha256=sha256_file(model), model_path=model,
-                                verification_path=path)
+        return export_transform(
+            read_json(model),
+            read_json(path),
+            model_sha256=sha256_file(model),
+            model_path=model,
+            verification_path=path,
+        )
 
-    outcome(read, _write(seeds, "verification.json",
-                         data.draw(inputs(seeds["verification"], is_json=True))))
+    outcome(
+        read,
+        _write(seeds, "verification.json", data.draw(inputs(seeds["verification"], is_json=True))),
+    )
 
 
 @FUZZ

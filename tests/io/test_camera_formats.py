@@ -18,11 +18,22 @@ from metro.io.model_json import load_model, save_model
 
 runner = CliRunner()
 # Values that do not survive a 10-digit print: an inexact writer fails these tests.
-K = np.array([[812.3456789012345, 0.0, 319.87654321098765],
-              [0.0, 809.1234567890123, 241.13579246801357],
-              [0.0, 0.0, 1.0]])
-D5 = np.array([-0.21234567890123456, 0.08765432109876543, 1.2345678901234567e-4,
-               -9.876543210987654e-5, 0.012345678901234567])
+K = np.array(
+    [
+        [812.3456789012345, 0.0, 319.87654321098765],
+        [0.0, 809.1234567890123, 241.13579246801357],
+        [0.0, 0.0, 1.0],
+    ]
+)
+D5 = np.array(
+    [
+        -0.21234567890123456,
+        0.08765432109876543,
+        1.2345678901234567e-4,
+        -9.876543210987654e-5,
+        0.012345678901234567,
+    ]
+)
 D8 = np.concatenate([D5, [0.3456789012345678, -0.0456789012345678, 0.005678901234567891]])
 SIZE = (640, 480)
 
@@ -43,15 +54,21 @@ def write_storage(path: Path, entries: dict) -> Path:
 # ------------------------------------------------------------------ files written by OpenCV
 @pytest.mark.parametrize("suffix", [".yml", ".json", ".xml"])
 @pytest.mark.parametrize(
-    "k_key,d_key", [("camera_matrix", "distortion_coefficients"), ("K", "D"),
-                    ("cameraMatrix", "distCoeffs")]
+    "k_key,d_key",
+    [("camera_matrix", "distortion_coefficients"), ("K", "D"), ("cameraMatrix", "distCoeffs")],
 )
 @pytest.mark.parametrize("dist", [D5, D8], ids=["5", "8"])
 def test_reads_what_cv2_filestorage_writes_exactly(tmp_path, suffix, k_key, d_key, dist):
-    path = write_storage(tmp_path / f"cam{suffix}", {
-        "image_width": SIZE[0], "image_height": SIZE[1], k_key: K,
-        d_key: dist.reshape(1, -1), "avg_reprojection_error": 0.1234567890123456789,
-    })
+    path = write_storage(
+        tmp_path / f"cam{suffix}",
+        {
+            "image_width": SIZE[0],
+            "image_height": SIZE[1],
+            k_key: K,
+            d_key: dist.reshape(1, -1),
+            "avg_reprojection_error": 0.1234567890123456789,
+        },
+    )
     cam = load_model(path)
     assert np.array_equal(cam.camera_matrix, K) and np.array_equal(cam.distortion, dist)
     assert cam.image_size == SIZE and cam.rms_reprojection_px == 0.1234567890123456789
@@ -61,15 +78,18 @@ def test_reads_what_cv2_filestorage_writes_exactly(tmp_path, suffix, k_key, d_ke
 
 
 def test_image_size_as_a_pair_and_a_column_vector(tmp_path):
-    path = write_storage(tmp_path / "cam.yml", {"image_size": np.array([[640], [480]]),
-                                                 "K": K, "D": D5.reshape(-1, 1)})
+    path = write_storage(
+        tmp_path / "cam.yml",
+        {"image_size": np.array([[640], [480]]), "K": K, "D": D5.reshape(-1, 1)},
+    )
     cam = load_model(path)
     assert cam.image_size == SIZE and np.array_equal(cam.distortion, D5)
     assert cam.rms_reprojection_px is None
 
 
-@pytest.mark.parametrize("fmt,suffix", [("opencv", ".yml"), ("opencv", ".json"),
-                                        ("opencv", ".xml")])
+@pytest.mark.parametrize(
+    "fmt,suffix", [("opencv", ".yml"), ("opencv", ".json"), ("opencv", ".xml")]
+)
 def test_what_metro_writes_cv2_filestorage_reads(tmp_path, fmt, suffix):
     cam = camera_from_intrinsics(K, D8, "opencv8", SIZE, 0.25)
     path = tmp_path / f"out{suffix}"
@@ -82,13 +102,24 @@ def test_what_metro_writes_cv2_filestorage_reads(tmp_path, fmt, suffix):
 
 
 # ---------------------------------------------------------------------------- round trips
-LENSES = [("pinhole", np.zeros(5)), ("opencv4", np.r_[D5[:4], 0.0]), ("opencv5", D5),
-          ("opencv8", D8)]
+LENSES = [
+    ("pinhole", np.zeros(5)),
+    ("opencv4", np.r_[D5[:4], 0.0]),
+    ("opencv5", D5),
+    ("opencv8", D8),
+]
 
 
-@pytest.mark.parametrize("fmt,suffix", [("opencv", ".yml"), ("opencv", ".json"),
-                                        ("opencv", ".xml"), ("ros", ".yaml"),
-                                        ("mrcal", ".cameramodel")])
+@pytest.mark.parametrize(
+    "fmt,suffix",
+    [
+        ("opencv", ".yml"),
+        ("opencv", ".json"),
+        ("opencv", ".xml"),
+        ("ros", ".yaml"),
+        ("mrcal", ".cameramodel"),
+    ],
+)
 @pytest.mark.parametrize("lens,dist", LENSES, ids=[name for name, _ in LENSES])
 def test_round_trip_is_exact(tmp_path, fmt, suffix, lens, dist):
     rms = 0.0625 if fmt == "opencv" else None  # only OpenCV's files carry the RMS
@@ -128,8 +159,9 @@ def test_a_fitted_camera_keeps_its_intrinsics_through_every_format(tmp_path):
     back = load_model(src)
     assert np.array_equal(back.camera_matrix, fitted.camera_matrix)
     assert np.array_equal(back.distortion, fitted.distortion) and back.image_size == SIZE
-    assert "board poses" in run("convert", tmp_path / "fitted.json", "-o",
-                                tmp_path / "z.yml").stderr
+    assert (
+        "board poses" in run("convert", tmp_path / "fitted.json", "-o", tmp_path / "z.yml").stderr
+    )
 
 
 # ---------------------------------------------------------------------- the other formats
@@ -196,8 +228,10 @@ def test_mrcal_opencv12_without_thin_prism_reads_as_opencv8(tmp_path):
 def test_a_cameramodel_is_parsed_never_evaluated(tmp_path):
     marker = tmp_path / "pwned"
     path = tmp_path / "evil.cameramodel"
-    path.write_text(f"{{'lensmodel': __import__('pathlib').Path({str(marker)!r}).touch(), "
-                    "'intrinsics': [1, 1, 0, 0], 'imagersize': [2, 2]}")
+    path.write_text(
+        f"{{'lensmodel': __import__('pathlib').Path({str(marker)!r}).touch(), "
+        "'intrinsics': [1, 1, 0, 0], 'imagersize': [2, 2]}"
+    )
     with pytest.raises(InputError, match="evil.cameramodel: not an mrcal"):
         load_model(path)
     assert not marker.exists()
@@ -205,8 +239,12 @@ def test_a_cameramodel_is_parsed_never_evaluated(tmp_path):
 
 # ------------------------------------------------------------------------------- bad files
 def _opencv(tmp_path, **entries):
-    base = {"image_width": 640, "image_height": 480, "camera_matrix": K,
-            "distortion_coefficients": D5.reshape(1, -1)}
+    base = {
+        "image_width": 640,
+        "image_height": 480,
+        "camera_matrix": K,
+        "distortion_coefficients": D5.reshape(1, -1),
+    }
     base.update(entries)
     return write_storage(tmp_path / "bad.yml", {k: v for k, v in base.items() if v is not None})
 
@@ -218,8 +256,10 @@ BAD_OPENCV = [
     ({"image_width": None, "image_height": None}, "no image size"),
     ({"camera_matrix": K[:2]}, "camera_matrix: expected 3x3 numbers, got 6"),
     ({"camera_matrix": K.T.copy()}, "camera_matrix: not a camera matrix"),
-    ({"camera_matrix": K * np.array([[np.nan, 1, 1], [1, 1, 1], [1, 1, 1]])},
-     "camera_matrix: has a non-finite value"),
+    (
+        {"camera_matrix": K * np.array([[np.nan, 1, 1], [1, 1, 1], [1, 1, 1]])},
+        "camera_matrix: has a non-finite value",
+    ),
     ({"distortion_coefficients": np.zeros((1, 6))}, "distortion_coefficients: expected 0, 4, 5"),
     ({"distortion_coefficients": np.r_[D8, 0.1, 0, 0, 0].reshape(1, -1)}, "thin-prism"),
     ({"image_width": 640.5}, "image_width/image_height: expected two whole numbers"),
@@ -240,43 +280,81 @@ def test_bad_opencv_file_names_the_file_and_key(tmp_path, entries, match):
 
 
 BAD_TEXT = [
-    ("bad.yml", "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n  rows: [\n",
-     "not a readable OpenCV FileStorage file"),
+    (
+        "bad.yml",
+        "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n  rows: [\n",
+        "not a readable OpenCV FileStorage file",
+    ),
     ("bad.yaml", "image_width: 640\nimage_height: 480\n", "ROS camera_info has no camera_matrix"),
-    ("bad.yaml", ROS_BLOCK.replace("rational_polynomial", "equidistant"),
-     "distortion_model 'equidistant' is not supported"),
-    ("bad.yaml", ROS_BLOCK.replace("rational_polynomial", "plumb_bob"),
-     "distortion_coefficients: plumb_bob has 4 or 5 coefficients, got 8"),
-    ("bad.yaml", ROS_BLOCK.replace("cols: 3\n  data:\n", "cols: 2\n  data:\n"),
-     "camera_matrix: rows x cols is 3x2 but data has 9 numbers"),
+    (
+        "bad.yaml",
+        ROS_BLOCK.replace("rational_polynomial", "equidistant"),
+        "distortion_model 'equidistant' is not supported",
+    ),
+    (
+        "bad.yaml",
+        ROS_BLOCK.replace("rational_polynomial", "plumb_bob"),
+        "distortion_coefficients: plumb_bob has 4 or 5 coefficients, got 8",
+    ),
+    (
+        "bad.yaml",
+        ROS_BLOCK.replace("cols: 3\n  data:\n", "cols: 2\n  data:\n"),
+        "camera_matrix: rows x cols is 3x2 but data has 9 numbers",
+    ),
     ("bad.yaml", "camera_matrix: [oops\n", "not a readable ROS camera_info YAML file"),
-    ("bad.yaml", "a: &x [1, 2]\nb: [*x, *x]\n", "line 2: not a readable ROS camera_info YAML file: "
-     "aliases"),
+    (
+        "bad.yaml",
+        "a: &x [1, 2]\nb: [*x, *x]\n",
+        "line 2: not a readable ROS camera_info YAML file: aliases",
+    ),
     ("bad.yaml", "- 1\n- 2\n", "not a ROS camera_info YAML"),
-    ("bad.yaml", ROS_BLOCK.replace("image_width: 640", "image_width: wide"),
-     "image_width: expected a number"),
-    ("bad.cameramodel", "{'lensmodel': 'LENSMODEL_OPENCV5', 'intrinsics': [1, 2]",
-     "not an mrcal .cameramodel"),
+    (
+        "bad.yaml",
+        ROS_BLOCK.replace("image_width: 640", "image_width: wide"),
+        "image_width: expected a number",
+    ),
+    (
+        "bad.cameramodel",
+        "{'lensmodel': 'LENSMODEL_OPENCV5', 'intrinsics': [1, 2]",
+        "not an mrcal .cameramodel",
+    ),
     ("bad.cameramodel", "[1, 2, 3]", r"expected a dict"),
-    ("bad.cameramodel", "{'intrinsics': [1, 1, 0, 0], 'imagersize': [2, 2]}",
-     "has no 'lensmodel'"),
-    ("bad.cameramodel", "{'lensmodel': 'LENSMODEL_OPENCV5', 'imagersize': [2, 2]}",
-     "has no 'intrinsics'"),
-    ("bad.cameramodel", "{'lensmodel': 'LENSMODEL_OPENCV5', 'intrinsics': [1, 1, 0, 0], "
-     "'imagersize': [2, 2]}", "intrinsics: LENSMODEL_OPENCV5 has 4 \\+ 5 numbers"),
-    ("bad.cameramodel", "{'lensmodel': 'LENSMODEL_CAHVOR', 'intrinsics': [], "
-     "'imagersize': [2, 2]}", "lensmodel: 'LENSMODEL_CAHVOR' is not supported"),
-    ("bad.cameramodel", "{'lensmodel': 'LENSMODEL_PINHOLE', 'intrinsics': [1, 1, 0, 'x'], "
-     "'imagersize': [2, 2]}", "intrinsics: expected a list of numbers"),
-    ("bad.cameramodel", "{'lensmodel': 'LENSMODEL_PINHOLE', 'intrinsics': [1, 1, 0, 0], "
-     "'imagersize': 7}", "imagersize: expected \\[width, height\\]"),
+    ("bad.cameramodel", "{'intrinsics': [1, 1, 0, 0], 'imagersize': [2, 2]}", "has no 'lensmodel'"),
+    (
+        "bad.cameramodel",
+        "{'lensmodel': 'LENSMODEL_OPENCV5', 'imagersize': [2, 2]}",
+        "has no 'intrinsics'",
+    ),
+    (
+        "bad.cameramodel",
+        "{'lensmodel': 'LENSMODEL_OPENCV5', 'intrinsics': [1, 1, 0, 0], 'imagersize': [2, 2]}",
+        "intrinsics: LENSMODEL_OPENCV5 has 4 \\+ 5 numbers",
+    ),
+    (
+        "bad.cameramodel",
+        "{'lensmodel': 'LENSMODEL_CAHVOR', 'intrinsics': [], 'imagersize': [2, 2]}",
+        "lensmodel: 'LENSMODEL_CAHVOR' is not supported",
+    ),
+    (
+        "bad.cameramodel",
+        "{'lensmodel': 'LENSMODEL_PINHOLE', 'intrinsics': [1, 1, 0, 'x'], 'imagersize': [2, 2]}",
+        "intrinsics: expected a list of numbers",
+    ),
+    (
+        "bad.cameramodel",
+        "{'lensmodel': 'LENSMODEL_PINHOLE', 'intrinsics': [1, 1, 0, 0], 'imagersize': 7}",
+        "imagersize: expected \\[width, height\\]",
+    ),
     ("bad.cameramodel", MRCAL % "0, 0, 0.001, 0", "thin-prism"),
     ("bad.cameramodel", MRCAL % ("0, 0, 0, " + "9" * 400), "intrinsics: expected a list of"),
     ("bad.cameramodel", "{'a': " * 5000 + "}" * 5000, "not an mrcal .cameramodel"),
     ("bad.yaml", "a: " + "[" * 3000 + "]" * 3000, "nested too deeply"),
     ("bad.yaml", ROS_BLOCK.replace("- 500.5", "- " + "9" * 400), "camera_matrix: a number is too"),
-    ("bad.yaml", ROS_BLOCK.replace("image_width: 640", "image_width: .inf"),
-     "image_width/image_height: expected two whole numbers"),
+    (
+        "bad.yaml",
+        ROS_BLOCK.replace("image_width: 640", "image_width: .inf"),
+        "image_width/image_height: expected two whole numbers",
+    ),
     ("bad.json", "", "not valid JSON"),
     ("bad.json", "[1, 2]", "not a metro model file"),
 ]
@@ -306,16 +384,21 @@ def _plane_files(tmp_path):
     px, _ = cv2.projectPoints(grid, rvec, tvec, K, D5)
     ids = [f"P{k}" for k in range(len(grid))]
     image = tmp_path / "image.csv"
-    image.write_text("id,u,v\n" + "".join(f"{i},{u!r},{v!r}\n" for i, (u, v) in
-                                          zip(ids, px.reshape(-1, 2).tolist(), strict=True)))
+    image.write_text(
+        "id,u,v\n"
+        + "".join(
+            f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(ids, px.reshape(-1, 2).tolist(), strict=True)
+        )
+    )
     ref = tmp_path / "ref.csv"
-    ref.write_text("id,x,y,z\n" + "".join(f"{i},{x!r},{y!r},0\n" for i, (x, y, _) in
-                                          zip(ids, grid.tolist(), strict=True)))
+    ref.write_text(
+        "id,x,y,z\n"
+        + "".join(f"{i},{x!r},{y!r},0\n" for i, (x, y, _) in zip(ids, grid.tolist(), strict=True))
+    )
     return image, ref
 
 
-@pytest.mark.parametrize("name", ["cam.json", "cam.yml", "cam.xml", "cam.yaml",
-                                  "cam.cameramodel"])
+@pytest.mark.parametrize("name", ["cam.json", "cam.yml", "cam.xml", "cam.yaml", "cam.cameramodel"])
 def test_calibrate_plane_reads_every_camera_format(tmp_path, name):
     image, ref = _plane_files(tmp_path)
     cam = camera_from_intrinsics(K, D5, "opencv5", SIZE)
@@ -326,8 +409,20 @@ def test_calibrate_plane_reads_every_camera_format(tmp_path, name):
         fmt = {".yml": "opencv", ".xml": "opencv", ".yaml": "ros", ".cameramodel": "mrcal"}
         path.write_text(camera_text(cam, fmt[path.suffix], path))
     out = tmp_path / "plane.json"
-    r = run("calibrate", "plane", "--image-points", image, "--reference", ref, "--camera", path,
-            "--model", "camera", "-o", out)
+    r = run(
+        "calibrate",
+        "plane",
+        "--image-points",
+        image,
+        "--reference",
+        ref,
+        "--camera",
+        path,
+        "--model",
+        "camera",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     rms = json.loads(out.read_text())["fit_info"]["residual_rms"]
     assert rms < 1e-9, rms  # noise-free points through the true lens: exact
@@ -339,8 +434,23 @@ def test_calibrate_plane_reads_every_camera_format(tmp_path, name):
     else:
         wrong_path.write_text(camera_text(wrong, fmt[path.suffix], wrong_path))
     out2 = tmp_path / "plane2.json"
-    assert run("calibrate", "plane", "--image-points", image, "--reference", ref, "--camera",
-               wrong_path, "--model", "camera", "-o", out2).exit_code == 0
+    assert (
+        run(
+            "calibrate",
+            "plane",
+            "--image-points",
+            image,
+            "--reference",
+            ref,
+            "--camera",
+            wrong_path,
+            "--model",
+            "camera",
+            "-o",
+            out2,
+        ).exit_code
+        == 0
+    )
     rms_wrong = json.loads(out2.read_text())["fit_info"]["residual_rms"]
     assert 1e-3 < rms_wrong < 1.0, rms_wrong
 
@@ -362,11 +472,35 @@ def test_convert_usage_and_refusals(tmp_path):
     assert r.exit_code == 1 and "is both an input and the output" in r.stderr
     plane = tmp_path / "plane.json"
     image, ref = _plane_files(tmp_path)
-    assert run("calibrate", "plane", "--image-points", image, "--reference", ref,
-               "--model", "linear", "-o", plane).exit_code == 0
+    assert (
+        run(
+            "calibrate",
+            "plane",
+            "--image-points",
+            image,
+            "--reference",
+            ref,
+            "--model",
+            "linear",
+            "-o",
+            plane,
+        ).exit_code
+        == 0
+    )
     r = run("convert", plane, "-o", tmp_path / "p.yml")
     assert r.exit_code == 1 and "convert takes a camera model" in r.stderr
     assert not (tmp_path / "p.yml").exists()
-    r = run("triangulate", "--camera", cam, "--image-points", image, "--camera", cam,
-            "--image-points", image, "-o", tmp_path / "t.csv")
+    r = run(
+        "triangulate",
+        "--camera",
+        cam,
+        "--image-points",
+        image,
+        "--camera",
+        cam,
+        "--image-points",
+        image,
+        "-o",
+        tmp_path / "t.csv",
+    )
     assert r.exit_code == 1 and "triangulation needs camera models" in r.stderr

@@ -9,7 +9,7 @@ import pytest
 from metro.errors import InputError
 from metro.io.cell_file import add_months, load_cell
 
-BASE = '''[cell]
+BASE = """[cell]
 id = "C-1"
 robot = "UR10e"
 robot_serial = "20235500123"
@@ -42,7 +42,7 @@ camera_serial = "CAM-9"
 
 [verification]
 tolerance_mm = 0.1
-'''
+"""
 
 
 @pytest.fixture
@@ -71,14 +71,18 @@ def test_certificate_fields_are_read(cell):
 
 
 def test_a_date_given_as_text_is_the_same_date(cell):
-    config = load_cell(cell(BASE.replace("calibration_date = 2026-03-31",
-                                         'calibration_date = "2026-03-31"')))
+    config = load_cell(
+        cell(BASE.replace("calibration_date = 2026-03-31", 'calibration_date = "2026-03-31"'))
+    )
     assert config.certificate.calibration_date == dt.date(2026, 3, 31)
 
 
 def test_without_the_tables_nothing_is_invented(cell):
-    text = BASE.split("[reference]")[0].split("[laboratory]")[0] + "[reference]" + \
-        BASE.split("[reference]")[1]
+    text = (
+        BASE.split("[reference]")[0].split("[laboratory]")[0]
+        + "[reference]"
+        + BASE.split("[reference]")[1]
+    )
     c = load_cell(cell(text)).certificate
     assert c.laboratory == {} and c.customer == {} and c.calibration_date is None
     assert c.recalibration_due() is None and c.approver is None
@@ -97,20 +101,32 @@ def _line(text: str, needle: str) -> int:
 FUTURE = (dt.datetime.now(dt.UTC).date() + dt.timedelta(days=2)).isoformat()
 BAD = [
     ("revision = 2", "revison = 2", "[certificate] revison: unknown key"),
-    ('calibration_date = 2026-03-31', 'calibration_date = "2026-02-30"',
-     "[certificate] calibration_date: expected a date YYYY-MM-DD, got '2026-02-30'"),
-    ('calibration_date = 2026-03-31', 'calibration_date = "31.03.2026"',
-     "expected a date YYYY-MM-DD"),
-    ('calibration_date = 2026-03-31', 'calibration_date = 2026-03-31T10:00:00',
-     "expected a date YYYY-MM-DD"),
-    ('calibration_date = 2026-03-31', f'calibration_date = {FUTURE}', "is in the future"),
-    ("recalibration_interval_months = 11", "recalibration_interval_months = 0",
-     "must be 1 .. 120 months"),
+    (
+        "calibration_date = 2026-03-31",
+        'calibration_date = "2026-02-30"',
+        "[certificate] calibration_date: expected a date YYYY-MM-DD, got '2026-02-30'",
+    ),
+    (
+        "calibration_date = 2026-03-31",
+        'calibration_date = "31.03.2026"',
+        "expected a date YYYY-MM-DD",
+    ),
+    (
+        "calibration_date = 2026-03-31",
+        "calibration_date = 2026-03-31T10:00:00",
+        "expected a date YYYY-MM-DD",
+    ),
+    ("calibration_date = 2026-03-31", f"calibration_date = {FUTURE}", "is in the future"),
+    (
+        "recalibration_interval_months = 11",
+        "recalibration_interval_months = 0",
+        "must be 1 .. 120 months",
+    ),
     ("relative_humidity_percent = 40", "relative_humidity_percent = 140", "must be 0 .. 100"),
     ("relative_humidity_percent = 40", "humidity = 40", "[environment] humidity: unknown key"),
     ('order = "PO-77"', 'order = "PO-77"\nphone = "1"', "[customer] phone: unknown key"),
     ('approver = "A. Approver"', 'approver = "  "', "must not be empty"),
-    ('camera_serial = "CAM-9"', 'camera_serial = 9', "expected str, got 9"),
+    ('camera_serial = "CAM-9"', "camera_serial = 9", "expected str, got 9"),
     ('robot = "UR10e"', 'robot = "UR10e"\ncustomer = "ACME"', "also named in [customer] name"),
 ]
 

@@ -7,8 +7,14 @@ import pytest
 from metro.errors import InputError
 from metro.io.images import DEFAULT_MAX_IMAGE_PIXELS, MAX_PIXELS_ENV, image_size, read_image
 
-FORMATS = [(".png", "PNG"), (".jpg", "JPEG"), (".tif", "TIFF"), (".bmp", "BMP"),
-           (".pgm", "PGM"), (".ppm", "PPM")]
+FORMATS = [
+    (".png", "PNG"),
+    (".jpg", "JPEG"),
+    (".tif", "TIFF"),
+    (".bmp", "BMP"),
+    (".pgm", "PGM"),
+    (".ppm", "PPM"),
+]
 
 
 @pytest.mark.parametrize(("suffix", "kind"), FORMATS)
@@ -23,7 +29,7 @@ def test_header_size_matches_opencv(suffix, kind, shape):
 
 
 def test_sixteen_bit_tiff_and_png(tmp_path):
-    img = (np.arange(20 * 30, dtype=np.uint16).reshape(20, 30) * 97)
+    img = np.arange(20 * 30, dtype=np.uint16).reshape(20, 30) * 97
     for suffix in (".png", ".tif"):
         path = tmp_path / f"a{suffix}"
         cv2.imwrite(str(path), img)
@@ -57,8 +63,17 @@ def test_truncated_file_is_refused(tmp_path, suffix):
         read_image(path)
 
 
-@pytest.mark.parametrize("data", [b"GIF89a", b"\x89PNG\r\n\x1a\n", b"II*\x00\xff\xff\xff\xff",
-                                  b"\xff\xd8\xff\xc0", b"BM", b"P5 12"])
+@pytest.mark.parametrize(
+    "data",
+    [
+        b"GIF89a",
+        b"\x89PNG\r\n\x1a\n",
+        b"II*\x00\xff\xff\xff\xff",
+        b"\xff\xd8\xff\xc0",
+        b"BM",
+        b"P5 12",
+    ],
+)
 def test_unreadable_headers_name_the_file(tmp_path, data):
     path = tmp_path / "h.img"
     path.write_bytes(data)

@@ -12,14 +12,18 @@ from metro.io.model_json import load_model
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
-@pytest.mark.parametrize("name", ["plane_model_poly3_v1.json", "plane_model_linear_v1.json",
-                                  "plane_model_homography_v1.json"])
+@pytest.mark.parametrize(
+    "name",
+    ["plane_model_poly3_v1.json", "plane_model_linear_v1.json", "plane_model_homography_v1.json"],
+)
 def test_golden_v1_loads_and_maps_exactly(name):
     d = json.loads((DATA / name).read_text())
     model = load_model(DATA / name)
     got = model.apply(np.array(d["golden"]["probe_px"]))
     assert np.array_equal(got, np.array(d["golden"]["expected_mm"]))
-    assert {k: v for k, v in model.to_dict().items()} == {k: v for k, v in d.items() if k != "golden"}
+    assert {k: v for k, v in model.to_dict().items()} == {
+        k: v for k, v in d.items() if k != "golden"
+    }
 
 
 def test_missing_keys_are_named(tmp_path):
@@ -101,6 +105,8 @@ def test_apply_with_a_corrupt_model_prints_one_line(tmp_path):
     path = _poly3_edited(tmp_path, lambda d: d["params"]["coefficients"].pop())
     pts = tmp_path / "p.csv"
     pts.write_text("id,u,v\na,1,2\n")
-    r = CliRunner().invoke(app, ["apply", str(path), "--image-points", str(pts), "-o", str(tmp_path / "o.csv")])
+    r = CliRunner().invoke(
+        app, ["apply", str(path), "--image-points", str(pts), "-o", str(tmp_path / "o.csv")]
+    )
     assert r.exit_code == 1 and "Traceback" not in r.output
     assert r.stderr.startswith(f"error: {path}") and len(r.stderr.strip().splitlines()) == 1

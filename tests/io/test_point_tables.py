@@ -51,7 +51,7 @@ def test_opencv_calib1_blocks_read_exactly():
     tokens = (d / "calib1_inputs.dat").read_text().split()
     values = np.array(tokens[6:], dtype=float)
     obj = values[: 3 * 245].reshape(7, 35, 3)
-    img = values[3 * 245:].reshape(7, 35, 2)
+    img = values[3 * 245 :].reshape(7, 35, 2)
     image = read_image_points(d / "calib1_inputs.dat", "u,v;skip=249;view_rows=35")
     assert image.views == tuple(str(k // 35 + 1) for k in range(245))
     assert image.ids[:2] == ("0", "1") and image.ids[35] == "0"
@@ -75,28 +75,50 @@ def test_zhang_through_convert_and_calibrate_camera_agrees_with_opencv(tmp_path)
     d = shared_data("zhang-msr")
     views = [d / f"data{k}.txt" for k in range(1, 6)]
     board, image = tmp_path / "board.csv", tmp_path / "views.csv"
-    assert run("convert", d / "Model.txt", "--columns", "x,y,...;units=in",
-               "-o", board).exit_code == 0
+    assert (
+        run("convert", d / "Model.txt", "--columns", "x,y,...;units=in", "-o", board).exit_code == 0
+    )
     r = run("convert", *views, "--columns", "u,v,...", "-o", image)
     assert r.exit_code == 0 and "1280 image points in 5 view(s)" in r.stdout
     cam = tmp_path / "cam.json"
-    r = run("calibrate", "camera", "--image-points", image, "--reference", board,
-            "--image-size", "640x480", "-o", cam)
+    r = run(
+        "calibrate",
+        "camera",
+        "--image-points",
+        image,
+        "--reference",
+        board,
+        "--image-size",
+        "640x480",
+        "-o",
+        cam,
+    )
     assert r.exit_code == 0, r.output
     from metro.io.model_json import load_model
 
     model = load_model(cam)
     obj = np.column_stack([np.loadtxt(d / "Model.txt").reshape(-1, 2) * INCH_MM, np.zeros(256)])
     img = [np.loadtxt(v).reshape(-1, 2) for v in views]
-    rms, K, *_ = cv2.calibrateCamera([obj.astype(np.float32)] * 5,
-                                     [i.astype(np.float32) for i in img], (640, 480), None, None)
+    rms, K, *_ = cv2.calibrateCamera(
+        [obj.astype(np.float32)] * 5, [i.astype(np.float32) for i in img], (640, 480), None, None
+    )
     np.testing.assert_allclose(model.camera_matrix, K, rtol=1e-4)  # float32 vs float64 inputs
     assert model.rms_reprojection_px == pytest.approx(rms, rel=1e-4)
     # negative twin: u and v swapped in the spec gives another camera, far off
     swapped = tmp_path / "swapped.csv"
     assert run("convert", *views, "--columns", "v,u,...", "-o", swapped).exit_code == 0
-    r = run("calibrate", "camera", "--image-points", swapped, "--reference", board,
-            "--image-size", "640x480", "-o", tmp_path / "bad.json")
+    r = run(
+        "calibrate",
+        "camera",
+        "--image-points",
+        swapped,
+        "--reference",
+        board,
+        "--image-size",
+        "640x480",
+        "-o",
+        tmp_path / "bad.json",
+    )
     if r.exit_code == 0:
         bad = load_model(tmp_path / "bad.json")
         assert abs(bad.principal_point[1] - K[1, 2]) > 20 or bad.rms_reprojection_px > 10 * rms
@@ -105,8 +127,10 @@ def test_zhang_through_convert_and_calibrate_camera_agrees_with_opencv(tmp_path)
 # ----------------------------------------------------------------------------- synthetic
 def test_repeat_skip_ids_views_and_comments(tmp_path):
     path = tmp_path / "t.txt"
-    path.write_text("% a MATLAB comment\n# and a shell one\n640 480\n\n1 2 3 4\n5 6 7 8\n"
-                    "9 10 11 12\n13 14 15 16\n")
+    path.write_text(
+        "% a MATLAB comment\n# and a shell one\n640 480\n\n1 2 3 4\n5 6 7 8\n"
+        "9 10 11 12\n13 14 15 16\n"
+    )
     pts = read_image_points(path, "u,v,...;skip=1;view_rows=2")
     assert pts.views == ("1",) * 4 + ("2",) * 4
     assert pts.ids == ("0", "1", "2", "3") * 2

@@ -60,7 +60,10 @@ BAD_REFERENCE = [
     ("# only comments\n\n", r"empty file"),
     ("id,x,y,z\n", r"no points"),
     ("id,x,y,z\na,1,2\n", r"line 2: expected 4 fields"),
-    ("id,x,y,z,role\na,1,2,3,spare\n", r"line 2: role must be control, validation or check, got 'spare'"),
+    (
+        "id,x,y,z,role\na,1,2,3,spare\n",
+        r"line 2: role must be control, validation or check, got 'spare'",
+    ),
     ("# units: furlong\nid,x,y,z\na,1,2,3\n", r"unknown unit 'furlong'"),
     ("id,x,y,z,u_x\na,1,2,3,0.1\n", r"needs column\(s\) u_y, u_z"),
     ("id,x,y,z,u_x,u_y,u_z\na,1,2,3,-0.1,0,0\n", r"line 2: uncertainties"),
@@ -87,5 +90,7 @@ def test_missing_file(tmp_path):
 
 def test_image_points_must_be_pixels(write):
     assert read_image_points(write("a.csv", "# units: px\nid,u,v\na,1,2\n")).ids == ("a",)
-    with pytest.raises(InputError, match="image points are in px, but the file declares '# units: m'"):
+    with pytest.raises(
+        InputError, match="image points are in px, but the file declares '# units: m'"
+    ):
         read_image_points(write("b.csv", "# units: m\nid,u,v\na,1,2\n"))

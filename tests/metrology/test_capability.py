@@ -34,12 +34,15 @@ def test_coverage_factor_refuses_bad_input():
         coverage_factor(2, 1.0)
 
 
-@pytest.mark.parametrize(("U", "text", "value", "rounded"), [
-    (0.04776, "0.048", 0.45000460, "0.450"),
-    (0.5342, "0.53", 0.45000460, "0.45"),
-    (0.0996, "0.10", 0.0712, "0.07"),
-    (1.0003, "1.0", 12.345, "12.3"),
-])
+@pytest.mark.parametrize(
+    ("U", "text", "value", "rounded"),
+    [
+        (0.04776, "0.048", 0.45000460, "0.450"),
+        (0.5342, "0.53", 0.45000460, "0.45"),
+        (0.0996, "0.10", 0.0712, "0.07"),
+        (1.0003, "1.0", 12.345, "12.3"),
+    ],
+)
 def test_u_has_two_significant_digits_and_values_follow(U, text, value, rounded):
     assert format_uncertainty(U) == text
     assert format_like(value, U) == rounded

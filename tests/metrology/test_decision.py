@@ -12,7 +12,11 @@ def test_simple_ignores_uncertainty():
 def test_guard_band_zones():
     r = [0.02, 0.08, 0.12, 0.2]
     assert point_decisions(r, 0.1, "guard-banded", 0.03) == [
-        "pass", "conditional pass", "conditional fail", "fail"]
+        "pass",
+        "conditional pass",
+        "conditional fail",
+        "fail",
+    ]
 
 
 def test_guard_band_needs_uncertainty():
@@ -31,12 +35,20 @@ def test_worst_decides():
 
 
 def test_verification_records_rule_and_u():
-    v = verify_points(["a", "b"], [[0.0, 0.05], [0.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]], 0.06,
-                      rule="guard-banded", expanded_uncertainty_mm=[0.02, 0.02])
+    v = verify_points(
+        ["a", "b"],
+        [[0.0, 0.05], [0.0, 0.0]],
+        [[0.0, 0.0], [0.0, 0.0]],
+        0.06,
+        rule="guard-banded",
+        expanded_uncertainty_mm=[0.02, 0.02],
+    )
     assert v.verdict == "conditional pass" and v.failing_ids == ("a",)
     d = v.to_dict()
     assert d["rule"] == "guard-banded" and "JCGM 106" in d["decision_rule"]
     assert d["points"][0]["U_mm"] == 0.02 and d["points"][0]["decision"] == "conditional pass"
     # Same deviations under simple acceptance: a plain pass.
-    assert verify_points(["a", "b"], [[0.0, 0.05], [0.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]],
-                         0.06).verdict == "pass"
+    assert (
+        verify_points(["a", "b"], [[0.0, 0.05], [0.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]], 0.06).verdict
+        == "pass"
+    )

@@ -18,8 +18,12 @@ TOL_EXACT_MM = 1e-9  # Newton converges to INVERT_TOL_MM; the shifts are exact o
 def plane(results_2d):
     p = results_2d["plane"]
     ctrl = p["control_points"]
-    return (p["model"], np.array([[c["u"], c["v"]] for c in ctrl]),
-            np.array([[c["x"], c["y"]] for c in ctrl]), p["work_area"])
+    return (
+        p["model"],
+        np.array([[c["u"], c["v"]] for c in ctrl]),
+        np.array([[c["x"], c["y"]] for c in ctrl]),
+        p["work_area"],
+    )
 
 
 def _shifted(model_dict: dict, shift_mm) -> dict:
@@ -79,8 +83,9 @@ def test_non_invertible_model_is_a_fit_error(plane):
         invert_plane_model(line, [[1.0, 1.0]], [[0.0, 0.0]])
     # twin: an invertible model inverts to the exact point
     good = LinearModel(matrix=np.array([[2.0, 0.0], [0.0, 2.0]]), translation=np.zeros(2))
-    np.testing.assert_allclose(invert_plane_model(good, [[1.0, 1.0]], [[0.0, 0.0]]),
-                               [[0.5, 0.5]], atol=1e-9)
+    np.testing.assert_allclose(
+        invert_plane_model(good, [[1.0, 1.0]], [[0.0, 0.0]]), [[0.5, 0.5]], atol=1e-9
+    )
 
 
 def test_bad_inputs(plane):

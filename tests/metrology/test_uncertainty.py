@@ -24,8 +24,15 @@ def test_monte_carlo_agrees_with_linear_propagation(plane_cell, spec):
     fit = plane_fitter(spec)
     model = fit(*control(plane_cell))
     points = plane_cell.check.image_px[::5]
-    mc = monte_carlo(fit, *control(plane_cell), SIGMA_PX, SIGMA_CMM, points,
-                     np.random.default_rng(1), trials=2000)
+    mc = monte_carlo(
+        fit,
+        *control(plane_cell),
+        SIGMA_PX,
+        SIGMA_CMM,
+        points,
+        np.random.default_rng(1),
+        trials=2000,
+    )
     lp = linear_propagation(model, plane_cell.control.image_px, SIGMA_PX, SIGMA_CMM, points)
     ratio = mc.expanded_mm / lp.expanded_mm
     assert np.all(np.abs(ratio - 1) < 0.10), (ratio.min(), ratio.max())
@@ -36,16 +43,29 @@ def test_twin_propagation_without_image_noise_disagrees(plane_cell):
     fit = plane_fitter("quadratic")
     model = fit(*control(plane_cell))
     points = plane_cell.check.image_px[::5]
-    mc = monte_carlo(fit, *control(plane_cell), SIGMA_PX, SIGMA_CMM, points,
-                     np.random.default_rng(1), trials=2000)
+    mc = monte_carlo(
+        fit,
+        *control(plane_cell),
+        SIGMA_PX,
+        SIGMA_CMM,
+        points,
+        np.random.default_rng(1),
+        trials=2000,
+    )
     wrong = linear_propagation(model, plane_cell.control.image_px, 0.0, SIGMA_CMM, points)
     assert np.all(mc.expanded_mm / wrong.expanded_mm > 1.10)
 
 
 def test_expanded_is_k_times_worst_direction(plane_cell):
     model = plane_fitter("affine")(*control(plane_cell))
-    u = linear_propagation(model, plane_cell.control.image_px, SIGMA_PX, SIGMA_CMM,
-                           plane_cell.check.image_px[:3], k=2.0)
+    u = linear_propagation(
+        model,
+        plane_cell.control.image_px,
+        SIGMA_PX,
+        SIGMA_CMM,
+        plane_cell.check.image_px[:3],
+        k=2.0,
+    )
     w = np.linalg.eigvalsh(u.covariance_mm2)[:, -1]
     np.testing.assert_allclose(u.expanded_mm, 2 * np.sqrt(w))
     # The point's own image noise alone is a lower bound: sigma_px * local scale (~0.25 mm/px).
@@ -69,18 +89,33 @@ def test_monte_carlo_is_reproducible(plane_cell):
 def test_monte_carlo_of_a_homography_matches_linear_propagation(plane_cell):
     fit = plane_fitter("affine")
     pts = plane_cell.check.image_px[:5]
-    mc = monte_carlo(lambda i, p: plane_fitter("homography")(i, p), *control(plane_cell),
-                     SIGMA_PX, SIGMA_CMM, pts, np.random.default_rng(2), trials=300)
-    lp = linear_propagation(fit(*control(plane_cell)), plane_cell.control.image_px, SIGMA_PX,
-                            SIGMA_CMM, pts)
+    mc = monte_carlo(
+        lambda i, p: plane_fitter("homography")(i, p),
+        *control(plane_cell),
+        SIGMA_PX,
+        SIGMA_CMM,
+        pts,
+        np.random.default_rng(2),
+        trials=300,
+    )
+    lp = linear_propagation(
+        fit(*control(plane_cell)), plane_cell.control.image_px, SIGMA_PX, SIGMA_CMM, pts
+    )
     # 300 trials: std estimates to ~4 %; homography and affine differ little in their variance.
     assert np.all(np.abs(mc.expanded_mm / lp.expanded_mm - 1) < 0.2)
 
 
 def test_needs_trials(plane_cell):
     with pytest.raises(InputError, match="at least 2 trials"):
-        monte_carlo(plane_fitter("affine"), *control(plane_cell), SIGMA_PX, SIGMA_CMM,
-                    plane_cell.check.image_px[:2], np.random.default_rng(0), trials=1)
+        monte_carlo(
+            plane_fitter("affine"),
+            *control(plane_cell),
+            SIGMA_PX,
+            SIGMA_CMM,
+            plane_cell.check.image_px[:2],
+            np.random.default_rng(0),
+            trials=1,
+        )
 
 
 @pytest.mark.parametrize("spec", ["homography", "camera"])
@@ -90,8 +125,11 @@ def test_batched_homography_trials_equal_per_trial_fits(plane_cell, spec):
     from metro.solvers.camera_plane import camera_plane_fitter
 
     cam = plane_cell.camera
-    fit = (camera_plane_fitter(cam.camera_matrix, cam.distortion) if spec == "camera"
-           else plane_fitter("homography"))
+    fit = (
+        camera_plane_fitter(cam.camera_matrix, cam.distortion)
+        if spec == "camera"
+        else plane_fitter("homography")
+    )
     ctrl, plane = control(plane_cell)
     pts = plane_cell.check.image_px[:20]
     rng = np.random.default_rng(3)
@@ -99,16 +137,28 @@ def test_batched_homography_trials_equal_per_trial_fits(plane_cell, spec):
     d_ctrl, d_plane = rng.normal(0, 0.05, (T, *ctrl.shape)), rng.normal(0, 0.02, (T, *plane.shape))
     per_trial = np.stack([fit(ctrl + d_ctrl[t], plane + d_plane[t]).apply(pts) for t in range(T)])
     model = fit(ctrl, plane)
-    ideal = (lambda px: model.undistort(px.reshape(-1, 2)).reshape(px.shape)) if spec == "camera" else (lambda px: px)
-    batched = _mc_homography(ideal(ctrl + d_ctrl), plane + d_plane, ideal(np.broadcast_to(pts, (T, *pts.shape))))
+    ideal = (
+        (lambda px: model.undistort(px.reshape(-1, 2)).reshape(px.shape))
+        if spec == "camera"
+        else (lambda px: px)
+    )
+    batched = _mc_homography(
+        ideal(ctrl + d_ctrl), plane + d_plane, ideal(np.broadcast_to(pts, (T, *pts.shape)))
+    )
     # Both stop at float precision of the same optimum; LM's ftol leaves a few nm.
     assert np.abs(batched - per_trial).max() < 1e-7
     # Twin: without the Gauss-Newton refinement (DLT only) the trials differ at the um level.
-    dlt_only = _mc_homography(ideal(ctrl + d_ctrl), plane + d_plane, ideal(np.broadcast_to(pts, (T, *pts.shape))), iterations=0)
+    dlt_only = _mc_homography(
+        ideal(ctrl + d_ctrl),
+        plane + d_plane,
+        ideal(np.broadcast_to(pts, (T, *pts.shape))),
+        iterations=0,
+    )
     assert np.abs(dlt_only - per_trial).max() > 1e-5
 
 
 # --- where the image noise comes from (issue 8, point 1) and anisotropic CMM (point 2) -------
+
 
 def _shots(plane_cell, n_shots, sigma_px, seed):
     from metro.points import PointSet
@@ -116,8 +166,10 @@ def _shots(plane_cell, n_shots, sigma_px, seed):
     rng = np.random.default_rng(seed)
     truth = plane_cell.control.image_px
     ids = tuple(plane_cell.control.ids)
-    return [PointSet(ids=ids, xyz=truth + rng.normal(0.0, sigma_px, truth.shape))
-            for _ in range(n_shots)]
+    return [
+        PointSet(ids=ids, xyz=truth + rng.normal(0.0, sigma_px, truth.shape))
+        for _ in range(n_shots)
+    ]
 
 
 def test_pixel_sigma_from_repeated_shots(plane_cell):
@@ -174,10 +226,12 @@ def test_monte_carlo_perturbs_control_points_per_axis(plane_cell):
     fit = plane_fitter("affine")
     sigma = np.column_stack([np.full(150, 0.03), np.zeros(150)])
     pts = plane_cell.check.image_px[:5]
-    mc = monte_carlo(fit, *control(plane_cell), 1e-9, sigma, pts, np.random.default_rng(4),
-                     trials=2000)
-    lp = linear_propagation(fit(*control(plane_cell)), plane_cell.control.image_px, 1e-9, sigma,
-                            pts)
+    mc = monte_carlo(
+        fit, *control(plane_cell), 1e-9, sigma, pts, np.random.default_rng(4), trials=2000
+    )
+    lp = linear_propagation(
+        fit(*control(plane_cell)), plane_cell.control.image_px, 1e-9, sigma, pts
+    )
     var_x, var_y = mc.covariance_mm2[:, 0, 0], mc.covariance_mm2[:, 1, 1]
     assert np.all(var_y < 1e-6 * var_x)
     np.testing.assert_allclose(mc.expanded_mm, lp.expanded_mm, rtol=0.1)

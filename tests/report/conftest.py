@@ -22,9 +22,17 @@ from pathlib import Path
 import pytest
 
 CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--disable-extensions", "--remote-debugging-port=0", "--remote-allow-origins=*",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-extensions",
+    "--remote-debugging-port=0",
+    "--remote-allow-origins=*",
 ]
 START_TIMEOUT_S = 30
 COMMAND_TIMEOUT_S = 60
@@ -44,9 +52,9 @@ class PageRun:
 
     url: str
     session: str
-    console: list[dict] = field(default_factory=list)   # Runtime.consoleAPICalled + Log.entryAdded
+    console: list[dict] = field(default_factory=list)  # Runtime.consoleAPICalled + Log.entryAdded
     exceptions: list[dict] = field(default_factory=list)
-    requests: list[str] = field(default_factory=list)   # every URL the page asked for
+    requests: list[str] = field(default_factory=list)  # every URL the page asked for
 
     @property
     def console_errors(self) -> list[str]:
@@ -68,9 +76,12 @@ class Browser:
 
         self.profile = Path(tempfile.mkdtemp(prefix="metro-chromium-"))
         self.log = open(self.profile.parent / f"{self.profile.name}.log", "wb")  # noqa: SIM115
-        self.proc = subprocess.Popen([executable, *CHROMIUM_FLAGS,
-                                      f"--user-data-dir={self.profile}", "about:blank"],
-                                     stdout=self.log, stderr=self.log, stdin=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(
+            [executable, *CHROMIUM_FLAGS, f"--user-data-dir={self.profile}", "about:blank"],
+            stdout=self.log,
+            stderr=self.log,
+            stdin=subprocess.DEVNULL,
+        )
         port_file = self.profile / "DevToolsActivePort"
         deadline = time.monotonic() + START_TIMEOUT_S
         while not (port_file.exists() and len(port_file.read_text().splitlines()) >= 2):
@@ -79,8 +90,9 @@ class Browser:
                 raise RuntimeError(f"chromium did not start (see {self.log.name})")
             time.sleep(0.05)
         port, path = port_file.read_text().splitlines()[:2]
-        self.ws = websocket.create_connection(f"ws://127.0.0.1:{port}{path}",
-                                              timeout=COMMAND_TIMEOUT_S, suppress_origin=True)
+        self.ws = websocket.create_connection(
+            f"ws://127.0.0.1:{port}{path}", timeout=COMMAND_TIMEOUT_S, suppress_origin=True
+        )
         self._id = 0
         self._events: list[dict] = []
 
@@ -117,11 +129,17 @@ class Browser:
                 continue
             m, p = e.get("method"), e.get("params", {})
             if m == "Runtime.consoleAPICalled":
-                run.console.append({"type": p.get("type"),
-                                    "args": [a.get("value") for a in p.get("args", [])]})
+                run.console.append(
+                    {"type": p.get("type"), "args": [a.get("value") for a in p.get("args", [])]}
+                )
             elif m == "Log.entryAdded":
-                run.console.append({"level": p["entry"].get("level"),
-                                    "text": p["entry"].get("text"), "url": p["entry"].get("url")})
+                run.console.append(
+                    {
+                        "level": p["entry"].get("level"),
+                        "text": p["entry"].get("text"),
+                        "url": p["entry"].get("url"),
+                    }
+                )
             elif m == "Runtime.exceptionThrown":
                 run.exceptions.append(p.get("exceptionDetails", {}))
             elif m == "Network.requestWillBeSent":
@@ -129,17 +147,21 @@ class Browser:
         self._events = keep
 
     # --- pages ---------------------------------------------------------------------------
-    def open(self, path: Path, width: int = 1200, height: int = 1600,
-             settle_s: float = 0.5) -> PageRun:
+    def open(
+        self, path: Path, width: int = 1200, height: int = 1600, settle_s: float = 0.5
+    ) -> PageRun:
         """Load a local file in a new tab with logging on; returns what it did."""
         target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-        session = self.send("Target.attachToTarget",
-                            {"targetId": target, "flatten": True})["sessionId"]
+        session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})[
+            "sessionId"
+        ]
         for domain in ("Page", "Runtime", "Log", "Network"):
             self.send(f"{domain}.enable", session=session)
-        self.send("Emulation.setDeviceMetricsOverride",
-                  {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
-                  session=session)
+        self.send(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False},
+            session=session,
+        )
         url = Path(path).resolve().as_uri()
         run = PageRun(url=url, session=session)
         self.send("Page.navigate", {"url": url}, session=session)
@@ -164,9 +186,11 @@ class Browser:
 
     def print_pdf(self, run: PageRun) -> bytes:
         # No Chromium header/footer: the page numbers must come from the report's own CSS.
-        data = self.send("Page.printToPDF", {"printBackground": True, "preferCSSPageSize": True,
-                                             "displayHeaderFooter": False},
-                         session=run.session)["data"]
+        data = self.send(
+            "Page.printToPDF",
+            {"printBackground": True, "preferCSSPageSize": True, "displayHeaderFooter": False},
+            session=run.session,
+        )["data"]
         return base64.b64decode(data)
 
     def close(self) -> None:
@@ -189,8 +213,10 @@ class Browser:
 def browser():
     executable = find_chromium()
     if executable is None:
-        reason = ("Debian chromium is not installed (apt-get install chromium); "
-                  "set METRO_CHROMIUM to another Chromium binary")
+        reason = (
+            "Debian chromium is not installed (apt-get install chromium); "
+            "set METRO_CHROMIUM to another Chromium binary"
+        )
         if os.environ.get("METRO_REQUIRE_CHROMIUM"):
             pytest.fail(f"METRO_REQUIRE_CHROMIUM is set but {reason}")  # CI must not skip these
         pytest.skip(reason)

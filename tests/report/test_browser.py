@@ -32,8 +32,9 @@ def pdf_pages_text(pdf: bytes) -> list[str]:
 def page_numbers_ok(pages: list[str]) -> bool:
     """Every page carries 'Page i of n' with the right i and n."""
     n = len(pages)
-    return n > 0 and all(re.search(rf"Page\s*{i + 1}\s*of\s*{n}(?!\d)", t)
-                         for i, t in enumerate(pages))
+    return n > 0 and all(
+        re.search(rf"Page\s*{i + 1}\s*of\s*{n}(?!\d)", t) for i, t in enumerate(pages)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -70,10 +71,13 @@ def test_printed_pdf_has_page_numbers_and_the_report_id_on_every_page(browser, r
 
 # --- the twins: the same checks on deliberately bad pages ----------------------------------
 
+
 def test_twin_console_error_and_network_request_are_seen(browser, tmp_path):
     bad = tmp_path / "bad.html"
-    bad.write_text('<!DOCTYPE html><html><body><p>x</p><img src="http://127.0.0.1:9/x.png">'
-                   '<script>console.error("boom")</script></body></html>')
+    bad.write_text(
+        '<!DOCTYPE html><html><body><p>x</p><img src="http://127.0.0.1:9/x.png">'
+        '<script>console.error("boom")</script></body></html>'
+    )
     run = browser.open(bad)
     assert any("boom" in e for e in run.console_errors)
     assert "http://127.0.0.1:9/x.png" in run.other_requests
@@ -86,8 +90,9 @@ def test_twin_blank_page_is_blank(browser, tmp_path):
 
 
 @pytest.mark.slow
-def test_twin_report_without_paged_media_css_has_no_page_numbers(browser, results_2d,
-                                                                 results_2d_dir, tmp_path):
+def test_twin_report_without_paged_media_css_has_no_page_numbers(
+    browser, results_2d, results_2d_dir, tmp_path
+):
     text = render_report(results_2d, results_2d_dir)
     stripped = re.sub(r"@bottom-right\s*\{[^}]*\}", "", text)
     assert stripped != text

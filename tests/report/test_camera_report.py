@@ -25,16 +25,18 @@ def evidence():
 
 
 def with_camera(results, ev):
-    results["plane"]["camera"] = {"board": "chessboard:9x6:30", "lens": "opencv5",
-                                  "model_file": "models/camera.json",
-                                  "rms_reprojection_px": ev["rms_reprojection_px"],
-                                  "evidence": ev}
+    results["plane"]["camera"] = {
+        "board": "chessboard:9x6:30",
+        "lens": "opencv5",
+        "model_file": "models/camera.json",
+        "rms_reprojection_px": ev["rms_reprojection_px"],
+        "evidence": ev,
+    }
     return results
 
 
 def section(html: str) -> str:
-    m = re.search(r'<section class="camera-evidence" id="plane-camera">(.*?)</section>', html,
-                  re.S)
+    m = re.search(r'<section class="camera-evidence" id="plane-camera">(.*?)</section>', html, re.S)
     assert m, "no camera section"
     return m.group(1)
 
@@ -59,22 +61,31 @@ def test_no_camera_no_section(results_2d, results_2d_dir):
     assert 'class="camera-evidence"' not in render_report(results_2d, results_2d_dir)
 
 
-def test_camera_section_renders_in_chromium(browser, results_2d, results_2d_dir, evidence,
-                                            tmp_path):
+def test_camera_section_renders_in_chromium(
+    browser, results_2d, results_2d_dir, evidence, tmp_path
+):
     from tests.report.test_browser import ink_fraction
 
     path = tmp_path / "report.html"
-    path.write_text(render_report(with_camera(results_2d, evidence), results_2d_dir),
-                    encoding="utf-8")
+    path.write_text(
+        render_report(with_camera(results_2d, evidence), results_2d_dir), encoding="utf-8"
+    )
     run = browser.open(path, width=1100, height=1400)
     assert run.console_errors == [] and run.other_requests == []
-    browser.send("Runtime.evaluate",
-                 {"expression": "document.getElementById('plane-camera').scrollIntoView()"},
-                 session=run.session)
-    box = browser.send("Runtime.evaluate", {
-        "expression": "JSON.stringify([...document.querySelectorAll('#plane-camera svg')]"
-                      ".map(s => s.getBoundingClientRect().width))", "returnByValue": True},
-        session=run.session)["result"]["value"]
+    browser.send(
+        "Runtime.evaluate",
+        {"expression": "document.getElementById('plane-camera').scrollIntoView()"},
+        session=run.session,
+    )
+    box = browser.send(
+        "Runtime.evaluate",
+        {
+            "expression": "JSON.stringify([...document.querySelectorAll('#plane-camera svg')]"
+            ".map(s => s.getBoundingClientRect().width))",
+            "returnByValue": True,
+        },
+        session=run.session,
+    )["result"]["value"]
     widths = [float(w) for w in json.loads(box)]
     assert len(widths) == 5 and min(widths) > 300, widths
     assert ink_fraction(browser.screenshot_png(run)) > 0.02

@@ -16,7 +16,7 @@ from metro.report.render import render_report
 from tests.report.test_browser import pdf_pages_text
 from tests.report.test_render import HOSTILE, assert_no_injection, parse
 
-CELL = '''[cell]
+CELL = """[cell]
 id = "C-1"
 robot = "UR10e"
 robot_serial = "RB-20235500123"
@@ -51,7 +51,7 @@ lens_serial = "LENS-SN-4"
 
 [verification]
 tolerance_mm = 0.1
-'''
+"""
 
 
 def certificate_for(results: dict, tmp_path, text: str = CELL) -> dict:
@@ -60,8 +60,14 @@ def certificate_for(results: dict, tmp_path, text: str = CELL) -> dict:
     (tmp_path / "cell.toml").write_text(text)
     config = load_cell(tmp_path / "cell.toml")
     created = datetime(2026, 4, 2, 9, 0, tzinfo=UTC)
-    return certificate_section(config, created, results["cell"]["metadata"], results["plane"],
-                               results.get("stereo"), results["decision"])
+    return certificate_section(
+        config,
+        created,
+        results["cell"]["metadata"],
+        results["plane"],
+        results.get("stereo"),
+        results["decision"],
+    )
 
 
 def cover(text: str) -> str:
@@ -71,11 +77,27 @@ def cover(text: str) -> str:
 def test_page_one_carries_every_certificate_field(results_3d, results_3d_dir, tmp_path):
     results_3d["certificate"] = certificate_for(results_3d, tmp_path)
     page = cover(render_report(results_3d, results_3d_dir))
-    for text in ("Metrology Lab North", "1 Gauge Road, Testville", "D-K-00001-01",
-                 "ACME Picking GmbH", "2026-03-31", "2026-04-02", "2027-03-31", "QP-17 rev 3",
-                 "Ada Approver", "Head of metrology", "RB-20235500123", "CAM-SN-9", "LENS-SN-4",
-                 "SIM-PLATE-350x225", "CERT-0001", "Ambient temperature 21.5 °C",
-                 "Relative humidity 40 %", ITEMS_STATEMENT, "simple acceptance"):
+    for text in (
+        "Metrology Lab North",
+        "1 Gauge Road, Testville",
+        "D-K-00001-01",
+        "ACME Picking GmbH",
+        "2026-03-31",
+        "2026-04-02",
+        "2027-03-31",
+        "QP-17 rev 3",
+        "Ada Approver",
+        "Head of metrology",
+        "RB-20235500123",
+        "CAM-SN-9",
+        "LENS-SN-4",
+        "SIM-PLATE-350x225",
+        "CERT-0001",
+        "Ambient temperature 21.5 °C",
+        "Relative humidity 40 %",
+        ITEMS_STATEMENT,
+        "simple acceptance",
+    ):
         assert text in page, text
     assert re.search(r"<th>Revision</th><td>2</td>", page)
     # the results with their U: the largest check-point U of each section, with k
@@ -114,8 +136,16 @@ def test_a_missing_cmm_certificate_is_a_stated_gap(results_2d, results_2d_dir, t
 def test_certificate_text_is_escaped_everywhere(results_3d, results_3d_dir, tmp_path):
     quoted = HOSTILE.replace("\\", "\\\\").replace('"', '\\"')
     text = CELL
-    for value in ("Metrology Lab North", "1 Gauge Road, Testville", "ACME Picking GmbH",
-                  "Ada Approver", "Head of metrology", "CAM-SN-9", "RB-20235500123", "QP-17 rev 3"):
+    for value in (
+        "Metrology Lab North",
+        "1 Gauge Road, Testville",
+        "ACME Picking GmbH",
+        "Ada Approver",
+        "Head of metrology",
+        "CAM-SN-9",
+        "RB-20235500123",
+        "QP-17 rev 3",
+    ):
         text = text.replace(f'"{value}"', f'"{quoted}"')
     results_3d["certificate"] = certificate_for(results_3d, tmp_path, text)
     results_3d["certificate"]["environment"][HOSTILE] = HOSTILE
@@ -135,11 +165,17 @@ def test_metadata_keys_are_shown_with_labels(results_2d, results_2d_dir):
     assert [k for k in results_2d["cell"]["metadata"] if "_" in k]
 
 
-@pytest.mark.parametrize(("key", "shown"), [
-    ("cmm_mpe", "CMM maximum permissible error"), ("temperature_C", "Temperature (°C)"),
-    ("reference_artefact", "CMM file: artefact"), ("line", "Line"),
-    ("stereo_reference_units", "3-D CMM file: units"), ("pressure_hPa", "Air pressure (hPa)"),
-])
+@pytest.mark.parametrize(
+    ("key", "shown"),
+    [
+        ("cmm_mpe", "CMM maximum permissible error"),
+        ("temperature_C", "Temperature (°C)"),
+        ("reference_artefact", "CMM file: artefact"),
+        ("line", "Line"),
+        ("stereo_reference_units", "3-D CMM file: units"),
+        ("pressure_hPa", "Air pressure (hPa)"),
+    ],
+)
 def test_labels(key, shown):
     assert label(key) == shown
 
@@ -161,10 +197,18 @@ def test_printed_page_one_is_the_certificate(browser, results_3d, results_3d_dir
     path.write_text(render_report(results_3d, results_3d_dir), encoding="utf-8")
     pages = pdf_pages_text(browser.print_pdf(browser.open(path)))
     first = re.sub(r"\s+", " ", pages[0])
-    for text in ("Date of calibration 2026-03-31", "Date of issue 2026-04-02",
-                 "Recalibration due 2027-03-31", "Metrology Lab North", "ACME Picking GmbH",
-                 "Ada Approver, Head of metrology", "CAM-SN-9", "relate only to the items",
-                 "Traceability", "Decision rule"):
+    for text in (
+        "Date of calibration 2026-03-31",
+        "Date of issue 2026-04-02",
+        "Recalibration due 2027-03-31",
+        "Metrology Lab North",
+        "ACME Picking GmbH",
+        "Ada Approver, Head of metrology",
+        "CAM-SN-9",
+        "relate only to the items",
+        "Traceability",
+        "Decision rule",
+    ):
         assert text in first, (text, first[:2000])
     assert "Annex A" in pages[-1] or "Annex A" in " ".join(pages[-3:])
     # twin: without the certificate, page 1 does not carry these
@@ -183,15 +227,26 @@ def test_a_3d_only_cell_names_the_artefact_of_its_cmm_file(results_3d, tmp_path)
     (tmp_path / "cell.toml").write_text(CELL)
     config = dataclasses.replace(load_cell(tmp_path / "cell.toml"), reference=None, plane=None)
     metadata = {"stereo_reference_artefact": "STEP-PART SC-1"}
-    cert = certificate_section(config, datetime(2026, 4, 2, tzinfo=UTC), metadata, None,
-                               results_3d["stereo"], results_3d["decision"])
+    cert = certificate_section(
+        config,
+        datetime(2026, 4, 2, tzinfo=UTC),
+        metadata,
+        None,
+        results_3d["stereo"],
+        results_3d["decision"],
+    )
     items = {i["item"]: i["identification"] for i in cert["items"]}
     assert items["Artefact (reference)"] == "STEP-PART SC-1"
     assert "3-D artefact (reference)" not in items  # one artefact, listed once
     # twin: with a 2-D reference too, the 3-D artefact is its own item
-    both = certificate_section(load_cell(tmp_path / "cell.toml"), datetime(2026, 4, 2, tzinfo=UTC),
-                               {**metadata, "artefact_serial": "PLATE-1"}, results_3d["plane"],
-                               results_3d["stereo"], results_3d["decision"])
+    both = certificate_section(
+        load_cell(tmp_path / "cell.toml"),
+        datetime(2026, 4, 2, tzinfo=UTC),
+        {**metadata, "artefact_serial": "PLATE-1"},
+        results_3d["plane"],
+        results_3d["stereo"],
+        results_3d["decision"],
+    )
     items = {i["item"]: i["identification"] for i in both["items"]}
     assert items["Artefact (reference)"] == "serial PLATE-1"
     assert items["3-D artefact (reference)"] == "STEP-PART SC-1"

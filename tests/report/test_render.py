@@ -69,12 +69,24 @@ def assert_no_injection(text: str, raw: str = HOSTILE) -> None:
 
 # --- sections ------------------------------------------------------------------------------
 
+
 @pytest.mark.slow
 def test_2d_report_has_its_sections_and_omits_the_null_ones(results_2d, results_2d_dir):
     text = render_report(results_2d, results_2d_dir)
     ids = parse(text).ids
-    for section in ("cover", "verdict", "traceability", "method", "plane", "comparison",
-                    "plane-points", "fig-views", "fig-uncertainty", "transform", "metadata"):
+    for section in (
+        "cover",
+        "verdict",
+        "traceability",
+        "method",
+        "plane",
+        "comparison",
+        "plane-points",
+        "fig-views",
+        "fig-uncertainty",
+        "transform",
+        "metadata",
+    ):
         assert section in ids, section
     for absent in ("stereo", "fig-lengths", "drift", "stereo-points"):
         assert absent not in ids, absent
@@ -100,9 +112,16 @@ def test_3d_report_adds_stereo_lengths_and_its_plots(results_3d, results_3d_dir)
 
 
 def test_drift_section_appears_when_present(results_2d, results_2d_dir):
-    results_2d["drift"] = {"previous": "old/results.json", "rms_mm": 0.011, "max_mm": 0.031,
-                           "grid": {"x_mm": [0, 100, 200], "y_mm": [0, 100],
-                                    "shift_mm": [[0.01, 0.02, 0.03], [0.0, 0.01, 0.02]]}}
+    results_2d["drift"] = {
+        "previous": "old/results.json",
+        "rms_mm": 0.011,
+        "max_mm": 0.031,
+        "grid": {
+            "x_mm": [0, 100, 200],
+            "y_mm": [0, 100],
+            "shift_mm": [[0.01, 0.02, 0.03], [0.0, 0.01, 0.02]],
+        },
+    }
     text = render_report(results_2d, results_2d_dir)
     assert "drift" in parse(text).ids and "fig-drift" in parse(text).ids
     assert "0.0110 mm RMS" in text
@@ -137,16 +156,20 @@ def test_exported_transform_is_read_back_and_hash_checked(results_2d, results_2d
     assert "MISMATCH" in render_report(results_2d, folder)
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"schema": "metro.verification"}, "not a metro.certification"),
-    ({"version": 2}, "version 2 is not known"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"schema": "metro.verification"}, "not a metro.certification"),
+        ({"version": 2}, "version 2 is not known"),
+    ],
+)
 def test_wrong_schema_is_refused(results_2d, results_2d_dir, change, message):
     with pytest.raises(SchemaError, match=message):
         render_report({**results_2d, **change}, results_2d_dir)
 
 
 # --- escaping ------------------------------------------------------------------------------
+
 
 @pytest.mark.slow
 def test_user_strings_are_escaped_everywhere(results_3d, results_3d_dir):
@@ -186,14 +209,17 @@ def test_external_reference_check_catches_links():
 
 
 def test_css_string_leaves_no_quote_or_angle_bracket():
-    s = str(css_string('a"b\'c<d>e\\f\n'))
+    s = str(css_string("a\"b'c<d>e\\f\n"))
     inner = s[1:-1]
     assert not set(inner) & set("\"'<>\n") and inner.startswith("a\\000022b")
 
 
 def test_a_refused_export_is_stated(results_2d, results_2d_dir):
-    results_2d["export"] = {"file": None, "sha256": None,
-                            "refused": "verdict 'fail': only a passed transform is exported"}
+    results_2d["export"] = {
+        "file": None,
+        "sha256": None,
+        "refused": "verdict 'fail': only a passed transform is exported",
+    }
     text = render_report(results_2d, results_2d_dir)
     assert "export-refused" in parse(text).ids and "only a passed transform" in text
     assert "Exported transform" not in text
@@ -233,9 +259,20 @@ def test_unknown_verdict_is_not_styled_as_a_pass(results_2d, results_2d_dir):
 
 
 def test_minimal_results_render(results_2d, results_2d_dir):
-    bare = {"schema": "metro.certification", "version": 1, "report_id": "R1", "verdict": "fail",
-            "cell": {"id": "C"}, "decision": None, "inputs": None, "temperature": None,
-            "plane": None, "stereo": None, "drift": None, "export": None}
+    bare = {
+        "schema": "metro.certification",
+        "version": 1,
+        "report_id": "R1",
+        "verdict": "fail",
+        "cell": {"id": "C"},
+        "decision": None,
+        "inputs": None,
+        "temperature": None,
+        "plane": None,
+        "stereo": None,
+        "drift": None,
+        "export": None,
+    }
     text = render_report(bare, results_2d_dir)
     ids = parse(text).ids
     assert {"cover", "verdict", "traceability", "method"} <= ids

@@ -10,24 +10,46 @@ from metro.report.render import render_report
 
 def cover(html: str) -> str:
     start = html.index('<section class="cover"')
-    return html[start:html.index("</section>", start)]
+    return html[start : html.index("</section>", start)]
 
 
 SECTIONS = [
-    {"section": "plane", "label": "2-D points", "tolerance": "|d| <= 0.1 mm", "n": 150,
-     "max_mm": 0.07123, "U_mm": 0.05987, "U_over_T": 0.5987, "capability": "marginal",
-     "risk": "simple acceptance takes the risk: 30 of 150 accepted point(s) lie within U",
-     "verdict": "pass"},
-    {"section": "lengths", "label": "lengths", "tolerance": "|dL| <= MPE = 0.2 mm + L/1000",
-     "n": 10, "max_mm": 0.1, "U_mm": 0.1432, "U_over_T": 0.57, "max_over_mpe": 0.5,
-     "capability": "marginal", "verdict": "fail"},
+    {
+        "section": "plane",
+        "label": "2-D points",
+        "tolerance": "|d| <= 0.1 mm",
+        "n": 150,
+        "max_mm": 0.07123,
+        "U_mm": 0.05987,
+        "U_over_T": 0.5987,
+        "capability": "marginal",
+        "risk": "simple acceptance takes the risk: 30 of 150 accepted point(s) lie within U",
+        "verdict": "pass",
+    },
+    {
+        "section": "lengths",
+        "label": "lengths",
+        "tolerance": "|dL| <= MPE = 0.2 mm + L/1000",
+        "n": 10,
+        "max_mm": 0.1,
+        "U_mm": 0.1432,
+        "U_over_T": 0.57,
+        "max_over_mpe": 0.5,
+        "capability": "marginal",
+        "verdict": "fail",
+    },
 ]
 
 
 def test_page_one_lists_each_section_rounded_like_its_u(results_2d, results_2d_dir):
     results_2d["sections"] = SECTIONS
-    results_2d["findings"] = [{"section": "plane", "kind": "model error dominates",
-                               "message": "model error dominates: <quadratic>"}]
+    results_2d["findings"] = [
+        {
+            "section": "plane",
+            "kind": "model error dominates",
+            "message": "model error dominates: <quadratic>",
+        }
+    ]
     page = cover(render_report(results_2d, results_2d_dir))
     assert "|d| &lt;= 0.1 mm" in page and "MPE = 0.2 mm + L/1000" in page
     # U to two significant digits, the result to the same last digit (GUM 7.2.6).

@@ -77,13 +77,13 @@ def _change_one_digit(text: str, pattern: str, which: int) -> str:
     digits = [k for k in range(m.start(1), m.end(1)) if text[k].isdigit() and text[k] != "0"]
     k = digits[which]
     new = str((int(text[k]) % 9) + 1)  # a different non-zero digit
-    return text[:k] + new + text[k + 1:]
+    return text[:k] + new + text[k + 1 :]
 
 
 TAMPER_SITES = [
-    r'"coefficients": \[\s*\[\s*(-?[0-9.e-]+)',   # a model coefficient
-    r'"tolerance_mm": ([0-9.e-]+)',               # the tolerance the robot trusts
-    r'"max": \[\s*([0-9.e-]+)',                    # the validity region
+    r'"coefficients": \[\s*\[\s*(-?[0-9.e-]+)',  # a model coefficient
+    r'"tolerance_mm": ([0-9.e-]+)',  # the tolerance the robot trusts
+    r'"max": \[\s*([0-9.e-]+)',  # the validity region
 ]
 
 
@@ -118,16 +118,20 @@ def test_one_changed_last_digit_is_refused(tmp_path, model_and_verification, pat
         load_verified_transform(path)
 
 
-def test_a_digit_change_that_keeps_the_double_is_caught_by_spelling(tmp_path,
-                                                                   model_and_verification):
+def test_a_digit_change_that_keeps_the_double_is_caught_by_spelling(
+    tmp_path, model_and_verification
+):
     model_d, ver_d = model_and_verification
     doc = export_transform(model_d, ver_d)
     text = write_json_atomic(tmp_path / "t.json", doc).read_text()
     value = doc["model"]["params"]["coefficients"][0][0]
     token = repr(value)
     # find a one-digit respelling that parses to the very same double
-    twins = [token[:-1] + d for d in "0123456789"
-             if token[:-1] + d != token and float(token[:-1] + d) == value]
+    twins = [
+        token[:-1] + d
+        for d in "0123456789"
+        if token[:-1] + d != token and float(token[:-1] + d) == value
+    ]
     if not twins:
         pytest.skip(f"{token} has no same-value one-digit twin")
     (tmp_path / "t.json").write_text(text.replace(token, twins[0], 1))

@@ -28,10 +28,18 @@ SIZE = (640, 480)
 BOARD = parse_board("chessboard:9x6:30")
 SIGMA_PX = 0.3
 # (tilt x, tilt y, yaw) deg, distance mm, image-plane offset mm
-POSES = [(0, 0, 0, 700, 0, 0), (30, 0, 5, 750, -60, 20), (-30, 5, -5, 700, 60, -20),
-         (0, 35, 10, 800, 30, 40), (5, -35, -10, 750, -40, -30), (25, 25, 20, 850, 0, 60),
-         (-25, -25, -15, 700, 40, 0), (20, -20, 30, 900, -80, -60), (-20, 20, -30, 650, 70, 50),
-         (10, 10, 0, 600, 0, 0)]
+POSES = [
+    (0, 0, 0, 700, 0, 0),
+    (30, 0, 5, 750, -60, 20),
+    (-30, 5, -5, 700, 60, -20),
+    (0, 35, 10, 800, 30, 40),
+    (5, -35, -10, 750, -40, -30),
+    (25, 25, 20, 850, 0, 60),
+    (-25, -25, -15, 700, 40, 0),
+    (20, -20, 30, 900, -80, -60),
+    (-20, 20, -30, 650, 70, 50),
+    (10, 10, 0, 600, 0, 0),
+]
 # mean ratio of the Monte Carlo spread to the linear prediction over the grid: within this of
 # 1 (200 calibrations: the std of one spread estimate is 5 %, the grid average far less; the
 # linearisation itself is exact to < 2 % at 0.3 px noise).
@@ -58,8 +66,7 @@ def project(T, pts):
 
 def views(rng, T_all, sigma=SIGMA_PX):
     obj = [BOARD.points_mm] * len(T_all)
-    img = [project(T, BOARD.points_mm) + rng.normal(0, sigma, (BOARD.n_points, 2))
-           for T in T_all]
+    img = [project(T, BOARD.points_mm) + rng.normal(0, sigma, (BOARD.n_points, 2)) for T in T_all]
     return obj, img
 
 
@@ -101,8 +108,9 @@ def _mean_frames(model, T_true, p_cam):
         p_b = (p_cam - Tt[:3, 3]) @ Tt[:3, :3]
         acc += p_b @ Tm[:3, :3].T + Tm[:3, 3]
     acc /= len(T_true)
-    p, _ = cv2.projectPoints(acc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
-                             model.camera_matrix, model.distortion)
+    p, _ = cv2.projectPoints(
+        acc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), model.camera_matrix, model.distortion
+    )
     return p.reshape(-1, 2)
 
 
@@ -112,8 +120,14 @@ def test_projection_uncertainty_matches_a_monte_carlo_of_the_calibration():
     gx, gy = np.meshgrid(np.linspace(100, 540, 5), np.linspace(80, 400, 4))
     q = np.column_stack([gx.ravel(), gy.ravel()])
     distance = 750.0
-    xy = cv2.undistortPointsIter(q.reshape(-1, 1, 2), K, DIST, None, None,
-                                 (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14))
+    xy = cv2.undistortPointsIter(
+        q.reshape(-1, 1, 2),
+        K,
+        DIST,
+        None,
+        None,
+        (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14),
+    )
     p_cam = np.column_stack([xy.reshape(-1, 2) * distance, np.full(len(q), distance)])
     trials = []
     for _ in range(200):
@@ -142,8 +156,12 @@ def test_projection_uncertainty_matches_a_monte_carlo_of_the_calibration():
 
 def test_warnings_for_few_and_alike_views():
     # four nearly parallel boards, moved sideways: too few, too alike
-    alike = [(2, 0, 0, 700, -50, 0), (0, 3, 5, 720, 50, 0), (-2, 0, -5, 700, 0, 40),
-             (0, -3, 0, 690, 0, -40)]
+    alike = [
+        (2, 0, 0, 700, -50, 0),
+        (0, 3, 5, 720, 50, 0),
+        (-2, 0, -5, 700, 0, 40),
+        (0, -3, 0, 690, 0, -40),
+    ]
     T = truth_poses(alike)
     obj, img = views(np.random.default_rng(3), T)
     import warnings

@@ -240,8 +240,14 @@ def test_world_frame_round_trips_and_a_newer_version_is_refused():
     from metro.errors import SchemaError
 
     K = [[800.0, 0.0, 320.0], [0.0, 800.0, 240.0], [0.0, 0.0, 1.0]]
-    cam = DLTCamera.from_components(K, np.zeros(5), RigidTransform.identity(), (640, 480),
-                                    "stereo_calibrate", world_frame="camera_left")
+    cam = DLTCamera.from_components(
+        K,
+        np.zeros(5),
+        RigidTransform.identity(),
+        (640, 480),
+        "stereo_calibrate",
+        world_frame="camera_left",
+    )
     d = cam.to_dict()
     assert d["version"] == 2 and d["frames"]["from"] == "camera_left"
     assert DLTCamera.from_dict(d) == cam and DLTCamera.from_dict(d).world_frame == "camera_left"

@@ -54,7 +54,9 @@ def test_linear_is_the_least_squares_similarity(image_px):
     from scipy.optimize import least_squares
 
     rng = np.random.default_rng(5)
-    target = image_px @ similarity(0.1, 0.25, -1).T + [3.0, 4.0] + rng.normal(0, 0.05, image_px.shape)
+    target = (
+        image_px @ similarity(0.1, 0.25, -1).T + [3.0, 4.0] + rng.normal(0, 0.05, image_px.shape)
+    )
     target[:, 0] += 1e-5 * (image_px[:, 0] - 900) ** 2  # not a similarity: residuals are real
 
     def residual(p):
@@ -69,8 +71,10 @@ def test_linear_is_the_least_squares_similarity(image_px):
     expected = image_px @ similarity(ref.x[0], ref.x[1], -1).T + ref.x[2:]
     assert np.abs(model.apply(image_px) - expected).max() < 1e-5
     # Twin: the proper (unmirrored) similarity is far from this optimum.
-    proper = least_squares(lambda p: (image_px @ similarity(p[0], p[1], 1).T + p[2:] - target).ravel(),
-                           [0.0, 0.2, 0.0, 0.0])
+    proper = least_squares(
+        lambda p: (image_px @ similarity(p[0], p[1], 1).T + p[2:] - target).ravel(),
+        [0.0, 0.2, 0.0, 0.0],
+    )
     assert proper.cost > 10 * ref.cost
 
 
@@ -98,7 +102,9 @@ def test_polynomial_known_answer(image_px, fresh_px, degree):
 
 def test_quadratic_coefficients_in_pixels(image_px):
     """The dissertation's a0..a5, b0..b5 come back in raw pixel units."""
-    a = np.array([[3.0, -2.0], [0.21, 0.01], [0.02, -0.2], [1e-6, 2e-6], [-3e-6, 1e-6], [2e-6, -4e-6]])
+    a = np.array(
+        [[3.0, -2.0], [0.21, 0.01], [0.02, -0.2], [1e-6, 2e-6], [-3e-6, 1e-6], [2e-6, -4e-6]]
+    )
     model = PolynomialModel.fit(image_px, monomials(image_px, 2) @ a, degree=2)
     np.testing.assert_allclose(model.coefficients_px(), a, rtol=1e-7, atol=1e-12)
 
@@ -106,8 +112,16 @@ def test_quadratic_coefficients_in_pixels(image_px):
 def test_quadratic_equals_numpy_lstsq(image_px):
     rng = np.random.default_rng(11)
     plane = _poly_truth(3, image_px) + rng.normal(0, 0.05, image_px.shape)  # not a quadratic
-    design = np.column_stack([np.ones(len(image_px)), image_px[:, 0], image_px[:, 1],
-                              image_px[:, 0] ** 2, image_px[:, 0] * image_px[:, 1], image_px[:, 1] ** 2])
+    design = np.column_stack(
+        [
+            np.ones(len(image_px)),
+            image_px[:, 0],
+            image_px[:, 1],
+            image_px[:, 0] ** 2,
+            image_px[:, 0] * image_px[:, 1],
+            image_px[:, 1] ** 2,
+        ]
+    )
     coef, *_ = np.linalg.lstsq(design, plane, rcond=None)
     model = plane_fitter("quadratic")(image_px, plane)
     assert np.abs(model.apply(image_px) - design @ coef).max() < TOL_EXACT_MM
@@ -119,8 +133,7 @@ def test_quadratic_equals_numpy_lstsq(image_px):
     e0 = plane[0] - design[0] @ coef
     expected = -h00 * e0 / (1 - h00)
     assert np.abs(expected).min() > 100 * TOL_EXACT_MM
-    np.testing.assert_allclose(other.apply(image_px[:1])[0] - design[0] @ coef, expected,
-                               rtol=1e-6)
+    np.testing.assert_allclose(other.apply(image_px[:1])[0] - design[0] @ coef, expected, rtol=1e-6)
 
 
 def test_poly2_is_quadratic(image_px):
@@ -146,7 +159,9 @@ def test_affine_residuals_have_the_distribution_the_noise_predicts(image_px):
     A, t = np.array([[0.21, 0.013], [-0.008, -0.205]]), np.array([5.0, 250.0])
     results = []
     for seed in range(200):
-        noisy = image_px @ A.T + t + np.random.default_rng(100 + seed).normal(0, sigma, image_px.shape)
+        noisy = (
+            image_px @ A.T + t + np.random.default_rng(100 + seed).normal(0, sigma, image_px.shape)
+        )
         r = AffineModel.fit(image_px, noisy).residuals_mm(image_px, noisy)
         results.append(np.sum(r**2) / sigma**2)
     dof = 2 * len(image_px) - 6
@@ -155,7 +170,9 @@ def test_affine_residuals_have_the_distribution_the_noise_predicts(image_px):
     assert stats.kstest(results, stats.chi2(2 * len(image_px)).cdf).pvalue < 0.01  # twin: p ignored
 
 
-@pytest.mark.parametrize("spec", ["linear", "affine", "quadratic", "poly:3", "poly:5", "homography"])
+@pytest.mark.parametrize(
+    "spec", ["linear", "affine", "quadratic", "poly:3", "poly:5", "homography"]
+)
 def test_round_trip_exact(image_px, spec):
     plane = _poly_truth(3, image_px) + np.random.default_rng(1).normal(0, 0.01, image_px.shape)
     model = plane_fitter(spec)(image_px, plane)
@@ -189,8 +206,16 @@ COLLINEAR = np.column_stack([np.linspace(0, 1000, 30), np.linspace(0, 500, 30)])
         ("affine", COLLINEAR, "collinear"),
         ("homography", COLLINEAR, "collinear"),
         ("poly:3", COLLINEAR, "collinear"),
-        ("poly:5", np.random.default_rng(0).uniform(0, 1000, (12, 2)), "needs at least 21 points, got 12"),
-        ("homography", np.zeros((3, 2)) + [[0, 0], [1, 0], [0, 1]], "needs at least 4 points, got 3"),
+        (
+            "poly:5",
+            np.random.default_rng(0).uniform(0, 1000, (12, 2)),
+            "needs at least 21 points, got 12",
+        ),
+        (
+            "homography",
+            np.zeros((3, 2)) + [[0, 0], [1, 0], [0, 1]],
+            "needs at least 4 points, got 3",
+        ),
     ],
 )
 def test_degenerate_input(spec, image, message):

@@ -22,16 +22,41 @@ from metro.solvers.tsai import (
 DATA = Path(__file__).resolve().parents[1] / "data"
 # Noise-free data are recovered to float round-off amplified by the fit's conditioning.
 TOL_EXACT_REL = 1e-7
-SENSOR = TsaiSensor(Ncx=640, Nfx=640, dx=0.01, dy=0.01, dpx=0.01, dpy=0.01, Cx=320.0, Cy=240.0,
-                    sx=1.0, image_size=(640, 480))
+SENSOR = TsaiSensor(
+    Ncx=640,
+    Nfx=640,
+    dx=0.01,
+    dy=0.01,
+    dpx=0.01,
+    dpy=0.01,
+    Cx=320.0,
+    Cy=240.0,
+    sx=1.0,
+    image_size=(640, 480),
+)
 TRUTH = dict(f_mm=8.0, kappa1=2.0e-3, Cx=323.5, Cy=236.25, sx=1.0)
 
 
 def truth_model(sx=1.0, kappa1=TRUTH["kappa1"], angles=(0.6, -0.15, 0.2), T=(-60.0, -45.0, 520.0)):
-    return TsaiModel(coplanar=True, optimise="basic", objective="sensor", Ncx=640, Nfx=640,
-                     dx=0.01, dy=0.01, dpx=0.01, dpy=0.01, Cx=TRUTH["Cx"], Cy=TRUTH["Cy"], sx=sx,
-                     f_mm=TRUTH["f_mm"], kappa1=kappa1, R=rpy_matrix(angles), T=np.array(T),
-                     image_size=(640, 480))
+    return TsaiModel(
+        coplanar=True,
+        optimise="basic",
+        objective="sensor",
+        Ncx=640,
+        Nfx=640,
+        dx=0.01,
+        dy=0.01,
+        dpx=0.01,
+        dpy=0.01,
+        Cx=TRUTH["Cx"],
+        Cy=TRUTH["Cy"],
+        sx=sx,
+        f_mm=TRUTH["f_mm"],
+        kappa1=kappa1,
+        R=rpy_matrix(angles),
+        T=np.array(T),
+        image_size=(640, 480),
+    )
 
 
 def grid(z_levels=(0.0,), n=9, step=15.0):
@@ -112,8 +137,11 @@ def test_rpy_convention_round_trip():
     angles = np.array([0.3, -0.2, 1.1])
     R = rpy_matrix(angles)
     (sa, sb, sg), (ca, cb, cg) = np.sin(angles), np.cos(angles)
-    willson = [[cb * cg, cg * sa * sb - ca * sg, sa * sg + ca * cg * sb],
-               [cb * sg, sa * sb * sg + ca * cg, ca * sb * sg - cg * sa], [-sb, cb * sa, ca * cb]]
+    willson = [
+        [cb * cg, cg * sa * sb - ca * sg, sa * sg + ca * cg * sb],
+        [cb * sg, sa * sb * sg + ca * cg, ca * sb * sg - cg * sa],
+        [-sb, cb * sa, ca * cb],
+    ]
     np.testing.assert_allclose(R, willson, atol=1e-15)
     np.testing.assert_allclose(rpy_angles(R), angles, atol=1e-15)
 
@@ -150,14 +178,20 @@ def willson_statistics(model, image, world) -> dict:
         t = (xc * xu2 + yc * yu2 + zc * f) / (xu2**2 + yu2**2 + f**2)
         obj.append(np.sqrt((xc - xu2 * t) ** 2 + (yc - yu2 * t) ** 2 + (zc - f * t) ** 2))
         fu, fv = model.sx * f / model.dpx, f / model.dpy
-        nce.append(np.sqrt(((zc * xu2 / f - xc) ** 2 + (zc * yu2 / f - yc) ** 2)
-                           / (zc**2 * (1 / fu**2 + 1 / fv**2) / 12)))
+        nce.append(
+            np.sqrt(
+                ((zc * xu2 / f - xc) ** 2 + (zc * yu2 / f - yc) ** 2)
+                / (zc**2 * (1 / fu**2 + 1 / fv**2) / 12)
+            )
+        )
     out = {}
-    for key, e in (("distorted_image_plane_px", dist), ("undistorted_image_plane_px", undist),
-                   ("object_space_mm", obj)):
+    for key, e in (
+        ("distorted_image_plane_px", dist),
+        ("undistorted_image_plane_px", undist),
+        ("object_space_mm", obj),
+    ):
         e = np.array(e)
-        out[key] = {"mean": e.mean(), "stddev": e.std(ddof=1), "max": e.max(),
-                    "sse": np.sum(e**2)}
+        out[key] = {"mean": e.mean(), "stddev": e.std(ddof=1), "max": e.max(), "sse": np.sum(e**2)}
     out["normalized_calibration_error"] = {"mean": np.mean(nce), "stddev": np.std(nce, ddof=1)}
     return out
 
@@ -275,8 +309,16 @@ def test_collinear_target():
         TsaiModel.fit(image, world, SENSOR)
 
 
-@pytest.mark.parametrize("bad", [dict(dpx=0.0), dict(sx=-1.0), dict(Cx=float("nan")),
-                                 dict(Ncx="576"), dict(image_size=(640, 0))])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(dpx=0.0),
+        dict(sx=-1.0),
+        dict(Cx=float("nan")),
+        dict(Ncx="576"),
+        dict(image_size=(640, 0)),
+    ],
+)
 def test_bad_sensor_constants(bad):
     with pytest.raises(InputError):
         dataclasses.replace(SENSOR, **bad)

@@ -25,9 +25,12 @@ def test_tsai_stands_with_the_camera_model_far_ahead_of_the_quadratic(plane_cell
         "tsai": plane_fitter("tsai")(ctrl.image_px, ctrl.world_cmm_mm[:, :2]),
         "quadratic": plane_fitter("quadratic")(ctrl.image_px, ctrl.world_cmm_mm[:, :2]),
         # the camera model with the simulated camera's true intrinsics: the best a map can do
-        "camera": CameraPlaneModel.fit(ctrl.image_px, ctrl.world_cmm_mm[:, :2],
-                                       plane_cell.camera.camera_matrix,
-                                       plane_cell.camera.distortion),
+        "camera": CameraPlaneModel.fit(
+            ctrl.image_px,
+            ctrl.world_cmm_mm[:, :2],
+            plane_cell.camera.camera_matrix,
+            plane_cell.camera.distortion,
+        ),
     }
     rms = {name: check_rms(m, plane_cell) for name, m in fits.items()}
     floor = plane_cell.noise_floor_rms_mm()

@@ -23,9 +23,15 @@ pytestmark = pytest.mark.realdata
 
 # ncc_cpcc.dat: Cx, Cy, sx, f, kappa1, Tx, Ty, Tz, Rx, Ry, Rz (his dump order, after the
 # constants Ncx Nfx dx dy dpx dpy = 576 576 0.023 0.023 0.023 0.023).
-WILLSON_NCC_FULL = dict(Cx=262.41093943, Cy=212.45332863, sx=1.0001750178, f_mm=69.974574039,
-                        kappa1=-6.0670974902e-04, T=(-100.26888844, -85.323234810, 1999.7618730),
-                        rpy=(0.52348854202, 0.017487199438, 0.035000242904))
+WILLSON_NCC_FULL = dict(
+    Cx=262.41093943,
+    Cy=212.45332863,
+    sx=1.0001750178,
+    f_mm=69.974574039,
+    kappa1=-6.0670974902e-04,
+    T=(-100.26888844, -85.323234810, 1999.7618730),
+    rpy=(0.52348854202, 0.017487199438, 0.035000242904),
+)
 SENSOR = TsaiSensor.photometrics_star_i()
 
 
@@ -74,8 +80,15 @@ def test_full_fit_reaches_the_minimum_willson_stops_short_of():
     his = willson_model(ours)
     obj_ours, obj_his = ours.objective_value(image, world), his.objective_value(image, world)
     # independent: the objective written again, minimised by scipy (trf) from his parameters
-    sol = least_squares(sensor_objective(image, world), vector(his), method="trf",
-                        x_scale="jac", ftol=1e-15, xtol=1e-15, gtol=1e-15)
+    sol = least_squares(
+        sensor_objective(image, world),
+        vector(his),
+        method="trf",
+        x_scale="jac",
+        ftol=1e-15,
+        xtol=1e-15,
+        gtol=1e-15,
+    )
     assert np.sum(sol.fun**2) == pytest.approx(obj_ours, rel=1e-9)
     diff = vector(ours) - sol.x
     assert np.abs(diff[[0, 1, 2, 6, 8]]).max() < 1e-8  # angles rad, kappa1, sx
@@ -99,8 +112,15 @@ def test_basic_fit_reaches_its_minimum(name):
         q[[7, 5, 6]] = p
         return residual(q)
 
-    sol = least_squares(three, [ours.f_mm * 1.1, ours.T[2] * 1.1, 0.0], method="trf",
-                        x_scale="jac", ftol=1e-15, xtol=1e-15, gtol=1e-15)
+    sol = least_squares(
+        three,
+        [ours.f_mm * 1.1, ours.T[2] * 1.1, 0.0],
+        method="trf",
+        x_scale="jac",
+        ftol=1e-15,
+        xtol=1e-15,
+        gtol=1e-15,
+    )
     assert np.sum(sol.fun**2) == pytest.approx(ours.objective_value(image, world), rel=1e-10)
     np.testing.assert_allclose(sol.x, [ours.f_mm, ours.T[2], ours.kappa1], rtol=1e-7)
     assert ours.Cx == SENSOR.Cx and ours.Cy == SENSOR.Cy  # basic holds the centre
@@ -119,8 +139,16 @@ def test_coplanar_full_fit_reaches_the_minimum():
         return residual(q)
 
     start = vector(ours)[free] * np.array([1.02, 0.9, 1.0, 1.02, 1.02, 0.97, 0.9, 0.97, 1.01, 1.01])
-    sol = least_squares(coplanar, start, method="trf", x_scale="jac", ftol=1e-15, xtol=1e-15,
-                        gtol=1e-15, max_nfev=20000)
+    sol = least_squares(
+        coplanar,
+        start,
+        method="trf",
+        x_scale="jac",
+        ftol=1e-15,
+        xtol=1e-15,
+        gtol=1e-15,
+        max_nfev=20000,
+    )
     assert np.sum(sol.fun**2) == pytest.approx(ours.objective_value(image, world), rel=1e-8)
     np.testing.assert_allclose(sol.x[[7, 8, 9]], [ours.f_mm, ours.Cx, ours.Cy], rtol=1e-6)
 
@@ -138,8 +166,10 @@ def test_pixel_objective_lowers_the_reprojection_error():
     sensor = TsaiModel.fit(image, world, SENSOR, optimise="full", objective="sensor")
     pixel = TsaiModel.fit(image, world, SENSOR, optimise="full", objective="pixel")
     assert pixel.objective == "pixel"
-    assert (np.sum(pixel.residuals_px(image, world) ** 2)
-            < np.sum(sensor.residuals_px(image, world) ** 2))
-    assert (pixel.objective_value(image, world)
-            == pytest.approx(pixel.fit_info.extra["objective_value"], rel=1e-12))
+    assert np.sum(pixel.residuals_px(image, world) ** 2) < np.sum(
+        sensor.residuals_px(image, world) ** 2
+    )
+    assert pixel.objective_value(image, world) == pytest.approx(
+        pixel.fit_info.extra["objective_value"], rel=1e-12
+    )
     np.testing.assert_allclose(rpy_angles(pixel.R), rpy_angles(sensor.R), atol=1e-4)

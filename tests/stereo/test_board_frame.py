@@ -13,8 +13,9 @@ from metro.stereo.triangulate import triangulate
 
 # An arbitrary pose of the left camera's frame in the CMM frame (what a board calibration
 # leaves unknown).
-T_LEFT_WORLD = RigidTransform.from_components([12.0, -40.0, 700.0],
-                                              Rotation.from_rotvec([0.3, -2.9, 0.1]))
+T_LEFT_WORLD = RigidTransform.from_components(
+    [12.0, -40.0, 700.0], Rotation.from_rotvec([0.3, -2.9, 0.1])
+)
 
 
 @pytest.fixture(scope="module")
@@ -89,8 +90,9 @@ def test_the_alignment_never_sees_the_check_points(cell, observed, reference):
     xyz[check] += [0.5, 0.0, 0.0]
     moved = PointSet(ids=reference.ids, xyz=xyz, sigma=reference.sigma, roles=reference.roles)
     control = verify_cameras(left_frame_cameras(cell), observed, moved, tolerance_mm=0.25)
-    rigid = verify_cameras(left_frame_cameras(cell), observed, moved, tolerance_mm=0.25,
-                           alignment="rigid")
+    rigid = verify_cameras(
+        left_frame_cameras(cell), observed, moved, tolerance_mm=0.25, alignment="rigid"
+    )
     assert control.verification.statistics["axes"]["x"]["mean"] == pytest.approx(-0.5, abs=0.03)
     assert control.verification.verdict == "fail"
     assert abs(rigid.verification.statistics["axes"]["x"]["mean"]) < 0.01
@@ -113,8 +115,9 @@ def test_monte_carlo_of_the_alignment_predicts_the_scatter(cell, reference):
     for _ in range(40):
         draw = [PointSet(ids=cell.ids, xyz=o) for o in observe(cell, rng)]
         v = verify_cameras(cams, draw, reference)
-        errors.append([p["deviation_mm"][a] for p in v.verification.to_dict()["points"]
-                       for a in "xyz"])
+        errors.append(
+            [p["deviation_mm"][a] for p in v.verification.to_dict()["points"] for a in "xyz"]
+        )
     observed_var = np.var(np.array(errors), axis=0).reshape(-1, 3).sum(axis=1)
     predicted_var = np.trace(mc.covariance_mm2, axis1=1, axis2=2)
     ratio = observed_var.mean() / predicted_var.mean()

@@ -70,4 +70,3 @@ def test_rigid_alignment_recovers_the_motion(points):
     np.testing.assert_allclose(T_est.as_matrix(), T.inv().as_matrix(), atol=1e-12)
     with pytest.raises(DegenerateInputError, match="not on one line"):
         align_rigid(np.outer(np.arange(5.0), [1, 2, 3]), np.outer(np.arange(5.0), [1, 2, 3]))
-

@@ -32,10 +32,18 @@ def test_guard_banded_lengths_take_their_u_into_account():
     measured = REF + np.array([[0, 0, 0], [0.18, 0, 0], [0, 0.45, 0]])
     pairs = [("a", "b"), ("a", "c")]
     U = np.array([0.05, 0.1])
-    simple = length_errors("abc", measured, REF, pairs=pairs, mpe=(0.1, 1000), rule="simple",
-                           expanded_uncertainty_mm=U)
-    guard = length_errors("abc", measured, REF, pairs=pairs, mpe=(0.1, 1000),
-                          rule="guard-banded", expanded_uncertainty_mm=U)
+    simple = length_errors(
+        "abc", measured, REF, pairs=pairs, mpe=(0.1, 1000), rule="simple", expanded_uncertainty_mm=U
+    )
+    guard = length_errors(
+        "abc",
+        measured,
+        REF,
+        pairs=pairs,
+        mpe=(0.1, 1000),
+        rule="guard-banded",
+        expanded_uncertainty_mm=U,
+    )
     # dL = 0.18 of 0.2 (within, but within U of it): simple pass, guard-banded conditional pass;
     # dL = 0.45 of 0.3, U = 0.1: beyond MPE + U, fail either way.
     assert simple.decisions == ("pass", "fail") and simple.verdict == "fail"

@@ -141,8 +141,11 @@ def distortion_shift_mm(pinholes, observations, xyz_mm, step_mm=1e-3):
     for k, X in enumerate(xyz_mm):
         jac, gap = [], []
         for cam, obs in zip(pinholes, observations, strict=True):
-            cols = [(cam.project((X + step_mm * e)[None])[0]
-                     - cam.project((X - step_mm * e)[None])[0]) / (2 * step_mm) for e in np.eye(3)]
+            cols = [
+                (cam.project((X + step_mm * e)[None])[0] - cam.project((X - step_mm * e)[None])[0])
+                / (2 * step_mm)
+                for e in np.eye(3)
+            ]
             jac.append(np.column_stack(cols))
             gap.append(obs[k] - cam.project(X[None])[0])
         out[k] = np.linalg.lstsq(np.vstack(jac), np.concatenate(gap), rcond=None)[0]
