@@ -30,6 +30,19 @@ def pick(
     output: Annotated[Path, typer.Option("-o", "--output", help="picks.json to write.")] = Path(
         "picks.json"
     ),
+    colour: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--colour",
+            "--colour-image",
+            metavar="IMAGE",
+            help=(
+                "A front-lit image of the same unmoved scene by the same camera, to read the "
+                "solids' colours from (the geometry stays the back-lit IMAGE's); one per "
+                "--transform, in the same order."
+            ),
+        ),
+    ] = None,
     parts: Annotated[
         Path | None,
         typer.Option(
@@ -107,6 +120,7 @@ def pick(
         bins_path=bins,
         home_deg=home,
         urscript_path=urscript,
+        colour_paths=colour or None,
     )
     print_picks(doc)
     if robot is not None:

@@ -29,7 +29,10 @@ PART = _Obj(
     },
     optional={"holes": _List(HOLE)},
 )
-IMAGE = _Obj(required={"file": STR, "parts": _List(PART)})
+IMAGE = _Obj(
+    required={"file": STR, "parts": _List(PART)},
+    optional={"colour_image": _Obj(required={"file": STR, "sha256": STR})},
+)
 PART_3D = _Obj(
     required={"id": ID, "class": STR, "x_mm": FINITE, "y_mm": FINITE, "z_mm": FINITE},
     optional={"pickable": BOOL},

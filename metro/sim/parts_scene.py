@@ -71,6 +71,7 @@ __all__ = [
     "PartsScene",
     "camera_rays",
     "demo_camera",
+    "render_lit_scenes",
     "render_parts_scene",
     "render_stereo_parts_scene",
 ]
@@ -939,6 +940,57 @@ def render_parts_scene(
     )
 
 
+def render_lit_scenes(
+    catalogue: Catalogue,
+    parts_or_count: int | Iterable[Any],
+    camera: SimCamera,
+    rng: np.random.Generator,
+    lightings: Sequence[str] = ("back", "diffuse"),
+    *,
+    region_mm: Sequence[float] | None = None,
+    clearance_px: int = 3,
+    supersample: int = 4,
+) -> tuple[PartsScene, ...]:
+    """One placement of parts, unmoved, seen by one camera under several lightings in turn: the
+    two exposures a cell takes for geometry (back light, the silhouette) and colour (a front
+    light). A scene per lighting, the same truth in each.
+
+    The placement and every ray cast (pixel centres and the supersampled edge pixels) are done
+    once and shared; each lighting adds only its shading, shadows and sensor. With the same
+    seed, the first lighting's scene is the one :func:`render_parts_scene` renders (the later
+    ones draw their texture and noise after it).
+
+    Parameters
+    ----------
+    lightings : sequence of str
+        Each one of :data:`LIGHTINGS`, in the order they are rendered and returned.
+    catalogue, parts_or_count, camera, rng, region_mm, clearance_px, supersample
+        As :func:`render_parts_scene`.
+    """
+    camera = demo_camera() if camera is None else camera
+    for lighting in lightings:
+        if lighting not in LIGHTINGS:
+            raise InputError(f"lighting {lighting!r} is not one of {', '.join(LIGHTINGS)}")
+    placements, views = place_parts(
+        catalogue, parts_or_count, [camera], rng, region_mm=region_mm, clearance_px=clearance_px
+    )
+    edge_casts: dict = {}
+    return tuple(
+        _render(
+            catalogue,
+            placements,
+            [v[0] for v in views],
+            camera,
+            rng,
+            lighting,
+            region_mm,
+            supersample,
+            edge_casts,
+        )
+        for lighting in lightings
+    )
+
+
 STEREO_REGION_MM = (20.0, 10.0, 300.0, 190.0)
 
 
@@ -983,7 +1035,20 @@ def render_stereo_parts_scene(
     )
 
 
-def _render(catalogue, placements, views, camera, rng, lighting_name, region_mm, supersample):
+def _render(
+    catalogue,
+    placements,
+    views,
+    camera,
+    rng,
+    lighting_name,
+    region_mm,
+    supersample,
+    edge_casts=None,
+):
+    """One lighting's image of a placement. ``edge_casts`` (a dict, filled on the first call):
+    the supersampled edge rays' hits per part, which depend on the geometry alone, kept for
+    the next lighting of the same placement and camera."""
     width, height = camera.image_size
     region = _region(camera, region_mm)
     centre = np.array([(region[0] + region[2]) / 2, (region[1] + region[3]) / 2, 0.0])
@@ -1066,13 +1131,18 @@ def _render(catalogue, placements, views, camera, rng, lighting_name, region_mm,
             dirs = _pixel_rays(camera)[view.v0 : view.v1, view.u0 : view.u1][inner]
             local[inner] = _part_radiance(surface, eye, dirs, view.t[inner], view.normal[inner])
         # edge pixels: supersampled, both coverage and radiance averaged over the sub-rays
-        eu, ev = gu[edge], gv[edge]
-        su = (eu[:, None, None] + offs[None, None, :]).repeat(supersample, axis=1).reshape(-1)
-        sv = (ev[:, None, None] + offs[None, :, None]).repeat(supersample, axis=2).reshape(-1)
-        origin, dirs = camera_rays(camera, su, sv)
-        t, normal = _intersect(placed.pieces, origin, dirs)
+        if edge_casts is not None and index in edge_casts:
+            origin, dirs, t, normal = edge_casts[index]
+        else:
+            eu, ev = gu[edge], gv[edge]
+            su = (eu[:, None, None] + offs[None, None, :]).repeat(supersample, axis=1).reshape(-1)
+            sv = (ev[:, None, None] + offs[None, :, None]).repeat(supersample, axis=2).reshape(-1)
+            origin, dirs = camera_rays(camera, su, sv)
+            t, normal = _intersect(placed.pieces, origin, dirs)
+            if edge_casts is not None:
+                edge_casts[index] = (origin, dirs, t, normal)
         hit = np.isfinite(t)
-        sub = np.empty((len(su), 3))
+        sub = np.empty((len(t), 3))
         if hit.any():
             sub[hit] = _part_radiance(surface, origin, dirs[hit], t[hit], normal[hit])
         if (~hit).any():

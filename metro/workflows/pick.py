@@ -157,6 +157,46 @@ def check_image_size(image: np.ndarray, camera: Camera, image_path: Path) -> Non
         )
 
 
+def read_colour_image(path: Path, image: np.ndarray, image_path: Path) -> np.ndarray:
+    """Read and check a colour frame (``--colour``) for the back-lit ``image``: (h, w, 3) uint8.
+
+    Refused (an :class:`InputError` naming ``path``): what :func:`metro.io.images.read_image`
+    refuses; the very same bytes as the image (no second exposure); not 8-bit; grey (one
+    channel, or three equal ones: no colour to read); not of the image's size (another camera).
+    """
+    import cv2
+
+    from metro.io.images import read_image
+    from metro.io.output import sha256_file
+
+    colour = read_image(path, colour=True)  # missing, not an image, truncated, corrupt
+    if sha256_file(path) == sha256_file(image_path):
+        raise InputError(
+            f"the same image as {image_path}: --colour is a second exposure of the same scene, "
+            "front-lit (without it the colour is read from the image itself)",
+            path=path,
+        )
+    as_stored = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if as_stored is None or as_stored.dtype != np.uint8:
+        depth = "" if as_stored is None else f"{as_stored.dtype.itemsize * 8}-bit "
+        raise InputError(f"a {depth}image: a colour image must be 8-bit", path=path)
+    if as_stored.ndim == 2 or as_stored.shape[2] < 3:
+        raise InputError("a grey image: a colour image needs 3 channels (BGR)", path=path)
+    h, w = image.shape[:2]
+    if colour.shape[:2] != (h, w):
+        raise InputError(
+            f"colour image is {colour.shape[1]}x{colour.shape[0]} px but its image {image_path} "
+            f"is {w}x{h} px: not the same camera's frame",
+            path=path,
+        )
+    if not (np.any(colour[..., 0] != colour[..., 1]) or np.any(colour[..., 1] != colour[..., 2])):
+        raise InputError(
+            "a grey image (its three channels are equal): a colour image needs its colour",
+            path=path,
+        )
+    return colour
+
+
 def _num(value, digits: int = 4):
     return None if value is None else round(float(value), digits)
 
@@ -275,11 +315,14 @@ def parts_3d(per_view: Sequence[tuple[Locator, list[Located], list[dict]]]) -> l
     return out
 
 
-def pick_frame(image: np.ndarray, locator: Locator) -> tuple[list[Located], str]:
-    """The per-frame core: segment, measure, classify, locate (no I/O)."""
+def pick_frame(
+    image: np.ndarray, locator: Locator, colour_image: np.ndarray | None = None
+) -> tuple[list[Located], str]:
+    """The per-frame core: segment, measure, classify, locate (no I/O); the solids' colours
+    from ``colour_image`` when given (a front-lit exposure of the same unmoved scene)."""
     from metro.robot.vision.locate import locate_parts
 
-    return locate_parts(image, locator)
+    return locate_parts(image, locator, colour_image)
 
 
 def pick(
@@ -297,6 +340,7 @@ def pick(
     bins_path: str | Path | None = None,
     home_deg: ArrayLike | None = None,
     urscript_path: str | Path | None = None,
+    colour_paths: Sequence[str | Path] | None = None,
 ) -> dict:
     """Pick every image with its camera's transform; write picks.json (and overlays).
 
@@ -327,6 +371,10 @@ def pick(
         The joints the arm starts from, deg (default 0).
     urscript_path : path, optional
         Also write the plans as a URScript program (needs ``robot_path``).
+    colour_paths : list of path, optional
+        One colour image per image, in the same order: a second exposure of the same unmoved
+        scene by the same camera, front-lit; the geometry is the image's (back light: the
+        silhouette), the solids' colours are read from it (:func:`read_colour_image`).
 
     Returns
     -------
@@ -353,6 +401,12 @@ def pick(
             f"{len(image_paths)} image(s) for {len(transform_paths)} transform(s): give one image "
             "per --transform, in the same order"
         )
+    colour_paths = None if colour_paths is None else [Path(p) for p in colour_paths]
+    if colour_paths is not None and len(colour_paths) != len(image_paths):
+        raise InputError(
+            f"{len(colour_paths)} colour image(s) for {len(image_paths)} image(s): give one "
+            "--colour per --transform, in the same order"
+        )
     output = Path(output)
     check_writable(output, force)
     overlay_paths = []
@@ -377,29 +431,36 @@ def pick(
             raise InputError("only 8-bit images are picked", path=path)
         check_image_size(image, camera, path)
         images.append(image)
+    colours = [None] * len(images)
+    if colour_paths is not None:
+        colours = [
+            read_colour_image(c, image, path)
+            for c, image, path in zip(colour_paths, images, image_paths, strict=True)
+        ]
     if options is None:
         options = PickOptions(segment=SegmentOptions(lighting=lighting))
     doc_images = []
     drawn = []
     per_view = []
-    for path, image, camera, index in zip(
-        image_paths, images, cameras, range(len(images)), strict=True
+    for path, image, colour, camera, index in zip(
+        image_paths, images, colours, cameras, range(len(images)), strict=True
     ):
         locator = Locator(camera.view, catalogue, options)
-        located, used = pick_frame(image, locator)
+        located, used = pick_frame(image, locator, colour)
         rows = part_rows(located, camera, catalogue)
         per_view.append((locator, located, rows))
         h, w = image.shape[:2]
-        doc_images.append(
-            {
-                "file": str(path),
-                "sha256": sha256_file(path),
-                "size_px": [w, h],
-                "transform": index,
-                "lighting": used,
-                "parts": rows,
-            }
-        )
+        entry = {
+            "file": str(path),
+            "sha256": sha256_file(path),
+            "size_px": [w, h],
+            "transform": index,
+            "lighting": used,
+        }
+        if colour is not None:
+            c = colour_paths[index]
+            entry["colour_image"] = {"file": str(c), "sha256": sha256_file(c)}
+        doc_images.append({**entry, "parts": rows})
         if overlay_paths:
             drawn.append(draw_overlay(image, rows, located, camera.view))
     doc = {

@@ -82,6 +82,40 @@ def test_pick_an_empty_plate_is_not_an_error(cell, tmp_path):
     assert doc["transforms"][0]["height_correction"] == "none (2-D transform)"
 
 
+@pytest.mark.slow
+def test_pick_with_a_colour_image_names_the_solids(cell, tmp_path):
+    """``--colour``: the back-lit image's geometry, the front-lit image's colours; picks.json
+    records the colour image. The twin: the same back-lit image without it leaves the solids
+    unknown."""
+    from metro.io.output import sha256_file
+    from metro.sim.parts_scene import render_lit_scenes
+
+    names = ["red cube", "blue cube", "yellow sphere", "M8 nut"]
+    poses = [(n, 80.0 + 50.0 * k, 100.0, 10.0 * k) for k, n in enumerate(names)]
+    back, front = render_lit_scenes(default_parts(), poses, cell.camera, np.random.default_rng(7))
+    image, colour = tmp_path / "back.png", tmp_path / "front.png"
+    cv2.imwrite(str(image), back.image)
+    cv2.imwrite(str(colour), front.image)
+    transform = certified_transform(tmp_path, cell, "camera")
+    argv = ["pick", str(image), "--transform", str(transform)]
+    result = CliRunner().invoke(app, [*argv, "--colour", str(colour), "-o", str(tmp_path / "c")])
+    assert result.exit_code == 0, result.output
+    doc = json.loads((tmp_path / "c").read_text())
+    entry = doc["images"][0]
+    assert entry["colour_image"] == {"file": str(colour), "sha256": sha256_file(colour)}
+    assert entry["lighting"] == "back"
+    assert sorted(p["class"] for p in entry["parts"]) == sorted(names)
+    assert {p["class"]: p["colour"] for p in entry["parts"] if p["kind"] == "solid"} == {
+        "red cube": "red",
+        "blue cube": "blue",
+        "yellow sphere": "yellow",
+    }
+    result = CliRunner().invoke(app, [*argv, "-o", str(tmp_path / "b")])
+    parts = json.loads((tmp_path / "b").read_text())["images"][0]["parts"]
+    assert "colour_image" not in json.loads((tmp_path / "b").read_text())["images"][0]
+    assert sorted(p["class"] for p in parts) == ["M8 nut", "unknown", "unknown", "unknown"]
+
+
 def test_lighting_choices_are_the_cores():
     import typing
 

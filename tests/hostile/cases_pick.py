@@ -51,6 +51,32 @@ def _forced(tmp: Path, valid) -> dict[str, Path]:
     return {"bad": write_json_atomic(tmp / "forced.transform.json", doc)}
 
 
+def _colour_png(width: int, height: int, dtype=None) -> bytes:
+    """A colour PNG (random BGR noise, seeded), 8-bit unless ``dtype`` says otherwise."""
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    pixels = rng.integers(0, 256, (height, width, 3)).astype(dtype or np.uint8)
+    if pixels.dtype == np.uint16:
+        pixels *= 257
+    return cv2.imencode(".png", pixels)[1].tobytes()
+
+
+def _grey_png(width: int, height: int) -> bytes:
+    """A one-channel 8-bit PNG (not the plate's bytes)."""
+    import cv2
+    import numpy as np
+
+    return cv2.imencode(".png", np.full((height, width), 100, np.uint8))[1].tobytes()
+
+
+def _colour(tmp: Path, valid) -> dict[str, Path]:
+    path = tmp / "colour.png"
+    path.write_bytes(_colour_png(1920, 1080))
+    return {"colour": path}
+
+
 BASE = combine(_transform, _plate)
 PICK = "pick {plate} --transform {transform} -o {tmp}/picks.json"
 
@@ -124,6 +150,50 @@ CASES = [
         combine(BASE, existing("picks.json")),
         stderr=r"exists",
         blame="existing",
+    ),
+    Case(
+        "pick-colour-missing",
+        PICK + " --colour {tmp}/nope.png",
+        combine(BASE, lambda tmp, valid: {"bad": tmp / "nope.png"}),
+        stderr=r"no such image file",
+    ),
+    Case(
+        "pick-colour-not-an-image",
+        PICK + " --colour {bad}",
+        combine(BASE, text("colour.png", "these are not pixels\n")),
+        stderr=r"not an image metro reads",
+    ),
+    Case(
+        "pick-colour-wrong-size",
+        PICK + " --colour {bad}",
+        combine(BASE, data("colour.png", _colour_png(640, 480))),
+        stderr=r"colour image is 640x480 px but its image .*plate.png is 1920x1080 px",
+    ),
+    Case(
+        "pick-colour-grey",
+        PICK + " --colour {bad}",
+        combine(BASE, data("grey.png", _grey_png(1920, 1080))),
+        stderr=r"a grey image",
+    ),
+    Case(
+        "pick-colour-16-bit",
+        PICK + " --colour {bad}",
+        combine(BASE, data("deep.png", _colour_png(1920, 1080, "uint16"))),
+        stderr=r"a 16-bit image: a colour image must be 8-bit",
+    ),
+    Case(
+        "pick-colour-is-the-image",
+        PICK + " --colour {plate}",
+        BASE,
+        stderr=r"the same image as .*plate.png",
+        blame="plate",
+    ),
+    Case(
+        "pick-colour-count-differs",
+        PICK + " --colour {colour} --colour {colour}",
+        combine(BASE, _colour),
+        stderr=r"2 colour image\(s\) for 1 image\(s\)",
+        blame="",
     ),
     Case(
         "pick-lighting-bogus",

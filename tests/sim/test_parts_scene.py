@@ -413,3 +413,34 @@ def test_camera_rays_are_the_cameras_own(camera):
     for z in (0.0, 12.5, 60.0):
         points = origin + ((z - origin[2]) / dirs[:, 2])[:, None] * dirs
         np.testing.assert_allclose(camera.project(points), np.column_stack([u, v]), atol=1e-3)
+
+
+@pytest.mark.slow
+def test_one_placement_under_two_lights_shares_its_ray_casts(camera, monkeypatch):
+    """``render_lit_scenes``: the back-lit scene is ``render_parts_scene``'s for the same seed,
+    the diffuse one the same placement, painted; the edge rays cast once serve both lightings
+    to the bit (the twin: each lighting casting its own gives the same images)."""
+    import metro.sim.parts_scene as ps
+
+    names = ["M8 nut", "red cube", "blue triangular prism", "yellow sphere"]
+    back, front = ps.render_lit_scenes(CAT, names, camera, np.random.default_rng(31))
+    alone = render_parts_scene(CAT, names, camera, np.random.default_rng(31), "back")
+    assert (back.lighting, front.lighting) == ("back", "diffuse")
+    assert np.array_equal(back.image, alone.image)
+    assert np.array_equal(back.labels, front.labels)
+    for a, b in zip(back.truth, front.truth, strict=True):
+        assert a.name == b.name
+        np.testing.assert_array_equal(a.centre_mm, b.centre_mm)
+    hsv = cv2.cvtColor(np.ascontiguousarray(front.image), cv2.COLOR_BGR2HSV_FULL)
+    for k, t in enumerate(front.truth):
+        inside = cv2.erode((front.labels == k + 1).astype(np.uint8), np.ones((7, 7), np.uint8))
+        h, s, v = (hsv[..., i][inside > 0] / np.array([256 / 360, 255, 255])[i] for i in range(3))
+        if t.colour is None:
+            assert np.median(s) < 0.2, t.name  # metal: grey
+        else:
+            assert CAT.colours[t.colour].contains(h, s, v).mean() > 0.95, t.name
+
+    render = ps._render
+    monkeypatch.setattr(ps, "_render", lambda *a: render(*a[:8], None))
+    back2, front2 = ps.render_lit_scenes(CAT, names, camera, np.random.default_rng(31))
+    assert np.array_equal(back2.image, back.image) and np.array_equal(front2.image, front.image)

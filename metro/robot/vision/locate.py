@@ -49,6 +49,12 @@ FRONT_TOP_KINDS = ("nut", "washer", "solid", "plate")
 #: a polygon's (or a pixel outline's) extreme point is shared by about three neighbours.
 SHAPE_DOF = 12
 PRESELECT_SIGMA = 1.25 * ACCEPT_SIGMA  # the area hardly moves with the pose: not this part
+#: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
+#: (eroded) pixels that must be of one catalogue colour, and the most of the ring just outside
+#: it (the table there by the back light) that may be of that colour. Either fails: the colour
+#: frame does not show this blob where the back-lit frame does (another scene, or moved).
+COLOUR_SHARE_MIN = 0.8
+COLOUR_RING_MAX = 0.2
 
 
 @dataclass(frozen=True)
@@ -329,9 +335,11 @@ class Locator:
         image: np.ndarray,
         edges_px: Sequence[np.ndarray],
         mask: np.ndarray,
+        colour_image: np.ndarray | None = None,
     ) -> Located | None:
         """One blob: ``outer_mm``/``holes_mm`` its contours on the plane, ``edges_px`` the same
-        contours in the image (moved onto the edge), outer first."""
+        contours in the image (moved onto the edge), outer first. ``colour_image``: a separate
+        frame the colour is read from (see :func:`locate_parts`)."""
         obs = region_of([outer_mm])
         jacobian = obs.area / _shoelace(edges_px[0])  # local mm^2 per px^2
         scale_mm_per_px = math.sqrt(jacobian)
@@ -405,15 +413,17 @@ class Locator:
             return Located(cls="unknown", reason=reason, **{**base, "colour": colour})
         # colour decides between solids of the same shape (measured only when it can matter)
         solids = [f for f in fits_ok if f.part.kind == "solid"]
-        if solids and image.ndim == 3:
+        unseen = (
+            f"a {solids[0].part.shape}: its colour is not visible (back light?)" if solids else ""
+        )
+        if solids and colour_image is not None:
+            colour, unseen = self._colour_of_frame(blob, colour_image, mask)
+            unseen = f"a {solids[0].part.shape}: {unseen}" if colour is None else ""
+        elif solids and image.ndim == 3:
             colour = self._colour(blob, image)
         if solids and len({f.part.colour for f in solids}) > 1 or (solids and colour is not None):
             if colour is None:
-                return Located(
-                    cls="unknown",
-                    reason=f"a {solids[0].part.shape}: its colour is not visible (back light?)",
-                    **base,
-                )
+                return Located(cls="unknown", reason=unseen, **base)
             same = [f for f in fits_ok if f.part.kind != "solid" or f.part.colour == colour]
             if not same:
                 return Located(
@@ -452,6 +462,46 @@ class Locator:
             return None
         mean = cv2.mean(roi, mask)[:3]
         return _colour_name([int(round(v)) for v in mean], self.catalogue.colours)
+
+    def _colour_of_frame(self, blob, colour_image, mask) -> tuple[str | None, str]:
+        """A blob's colour read from a separate colour frame: (the colour, "") when one catalogue
+        colour holds ``COLOUR_SHARE_MIN`` of its eroded pixels and at most ``COLOUR_RING_MAX`` of
+        the table's pixels in a ring 3-6 px outside it; else (None, why)."""
+        outline = blob.outer.reshape(-1, 1, 2)
+        x, y, w, h = cv2.boundingRect(outline)
+        pad = 7
+        h_img, w_img = mask.shape
+        x0, y0 = max(x - pad, 0), max(y - pad, 0)
+        x1, y1 = min(x + w + pad, w_img), min(y + h + pad, h_img)
+        inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(inside, [outline - [x0, y0]], -1, 255, -1)
+        core = cv2.erode(inside, seg._KERNEL, iterations=3).astype(bool)
+        grown = cv2.dilate(inside, seg._KERNEL, iterations=6).astype(bool)
+        near = cv2.dilate(inside, seg._KERNEL, iterations=3).astype(bool)
+        ring = grown & ~near & (mask[y0:y1, x0:x1] == 0)  # the table, by the back light
+        if not core.any():
+            return None, "too small to read its colour"
+        hsv = cv2.cvtColor(np.ascontiguousarray(colour_image[y0:y1, x0:x1]), cv2.COLOR_BGR2HSV_FULL)
+        h_deg = hsv[..., 0] * (360.0 / 256.0)
+        s1, v1 = hsv[..., 1] / 255.0, hsv[..., 2] / 255.0
+        best, share, ring_share = None, 0.0, 0.0
+        for name, rng in self.catalogue.colours.items():
+            hit = rng.contains(h_deg, s1, v1)
+            if hit[core].mean() > share:
+                best, share = name, float(hit[core].mean())
+                ring_share = float(hit[ring].mean()) if ring.any() else 0.0
+        if best is None or share < COLOUR_SHARE_MIN:
+            seen = f"{share:.0%} {best}" if best else "no catalogue colour"
+            return None, (
+                f"the colour frame shows {seen} there (under {COLOUR_SHARE_MIN:.0%}): is it of "
+                "this scene, unmoved?"
+            )
+        if ring_share > COLOUR_RING_MAX:
+            return None, (
+                f"the colour frame shows {best} beyond its outline ({ring_share:.0%} of the table "
+                "around it): is it of this scene, unmoved?"
+            )
+        return best, ""
 
     def _result(
         self, fit: _Fit, obs: Region, obs_holes, blob, colour, base, coverage=None, jacobian=1.0
@@ -763,8 +813,17 @@ def _n_holes(part) -> int:
     return 0
 
 
-def locate_parts(image: np.ndarray, locator: Locator) -> tuple[list[Located], str]:
-    """Segment one frame and locate every blob; returns (parts, the lighting used)."""
+def locate_parts(
+    image: np.ndarray, locator: Locator, colour_image: np.ndarray | None = None
+) -> tuple[list[Located], str]:
+    """Segment one frame and locate every blob; returns (parts, the lighting used).
+
+    ``colour_image`` (h, w, 3) uint8 BGR, optional: a second exposure of the same unmoved scene
+    by the same camera, front-lit, for colour; the geometry is ``image``'s (back light: the
+    silhouette) and each solid's colour is read from ``colour_image`` inside its outline
+    (``COLOUR_SHARE_MIN``, ``COLOUR_RING_MAX``: a blob the colour frame does not show where
+    ``image`` does is ``unknown``, with the reason).
+    """
     options = locator.options.segment
     lighting = options.lighting
     gray = seg.gray_of(image, "back" if lighting == "auto" else lighting)
@@ -792,7 +851,7 @@ def locate_parts(image: np.ndarray, locator: Locator) -> tuple[list[Located], st
         holes_mm = mapped[k + 1 : k + 1 + len(b.holes)]
         k += 1 + len(b.holes)
         edges_px = contours[k - 1 - len(b.holes) : k]
-        located = locator.locate(b, outer_mm, holes_mm, image, edges_px, mask)
+        located = locator.locate(b, outer_mm, holes_mm, image, edges_px, mask, colour_image)
         if located is not None:
             out.append(located)
     return out, lighting
