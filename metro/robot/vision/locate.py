@@ -18,6 +18,7 @@ With the height correction off (or a 2-D transform) the silhouette is the footpr
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -27,7 +28,13 @@ import cv2
 import numpy as np
 
 from metro.robot.vision import segment as seg
-from metro.robot.vision.shape import Region, region_of, union_of_convex
+from metro.robot.vision.shape import (
+    Region,
+    convex_union_terms,
+    region_of,
+    signed_area,
+    union_of_convex,
+)
 from metro.robot.vision.silhouette import Projector, body_of, silhouette, symmetry_of
 
 if TYPE_CHECKING:
@@ -118,12 +125,16 @@ def _colour_name(bgr, colours) -> str | None:
     return None
 
 
+#: The moments a silhouette's orientation needs, by its symmetry (:meth:`Region.angle`).
+_POWERS = {0: (), 1: (2,), 2: (2,), 3: (3,), 4: (4,), 6: (6,)}
+
+
 @dataclass
 class _Fit:
     part: object
     centre: np.ndarray
     theta: float
-    pred: Region
+    pred: Region | None  # None: rejected by its area before the pose was fitted
     holes_pred: list
     score: float
     why: str
@@ -232,9 +243,7 @@ class Locator:
     def _predict(self, part, centre, theta, body=None):
         body = self.bodies[part.name] if body is None else body
         sil = silhouette(body, centre, theta, self.projector)
-        sym = symmetry_of(part)
-        powers = {0: (), 1: (2,), 2: (2,), 3: (3,), 4: (4,), 6: (6,)}[sym]
-        return sil, union_of_convex(list(sil.pieces), powers)
+        return sil, union_of_convex(list(sil.pieces), _POWERS[symmetry_of(part)])
 
     def centre_at_height(self, located: Located, scale: float) -> np.ndarray:
         """The footprint centre (2,) mm of a located part were it ``scale`` times as tall.
@@ -270,12 +279,18 @@ class Locator:
         centre, theta = self._start(part, obs)
         obs_angle = obs.angle(sym)
         shift = np.zeros(2)
+        powers = _POWERS[sym]
         for k in range(MAX_ITERATIONS):
-            sil, pred = self._predict(part, centre, theta, body)
+            sil = silhouette(
+                self.bodies[part.name] if body is None else body, centre, theta, self.projector
+            )
+            terms = convex_union_terms(sil.pieces)
             if k == 0:  # far off in area: not this part (the pose is not fitted yet: looser)
-                rough = abs(obs.area - pred.area) / (2 * math.sqrt(math.pi * pred.area) * sigma_mm)
+                area = signed_area(*terms)  # the region's area, without its moments
+                rough = abs(obs.area - area) / (2 * math.sqrt(math.pi * area) * sigma_mm)
                 if rough > PRESELECT_SIGMA:
-                    return _Fit(part, centre, theta, pred, [], rough, "area", body)
+                    return _Fit(part, centre, theta, None, [], rough, "area", body)
+            pred = region_of(*terms, powers)
             step = obs.centroid - pred.centroid
             turn = _wrap(obs_angle - pred.angle(sym), 2 * math.pi / sym) if sym else 0.0
             centre = centre + step
@@ -617,19 +632,20 @@ class Locator:
         x0, y0 = coverage.origin
         p0 = np.array([x0 + cw / 2, y0 + ch / 2])
         mm = self.view.lookup(np.array([p0, p0 + [8.0, 0.0], p0 + [0.0, 8.0]]), (w, h))
-        # the along-axis offset of a pixel (u, v) in the box: o + gu u + gv v
+        # the along-axis offset of a covered pixel (u, v): o + gu u + gv v (only the covered
+        # pixels count, the others are 0)
         axis = np.array([c, s])
         gu, gv = (mm[1] - mm[0]) @ axis / 8.0, (mm[2] - mm[0]) @ axis / 8.0
-        o = (mm[0] - fit.centre) @ axis + gu * (x0 - p0[0]) + gv * (y0 - p0[1])
-        along = o + gu * np.arange(cw)[None, :] + gv * np.arange(ch)[:, None]
+        o = (mm[0] - fit.centre) @ axis - gu * p0[0] - gv * p0[1]
+        u, v, cover = coverage.pixels
+        along = o + gu * u + gv * v
         # near the cuts (where the affine map may put a pixel on the wrong side) exactly
-        near = (np.abs(along - a0) < STRIP_EXACT_MM) | (np.abs(along - a1) < STRIP_EXACT_MM)
-        near &= coverage.cover != 0
-        ys, xs = np.nonzero(near)
-        exact = self.view.lookup(np.column_stack([xs + x0, ys + y0]).astype(np.float64), (w, h))
-        along[ys, xs] = (exact - fit.centre) @ axis
-        inside = (along >= a0) & (along < a1)
-        observed = float(coverage.cover[inside].sum()) * jacobian
+        (near,) = np.nonzero(
+            (np.abs(along - a0) < STRIP_EXACT_MM) | (np.abs(along - a1) < STRIP_EXACT_MM)
+        )
+        exact = self.view.lookup(np.column_stack([u[near], v[near]]), (w, h))
+        along[near] = (exact - fit.centre) @ axis
+        observed = float(cover[(along >= a0) & (along < a1)].sum()) * jacobian
         big = 1e3
         strip = np.array([[a0, -big], [a1, -big], [a1, big], [a0, big]])
         strip = fit.centre + strip @ np.array([[c, s], [-s, c]])
@@ -732,39 +748,41 @@ def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray):
     if x0 < 0 or y0 < 0 or x1 > width or y1 > height:
         return None
     g8 = gray[y0:y1, x0:x1]
-    g = g8.astype(np.float32)
-    m = mask[y0:y1, x0:x1] > 0
-    filled = np.zeros(g.shape, np.uint8)
+    filled = np.zeros(g8.shape, np.uint8)
     cv2.drawContours(filled, [blob.outer.reshape(-1, 1, 2) - [x0, y0]], -1, 1, -1)
-
-    def disc(r):
-        return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-
-    ring = plate_px[y0:y1, x0:x1]  # the box's pixels of the plate, clear of every part
-    body = (cv2.erode(m.astype(np.uint8), disc(GREY_REACH_PX)) > 0) & (filled > 0)
-    if ring.sum() < 20 or body.sum() < 20:
+    disc = _disc(GREY_REACH_PX)
+    # the box's pixels of the plate, clear of every part; the part's, well inside it
+    ring = plate_px[y0:y1, x0:x1].view(np.uint8)
+    body = cv2.bitwise_and(cv2.erode(mask[y0:y1, x0:x1], disc), filled)
+    plate_hist, part_hist = (cv2.calcHist([g8], [0], m, [256], [0, 256]) for m in (ring, body))
+    if plate_hist.sum() < 20 or part_hist.sum() < 20:
         return None
-    plate = _median_u8(g8[ring])
-    part = _median_u8(g8[body])
+    plate = _median_of_histogram(plate_hist)
+    part = _median_of_histogram(part_hist)
     if plate - part < GREY_MIN_CONTRAST:
         return None
-    cover = (plate - g) / (plate - part)
-    near = cv2.dilate(filled, disc(GREY_REACH_PX)) > 0
+    cover = (plate - g8.astype(np.float32)) / (plate - part)
+    near = cv2.dilate(filled, disc) > 0
     area = float(cover[near].sum())
     holes = []
     for contour in blob.holes:
-        inside = np.zeros(g.shape, np.uint8)
+        inside = np.zeros(g8.shape, np.uint8)
         cv2.drawContours(inside, [contour.reshape(-1, 1, 2) - [x0, y0]], -1, 1, -1)
-        reach = cv2.dilate(inside, disc(GREY_REACH_PX)) > 0
+        reach = cv2.dilate(inside, disc) > 0
         holes.append(float((1.0 - cover[reach]).sum()))
     cover[~near] = 0.0
     return area + sum(holes), holes, _Coverage(cover, (x0, y0))
 
 
-def _median_u8(values: np.ndarray) -> float:
-    """``np.median`` of uint8 values, from their histogram (no sort): the middle one, or the
-    mean of the two middle ones."""
-    cum = np.cumsum(np.bincount(values, minlength=256))
+@functools.cache
+def _disc(radius: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+
+
+def _median_of_histogram(hist: np.ndarray) -> float:
+    """``np.median`` of uint8 values from their histogram (256 counts, any shape; no sort):
+    the middle one, or the mean of the two middle ones."""
+    cum = np.cumsum(hist.ravel())
     n = int(cum[-1])
     low = int(np.searchsorted(cum, (n - 1) // 2, side="right"))
     high = int(np.searchsorted(cum, n // 2, side="right"))
@@ -785,6 +803,14 @@ class _Coverage:
 
     cover: np.ndarray
     origin: tuple[int, int]
+
+    @functools.cached_property
+    def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The covered pixels (cover != 0), row by row: their u, v in the frame (px, float)
+        and their coverage."""
+        ys, xs = np.nonzero(self.cover)
+        x0, y0 = self.origin
+        return xs + float(x0), ys + float(y0), self.cover[ys, xs]
 
 
 def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:

@@ -148,6 +148,12 @@ def region_of(
 def union_of_convex(pieces: Sequence[np.ndarray], powers: Sequence[int] = (2, 3, 4, 6)) -> Region:
     """The region of a union of convex polygons, overlaps counted once (two pieces at most
     overlap pairwise here: a bolt's shank and head)."""
+    return region_of(*convex_union_terms(pieces), powers)
+
+
+def convex_union_terms(pieces: Sequence[np.ndarray]) -> tuple[list, list]:
+    """The union of convex polygons as signed polygons (the pieces, +1; their pairwise
+    overlaps, -1), as :func:`region_of` takes them."""
     polys, signs = list(pieces), [1.0] * len(pieces)
     for i in range(len(pieces)):
         for j in range(i + 1, len(pieces)):
@@ -157,4 +163,15 @@ def union_of_convex(pieces: Sequence[np.ndarray], powers: Sequence[int] = (2, 3,
             if inter is not None and area > 0:
                 polys.append(inter.reshape(-1, 2).astype(np.float64))
                 signs.append(-1.0)
-    return region_of(polys, signs, powers)
+    return polys, signs
+
+
+def signed_area(polygons: Sequence[np.ndarray], signs: Sequence[float]) -> float:
+    """The area of ``sum(sign * polygon)`` (each polygon's own area positive) by the shoelace
+    formula: :func:`region_of`'s area to rounding, without its moments."""
+    total = 0.0
+    for p, sign in zip(polygons, signs, strict=True):
+        x, y = p[:, 0], p[:, 1]
+        twice = float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1])) + x[-1] * y[0] - x[0] * y[-1]
+        total += sign * abs(twice) / 2
+    return total
