@@ -26,10 +26,11 @@ def simulate(
     """Closed loop in a simulated cell: certify, see, plan, and pick the parts in physics.
 
     The camera and the robot's base are calibrated and verified on simulated points, the parts
-    rendered and picked (metro pick --robot), and a UR5e in a MuJoCo cell executes the plans;
-    per part the grasp error against the part's true pose (split into camera, robot and control
-    shares) and whether it ended in its bin. Needs MuJoCo (metro's sim extra). Exit 3 when
-    the camera or the robot's base fails its verification (nothing is picked then).
+    rendered back-lit and front-lit and picked (metro pick --colour --robot), and a UR5e in a
+    MuJoCo cell executes the plans; per part the grasp error against the part's true pose
+    (split into camera, robot and control shares) and whether it ended in its bin or hole.
+    Needs MuJoCo (metro's sim extra). Exit 3 when the camera or the robot's base fails its
+    verification (nothing is picked then).
     """
     from rich.markup import escape
 
@@ -76,14 +77,14 @@ def simulate(
     s = doc["summary"]
     g, y = s["grasp_error_norm_mm"], s["yaw_error_deg"]
     typer.echo(
-        f"{s['executed']} of {s['picks']} picks executed, {s['in_target']} in their bin; grasp "
-        f"error RMS {_mm(g['rms'])} mm, max {_mm(g['max'])} mm; yaw error max "
+        f"{s['executed']} of {s['picks']} picks executed, {s['in_target']} in their bin or hole; "
+        f"grasp error RMS {_mm(g['rms'])} mm, max {_mm(g['max'])} mm; yaw error max "
         f"{'-' if y['max'] is None else format(y['max'], '.3f')} deg"
     )
     for item in s["not_picked"]:
         typer.echo(f"not picked: {escape(item['id'])} ({escape(item['class'])}): "
                    f"{escape(item['reason'] or '')}")  # fmt: skip
     typer.echo(
-        f"wrote {output}/: run.json, run.rrd (open it with rerun), picks.json, scene.png, the "
-        "cell's transform and base"
+        f"wrote {output}/: run.json, run.rrd (open it with rerun), picks.json, scene.png, "
+        "colour.png, the cell's transform and base"
     )

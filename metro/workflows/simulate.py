@@ -10,9 +10,10 @@
    and verified as ``metro calibrate robot`` does (``robot_base.json``).
 3. The parts: ``N`` random catalogue parts on the back-lit plate, rendered through the demo
    camera by metro's ray-traced renderer (``metro.sim.parts_scene``: the real camera's
-   distortion; MuJoCo's cameras are pinholes) and picked by ``metro pick --robot`` with the
-   exported transform and the calibrated base (``picks.json``), for a UR5e with a 150 mm
-   suction gripper.
+   distortion; MuJoCo's cameras are pinholes) twice, unmoved: back-lit (``scene.png``, the
+   geometry) and under the dome (``colour.png``, the solids' colours), and picked by
+   ``metro pick --colour --robot`` with the exported transform and the calibrated base
+   (``picks.json``), for a UR5e with a 150 mm suction gripper.
 4. The physics: the MuJoCo cell (``metro.sim.cell``) with the parts at their true poses and the
    arm at its *true* base executes the plans; per part the grasp error and where it ended.
 
@@ -44,6 +45,8 @@ MATCH_MM = 5.0
 #: Every third artefact point touched (48 of 144, both roles): the fit as with all of them.
 TOUCH_EVERY = 3
 SEED_TOUCH, SEED_SCENE = 101, 202
+#: The scene's two exposures: back light for the geometry, the dome for the solids' colours.
+SCENE_LIGHTINGS = ("back", "diffuse")
 #: The recording keeps the cell every so often (simulated s): 25 frames a second.
 RECORD_EVERY_S = 0.04
 #: The controller's repeatability at the touches: standard, per coordinate, mm.
@@ -252,7 +255,7 @@ def run_simulate(
     from metro.sim.cell.physics import import_mujoco
     from metro.sim.cell.recording import write_recording
     from metro.sim.cell.scene import CellPart, CellSpec
-    from metro.sim.parts_scene import render_parts_scene
+    from metro.sim.parts_scene import render_lit_scenes
     from metro.sim.plane_cell import PlaneCellSpec, simulate_plane_cell
     from metro.sim.robot_touch import DEFAULT_T_BASE_WORLD
     from metro.workflows.pick import pick
@@ -293,15 +296,17 @@ def run_simulate(
             return stop("the robot's base failed its verification")
         arm_path = tmp / "ur5e_suction.toml"
         arm_path.write_text(_gripper_arm_text())
-        say(f"scene: {n_parts} parts rendered through the demo camera")
+        say(f"scene: {n_parts} parts rendered through the demo camera, back-lit and front-lit")
         rng = np.random.default_rng(seed + SEED_SCENE)
-        scene = render_parts_scene(catalogue, n_parts, plane.camera, rng, "back")
-        ok, png = cv2.imencode(".png", scene.image)
-        image = write_bytes_atomic(tmp / "scene.png", png.tobytes())
-        say("pick: metro pick --robot")
+        scene, front = render_lit_scenes(catalogue, n_parts, plane.camera, rng, SCENE_LIGHTINGS)
+        image, colour = (
+            write_bytes_atomic(tmp / name, cv2.imencode(".png", s.image)[1].tobytes())
+            for name, s in (("scene.png", scene), ("colour.png", front))
+        )
+        say("pick: metro pick --colour --robot")
         doc = pick(
             [image], [transform], tmp / "picks.json", robot_path=base_path, arm=arm_path,
-            home_deg=UR_HOME_DEG,
+            home_deg=UR_HOME_DEG, colour_paths=[colour],
         )  # fmt: skip
         rows = doc["images"][0]["parts"]
         say("physics: the arm executes the plans")

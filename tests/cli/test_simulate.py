@@ -26,7 +26,9 @@ def test_simulate_closes_the_loop(run):
     assert result.exit_code == 0, result.output
     assert "picks executed" in result.stdout and "grasp mm" in result.stdout
     doc = json.loads((out / "run.json").read_text())
-    assert {p.name for p in out.iterdir()} >= {"run.json", "picks.json", "scene.png"}
+    assert {p.name for p in out.iterdir()} >= {"run.json", "picks.json", "scene.png", "colour.png"}
+    # the solids' colours from the front-lit exposure: none unknown for want of its colour
+    assert not [p for p in doc["parts"] if "colour is not visible" in (p["reason"] or "")]
     assert doc["camera_transform"]["verdict"] == "pass"
     assert doc["robot_base"]["verdict"] == "pass"
     # the touches are the physics arm's: settled within a micrometre of the commanded TCP
