@@ -25,25 +25,29 @@ def simulate(
 ) -> None:
     """Closed loop in a simulated cell: certify, see, plan, and pick the parts in physics.
 
-    The camera and the robot's base are calibrated and verified on simulated points, the parts
-    rendered back-lit and front-lit and picked (metro pick --colour --robot), and a UR5e in a
-    MuJoCo cell executes the plans; per part the grasp error against the part's true pose
-    (split into camera, robot and control shares) and whether it ended in its bin or hole.
-    Needs MuJoCo (metro's sim extra). Exit 3 when the camera or the robot's base fails its
-    verification (nothing is picked then).
+    The cell's files are written (board views rendered through the camera, the arm's touches of
+    an artefact) and certified (metro certify: camera and robot base), the parts rendered
+    back-lit and front-lit and picked with the certified chain (metro pick --colour --robot),
+    and a UR5e in a MuJoCo cell executes the plans; per part the grasp error against the part's
+    true pose (split into camera, robot and control shares) and whether it ended in its bin or
+    hole. Needs MuJoCo (metro's sim extra). Exit 3 when the camera or the robot's base fails
+    its verification (nothing is picked then).
     """
     from rich.markup import escape
 
     from metro.workflows.simulate import run_simulate
 
     doc = run_simulate(output, seed=seed, n_parts=parts, force=force)
+    c, r = doc["camera_transform"], doc["robot_base"]
+    typer.echo(
+        f"certified (metro certify, {output}/{doc['certificate']['report']}): camera from "
+        f"{doc['certificate']['camera']['views']} rendered board views, check points max "
+        f"{c['check_radial_max_mm']:.4f} mm -> {c['verdict'].upper()}; robot base from the "
+        f"arm's touches, check points max {r['check_radial_max_mm']:.4f} mm -> "
+        f"{r['verdict'].upper()} (tolerance {c['tolerance_mm']:g} mm)"
+    )
     if doc["verdict"] != "pass":
-        c = doc["camera_transform"]
-        typer.echo(
-            f"OUT OF TOLERANCE: {doc['stopped']} (camera: check points max "
-            f"{c['check_radial_max_mm']:.4f} mm against {c['tolerance_mm']} mm); nothing picked; "
-            f"wrote {output}/run.json"
-        )
+        typer.echo(f"OUT OF TOLERANCE: {doc['stopped']}; nothing picked; wrote {output}/run.json")
         raise typer.Exit(3)
     rows = []
     for p in doc["parts"]:
@@ -86,5 +90,5 @@ def simulate(
                    f"{escape(item['reason'] or '')}")  # fmt: skip
     typer.echo(
         f"wrote {output}/: run.json, run.rrd (open it with rerun), picks.json, scene.png, "
-        "colour.png, the cell's transform and base"
+        "colour.png, cell/ (the cell's files), certificate/ (metro certify's results and report)"
     )

@@ -25,7 +25,10 @@ from metro.errors import InputError
 if TYPE_CHECKING:
     from metro.sim.camera import SimCamera
 
-__all__ = ["Lighting", "LIGHTINGS", "RenderedView", "render_board"]
+#: Pixels beyond the sheet's bounding box (at the pixel centres) that are still sampled.
+BOX_MARGIN_PX = 2
+
+__all__ = ["Lighting", "LIGHTINGS", "RenderedView", "pixel_rays", "render_board"]
 
 
 @dataclass(frozen=True)
@@ -86,11 +89,32 @@ class RenderedView:
     noise_sigma: float
 
 
-def _rays_to_board(u, v, K, dist, T_camera_board: RigidTransform):
-    """Board-plane (x, y) mm hit by the rays through pixels (u, v); NaN where it misses."""
-    pts = np.column_stack([u.reshape(-1), v.reshape(-1)]).astype(np.float64).reshape(-1, 1, 2)
+def pixel_rays(
+    camera_matrix: np.ndarray, distortion: np.ndarray, image_size: tuple[int, int]
+) -> np.ndarray:
+    """The undistorted ray (normalised x, y at z = 1) through every pixel centre of a camera,
+    with a one-pixel border: shape (height + 2, width + 2, 2), entry [j + 1, i + 1] for pixel
+    (i, j).
+
+    The rays depend on the lens only, not on where the board is: compute them once and pass
+    them to :func:`render_board` (``rays=``) for every view of the same camera. Inverting the
+    distortion is most of a render's cost (0.32 s of 0.9 s at 1920 x 1080).
+    """
+    width, height = (int(s) for s in image_size)
+    K = np.asarray(camera_matrix, dtype=np.float64)
+    dist = np.asarray(distortion, dtype=np.float64).reshape(-1)
+    gu, gv = np.meshgrid(
+        np.arange(-1, width + 1, dtype=np.float64), np.arange(-1, height + 1, dtype=np.float64)
+    )
+    pts = np.column_stack([gu.reshape(-1), gv.reshape(-1)]).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-    xy = cv2.undistortPointsIter(pts, K, dist, None, None, crit).reshape(-1, 2)
+    xy = cv2.undistortPointsIter(pts, K, dist, None, None, crit)
+    return xy.reshape(height + 2, width + 2, 2)
+
+
+def _rays_to_board(rays: np.ndarray, T_camera_board: RigidTransform):
+    """Board-plane (x, y) mm hit by the rays (``pixel_rays``); NaN where they miss."""
+    xy = rays.reshape(-1, 2)
     d = np.column_stack([xy, np.ones(len(xy))])
     T_board_camera = T_camera_board.inv()
     R = T_board_camera.rotation.as_matrix()
@@ -100,7 +124,8 @@ def _rays_to_board(u, v, K, dist, T_camera_board: RigidTransform):
         lam = -origin[2] / d_b[:, 2]
     hit = origin[None, :2] + lam[:, None] * d_b[:, :2]
     hit[~(lam > 0)] = np.nan
-    return hit[:, 0].reshape(u.shape), hit[:, 1].reshape(u.shape)
+    shape = rays.shape[:2]
+    return hit[:, 0].reshape(shape), hit[:, 1].reshape(shape)
 
 
 def render_board(
@@ -116,6 +141,7 @@ def render_board(
     blur_sigma_px: float = 0.5,
     noise_sigma: float = 1.5,
     shot_noise: float = 1.5,
+    rays: np.ndarray | None = None,
 ) -> RenderedView:
     """Render ``board`` at pose ``T_camera_board`` through a camera with OpenCV distortion.
 
@@ -142,6 +168,9 @@ def render_board(
         Read noise, grey levels (standard deviation).
     shot_noise : float
         Shot-noise standard deviation at grey level 255 (its variance grows with the signal).
+    rays : ndarray, shape (height + 2, width + 2, 2), optional
+        :func:`pixel_rays` of this camera, when several views of it are rendered (the same
+        image as without them, bit for bit, for less time).
 
     Returns
     -------
@@ -159,37 +188,60 @@ def render_board(
     # Exact ray casting at every pixel centre (plus a one-pixel border); the sub-pixel samples
     # interpolate that map bilinearly. The map (undistortion then a homography) is smooth, so
     # across one pixel the interpolation error is ~1e-5 px, far below what is measured here.
-    gu, gv = np.meshgrid(
-        np.arange(-1, width + 1, dtype=np.float64), np.arange(-1, height + 1, dtype=np.float64)
-    )
-    gx, gy = _rays_to_board(gu, gv, K, dist, T_camera_board)
+    if rays is None:
+        rays = pixel_rays(K, dist, (width, height))
+    elif rays.shape != (height + 2, width + 2, 2):
+        raise InputError(
+            f"rays must have shape {(height + 2, width + 2, 2)} (pixel_rays of a "
+            f"{width}x{height} camera), got {rays.shape}"
+        )
+    gx, gy = _rays_to_board(rays, T_camera_board)
     x0, y0, x1, y1 = paper_extent_mm(board)
     # s x s sample centres per pixel, symmetric about the pixel centre: the mean is unbiased.
     offs = (np.arange(s) + 0.5) / s - 0.5
-    level = np.zeros((height, width))
-    for ov in offs:
-        j0, fy = (1, ov) if ov >= 0 else (0, 1.0 + ov)
-        for ou in offs:
-            i0, fx = (1, ou) if ou >= 0 else (0, 1.0 + ou)
+    # Off the sheet every sample is the background: a pixel whose samples all miss the sheet
+    # has the background's mean, summed in the same order as below (the same float, bit for
+    # bit). Samples are cast only in the sheet's bounding box (where the rays at the pixel
+    # centres hit the sheet), widened by BOX_MARGIN_PX: the sheet spans many pixels, so none
+    # of its samples lies farther than a pixel from a pixel centre on it.
+    outside = 0.0
+    for _ in range(s * s):
+        outside += light.background
+    level = np.full((height, width), outside / (s * s))
+    with np.errstate(invalid="ignore"):
+        hit = np.isfinite(gx) & (gx >= x0) & (gx < x1) & (gy >= y0) & (gy < y1)
+    rows, cols = np.flatnonzero(hit.any(axis=1)), np.flatnonzero(hit.any(axis=0))
+    if len(rows):  # grid index g is pixel g - 1
+        ja, jb = max(0, rows[0] - 1 - BOX_MARGIN_PX), min(height, rows[-1] + BOX_MARGIN_PX)
+        ia, ib = max(0, cols[0] - 1 - BOX_MARGIN_PX), min(width, cols[-1] + BOX_MARGIN_PX)
+        h, w = jb - ja, ib - ia
+        box_x, box_y = gx[ja : jb + 2, ia : ib + 2], gy[ja : jb + 2, ia : ib + 2]
+        box = np.zeros((h, w))
+        for ov in offs:
+            j0, fy = (1, ov) if ov >= 0 else (0, 1.0 + ov)
+            for ou in offs:
+                i0, fx = (1, ou) if ou >= 0 else (0, 1.0 + ou)
 
-            def sample(grid, i0=i0, j0=j0, fx=fx, fy=fy):
-                top = (1 - fx) * grid[j0 : j0 + height, i0 : i0 + width] + fx * grid[
-                    j0 : j0 + height, i0 + 1 : i0 + 1 + width
-                ]
-                bot = (1 - fx) * grid[j0 + 1 : j0 + 1 + height, i0 : i0 + width] + fx * grid[
-                    j0 + 1 : j0 + 1 + height, i0 + 1 : i0 + 1 + width
-                ]
-                return (1 - fy) * top + fy * bot
+                def sample(grid, i0=i0, j0=j0, fx=fx, fy=fy):
+                    top = (1 - fx) * grid[j0 : j0 + h, i0 : i0 + w] + fx * grid[
+                        j0 : j0 + h, i0 + 1 : i0 + 1 + w
+                    ]
+                    bot = (1 - fx) * grid[j0 + 1 : j0 + 1 + h, i0 : i0 + w] + fx * grid[
+                        j0 + 1 : j0 + 1 + h, i0 + 1 : i0 + 1 + w
+                    ]
+                    return (1 - fy) * top + fy * bot
 
-            bx, by = sample(gx), sample(gy)
-            with np.errstate(invalid="ignore"):
-                on_paper = np.isfinite(bx) & (bx >= x0) & (bx < x1) & (by >= y0) & (by < y1)
-            cover = np.zeros(bx.shape)
-            cover[on_paper] = ink(board, bx[on_paper], by[on_paper])
-            level += np.where(
-                on_paper, light.paper + (light.ink_level - light.paper) * cover, light.background
-            )
-    level /= s * s
+                bx, by = sample(box_x), sample(box_y)
+                with np.errstate(invalid="ignore"):
+                    on_paper = np.isfinite(bx) & (bx >= x0) & (bx < x1) & (by >= y0) & (by < y1)
+                cover = np.zeros(bx.shape)
+                cover[on_paper] = ink(board, bx[on_paper], by[on_paper])
+                box += np.where(
+                    on_paper,
+                    light.paper + (light.ink_level - light.paper) * cover,
+                    light.background,
+                )
+        level[ja:jb, ia:ib] = box / (s * s)
 
     u = np.arange(width) - (width - 1) / 2
     v = np.arange(height) - (height - 1) / 2

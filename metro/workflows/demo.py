@@ -47,29 +47,35 @@ def write_camera_views(
     folder: Path,
     rng: np.random.Generator,
     board_spec: str = DEMO_BOARD,
+    poses: tuple[tuple[float, ...], ...] = DEMO_BOARD_POSES,
     **render: Any,
 ) -> list[Path]:
     """Render the calibration board at a few poses as the cell's camera sees it (PNG files).
 
-    ``render`` goes to :func:`metro.sim.render.render_board` (e.g. ``lighting="back"``).
+    ``poses`` are (tilt about x, tilt about y, yaw) rad and the board centre's offset from the
+    plate centre (mm), as :data:`DEMO_BOARD_POSES`. ``render`` goes to
+    :func:`metro.sim.render.render_board` (e.g. ``lighting="back"``); the lens' rays are cast
+    once for all the views.
     """
     import cv2
     from scipy.spatial.transform import RigidTransform, Rotation
 
     from metro.boards.geometry import parse_board
     from metro.io.output import write_bytes_atomic
-    from metro.sim.render import render_board_seen_by
+    from metro.sim.render import pixel_rays, render_board_seen_by
 
     board = parse_board(board_spec)
     half = board.points_mm.max(axis=0) / 2
     face_up = Rotation.from_euler("x", np.pi)  # the board's z points into it (metro.boards)
     centre = np.array([cell.spec.plane_size_mm[0] / 2, cell.spec.plane_size_mm[1] / 2, 0.0])
+    camera = cell.camera
+    rays = pixel_rays(camera.camera_matrix, camera.distortion, camera.image_size)
     paths = []
-    for k, (ax, ay, az, dx, dy, dz) in enumerate(DEMO_BOARD_POSES, start=1):
+    for k, (ax, ay, az, dx, dy, dz) in enumerate(poses, start=1):
         R = Rotation.from_euler("z", az) * Rotation.from_euler("xy", [ax, ay]) * face_up
         T_world_board = RigidTransform.from_components(centre + [dx, dy, dz] - R.apply(half), R)
         view = render_board_seen_by(
-            board, cell.camera, T_world_board, rng, **{"supersample": 2, **render}
+            board, camera, T_world_board, rng, **{"supersample": 2, "rays": rays, **render}
         )
         ok, png = cv2.imencode(".png", view.image)
         paths.append(write_bytes_atomic(folder / f"view{k}.png", png.tobytes()))

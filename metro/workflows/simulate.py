@@ -1,20 +1,24 @@
 """``metro simulate``: the whole chain, closed, in the simulated cell (issue 12, section 4).
 
-1. The camera: the demo's plane cell (``metro.sim.plane_cell``: the demo camera's detections of
-   the plate's CMM-measured points, with pixel noise) fitted with the ``camera`` plane model of
-   the camera calibrated from board views (Zhang), verified on the held-out check points and
-   exported as ``metro export`` does; the camera model corrects the parts' heights exactly.
-2. The robot's base: the physics arm's own controller positions at touches of the demo
-   artefact with a 150 mm probe (the touch joints from ``metro.sim.robot_touch``; the TCP the
-   controller reports from the joints the servos settled at, with repeatability noise), fitted
-   and verified as ``metro calibrate robot`` does (``robot_base.json``).
-3. The parts: ``N`` random catalogue parts on the back-lit plate, rendered through the demo
+1. The cell certified as a QA engineer certifies one (:func:`_certified_cell`): the cell's files
+   are written (the demo's plane cell: the camera's detections of the plate's CMM-measured
+   points, with pixel noise; eight views of a chessboard rendered through the cell camera by
+   metro's renderer, :mod:`metro.sim.render`, with the camera's real lens distortion, which
+   MuJoCo's pinhole cameras do not have; the physics arm's own controller positions at touches
+   of the demo artefact with a 150 mm probe, the joints the servos settled at through the
+   arm's FK, with repeatability noise; the artefact's CMM file; a cell file with ``[plane]``
+   (the ``camera`` plane model of the board-calibrated camera) and ``[robot]``), then
+   ``metro certify`` runs on it (:func:`metro.workflows.certify.run_certify`): Zhang from the
+   detected corners, the camera plane model and ``T_base_world`` each fitted, verified at
+   held-out check points and, when they pass, exported (``cell.transform.json``,
+   ``cell.robot_base.json``), with the certificate (``report.html``).
+2. The parts: ``N`` random catalogue parts on the back-lit plate, rendered through the demo
    camera by metro's ray-traced renderer (``metro.sim.parts_scene``: the real camera's
    distortion; MuJoCo's cameras are pinholes) twice, unmoved: back-lit (``scene.png``, the
    geometry) and under the dome (``colour.png``, the solids' colours), and picked by
-   ``metro pick --colour --robot`` with the exported transform and the calibrated base
+   ``metro pick --colour --robot`` with the certificate's exported transform and base
    (``picks.json``), for a UR5e with a 150 mm suction gripper.
-4. The physics: the MuJoCo cell (``metro.sim.cell``) with the parts at their true poses and the
+3. The physics: the MuJoCo cell (``metro.sim.cell``) with the parts at their true poses and the
    arm at its *true* base executes the plans; per part the grasp error and where it ended.
 
 The grasp error (the TCP in physics minus the true grip point, world mm) is split exactly into
@@ -44,7 +48,7 @@ UR_HOME_DEG = (0.0, -90.0, 90.0, -90.0, -90.0, 0.0)
 MATCH_MM = 5.0
 #: Every third artefact point touched (48 of 144, both roles): the fit as with all of them.
 TOUCH_EVERY = 3
-SEED_TOUCH, SEED_SCENE = 101, 202
+SEED_TOUCH, SEED_SCENE, SEED_VIEWS = 101, 202, 303
 #: The scene's two exposures: back light for the geometry, the dome for the solids' colours.
 SCENE_LIGHTINGS = ("back", "diffuse")
 #: The recording keeps the cell every so often (simulated s): 25 frames a second.
@@ -70,100 +74,43 @@ def _gripper_arm_text() -> str:
     return out
 
 
-#: The board the camera is calibrated from, the views' tilts (deg, about the board's x and y)
-#: and the detector's corner noise (px, standard, per coordinate; chessboard corners).
-CALIBRATION_BOARD = "chessboard:13x9:20"
-CALIBRATION_TILTS_DEG = tuple((a, b) for a in (-30, -15, 0, 15, 30) for b in (-30, -15, 0, 15, 30))
-CORNER_NOISE_PX = 0.05
+#: The board the camera is calibrated from (the demo's), its views' poses (as the demo's: tilt
+#: about x, about y and yaw, rad, and the board centre's offset from the plate centre, mm): flat,
+#: then seven tilted 25 deg towards directions 45 deg apart, turned and shifted.
+CALIBRATION_BOARD = "chessboard:11x8:20"
+CALIBRATION_POSES = ((0.0, 0.0, 0.0, 0.0, 0.0, 0.0),) + tuple(
+    (
+        math.radians(25.0) * math.cos(a),
+        math.radians(25.0) * math.sin(a),
+        math.radians(15.0) * math.sin(2 * a),
+        40.0 * math.sin(a),
+        -25.0 * math.cos(a),
+        0.0,
+    )
+    for a in (2 * math.pi * k / 7 for k in range(7))
+)
+#: The Monte Carlo trials of the certification (the plane's and the robot's uncertainty).
+CERTIFY_TRIALS = 200
 
 
-def _calibrated_camera(true_camera, centre_mm, rng: np.random.Generator):
-    """Zhang's calibration of the cell's camera from board views: the board's corners at
-    several tilts on the plate, projected through the true camera with the detector's noise
-    (the corners a detector finds in rendered views; rendering them costs seconds a view)."""
-    from scipy.spatial.transform import RigidTransform, Rotation
-
-    from metro.boards.geometry import parse_board
-    from metro.solvers.camera import CameraModel
-
-    board = parse_board(CALIBRATION_BOARD)
-    board_mm = np.asarray(board.points_mm, dtype=float)
-    middle = board_mm.mean(axis=0)
-    views = []
-    for tx, ty in CALIBRATION_TILTS_DEG:
-        R = Rotation.from_euler("xy", (tx, ty), degrees=True)
-        T_world_board = RigidTransform.from_components(
-            np.asarray(centre_mm, dtype=float) - R.apply(middle), R
-        )
-        px = true_camera.project(T_world_board.apply(board_mm))
-        views.append(px + rng.normal(0.0, CORNER_NOISE_PX, px.shape))
-    return CameraModel.fit(views, [board_mm] * len(views), true_camera.image_size)
-
-
-def _camera_transform(folder: Path, plane, rng: np.random.Generator) -> tuple[Path | None, dict]:
-    """Calibrate the camera from board views, fit its ``camera`` plane model on the plane
-    cell's control points (the model that knows the camera centre, so the parts' heights are
-    corrected exactly), verify it at the check points and export it; (the transform file or
-    None when the verification failed, the verification's figures)."""
-    from metro.io.output import write_json_atomic
-    from metro.points import PointSet
-    from metro.robot.transform import export_transform
-    from metro.solvers.camera_plane import camera_plane_fitter
-    from metro.workflows.calibration import verify_plane
-
-    ctl, chk = plane.control, plane.check
-    camera = _calibrated_camera(plane.camera, ctl.world_cmm_mm.mean(axis=0), rng)
-    fit = camera_plane_fitter(camera.camera_matrix, camera.distortion)
-    fitted = fit(ctl.image_px, ctl.world_cmm_mm[:, :2])
-    image = PointSet(chk.ids, chk.image_px)
-    reference = PointSet(chk.ids, chk.world_cmm_mm, roles=("check",) * len(chk.ids))
-    verification, _ = verify_plane(fitted, image, reference, tolerance_mm=TOLERANCE_MM)
-    v = verification.to_dict()
-    figures = {
-        "model": "camera",
-        "calibration": {
-            "board": CALIBRATION_BOARD,
-            "views": len(CALIBRATION_TILTS_DEG),
-            "rms_px": camera.fit_info.residual_rms,
-            "fx_px": camera.fx,
-            "fx_true_px": float(plane.camera.camera_matrix[0, 0]),
-        },
-        "verdict": v["verdict"],
-        "tolerance_mm": TOLERANCE_MM,
-        "check_radial_rms_mm": v["statistics"]["radial"]["rms"],
-        "check_radial_max_mm": v["statistics"]["radial"]["max"],
-        "check_points": v["statistics"]["n"],
-    }
-    if v["verdict"] != "pass":
-        return None, figures
-    doc = export_transform(fitted.to_dict(), v)
-    return write_json_atomic(folder / "cell.transform.json", doc), {
-        "file": "cell.transform.json",
-        **figures,
-    }
-
-
-def _robot_base(folder: Path, seed: int):
-    """Touch the artefact with the physics arm; fit and verify ``T_base_world``.
+def _touch_files(folder: Path, seed: int) -> tuple[Path, Path, float]:
+    """Touch the artefact with the physics arm: the robot's touch file and the artefact's CMM file.
 
     The touch poses and their joints come from :func:`metro.sim.robot_touch.simulate_touches`
     (the probe's tip on each point, the tool tilted and turned at random); the physics arm is
     driven to those joints, and the controller reports the TCP from the joints it *settled at*
     (its forward kinematics of ``qpos``) plus its repeatability (0.01 mm a coordinate). Returns
-    (the robot-base file, the calibration run, the largest gap between the reported TCP before
-    noise and the commanded one, mm).
+    (the touch file, the CMM file, the largest gap between the reported TCP before noise and
+    the commanded one, mm).
     """
-    from metro.io.output import write_points_csv
+    from metro.io.output import write_points_csv, write_text_atomic
     from metro.io.points_csv import read_reference
-    from metro.io.robot_base import write_robot_base
     from metro.sim.cell.execute import PhysicsCell
     from metro.sim.cell.scene import CellSpec
     from metro.sim.robot_touch import DEFAULT_T_BASE_WORLD, probe_arm, simulate_touches
     from metro.sim.stereo_cell import cmm_csv_text
-    from metro.workflows.robot_calibration import calibrate_robot_files
 
-    cmm = folder / "artefact.cmm.csv"
-    cmm.write_text(cmm_csv_text())
+    cmm = write_text_atomic(folder / "artefact.cmm.csv", cmm_csv_text())
     ref = read_reference(cmm)
     rng = np.random.default_rng(seed + SEED_TOUCH)
     probe = probe_arm()
@@ -182,12 +129,132 @@ def _robot_base(folder: Path, seed: int):
         touches.robot.ids,
         np.array(reported),
         ["x", "y", "z"],
-        comments=["units: mm"],
+        comments=[
+            "the physics arm's TCP at the touches (its FK of the settled joints + 0.01 mm noise)",
+            "units: mm",
+            "frame: base",
+        ],
     )
-    run = calibrate_robot_files(
-        tcp, cmm, tolerance_mm=TOLERANCE_MM, arm="ur5e", trials=200, seed=seed
+    return tcp, cmm, gap
+
+
+def _cell_text(seed: int, views: Sequence[Path]) -> str:
+    """The simulated cell's cell file: the plate camera, its board views and the robot."""
+    images = ", ".join(f'"camera/{p.name}"' for p in views)
+    return f"""# metro cell file of metro simulate's cell (seed {seed}), written by metro simulate
+[cell]
+id = "SIM-CELL-{seed}"
+description = "metro simulate: the demo's plate camera and a UR5e with a 150 mm probe"
+robot = "UR5e (simulated, MuJoCo)"
+
+[reference]
+file = "reference.csv"
+
+[plane]
+image_points = "image_points.csv"
+compare = ["camera"]
+certify = "camera"
+# Zhang from the board views rendered through the cell camera (its real lens distortion)
+camera = {{ board = "{CALIBRATION_BOARD}", images = [{images}], lens = "opencv5" }}
+
+[robot]
+arm = "ur5e"
+robot_points = "touches.tcp.csv"
+reference = "artefact.cmm.csv"
+
+[verification]
+tolerance_mm = {TOLERANCE_MM}
+decision_rule = "simple"
+
+[uncertainty]
+trials = {CERTIFY_TRIALS}
+seed = {seed}
+"""
+
+
+def _certified_cell(work: Path, plane, seed: int, label: Path, views_of=None) -> dict:
+    """What a QA engineer does, in the simulated cell: bring the cell's files, certify them.
+
+    Into ``work/cell``: the plate's image points and CMM reference (the plane cell's), the board
+    views rendered through the cell camera by metro's renderer (:mod:`metro.sim.render`: rays
+    through the real lens distortion; MuJoCo's cameras are pinholes, so its images could not
+    calibrate this lens), the artefact's CMM file and the physics arm's touches of it
+    (:func:`_touch_files`) and the cell file (:func:`_cell_text`, with a ``[robot]``). Then
+    ``metro certify`` (:func:`metro.workflows.certify.run_certify`) into ``work/certificate``:
+    its exported, verified ``cell.transform.json`` and ``cell.robot_base.json`` are what the
+    run picks with. ``views_of`` (a plane cell) renders the board views through another camera
+    than the plate's (a test's wrong lens). Returns the figures for run.json, with the paths.
+    """
+    import time
+
+    from metro.workflows.certify import run_certify
+    from metro.workflows.demo import write_camera_views, write_cell_files
+
+    cell_dir = work / "cell"
+    start = time.perf_counter()
+    write_cell_files(plane, cell_dir)
+    views = write_camera_views(
+        views_of or plane,
+        cell_dir / "camera",
+        np.random.default_rng(seed + SEED_VIEWS),
+        CALIBRATION_BOARD,
+        CALIBRATION_POSES,
     )
-    return write_robot_base(folder / "robot_base.json", run.document), run, gap
+    rendered = time.perf_counter()
+    _tcp, _cmm, touch_gap_mm = _touch_files(cell_dir, seed)
+    cell_file = cell_dir / "cell.toml"
+    cell_file.write_text(_cell_text(seed, views))
+    touched = time.perf_counter()
+    results = run_certify(cell_file, work / "certificate", cell_folder_label=str(label / "cell"))
+    certified = time.perf_counter()
+    return {
+        "results": results,
+        "touch_gap_mm": touch_gap_mm,
+        "time_s": {
+            "render_views": rendered - start,
+            "touch": touched - rendered,
+            "certify": certified - touched,
+        },
+    }
+
+
+#: What run.json keeps of each section of the certificate (its page-1 row).
+SECTION_KEYS = (
+    "section",
+    "tolerance_mm",
+    "max_mm",
+    "U_mm",
+    "U_over_T",
+    "capability",
+    "n",
+    "verdict",
+)
+
+
+def _certificate_figures(results: dict, true_camera, certified: dict) -> dict:
+    """run.json's ``certificate``: the verdict and numbers of each section, and the camera's."""
+    plane, robot = results["plane"], results["robot"]
+    camera = plane["camera"]
+    K = np.asarray(plane["model"]["params"]["camera_matrix"])  # the camera plane model's
+    return {
+        "folder": "certificate",
+        "report": "certificate/report.html",
+        "report_id": results["report_id"],
+        "verdict": results["verdict"],
+        "sections": [{k: s[k] for k in SECTION_KEYS} for s in results["sections"]],
+        "camera": {
+            "board": camera["board"],
+            "views": len(camera["views"]),
+            "rms_reprojection_px": camera["rms_reprojection_px"],
+            "fx_px": float(K[0, 0]),
+            "fx_true_px": float(true_camera.camera_matrix[0, 0]),
+        },
+        "exported": {
+            "transform": results["export"]["file"] and "certificate/cell.transform.json",
+            "robot_base": robot["export"]["file"] and "certificate/cell.robot_base.json",
+        },
+        "time_s": certified["time_s"],
+    }
 
 
 def _match(rows: list[dict], truth) -> dict[str, int]:
@@ -271,10 +338,16 @@ def run_simulate(
         # metro pick refuses inputs inside an unfinished results folder (the OutputDir's): the
         # cell's files are made and picked in a work folder, then copied into the results
         tmp = Path(work)
-        say("camera: calibrated from board views, its camera plane model verified, exported")
-        rng = np.random.default_rng(seed)
-        plane = simulate_plane_cell(PlaneCellSpec(), rng)
-        transform, camera_figures = _camera_transform(tmp, plane, rng)
+        say(
+            f"certify: {len(CALIBRATION_POSES)} board views rendered, the arm's touches, "
+            "metro certify (camera and robot)"
+        )
+        plane = simulate_plane_cell(PlaneCellSpec(), np.random.default_rng(seed))
+        certified = _certified_cell(tmp, plane, seed, Path(output))
+        results = certified["results"]
+        certificate = _certificate_figures(results, plane.camera, certified)
+        camera_figures = _camera_figures(results)
+        robot_figures = _robot_figures(results, certified["touch_gap_mm"])
         base = {"schema": "metro.simulate", "version": 1, "seed": seed, "parts_requested": n_parts}
 
         def stop(why: str) -> dict:  # out of tolerance is a result: said, nothing picked
@@ -282,18 +355,21 @@ def run_simulate(
                 **base,
                 "verdict": "fail",
                 "stopped": why,
+                "certificate": certificate,
                 "camera_transform": camera_figures,
+                "robot_base": robot_figures,
                 "provenance": provenance([], argv),
             }
+            _copy_into(tmp, out)
             write_json_atomic(out / "run.json", document)
             return document
 
-        if transform is None:
+        if camera_figures["file"] is None:
             return stop("the camera's transform failed its verification: not exported")
-        say("robot: touches of the artefact, T_base_world fitted and verified")
-        base_path, base_run, touch_gap_mm = _robot_base(tmp, seed)
-        if base_run.document["verdict"] != "pass":
-            return stop("the robot's base failed its verification")
+        if robot_figures["file"] is None:
+            return stop("the robot's base failed its verification: not exported")
+        transform = tmp / "certificate" / "cell.transform.json"
+        base_path = tmp / "certificate" / "cell.robot_base.json"
         arm_path = tmp / "ur5e_suction.toml"
         arm_path.write_text(_gripper_arm_text())
         say(f"scene: {n_parts} parts rendered through the demo camera, back-lit and front-lit")
@@ -318,11 +394,13 @@ def run_simulate(
         cell = PhysicsCell(spec, np.radians(UR_HOME_DEG), record_every_s=RECORD_EVERY_S)
         matches = _match(rows, scene.truth)
         runs = execute_plans(cell, rows, matches, catalogue)
-        base_doc = load_robot_base(base_path).document
         T_fit = load_robot_base(base_path).T_base_world
         # where the fitted base is off from the true one, over the plate (the robot's share's cause)
         corners = np.array([[0, 0, 0], [350, 0, 0], [0, 225, 0], [350, 225, 0]], dtype=float)
         base_error = (DEFAULT_T_BASE_WORLD.inv() * T_fit).apply(corners) - corners
+        robot_figures["fit_minus_truth_at_plate_corners_mm"] = float(
+            np.max(np.linalg.norm(base_error, axis=1))
+        )
         per_part = []
         for row, r in zip(rows, runs, strict=True):
             k = matches.get(row["id"])
@@ -358,20 +436,9 @@ def run_simulate(
         document = {
             **base,
             "verdict": "pass",
+            "certificate": certificate,
             "camera_transform": camera_figures,
-            "robot_base": {
-                "file": "robot_base.json",
-                "verdict": base_doc["verdict"],
-                "tolerance_mm": base_doc["tolerance_mm"],
-                "check_radial_rms_mm": base_doc["verification"]["statistics"]["radial"]["rms"],
-                "check_radial_max_mm": base_doc["verification"]["statistics"]["radial"]["max"],
-                "check_points": base_doc["verification"]["statistics"]["n"],
-                "touches": "the physics arm's settled joints through its FK, + 0.01 mm noise",
-                "touch_settled_minus_commanded_max_mm": touch_gap_mm,
-                "fit_minus_truth_at_plate_corners_mm": float(
-                    np.max(np.linalg.norm(base_error, axis=1))
-                ),
-            },
+            "robot_base": robot_figures,
             "picks": "picks.json",
             "recording": "run.rrd",
             "recorded_frames": len(cell.frames),
@@ -382,10 +449,48 @@ def run_simulate(
         }
         say("recording: run.rrd")
         write_recording(tmp / "run.rrd", cell.frames, spec, rows, image_path=image)
-        for name in sorted(p.name for p in tmp.iterdir()):
-            shutil.copyfile(tmp / name, out / name)
+        _copy_into(tmp, out)
         write_json_atomic(out / "run.json", document)
     return document
+
+
+def _copy_into(work: Path, out: Path) -> None:
+    """The run's working files, folders too (the cell's files, the certificate), into ``out``."""
+    for path in sorted(work.iterdir()):
+        if path.is_dir():
+            shutil.copytree(path, out / path.name)
+        else:
+            shutil.copyfile(path, out / path.name)
+
+
+def _camera_figures(results: dict) -> dict:
+    """run.json's ``camera_transform``: the certified camera plane model's verification."""
+    v = results["plane"]["verification"]
+    return {
+        "file": results["export"]["file"] and "certificate/cell.transform.json",
+        "model": results["plane"]["chosen"],
+        "verdict": v["verdict"],
+        "tolerance_mm": v["tolerance_mm"],
+        "check_radial_rms_mm": v["statistics"]["radial"]["rms"],
+        "check_radial_max_mm": v["statistics"]["radial"]["max"],
+        "check_points": v["statistics"]["n"],
+    }
+
+
+def _robot_figures(results: dict, touch_gap_mm: float) -> dict:
+    """run.json's ``robot_base``: the certified ``T_base_world``'s verification."""
+    robot = results["robot"]
+    v = robot["verification"]
+    return {
+        "file": robot["export"]["file"] and "certificate/cell.robot_base.json",
+        "verdict": v["verdict"],
+        "tolerance_mm": v["tolerance_mm"],
+        "check_radial_rms_mm": v["statistics"]["radial"]["rms"],
+        "check_radial_max_mm": v["statistics"]["radial"]["max"],
+        "check_points": v["statistics"]["n"],
+        "touches": "the physics arm's settled joints through its FK, + 0.01 mm noise",
+        "touch_settled_minus_commanded_max_mm": touch_gap_mm,
+    }
 
 
 def _rgb(catalogue, truth) -> tuple[float, float, float]:

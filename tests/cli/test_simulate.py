@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from metro.cli.app import app
+from metro.io.output import sha256_file
 
 
 @pytest.fixture(scope="module")
@@ -26,11 +27,20 @@ def test_simulate_closes_the_loop(run):
     assert result.exit_code == 0, result.output
     assert "picks executed" in result.stdout and "grasp mm" in result.stdout
     doc = json.loads((out / "run.json").read_text())
-    assert {p.name for p in out.iterdir()} >= {"run.json", "picks.json", "scene.png", "colour.png"}
+    files = {"run.json", "picks.json", "scene.png", "colour.png", "cell", "certificate"}
+    assert {p.name for p in out.iterdir()} >= files
     # the solids' colours from the front-lit exposure: none unknown for want of its colour
     assert not [p for p in doc["parts"] if "colour is not visible" in (p["reason"] or "")]
     assert doc["camera_transform"]["verdict"] == "pass"
     assert doc["robot_base"]["verdict"] == "pass"
+    # the run picked with what metro certify exported, and its certificate is in the folder
+    cert = doc["certificate"]
+    assert cert["verdict"] == "pass" and (out / cert["report"]).is_file()
+    assert [s["section"] for s in cert["sections"]] == ["plane", "robot"]
+    picks = json.loads((out / "picks.json").read_text())
+    assert picks["transforms"][0]["sha256"] == sha256_file(out / "certificate/cell.transform.json")
+    assert picks["robot"]["sha256"] == sha256_file(out / "certificate/cell.robot_base.json")
+    assert "certified (metro certify" in result.stdout
     # the touches are the physics arm's: settled within a micrometre of the commanded TCP
     assert 0 < doc["robot_base"]["touch_settled_minus_commanded_max_mm"] < 0.001
     executed = [p for p in doc["parts"] if p["executed"]]

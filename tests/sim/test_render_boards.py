@@ -117,3 +117,47 @@ def test_board_face_down_reads_mirrored_ids(plane_cell):
     det = detect_board(board, v.image)
     assert det.status == "found"
     assert np.linalg.norm(det.image_px - v.true_px, axis=1).max() > 10
+
+
+def _small(board_pose, **kw):
+    """A 160 x 120 camera (the same lens): a render costs milliseconds."""
+    K_small = np.array([[200.0, 0.0, 79.5], [0.0, 200.0, 59.5], [0.0, 0.0, 1.0]])
+    return render_board(
+        BOARD, K_small, DIST, (160, 120), board_pose, np.random.default_rng(3), **kw
+    ), K_small
+
+
+@pytest.mark.parametrize(
+    "pose",
+    [
+        T,  # the whole board in view
+        RigidTransform.from_components([40.0, -20.0, 500.0], Rotation.from_euler("y", 30, True)),
+        RigidTransform.from_components([-400.0, -75.0, 600.0], Rotation.identity()),  # half out
+        RigidTransform.from_components([5000.0, 0.0, 600.0], Rotation.identity()),  # none in view
+        RigidTransform.from_components([0.0, 0.0, -600.0], Rotation.identity()),  # behind
+    ],
+)
+def test_sampling_only_the_sheets_box_is_the_whole_images_render(monkeypatch, pose):
+    """The renderer samples only where the sheet is (its box at the pixel centres, widened by
+    BOX_MARGIN_PX); a margin as large as the image samples every pixel: the same image, bit
+    for bit, wherever the board is. Twin: no margin at all (the box's edge pixels lose their
+    samples that fall on the sheet) changes the image."""
+    from metro.sim import render as render_module
+
+    boxed, _ = _small(pose, supersample=3)
+    monkeypatch.setattr(render_module, "BOX_MARGIN_PX", 10_000)
+    whole, _ = _small(pose, supersample=3)
+    assert np.array_equal(boxed.image, whole.image)
+    if pose is T:
+        monkeypatch.setattr(render_module, "BOX_MARGIN_PX", -1)
+        assert not np.array_equal(_small(pose, supersample=3)[0].image, whole.image)
+
+
+def test_rays_cast_once_give_the_same_image():
+    from metro.sim.render import pixel_rays
+
+    plain, K_small = _small(T)
+    rays = pixel_rays(K_small, DIST, (160, 120))
+    assert np.array_equal(_small(T, rays=rays)[0].image, plain.image)
+    with pytest.raises(InputError, match=r"rays must have shape \(122, 162, 2\)"):
+        _small(T, rays=rays[1:])
