@@ -321,7 +321,8 @@ class Locator:
         dh = obs.support() - pred.support()
         # the shape as a chi-square over the support function's directions, as a normal deviate
         # (neighbouring directions share their extreme point: SHAPE_DOF independent ones)
-        chi2 = SHAPE_DOF * (float(np.std(dh)) / sigma_mm) ** 2
+        dh -= dh.mean()
+        chi2 = SHAPE_DOF * (math.sqrt(float((dh * dh).sum()) / len(dh)) / sigma_mm) ** 2
         e_shape = max(0.0, (chi2 - SHAPE_DOF) / math.sqrt(2 * SHAPE_DOF))
         worst, why = max((e_area, "area"), (e_shape, "shape"))
         holes_pred = [region_of([h + shift], powers=()) for h in sil.holes if len(h) >= 3]
@@ -808,9 +809,11 @@ class _Coverage:
     def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The covered pixels (cover != 0), row by row: their u, v in the frame (px, float)
         and their coverage."""
-        ys, xs = np.nonzero(self.cover)
-        x0, y0 = self.origin
-        return xs + float(x0), ys + float(y0), self.cover[ys, xs]
+        covered = self.cover != 0
+        (h, w), (x0, y0) = self.cover.shape, self.origin
+        u = np.broadcast_to(np.arange(x0, x0 + w, dtype=np.float64), (h, w))[covered]
+        v = np.broadcast_to(np.arange(y0, y0 + h, dtype=np.float64)[:, None], (h, w))[covered]
+        return u, v, self.cover[covered]
 
 
 def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:

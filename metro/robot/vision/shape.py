@@ -32,24 +32,26 @@ DIRECTIONS = np.stack(
 )
 
 
-def _edges(polygons, signs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _edges(polygons, signs) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
     """All polygons' edges as complex (start, end) and a weight per edge: the polygon's sign,
-    times -1 where the polygon runs clockwise (so each polygon's own area counts positive)."""
+    times -1 where the polygon runs clockwise (so each polygon's own area counts positive);
+    one polygon's weight is one number."""
     starts, ends, weights = [], [], []
     for p, sign in zip(polygons, signs, strict=True):
         z = np.ascontiguousarray(p).view(np.complex128)[:, 0]  # x + iy, the same bits
         b = np.concatenate((z[1:], z[:1]))
         keep = z != b
-        if not keep.all():
+        if np.count_nonzero(keep) < len(z):
             z = z[keep]
             b = np.concatenate((z[1:], z[:1]))
         twice = float(np.dot(z.real, b.imag) - np.dot(z.imag, b.real))  # only its sign is used
         starts.append(z)
         ends.append(b)
-        weights.append(np.full(len(z), sign if twice >= 0 else -sign))
+        weights.append(sign if twice >= 0 else -sign)
     if len(starts) == 1:
-        return starts[0], ends[0], weights[0]
-    return np.concatenate(starts), np.concatenate(ends), np.concatenate(weights)
+        return starts[0], ends[0], float(weights[0])
+    sizes = [len(z) for z in starts]
+    return np.concatenate(starts), np.concatenate(ends), np.repeat(np.array(weights), sizes)
 
 
 def _integrals(z: np.ndarray, b: np.ndarray, weight: np.ndarray, powers) -> tuple[float, dict]:
@@ -58,7 +60,7 @@ def _integrals(z: np.ndarray, b: np.ndarray, weight: np.ndarray, powers) -> tupl
     w = s2 / (z - b)
     out = {}
     zk, bk = z, b  # z^(n+1) by repeated products (complex ** is exp/log: much slower)
-    top = max(powers, default=0)
+    top = max(powers) if powers else 0
     for n in range(1, top + 1):
         zk = zk * z
         bk = bk * b
@@ -102,7 +104,8 @@ class Region:
             zr, br = z * rot, b * rot
             s2 = (zr.conj() * br).imag * weight
             xa, xb = zr.real, br.real
-            skew = float((s2 * (xa**3 + xa**2 * xb + xa * xb**2 + xb**3)).sum())
+            # xa^3 + xa^2 xb + xa xb^2 + xb^3, factorised (only the sign is used)
+            skew = float((s2 * ((xa * xa + xb * xb) * (xa + xb))).sum())
             return axis if skew < 0 else axis + math.pi
         c = self.moments[symmetry]
         return math.atan2(c.imag, c.real) / symmetry
@@ -131,7 +134,7 @@ def region_of(
     polygons = tuple(np.asarray(p, dtype=np.float64) for p in polygons)
     signs = tuple(1.0 for _ in polygons) if signs is None else tuple(signs)
     z, b, weight = _edges(polygons, signs)
-    origin = complex(z.mean())
+    origin = complex(z.sum() / len(z))  # z.mean() to the bit, without its overhead
     z, b = z - origin, b - origin
     area, first = _integrals(z, b, weight, (1,))
     if area <= 0:

@@ -214,7 +214,11 @@ def _pose(points: np.ndarray, centre, theta: float) -> np.ndarray:
 
 
 def _hull(points_2d: np.ndarray) -> np.ndarray:
-    return cv2.convexHull(points_2d.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    return _hull32(points_2d.astype(np.float32)).astype(np.float64)
+
+
+def _hull32(points_2d: np.ndarray) -> np.ndarray:
+    return cv2.convexHull(points_2d).reshape(-1, 2)
 
 
 def silhouette(
@@ -228,7 +232,6 @@ def silhouette(
     ``project`` maps (n, 3) mm (plane frame, z up) to (n, 2) mm on the plane; None means
     orthographic (the footprint).
     """
-    proj = (lambda p: p[:, :2]) if project is None else project
     if body.sphere_radius is not None:
         r = body.sphere_radius
         s = np.array(
@@ -249,14 +252,18 @@ def silhouette(
         ring = ring_centre + rho * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
         return Silhouette((_hull(project(ring)),), ())
     points, where = body.stacked
-    flat = proj(_pose(points, centre, theta))
-    outlines = [flat[w] for w in where]
+    if project is None:
+        flat = _pose(points, centre, theta)[:, :2]
+    else:  # posed and projected in one go (the same arithmetic as _pose, then project)
+        flat = project.posed(points, centre, theta)
+    flat32 = flat.astype(np.float32)  # the hulls are taken in float32 (cv2.convexHull)
+    outlines = [flat32[w] for w in where]
     n = len(body.pieces)
-    pieces = tuple(_hull(p) for p in outlines[:n])
+    pieces = tuple(_hull32(p).astype(np.float64) for p in outlines[:n])
     holes = []
     for k in range(len(body.holes)):
-        a = _hull(outlines[n + 2 * k]).astype(np.float32)
-        b = _hull(outlines[n + 2 * k + 1]).astype(np.float32)
+        a = _hull32(outlines[n + 2 * k])
+        b = _hull32(outlines[n + 2 * k + 1])
         area, inter = cv2.intersectConvexConvex(a, b)
         holes.append(
             np.zeros((0, 2))
@@ -276,3 +283,14 @@ class Projector:
         c = self.centre_mm
         scale = c[2] / (c[2] - points_mm[:, 2])
         return c[:2] + (points_mm[:, :2] - c[:2]) * scale[:, None]
+
+    def posed(self, points: np.ndarray, centre, theta: float) -> np.ndarray:
+        """``self(_pose(points, centre, theta))`` (n, 2) mm, to the bit, in fewer passes."""
+        c, s = math.cos(theta), math.sin(theta)
+        x, y, z = points[:, 0], points[:, 1], points[:, 2]
+        cam = self.centre_mm
+        scale = cam[2] / (cam[2] - z)
+        out = np.empty((len(points), 2))
+        out[:, 0] = cam[0] + (x * c - y * s + centre[0] - cam[0]) * scale
+        out[:, 1] = cam[1] + (x * s + y * c + centre[1] - cam[1]) * scale
+        return out

@@ -104,12 +104,16 @@ class PlaneView:
             self._table[tuple(image_size)] = table
         fx = image_px[:, 0] / step + 1.0
         fy = image_px[:, 1] / step + 1.0
-        ix = np.clip(fx.astype(np.intp), 0, table.shape[1] - 2)
-        iy = np.clip(fy.astype(np.intp), 0, table.shape[0] - 2)
+        rows, cols = table.shape[:2]
+        ix = np.minimum(np.maximum(fx.astype(np.intp), 0), cols - 2)
+        iy = np.minimum(np.maximum(fy.astype(np.intp), 0), rows - 2)
         ax = (fx - ix)[:, None]
         ay = (fy - iy)[:, None]
-        top = table[iy, ix] * (1 - ax) + table[iy, ix + 1] * ax
-        bottom = table[iy + 1, ix] * (1 - ax) + table[iy + 1, ix + 1] * ax
+        flat = table.reshape(-1, 2)  # the four corners by their flat index: one gather each
+        at = iy * cols + ix
+        top = flat.take(at, axis=0) * (1 - ax) + flat.take(at + 1, axis=0) * ax
+        at += cols
+        bottom = flat.take(at, axis=0) * (1 - ax) + flat.take(at + 1, axis=0) * ax
         return top * (1 - ay) + bottom * ay
 
     @property
