@@ -159,8 +159,7 @@ def _union_chords(pieces, centre, theta: float, at) -> np.ndarray:
         y = -rel[:, 0] * s + rel[:, 1] * c
         xn, yn = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))
         cross = (x - a) * (xn - a) < 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (a - x) / (xn - x)
+        t = np.divide(a - x, xn - x, out=np.zeros(cross.shape), where=cross)  # only these used
         ys = y + t * (yn - y)
         high = np.maximum(high, np.where(cross, ys, -np.inf).max(axis=1))
         low = np.minimum(low, np.where(cross, ys, np.inf).min(axis=1))
@@ -188,7 +187,6 @@ class Locator:
         }
         self.lit_from_front = False  # set per frame by locate_parts
         self.frame_gray = None  # the frame's grey image (set per frame by locate_parts)
-        self.frame_plate = None  # and its pixels of the plate (back light)
         self.nominal_area = {}
         self.nominal_perimeter = {}
         for p in catalogue.parts:
@@ -270,8 +268,9 @@ class Locator:
     def _start(self, part, obs: Region) -> tuple[np.ndarray, float]:
         """Initial pose: the centroid brought down from half the part's height; the angle seen."""
         centre = obs.centroid.copy()
-        if self.projector is not None:
-            centre = self.view.plane_to_footprint(centre[None, :], part.resting_height / 2)[0]
+        if self.projector is not None:  # view.plane_to_footprint of one point
+            nadir, height = self.view.nadir_mm, self.view.height_mm
+            centre = nadir + (centre - nadir) * ((height - part.resting_height / 2) / height)
         return centre, obs.angle(symmetry_of(part)) or 0.0
 
     def _fit(self, part, obs: Region, obs_holes, sigma_mm: float, body=None) -> _Fit:
@@ -361,7 +360,7 @@ class Locator:
         scale_mm_per_px = math.sqrt(jacobian)
         grey = None
         if self.frame_gray is not None and not self.lit_from_front and not blob.touches_border:
-            grey = _grey_areas(blob, self.frame_gray, mask, self.frame_plate)
+            grey = _grey_areas(blob, self.frame_gray, mask)
         coverage = None
         if grey is None:
             outer_px = _counted_area(blob.outer, False)
@@ -728,13 +727,14 @@ SHANK_STRIP = (0.15, 0.8)
 STRIP_EXACT_MM = 1.0  # pixels this near a cut are mapped exactly (the affine map's error < it)
 
 
-def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray):
+def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray | None = None):
     """Back light: a blob's area (its outer outline filled, px^2) and its holes' areas from the
     grey levels, not from the thresholded pixels; None where the levels are not clear.
 
     Each pixel's part coverage is ``(plate - g) / (plate - part)``, the plate's level the median
-    of the ``plate_px`` (the frame's pixels clear of every part, :func:`plate_pixels`) in the
-    blob's box (its own vignetting), the part's the median inside it. The blur
+    of the ``plate_px`` (the frame's pixels clear of every part, :func:`plate_pixels`; None:
+    found in the blob's box alone, the same pixels) in the blob's box (its own vignetting), the
+    part's the median inside it. The blur
     of the lens and the sensor spreads an edge but keeps its integral, so the sum of the
     coverages over the outline and a few px either side is the area, without the pixel grid's
     quantisation (a thresholded count scatters by about perimeter / 6 px^2: 0.7 % of a 5 mm
@@ -753,7 +753,10 @@ def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray):
     cv2.drawContours(filled, [blob.outer.reshape(-1, 1, 2) - [x0, y0]], -1, 1, -1)
     disc = _disc(GREY_REACH_PX)
     # the box's pixels of the plate, clear of every part; the part's, well inside it
-    ring = plate_px[y0:y1, x0:x1].view(np.uint8)
+    if plate_px is None:
+        ring = _box_plate_pixels(mask, (x0, y0, x1, y1))
+    else:
+        ring = plate_px[y0:y1, x0:x1].view(np.uint8)
     body = cv2.bitwise_and(cv2.erode(mask[y0:y1, x0:x1], disc), filled)
     plate_hist, part_hist = (cv2.calcHist([g8], [0], m, [256], [0, 256]) for m in (ring, body))
     if plate_hist.sum() < 20 or part_hist.sum() < 20:
@@ -780,6 +783,11 @@ def _disc(radius: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
 
 
+@functools.cache
+def _square(radius: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
+
+
 def _median_of_histogram(hist: np.ndarray) -> float:
     """``np.median`` of uint8 values from their histogram (256 counts, any shape; no sort):
     the middle one, or the mean of the two middle ones."""
@@ -793,8 +801,19 @@ def _median_of_histogram(hist: np.ndarray) -> float:
 def plate_pixels(mask: np.ndarray) -> np.ndarray:
     """Back light: the pixels at least ``GREY_RING_PX[0]`` px (chessboard) from every part's
     (bool), where the plate's own level is read (one dilation per frame)."""
+    return cv2.dilate(mask, _square(GREY_RING_PX[0])) == 0
+
+
+def _box_plate_pixels(mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """:func:`plate_pixels` in the box (x0, y0, x1, y1) only (uint8 0/1): the dilation of the
+    box grown by its reach (clipped to the frame) gives the same pixels as the frame's."""
+    x0, y0, x1, y1 = box
     r = GREY_RING_PX[0]
-    return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1,) * 2)) == 0
+    height, width = mask.shape
+    gx0, gy0 = max(x0 - r, 0), max(y0 - r, 0)
+    grown = mask[gy0 : min(y1 + r, height), gx0 : min(x1 + r, width)]
+    near = cv2.dilate(grown, _square(r))
+    return (near[y0 - gy0 : y1 - gy0, x0 - gx0 : x1 - gx0] == 0).view(np.uint8)
 
 
 @dataclass(frozen=True, eq=False)
@@ -863,7 +882,6 @@ def locate_parts(
     mask = seg.foreground(gray, lighting, options, image)
     locator.lit_from_front = lighting == "front"
     locator.frame_gray = gray
-    locator.frame_plate = plate_pixels(mask) if lighting == "back" else None
     blobs = seg.find_blobs(mask)
     if not blobs:
         return [], lighting

@@ -1,0 +1,112 @@
+"""The pick core's fast paths give what the plain computation they stand for gives.
+
+Each shortcut taken for speed (``bench/bench_pick.py``) is checked against the straightforward
+code it replaces, and each check has a twin showing that it can fail: the straightforward code
+done wrongly (a box dilated without its reach, an overlap counted twice) differs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from metro.robot.parts import default_parts
+from metro.robot.vision.locate import (
+    GREY_RING_PX,
+    _box_plate_pixels,
+    _Coverage,
+    _grey_areas,
+    plate_pixels,
+)
+from metro.robot.vision.segment import find_blobs
+from metro.robot.vision.shape import convex_union_terms, region_of, signed_area
+from metro.robot.vision.silhouette import Projector, _pose, body_of, regular_polygon, silhouette
+
+
+def _mask_of_discs(rng: np.random.Generator, shape=(120, 160), n=9) -> np.ndarray:
+    mask = np.zeros(shape, np.uint8)
+    for _ in range(n):
+        centre = (int(rng.integers(0, shape[1])), int(rng.integers(0, shape[0])))
+        cv2.circle(mask, centre, int(rng.integers(3, 14)), 255, -1)
+    return mask
+
+
+def test_the_plate_pixels_of_a_box_are_the_frames():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        mask = _mask_of_discs(rng)
+        frame = plate_pixels(mask)
+        h, w = mask.shape
+        for _ in range(10):  # boxes anywhere, touching the frame's edges too
+            x0, y0 = int(rng.integers(0, w - 10)), int(rng.integers(0, h - 10))
+            x1, y1 = int(rng.integers(x0 + 1, w + 1)), int(rng.integers(y0 + 1, h + 1))
+            box = _box_plate_pixels(mask, (x0, y0, x1, y1))
+            assert box.dtype == np.uint8
+            assert np.array_equal(box.astype(bool), frame[y0:y1, x0:x1])
+
+
+def test_twin_a_box_dilated_without_its_reach_sees_parts_outside_it_as_plate():
+    mask = np.zeros((60, 60), np.uint8)
+    mask[20:40, 10:20] = 255  # a part just left of the box
+    x0, y0, x1, y1 = 22, 10, 50, 50
+    r = GREY_RING_PX[0]
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1,) * 2)
+    naive = cv2.dilate(mask[y0:y1, x0:x1], kernel) == 0
+    assert not np.array_equal(naive, plate_pixels(mask)[y0:y1, x0:x1])
+    assert np.array_equal(_box_plate_pixels(mask, (x0, y0, x1, y1)).astype(bool),
+                          plate_pixels(mask)[y0:y1, x0:x1])  # fmt: skip
+
+
+def test_grey_areas_read_the_plate_in_the_box_as_in_the_frame():
+    rng = np.random.default_rng(4)
+    gray = np.full((120, 160), 220, np.uint8)
+    mask = _mask_of_discs(rng, n=6)
+    gray[mask > 0] = 30
+    gray = cv2.GaussianBlur(gray, (5, 5), 1.0)
+    frame = plate_pixels(mask)
+    compared = 0
+    for blob in find_blobs(mask):
+        a, b = _grey_areas(blob, gray, mask, frame), _grey_areas(blob, gray, mask)
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert a[:2] == b[:2] and np.array_equal(a[2].cover, b[2].cover)
+            compared += 1
+    assert compared >= 2
+
+
+def test_covered_pixels_are_the_nonzero_ones_row_by_row():
+    rng = np.random.default_rng(5)
+    cover = rng.normal(size=(7, 9)).astype(np.float32)
+    cover[rng.random(cover.shape) < 0.4] = 0.0
+    u, v, values = _Coverage(cover, (100, 200)).pixels
+    ys, xs = np.nonzero(cover)
+    assert np.array_equal(u, xs + 100.0) and np.array_equal(v, ys + 200.0)
+    assert np.array_equal(values, cover[ys, xs])
+
+
+def test_projected_pose_is_the_pose_projected_to_the_bit():
+    rng = np.random.default_rng(6)
+    project = Projector(np.array([175.0, 112.6, 620.0]))
+    points = np.column_stack([rng.normal(size=(50, 2)) * 20, rng.uniform(0, 15, 50)])
+    for _ in range(10):
+        centre, theta = rng.uniform(-200, 400, 2), float(rng.uniform(-4, 4))
+        expected = project(_pose(points, centre, theta))
+        assert np.array_equal(project.posed(points, centre, theta), expected)
+        # twin: the rotation's sense matters
+        assert not np.allclose(project.posed(points, centre, -theta), expected)
+
+
+def test_a_silhouettes_area_without_its_moments():
+    catalogue = default_parts()
+    project = Projector(np.array([175.0, 112.6, 620.0]))
+    for part in catalogue.parts:
+        sil = silhouette(body_of(part), (300.0, -40.0), 0.7, project)
+        polys, signs = convex_union_terms(sil.pieces)
+        area = region_of(polys, signs, ()).area
+        assert math.isclose(signed_area(polys, signs), area, rel_tol=1e-12)
+        if len(polys) > 2:  # twin: a bolt's overlap counted as area, not taken out of it
+            assert signed_area(polys, [1.0] * len(polys)) > area * (1 + 1e-3)
+    square = regular_polygon(4, math.sqrt(2) * 5, math.pi / 4)  # 10 x 10
+    assert math.isclose(signed_area([square, square[::-1] * 0.5], [1.0, -1.0]), 75.0)
