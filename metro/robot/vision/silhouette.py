@@ -284,7 +284,9 @@ class Projector:
         scale = c[2] / (c[2] - points_mm[:, 2])
         return c[:2] + (points_mm[:, :2] - c[:2]) * scale[:, None]
 
-    def posed(self, points: np.ndarray, centre, theta: float) -> np.ndarray:
+    def posed(
+        self, points: np.ndarray, centre: Sequence[float] | np.ndarray, theta: float
+    ) -> np.ndarray:
         """``self(_pose(points, centre, theta))`` (n, 2) mm, to the bit, in fewer passes."""
         c, s = math.cos(theta), math.sin(theta)
         x, y, z = points[:, 0], points[:, 1], points[:, 2]
