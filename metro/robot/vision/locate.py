@@ -394,7 +394,9 @@ class Locator:
             return Located(cls="unknown", reason="cut by the image border", **base)
         sigma = EDGE_SIGMA_PX * scale_mm_per_px
         possible = self._areas_possible(obs, sigma, len(obs_holes))
-        shapes = [parts for parts, ok in zip(self.shapes.values(), possible, strict=True) if ok]
+        shapes = [
+            parts for parts, ok in zip(self.shapes.values(), possible.tolist(), strict=True) if ok
+        ]
         keep = shapes
         colour = None
         fits = []

@@ -136,12 +136,15 @@ def region_of(
     z, b, weight = _edges(polygons, signs)
     origin = complex(z.sum() / len(z))  # z.mean() to the bit, without its overhead
     z, b = z - origin, b - origin
-    area, first = _integrals(z, b, weight, (1,))
+    # area and first moment: integral z dA = sum of S (z + b) / 3 over the fan triangles
+    # (_integrals' n = 1, its (z^2 - b^2) / (z - b) written out)
+    s2 = (z.real * b.imag - z.imag * b.real) * weight
+    area = float(s2.sum() / 2)
     if area <= 0:
         raise ValueError("region has no area")
-    shift = first[1] / area
+    shift = complex(np.dot(s2, z + b)) / 6 / area
     z, b = z - shift, b - shift
-    _, moments = _integrals(z, b, weight, powers)
+    moments = _integrals(z, b, weight, powers)[1] if powers else {}
     centre = origin + shift
     return Region(
         polygons, signs, area, np.array([centre.real, centre.imag]), moments, (z, b, weight)
