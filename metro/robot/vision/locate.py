@@ -35,7 +35,13 @@ from metro.robot.vision.shape import (
     signed_area,
     union_of_convex,
 )
-from metro.robot.vision.silhouette import Projector, body_of, silhouette, symmetry_of
+from metro.robot.vision.silhouette import (
+    Projector,
+    body_of,
+    bolt_lit_body,
+    silhouette,
+    symmetry_of,
+)
 
 if TYPE_CHECKING:
     from metro.robot.parts import Catalogue
@@ -45,6 +51,13 @@ __all__ = ["ACCEPT_SIGMA", "EDGE_SIGMA_PX", "Located", "PickOptions", "locate_pa
 
 EDGE_SIGMA_PX = 1.0 / math.sqrt(12.0)
 ACCEPT_SIGMA = 6.0
+#: Under front light an outline is where a shaded face's contrast against the table crosses the
+#: threshold, at a fraction of that contrast that differs from face to face (a bright face's
+#: edge low on its blurred step, a dim one's high): anywhere within the step's 10-90 % rise,
+#: +-1.28 blur sigmas of the face's edge, a spread of 2.56 sigma_b / sqrt(12) on top of the
+#: pixel grid's; with the optics' blur (``FRONT_BLUR_PX``, the demo cell's camera) 0.59 px.
+FRONT_BLUR_PX = 0.7
+FRONT_EDGE_SIGMA_PX = math.hypot(EDGE_SIGMA_PX, 2 * 1.2816 * FRONT_BLUR_PX / math.sqrt(12))
 MAX_ITERATIONS = 4
 CONVERGED_MM = 0.05  # a step this small changes the predicted offset by < 0.001 mm
 CONVERGED_RAD = 0.002
@@ -55,6 +68,8 @@ FRONT_TOP_KINDS = ("nut", "washer", "solid", "plate")
 #: Independent directions of the 36 at which support functions are compared: at 10 degree steps
 #: a polygon's (or a pixel outline's) extreme point is shared by about three neighbours.
 SHAPE_DOF = 12
+#: The narrowest lit band (half angle, rad) a front-lit bolt's shank is fitted with.
+BOLT_MIN_HALF_ANGLE = 0.15
 PRESELECT_SIGMA = 1.25 * ACCEPT_SIGMA  # the area hardly moves with the pose: not this part
 #: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
 #: (eroded) pixels that must be of one catalogue colour, and the most of the ring just outside
@@ -201,6 +216,16 @@ class Locator:
             key = self._keys[p.name]
             self.shapes.setdefault(key, []).append(p)
         first = [parts[0] for parts in self.shapes.values()]
+        # under front light a bolt may show only its lit band and head flats: its area there
+        # down to that of its narrowest band (BOLT_MIN_HALF_ANGLE) with the head's top flat
+        self._front_low_area = np.array(
+            [
+                _area_of(silhouette(bolt_lit_body(p, BOLT_MIN_HALF_ANGLE), (0, 0), 0.0, None))
+                if p.kind == "bolt"
+                else self.nominal_area[p.name]
+                for p in first
+            ]
+        )
         self._shape_table = (
             np.array([self.nominal_area[p.name] for p in first]),
             np.array([self.nominal_perimeter[p.name] for p in first]),
@@ -217,7 +242,8 @@ class Locator:
             k = self.view.height_mm / (self.view.height_mm - height)
             r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
             high = k * k * a + k * (k - 1) * r * perimeter
-        return (holes == n_holes) & (a - slack <= obs.area) & (obs.area <= high + slack)
+        low = self._front_low_area if self.lit_from_front else a
+        return (holes == n_holes) & (low - slack <= obs.area) & (obs.area <= high + slack)
 
     def _area_possible(self, part, obs: Region, sigma_mm: float) -> bool:
         """Can this part's silhouette have the observed area anywhere on the plane?
@@ -341,6 +367,60 @@ class Locator:
             worst, why = max((worst, why), (e_hole, "hole area"), (off, "hole position"))
         return _Fit(part, centre, theta, pred, holes_pred, worst, why, body)
 
+    def _fit_lit_walls(self, part, obs: Region, obs_holes, sigma_mm: float, best: _Fit) -> _Fit:
+        """Front light: the best of ``best`` (the silhouette's fit) and the fits of the part's
+        top face with each subset of the walls the camera sees (:meth:`Body.lit_walls`; the
+        top face alone without a camera model)."""
+        if self.projector is None:
+            variants = [self.front_bodies[part.name]]
+        else:
+            centre, theta = self._start(part, obs)
+            variants = self.bodies[part.name].lit_walls(self.view.nadir_mm, centre, theta)
+            variants = variants or [self.front_bodies[part.name]]
+        for body in variants:
+            f = self._fit(part, obs, obs_holes, sigma_mm, body)
+            if f.score < best.score:
+                best = f
+        return best
+
+    def _fit_lit_bolt(self, part, obs: Region, sigma_mm: float, best: _Fit) -> _Fit:
+        """Front light: the best of ``best`` and the fits of the bolt's lit band and head flats
+        (:func:`~.silhouette.bolt_lit_body`), the band's half angle solved so that the
+        predicted area is the observed one (at the start, then at the fitted pose)."""
+        centre, theta = self._start(part, obs)
+        for flats in (1, 3):
+            angle = self._band_angle(part, flats, obs.area, centre, theta)
+            f = None
+            for _ in range(2):
+                body = bolt_lit_body(part, angle, flats)
+                f = self._fit(part, obs, [], sigma_mm, body)
+                angle = self._band_angle(part, flats, obs.area, f.centre, f.theta, angle)
+            if f.score < best.score:
+                best = f
+        return best
+
+    def _band_angle(self, part, flats, area, centre, theta, start=None) -> float:
+        """The lit band's half angle (rad) whose predicted area at the pose is ``area``
+        (secant steps; area grows with the angle), within its bounds."""
+        lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2
+
+        def area_at(angle):
+            body = bolt_lit_body(part, angle, flats)
+            return _area_of(silhouette(body, centre, theta, self.projector))
+
+        a0 = lo if start is None else max(lo, start - 0.1)
+        a1 = hi if start is None else min(hi, start + 0.1)
+        f0, f1 = area_at(a0) - area, area_at(a1) - area
+        for _ in range(6):
+            if f1 == f0:
+                break
+            a2 = min(hi, max(lo, a1 - f1 * (a1 - a0) / (f1 - f0)))
+            a0, f0 = a1, f1
+            a1, f1 = a2, area_at(a2) - area
+            if abs(a1 - a0) < 1e-3:
+                break
+        return a1
+
     # --- one blob --------------------------------------------------------------------------
     def locate(
         self,
@@ -392,7 +472,7 @@ class Locator:
         )
         if blob.touches_border:
             return Located(cls="unknown", reason="cut by the image border", **base)
-        sigma = EDGE_SIGMA_PX * scale_mm_per_px
+        sigma = (FRONT_EDGE_SIGMA_PX if self.lit_from_front else EDGE_SIGMA_PX) * scale_mm_per_px
         possible = self._areas_possible(obs, sigma, len(obs_holes))
         shapes = [
             parts for parts, ok in zip(self.shapes.values(), possible.tolist(), strict=True) if ok
@@ -402,11 +482,10 @@ class Locator:
         fits = []
         for parts in keep:
             f = self._fit(parts[0], obs, obs_holes, sigma)
-            top = self.front_bodies.get(parts[0].name) if self.lit_from_front else None
-            if top is not None:  # front light: the top faces only, if they fit better
-                f_top = self._fit(parts[0], obs, obs_holes, sigma, top)
-                if f_top.score < f.score:
-                    f = f_top
+            if self.lit_from_front and parts[0].name in self.front_bodies:
+                f = self._fit_lit_walls(parts[0], obs, obs_holes, sigma, f)
+            if self.lit_from_front and parts[0].kind == "bolt":
+                f = self._fit_lit_bolt(parts[0], obs, sigma, f)
             fits.extend(
                 _Fit(p, f.centre, f.theta, f.pred, f.holes_pred, f.score, f.why, f.body)
                 for p in parts
@@ -577,8 +656,15 @@ class Locator:
             side = np.array([-0.25, 0.0, 0.25]) * part.shank_diameter
             pieces = [p for p, s in zip(fit.pred.polygons, fit.pred.signs, strict=True) if s > 0]
             across = fit.theta + math.pi / 2
+            if fit.body is not None:  # front light, the lit band: chords within its width
+                lo, hi = region_of([pieces[0]], powers=()).extent(across)
+                side = np.array([-0.25, 0.0, 0.25]) * (hi - lo)
             len_o = _chord_widths(obs.polygons[0], fit.centre, across, side)
             len_p = _union_chords(pieces, fit.centre, across, side)
+            if fit.body is not None:
+                # the band's width was fitted to the area: the shank's diameter is not measured
+                length = part.length + float(np.nanmean(len_o - len_p))
+                return {"length": length}, {"length": part.length}
             mid = part.total_length / 2 * math.cos(part.axis_tilt_rad)
             at = np.array(
                 [-mid + f * part.length * math.cos(part.axis_tilt_rad) for f in (0.3, 0.45, 0.6)]
@@ -693,6 +779,11 @@ class Locator:
                 p = self.view.plane_to_footprint(p[None, :], fit.part.height)[0]
         out.first_point_mm = (float(p[0]), float(p[1]))
         out.yaw_scan_deg = _yaw_deg(math.atan2(p[1] - fit.centre[1], p[0] - fit.centre[0]), 3)
+
+
+def _area_of(sil) -> float:
+    """The area (mm^2) of a predicted silhouette (its pieces' union, holes not taken out)."""
+    return union_of_convex(list(sil.pieces), ()).area
 
 
 def _shoelace(polygon: np.ndarray) -> float:

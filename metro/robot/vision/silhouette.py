@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Body", "Silhouette", "body_of", "silhouette", "symmetry_of"]
 
+MAX_LIT_WALL_SIDES = 8  # prisms of up to this many sides have their walls tried one by one
 CIRCLE_SIDES = 72  # polygon standing in for a circle: area low by 0.13 %, radius by 0.1 %
 
 
@@ -105,6 +106,44 @@ class Body:
             self.sphere_centre_z,
         )
 
+    def lit_walls(
+        self, nadir_mm: np.ndarray, centre: Sequence[float] | np.ndarray, theta: float
+    ) -> list[Body]:
+        """What front light may show of a flat-topped prism at a pose: its top face and, of
+        the walls the camera sees (those facing the nadir ``nadir_mm`` (2,)), any subset
+        (each wall is one flat face, lit as a whole or not at all: it is brighter than the
+        table beside it, or not); its holes through (their inner walls lit) or only their
+        top openings. [] for a body that is not one prism."""
+        if len(self.pieces) != 1 or self.sphere_radius is not None:
+            return []
+        prism = self.pieces[0]
+        k = len(prism) // 2
+        if k > MAX_LIT_WALL_SIDES:  # a cylinder (a washer): its wall is not a few flat faces
+            return []
+        bottom, top = prism[:k], prism[k:]
+        if not np.allclose(bottom[:, :2], top[:, :2]) or np.ptp(top[:, 2]) > 1e-9:
+            return []
+        c, s = math.cos(theta), math.sin(theta)
+        ring = bottom[:, :2] @ np.array([[c, s], [-s, c]]) + np.asarray(centre)
+        nxt = np.roll(ring, -1, axis=0)
+        edge = nxt - ring
+        area2 = float(np.sum(ring[:, 0] * nxt[:, 1] - nxt[:, 0] * ring[:, 1]))
+        outward = np.column_stack([edge[:, 1], -edge[:, 0]]) * (1.0 if area2 > 0 else -1.0)
+        seen = np.flatnonzero(
+            np.einsum("ij,ij->i", outward, np.asarray(nadir_mm) - (ring + nxt) / 2) > 1e-9
+        )
+        walls = [
+            np.vstack([bottom[[i, (i + 1) % k]], top[[i, (i + 1) % k]]]) for i in seen.tolist()
+        ]
+        hole_options = [tuple((t, t) for _, t in self.holes)]
+        if self.holes:
+            hole_options.append(self.holes)
+        out = []
+        for mask in range(1 << len(walls)):
+            pieces = (top, *(w for j, w in enumerate(walls) if mask >> j & 1))
+            out.extend(Body(pieces, holes) for holes in hole_options)
+        return out
+
     def scaled_height(self, scale: float) -> Body:
         """The body with every height multiplied by ``scale`` (a sphere's centre raised)."""
         z = np.array([1.0, 1.0, scale])
@@ -123,17 +162,14 @@ def _prism(outline: np.ndarray, z0: float, z1: float) -> np.ndarray:
     )
 
 
-def _bolt_body(bolt) -> Body:
+def _bolt_frame(bolt):
+    """A bolt's body frame: ``place(a, n, w)`` maps axial ``a`` (from the shank end), ``n``
+    across the axis (up) and ``w`` sideways to the body frame's (x, y, z) (n, 3)."""
     t = bolt.axis_tilt_rad
-    r, length, k, af = (
-        bolt.shank_diameter / 2,
-        bolt.length,
-        bolt.head_height,
-        bolt.head_across_flats,
-    )
-    mid = (length + k) / 2
+    r = bolt.shank_diameter / 2
+    mid = (bolt.length + bolt.head_height) / 2
 
-    def place(a, n, w):  # axial a (from the shank end), n across (up), w sideways
+    def place(a, n, w):
         return np.column_stack(
             [
                 (a - mid) * math.cos(t) - n * math.sin(t),
@@ -142,6 +178,40 @@ def _bolt_body(bolt) -> Body:
             ]
         )
 
+    return place
+
+
+def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1) -> Body:
+    """What front light shows of a bolt: the band of its shank whose surface faces up within
+    ``half_angle`` (rad; a lit cylinder is bright where it faces the light and as dark as the
+    table on its flanks) and its head's flats that face up (``head_flats`` 1: the top flat; 3:
+    with the two slanted beside it). The band's half angle is the lighting's, fitted."""
+    place = _bolt_frame(bolt)
+    r, length, k, af = (
+        bolt.shank_diameter / 2,
+        bolt.length,
+        bolt.head_height,
+        bolt.head_across_flats,
+    )
+    phi = np.linspace(-half_angle, half_angle, max(3, int(math.ceil(half_angle / 0.1)) + 1))
+    w, n = r * np.sin(phi), r * np.cos(phi)
+    band = np.vstack([place(np.full(len(phi), a), n, w) for a in (0.0, length)])
+    hexagon = regular_polygon(6, af / math.sqrt(3))  # (w, n): vertices at n = 0, +-af/2
+    top = hexagon[[1, 2]] if head_flats == 1 else hexagon[[0, 1, 2, 3]]
+    head = np.vstack(
+        [place(np.full(len(top), a), top[:, 1], top[:, 0]) for a in (length, length + k)]
+    )
+    return Body((band, head), ())
+
+
+def _bolt_body(bolt) -> Body:
+    r, length, k, af = (
+        bolt.shank_diameter / 2,
+        bolt.length,
+        bolt.head_height,
+        bolt.head_across_flats,
+    )
+    place = _bolt_frame(bolt)
     ring = regular_polygon(CIRCLE_SIDES // 2, r)  # (w, n)
     shank = np.vstack([place(np.full(len(ring), a), ring[:, 1], ring[:, 0]) for a in (0.0, length)])
     hexagon = regular_polygon(6, af / math.sqrt(3))  # (w, n): flats at n = +-af/2

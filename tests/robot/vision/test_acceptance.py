@@ -11,6 +11,7 @@ not those the code was tuned on.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -128,3 +129,69 @@ def test_front_lit_solids_are_found_by_their_colour(scene_and_view, monkeypatch)
     assert len(names) == 16 and with_colour >= 14
     monkeypatch.setattr(seg, "chroma_of", lambda image: np.zeros(image.shape[:2], np.uint8))
     assert right() < with_colour
+
+
+BOLTS = ("M6x30 bolt", "M8x25 bolt", "M8x40 bolt", "M10x50 bolt", "M12x60 bolt")
+
+
+@pytest.fixture(scope="module")
+def front_lit_bolts():
+    """Under the dome (diffuse light): the catalogue's five bolts twice, two nuts, four
+    solids."""
+    from metro.sim.parts_scene import demo_camera, render_parts_scene
+
+    catalogue = default_parts()
+    names = [*BOLTS, *BOLTS, "M8 nut", "M12 nut", "red cube", "blue hexagonal prism"]
+    names += ["green triangular prism", "yellow cube"]
+    scene = render_parts_scene(
+        catalogue, names, demo_camera(), np.random.default_rng(SEED + 3), "diffuse"
+    )
+    return catalogue, scene, PlaneView.from_transform(demo_transform())
+
+
+def _classes(scene, locator):
+    located, lighting = locate_parts(scene.image, locator)
+    assert lighting == "front"
+    return [(t.name, None if p is None else p.cls) for t, p, _ in match(located, scene.truth)]
+
+
+@pytest.mark.slow
+def test_front_lit_bolts_are_recognised_by_their_lit_band(front_lit_bolts, monkeypatch):
+    """A front-lit bolt shows the lit band of its shank and its head's upper flats (its flanks
+    are as dark as the table): fitted as that, with the band's width solved from the area,
+    8 of the 10 bolts are recognised, the other parts too, none wrongly (unknown at worst).
+    The twins: without the band model no bolt is recognised; with a catalogue that lacks the
+    M10x50 bolt, neither M10x50 is taken for another bolt."""
+    from metro.robot.vision.locate import Locator as _Locator
+
+    catalogue, scene, view = front_lit_bolts
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert all(c in (name, "unknown") for name, c in found), found
+    right_bolts = sum(name == c for name, c in found if name in BOLTS)
+    assert right_bolts >= 8
+    assert all(name == c for name, c in found if name not in BOLTS)
+    lacking = replace(catalogue, parts=tuple(p for p in catalogue.parts if p.name != "M10x50 bolt"))
+    found = _classes(scene, Locator(view, lacking, PickOptions()))
+    assert [c for name, c in found if name == "M10x50 bolt"] == ["unknown", "unknown"]
+    assert all(c in (name, "unknown") for name, c in found if name != "M10x50 bolt")
+    monkeypatch.setattr(_Locator, "_fit_lit_bolt", lambda self, part, obs, sigma, best: best)
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert not any(name == c for name, c in found if name in BOLTS)
+
+
+@pytest.mark.slow
+def test_front_light_edge_noise(front_lit_bolts, monkeypatch):
+    """Under front light an outline lies anywhere on its face's blurred step (the threshold is
+    a different fraction of each face's contrast): with that spread in the edge noise every
+    part of the scene is recognised or unknown, most recognised. The twin: with the back
+    light's edge noise (the pixel grid's alone) fewer are."""
+    from metro.robot.vision import locate
+
+    catalogue, scene, view = front_lit_bolts
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    right = sum(name == c for name, c in found)
+    assert right >= 14
+    monkeypatch.setattr(locate, "FRONT_EDGE_SIGMA_PX", locate.EDGE_SIGMA_PX)
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert all(c in (name, "unknown") for name, c in found)
+    assert sum(name == c for name, c in found) < right - 4

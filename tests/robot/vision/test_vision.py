@@ -502,3 +502,59 @@ def test_two_cameras_at_one_centre_do_not_claim_a_height(catalogue):
     for m, _ in matches([[110.0, 112, 620], [240.0, 112, 620]], [[175.0, 112, 0]] * 2):
         assert m.height_measured and m.height_scale_sigma < MAX_SCALE_SIGMA
         assert abs(m.height_scale - 1.0) < 0.05
+
+
+def test_front_light_lit_walls(catalogue):
+    """Front light: a nut's top face with any subset of the walls the camera sees (those facing
+    the nadir), its hole through or only its top opening. The variants run from the top face
+    alone to the whole silhouette; a wall facing away from the nadir is never one of them."""
+    nut = catalogue.by_name["M8 nut"]
+    nadir = np.array([175.0, 112.0])
+    project = Projector(np.array([*nadir, 620.0]))
+    pose = ((20.0, 20.0), 0.3)
+    variants = body_of(nut).lit_walls(nadir, *pose)
+    assert len(variants) == 2**3 * 2  # three of the hexagon's six walls face the nadir
+
+    def area(body):
+        return region_of(list(silhouette(body, *pose, project).pieces), powers=()).area
+
+    areas = [area(b) for b in variants]
+    full, top = area(body_of(nut)), area(body_of(nut).top_faces())
+    assert min(areas) == pytest.approx(top, abs=1e-9)
+    assert max(areas) == pytest.approx(full, rel=1e-9)  # all three walls: the silhouette
+    assert all(top - 1e-9 <= a <= full + 1e-9 for a in areas)
+    # the twin: seen from the other side of the part the other three walls are seen
+    other = body_of(nut).lit_walls(np.array([-150.0, -60.0]), *pose)
+    seen = {tuple(np.round(w[0], 6)) for b in variants for w in b.pieces[1:]}
+    seen_other = {tuple(np.round(w[0], 6)) for b in other for w in b.pieces[1:]}
+    assert len(seen) == len(seen_other) == 3 and not seen & seen_other
+    # a washer's wall is a cylinder, not a few faces: no variants (its top face is tried)
+    assert body_of(catalogue.by_name["M8 washer"]).lit_walls(nadir, *pose) == []
+
+
+def test_front_lit_bolt_band(catalogue):
+    """A front-lit bolt's lit band and head flats, seen from straight above (orthographic): the
+    band is 2 r sin(half angle) wide and as long as the shank, the head's top flat af / sqrt 3
+    wide (its three upper flats 2 af / sqrt 3), both as long as the head's height."""
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    bolt = catalogue.by_name["M10x50 bolt"]
+    tilt = bolt.axis_tilt_rad
+    for angle in (0.3, 1.0, math.pi / 2):
+        for flats, head_width in ((1, 1.0), (3, 2.0)):
+            band, head = silhouette(bolt_lit_body(bolt, angle, flats), (0.0, 0.0), 0.0, None).pieces
+            assert np.ptp(band[:, 1]) == pytest.approx(bolt.shank_diameter * math.sin(angle))
+            assert np.ptp(head[:, 1]) == pytest.approx(
+                head_width * bolt.head_across_flats / math.sqrt(3)
+            )
+            # along the axis (x): the shank's length and the head's height, tilted
+            assert band[:, 0].max() - band[:, 0].min() == pytest.approx(
+                bolt.length * math.cos(tilt), abs=bolt.shank_diameter * math.sin(tilt)
+            )
+            assert head[:, 0].max() - head[:, 0].min() == pytest.approx(
+                bolt.head_height * math.cos(tilt), abs=bolt.head_across_flats * math.sin(tilt)
+            )
+    # the whole body's silhouette: the shank as wide as its diameter, the head as its corners
+    shank, head = silhouette(body_of(bolt), (0.0, 0.0), 0.0, None).pieces
+    assert np.ptp(shank[:, 1]) == pytest.approx(bolt.shank_diameter)
+    assert np.ptp(head[:, 1]) == pytest.approx(2 * bolt.head_across_flats / math.sqrt(3))
