@@ -10,7 +10,9 @@ and ``cv2.connectedComponentsWithStats``. They are timed in pairs, one right aft
 (``REPEAT`` pairs, so the other engineers' load on these 2 cores falls on both alike): the
 median and the range of each, and of the pairs' ratios, are printed with the frames per
 second; then the same with OpenCV on one thread, in CPU time (the work itself, not the
-machine's load).
+machine's load). Both sides run in this one process with the same OpenCV thread count; the
+core's per-blob work (features, fits, sizes) is Python on one thread either way. The machine's
+load is printed before and after (the other engineers share these cores).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ def bare_pipeline(image: np.ndarray):
 
 def main() -> None:
     from bench.pick_study import demo_transform
+    from bench.timing import load
     from metro.robot.vision.view import PlaneView
     from metro.sim.parts_scene import demo_camera, render_parts_scene
 
@@ -55,7 +58,7 @@ def main() -> None:
     recognised = sum(p.cls != "unknown" for p in located)
     print(
         f"1920x1080 frame, {len(scene.truth)} parts ({recognised} recognised, {n_blobs} blobs), "
-        f"{REPEAT} pairs"
+        f"{REPEAT} pairs; {load()}"
     )
     for label, clock, n_threads in (
         (f"wall clock, OpenCV threads {threads}", time.perf_counter, threads),
@@ -80,6 +83,7 @@ def main() -> None:
             "(target >= 60)"
         )
     cv2.setNumThreads(threads)
+    print(f"after: {load()}")
 
 
 def _spread(seconds: np.ndarray) -> str:
