@@ -254,6 +254,51 @@ def chroma_threshold(chroma: np.ndarray, value: np.ndarray, table: np.ndarray) -
     return np.float32(CHROMA_RANGE_SIGMAS) * sigma
 
 
+#: Front light, the table near each pixel (:func:`local_contrast`): the frame's residual about
+#: the smooth field, averaged over the table's pixels within this Gaussian reach (px; its
+#: texture followed, the parts and shadows left out), else within the wider one; the frame
+#: smoothed by LOCAL_SMOOTH_PX first.
+LOCAL_SIGMA_PX = 4.0
+LOCAL_FILL_PX = 16.0
+LOCAL_SMOOTH_PX = 1.0
+LOCAL_ITERATIONS = 2
+
+
+def _normalised_blur(values: np.ndarray, weights: np.ndarray, sigma_px: float):
+    num = cv2.GaussianBlur(values * weights, (0, 0), sigma_px)
+    den = cv2.GaussianBlur(weights, (0, 0), sigma_px)
+    return num, den
+
+
+def local_contrast(gray: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, float]:
+    """Front light: each pixel's contrast against the table beside it, ``g / table - 1``
+    (float32, the frame smoothed by ``LOCAL_SMOOTH_PX``), its spread on the table (the noise),
+    the frame's log residual about the lit table's field (:func:`table_field`) and that
+    field's spread.
+
+    The table's level near a pixel is the field times the mean of the residual over the table's
+    pixels within ``LOCAL_SIGMA_PX`` (a normalised convolution; parts, shadows and what is
+    found of them left out, twice): its texture is low-frequency, so it is followed, and the
+    spread left is the smoothed pixels' noise (a fifth to a third of the texture's on metro's
+    scenes)."""
+    field_, sigma = table_field(gray)
+    residual = np.log(np.maximum(gray, 1).astype(np.float32)) - field_
+    smooth = cv2.GaussianBlur(residual, (0, 0), LOCAL_SMOOTH_PX)
+    dark = residual < np.float32(-FIELD_CLIP_SIGMAS * sigma)
+    exclude = (residual > np.float32(FIELD_CLIP_SIGMAS * sigma)) | dark
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    contrast, spread = smooth, sigma
+    for _ in range(LOCAL_ITERATIONS):
+        w = (cv2.dilate(exclude.astype(np.uint8), disc) == 0).astype(np.float32)
+        num, den = _normalised_blur(residual, w, LOCAL_SIGMA_PX)
+        num2, den2 = _normalised_blur(residual, w, LOCAL_FILL_PX)
+        table = np.where(den > 0.2, num / np.maximum(den, 1e-6), num2 / np.maximum(den2, 1e-6))
+        contrast = np.expm1(smooth - table.astype(np.float32))
+        _, spread = _mode_and_spread(contrast[::4, ::4][w[::4, ::4] > 0])
+        exclude = (contrast > np.float32(TABLE_LOW_SIGMAS * spread)) | dark
+    return contrast, max(spread, 1.0 / 255.0), residual, sigma
+
+
 def foreground(
     gray: np.ndarray, lighting: str, options: SegmentOptions, image: np.ndarray | None = None
 ) -> np.ndarray:
@@ -261,9 +306,12 @@ def foreground(
 
     Front light, automatic level: a pixel brighter than the lit table's field there
     (:func:`table_field`) by ``TABLE_SIGMAS`` spreads (and, connected to those, by
-    ``TABLE_LOW_SIGMAS``), or (given the colour ``image``) more colourful than the grey
-    table's noise allows (:func:`chroma_threshold`): a painted part's walls, dim at a grazing
-    light, still have its colour.
+    ``TABLE_LOW_SIGMAS``), or brighter than the table beside it by ``TABLE_SIGMAS`` of that
+    contrast's spread (:func:`local_contrast`: the table's texture followed, so the spread is
+    the noise's; a part lit dimly, its top a few texture spreads above the table, is found), or
+    (given the colour ``image``) more colourful than the grey table's noise allows
+    (:func:`chroma_threshold`): a painted part's walls, dim at a grazing light, still have its
+    colour.
     """
     invert = lighting == "back"
     kind = cv2.THRESH_BINARY_INV if invert else cv2.THRESH_BINARY
@@ -280,12 +328,14 @@ def foreground(
         if invert:
             _, mask = cv2.threshold(gray, midpoint_level(gray), 255, kind)
         else:
-            field_, sigma = table_field(gray)
-            log_gray = np.log(np.maximum(gray, 1).astype(np.float32)) - field_
+            contrast, spread, log_gray, sigma = local_contrast(gray)
             bright = log_gray > np.float32(TABLE_SIGMAS * sigma)
+            coloured = np.zeros_like(bright)
             if image is not None and image.ndim == 3:
                 chroma = chroma_of(image)
-                bright |= chroma > chroma_threshold(chroma, gray, ~bright)
+                coloured = chroma > chroma_threshold(chroma, gray, ~bright)
+            # or far enough above the table beside it (its texture followed: a lower level)
+            bright |= (contrast > np.float32(TABLE_SIGMAS * spread)) | coloured
             # hysteresis: grown from those into the connected pixels above TABLE_LOW_SIGMAS
             grown = bright | (log_gray > np.float32(TABLE_LOW_SIGMAS * sigma))
             n, labels = cv2.connectedComponents(grown.astype(np.uint8), connectivity=8)
@@ -299,7 +349,7 @@ def foreground(
             half = total / np.maximum(count, 1) / 2
             level = np.clip(half, TABLE_LOW_SIGMAS * sigma, TABLE_SIGMAS * sigma)
             bright = (seeded[labels] & (log_gray > level[labels].astype(np.float32))) | (
-                bright & ~(log_gray > np.float32(TABLE_SIGMAS * sigma))
+                coloured & ~(log_gray > np.float32(TABLE_SIGMAS * sigma))
             )
             mask = np.where(bright, np.uint8(255), np.uint8(0))
     if options.closing:

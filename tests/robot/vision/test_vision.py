@@ -189,7 +189,7 @@ def test_segment_options_are_checked():
         SegmentOptions(method="adaptive", block_px=20)
 
 
-def _front_lit_frame(seed=3):
+def _front_lit_frame(seed=3, dim_top=None):
     """A front-lit table (texture 8 %, a raking lamp's 4x fall-off across the frame, noise)
     with four grey squares 1.8x as bright as the table under them (two on its dark side, two
     on its bright side), a dim painted square (as bright as the table, but blue) and a dim
@@ -214,9 +214,14 @@ def _front_lit_frame(seed=3):
     frame[yd + 24 : yd + 36, xd + 24 : xd + 36] = (
         1.9 * light[yd + 24 : yd + 36, xd + 24 : xd + 36, None]
     )
+    found = [*squares, (y, x), (yd, xd)]
+    if dim_top is not None:  # a dim part with no highlight: dim_top x the table
+        yt, xt = 200, 80
+        frame[yt : yt + 60, xt : xt + 60] = dim_top * light[yt : yt + 60, xt : xt + 60, None]
+        found.append((yt, xt))
     frame = cv2.GaussianBlur(frame, (0, 0), 0.7) + rng.normal(0.0, 2.0, frame.shape)
     image = np.clip(np.rint(frame), 0, 255).astype(np.uint8)
-    return image, [*squares, (y, x), (yd, xd)], light
+    return image, found, light
 
 
 def _found(mask, squares):
@@ -277,6 +282,33 @@ def test_front_light_follows_the_lit_tables_field(monkeypatch):
     mask = np.where(gray > level, 255, 0).astype(np.uint8)
     found, spurious = _found(mask, squares)
     assert not {0, 1} <= found or spurious > 0
+
+
+@pytest.mark.slow
+def test_front_light_finds_a_dim_top_against_the_table_beside_it(monkeypatch):
+    """A dim part with no highlight, its top 1.25x the table under it (between 4 and 6 of the
+    field's spreads, the table's texture and noise): found by its contrast against the table
+    beside it (the texture followed: that contrast's spread is the noise's, a quarter of the
+    field's). The twin: without that contrast it has no seed and is not found."""
+    from metro.robot.vision import segment as seg
+    from metro.robot.vision.segment import foreground, gray_of, local_contrast
+
+    image, squares, _ = _front_lit_frame(dim_top=1.25)
+    gray = gray_of(image, "front")
+    _, spread, _, sigma = local_contrast(gray)
+    assert spread < sigma / 3
+    assert seg.TABLE_LOW_SIGMAS * sigma < math.log(1.25) < seg.TABLE_SIGMAS * sigma
+    options = SegmentOptions(lighting="front")
+    found, spurious = _found(foreground(gray, "front", options, image), squares)
+    assert found == set(range(7)) and spurious == 0
+
+    def no_local(g):
+        contrast, spread, residual, sigma = local_contrast(g)
+        return np.zeros_like(contrast), spread, residual, sigma
+
+    monkeypatch.setattr(seg, "local_contrast", no_local)
+    found, _ = _found(foreground(gray, "front", options, image), squares)
+    assert 6 not in found
 
 
 # --- picks on rendered scenes ------------------------------------------------------------------
