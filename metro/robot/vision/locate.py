@@ -716,7 +716,7 @@ class Locator:
         c, s = math.cos(fit.theta), math.sin(fit.theta)
         h, w = self.frame_gray.shape
         # the plane's map is affine to ~0.01 mm over a part: taken at the box's centre
-        ch, cw = coverage.cover.shape
+        ch, cw = coverage.gray.shape
         x0, y0 = coverage.origin
         p0 = np.array([x0 + cw / 2, y0 + ch / 2])
         mm = self.view.lookup(np.array([p0, p0 + [8.0, 0.0], p0 + [0.0, 8.0]]), (w, h))
@@ -858,17 +858,15 @@ def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray |
     part = _median_of_histogram(part_hist)
     if plate - part < GREY_MIN_CONTRAST:
         return None
-    cover = (plate - g8.astype(np.float32)) / (plate - part)
-    near = cv2.dilate(filled, disc) > 0
-    area = float(cover[near].sum())
+    coverage = _Coverage(g8, plate, part, cv2.dilate(filled, disc) > 0, (x0, y0))
+    area = float(coverage.at(coverage.near).sum())
     holes = []
     for contour in blob.holes:
         inside = np.zeros(g8.shape, np.uint8)
         cv2.drawContours(inside, [contour.reshape(-1, 1, 2) - [x0, y0]], -1, 1, -1)
         reach = cv2.dilate(inside, disc) > 0
-        holes.append(float((1.0 - cover[reach]).sum()))
-    cover[~near] = 0.0
-    return area + sum(holes), holes, _Coverage(cover, (x0, y0))
+        holes.append(float((1.0 - coverage.at(reach)).sum()))
+    return area + sum(holes), holes, coverage
 
 
 @functools.cache
@@ -911,11 +909,26 @@ def _box_plate_pixels(mask: np.ndarray, box: tuple[int, int, int, int]) -> np.nd
 
 @dataclass(frozen=True, eq=False)
 class _Coverage:
-    """A blob's grey-level part coverage: an image (the blob's box, 0 beyond its reach) and
-    the box's corner in the frame (px)."""
+    """A blob's grey-level part coverage ``(plate - g) / (plate - part)`` in its box: the box's
+    grey levels, the two levels, the pixels within its reach (bool) and the box's corner in the
+    frame (px). The image (:attr:`cover`) is made only when asked (a bolt's shank strip)."""
 
-    cover: np.ndarray
+    gray: np.ndarray
+    plate: float
+    part: float
+    near: np.ndarray
     origin: tuple[int, int]
+
+    def at(self, pixels: np.ndarray) -> np.ndarray:
+        """The coverage (float32) of the box's ``pixels`` (bool mask), row by row."""
+        return (self.plate - self.gray[pixels].astype(np.float32)) / (self.plate - self.part)
+
+    @functools.cached_property
+    def cover(self) -> np.ndarray:
+        """The coverage image (float32, the box; 0 beyond the reach)."""
+        cover = (self.plate - self.gray.astype(np.float32)) / (self.plate - self.part)
+        cover[~self.near] = 0.0
+        return cover
 
     @functools.cached_property
     def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -76,14 +76,22 @@ def test_grey_areas_read_the_plate_in_the_box_as_in_the_frame():
     assert compared >= 2
 
 
-def test_covered_pixels_are_the_nonzero_ones_row_by_row():
+def test_coverage_image_and_its_covered_pixels():
     rng = np.random.default_rng(5)
-    cover = rng.normal(size=(7, 9)).astype(np.float32)
-    cover[rng.random(cover.shape) < 0.4] = 0.0
-    u, v, values = _Coverage(cover, (100, 200)).pixels
-    ys, xs = np.nonzero(cover)
+    gray = rng.integers(0, 256, (7, 9)).astype(np.uint8)
+    gray[2, 3] = 200  # the plate's level: no coverage although near
+    near = rng.random(gray.shape) < 0.6
+    near[2, 3] = True
+    coverage = _Coverage(gray, 200.0, 40.5, near, (100, 200))
+    plain = (200.0 - gray.astype(np.float32)) / np.float32(200.0 - 40.5)
+    plain[~near] = 0.0
+    assert np.array_equal(coverage.cover, plain)
+    assert np.array_equal(coverage.at(near), plain[near])
+    u, v, values = coverage.pixels
+    ys, xs = np.nonzero(plain)
     assert np.array_equal(u, xs + 100.0) and np.array_equal(v, ys + 200.0)
-    assert np.array_equal(values, cover[ys, xs])
+    assert np.array_equal(values, plain[ys, xs])
+    assert len(values) < near.sum()  # twin: the pixel at the plate's level is not listed
 
 
 def test_projected_pose_is_the_pose_projected_to_the_bit():
