@@ -9,6 +9,12 @@ class accuracy (right / wrong / unknown), the bolts' head side, centre error (RM
 error, sizes, per lighting; then the height-correction twin (the back-lit scenes picked with the
 correction off: the error of the parts at the plate's edge).
 
+The back light's scenes are rendered with a second exposure of the same unmoved placement under
+the dome (``render_lit_scenes``: the back-lit image is the very one ``render_parts_scene`` gives
+for the seed) and picked twice: ``back`` alone, and ``back+colour`` (the geometry back-lit, the
+solids' colours from the dome's frame, as ``metro pick --colour``); its twin picks each back-lit
+frame with the colour frame of the *next* scene (another placement): no wrong class allowed.
+
 Rendering dominates the run time (front light casts shadow rays): about 10 s a scene back-lit and
 30-60 s front-lit on this machine. It is a study, not a benchmark: ``python -m bench`` does not
 run it.
@@ -117,14 +123,22 @@ class Tally:
             self.sizes.extend(abs(v) for v in p.deviation_pct.values())
 
 
-def run_scenes(lighting, seeds, n_parts, catalogue, camera, view, twin=False):
-    """Render and pick; with ``twin`` also pick with the height correction off.
+#: The front light whose frame gives the back-lit scenes' colours (the ``back+colour`` row).
+COLOUR_LIGHTING = "diffuse"
 
-    Returns (tally, edge errors on, edge errors off, render s, pick s).
+
+def run_scenes(lighting, seeds, n_parts, catalogue, camera, view, twin=False):
+    """Render and pick; with ``twin`` also pick with the height correction off. Under back
+    light each scene is also picked with its colour frame, and with the next scene's.
+
+    Returns (tally, edge errors on, edge errors off, render s, pick s, colour tallies: None or
+    (with its own colour frame, with the next scene's)).
     """
-    from metro.sim.parts_scene import render_parts_scene
+    from metro.sim.parts_scene import render_lit_scenes, render_parts_scene
 
     tally = Tally()
+    with_colour = (Tally(), Tally()) if lighting == "back" else None
+    pairs = []
     edge_on, edge_off = [], []
     render_s = pick_s = 0.0
     locator = Locator(view, catalogue, PickOptions(segment=SegmentOptions(lighting="auto")))
@@ -136,13 +150,22 @@ def run_scenes(lighting, seeds, n_parts, catalogue, camera, view, twin=False):
     nadir = view.nadir_mm
     for seed in seeds:
         t0 = time.perf_counter()
-        scene = render_parts_scene(
-            catalogue, n_parts, camera, np.random.default_rng(seed), lighting
-        )
+        if with_colour is not None:  # the back-lit image is render_parts_scene's for the seed
+            scene, front = render_lit_scenes(
+                catalogue, n_parts, camera, np.random.default_rng(seed), ("back", COLOUR_LIGHTING)
+            )
+            pairs.append((scene, front))
+        else:
+            scene = render_parts_scene(
+                catalogue, n_parts, camera, np.random.default_rng(seed), lighting
+            )
         t1 = time.perf_counter()
         located, _ = locate_parts(scene.image, locator)
         pick_s += time.perf_counter() - t1
         render_s += t1 - t0
+        if with_colour is not None:
+            coloured, _ = locate_parts(scene.image, locator, front.image)
+            with_colour[0].add(match(coloured, scene.truth), catalogue)
         matched = match(located, scene.truth)
         tally.add(matched, catalogue)
         edge = [(t, p, d) for t, p, d in matched if np.hypot(*(t.centre_mm - nadir)) > EDGE_MM]
@@ -155,7 +178,12 @@ def run_scenes(lighting, seeds, n_parts, catalogue, camera, view, twin=False):
                     and t.kind != "bolt"
                 ):
                     edge_off.append(d)
-    return tally, edge_on, edge_off, render_s, pick_s
+    if with_colour is not None and len(pairs) > 1:
+        for k, (scene, _front) in enumerate(pairs):
+            other = pairs[(k + 1) % len(pairs)][1]
+            located, _ = locate_parts(scene.image, locator, other.image)
+            with_colour[1].add(match(located, scene.truth), catalogue)
+    return tally, edge_on, edge_off, render_s, pick_s, with_colour
 
 
 def _rms(values) -> float:
@@ -187,18 +215,20 @@ def main(argv=None) -> None:
     if unknown:
         parser.error(f"--lightings: unknown {', '.join(unknown)} (one of {', '.join(LIGHTINGS)})")
     rows = []
-    twin = None
+    twin = colour_twin = None
     for lighting in lightings:
         # each lighting's seeds by its place in LIGHTINGS, not in --lightings: a partial run
         # renders the very scenes of the full run's rows
         k = LIGHTINGS.index(lighting)
         seeds = [args.seed + 1000 * k + s for s in range(args.scenes)]
-        tally, edge, edge_off, render_s, pick_s = run_scenes(
+        tally, edge, edge_off, render_s, pick_s, with_colour = run_scenes(
             lighting, seeds, args.parts, catalogue, camera, view, twin=lighting == "back"
         )
         rows.append((lighting, tally, edge, render_s, pick_s))
         if lighting == "back":
             twin = (edge, edge_off)
+            rows.append(("back+colour", with_colour[0], None, 0.0, 0.0))
+            colour_twin = with_colour[1]
         print(f"# {lighting}: rendered in {render_s:.0f} s, picked in {pick_s:.1f} s", flush=True)
 
     print(
@@ -206,7 +236,7 @@ def main(argv=None) -> None:
         f"lighting, seeds {args.seed}.., the demo cell's certified camera transform"
     )
     head = (
-        f"{'lighting':8s} {'parts':>5s} {'right':>6s} {'wrong':>5s} {'unknown':>7s} "
+        f"{'lighting':11s} {'parts':>5s} {'right':>6s} {'wrong':>5s} {'unknown':>7s} "
         f"{'missed':>6s} {'metal':>7s} {'solids':>7s} {'head':>7s} {'rms mm':>7s} "
         f"{'max mm':>7s} {'yaw max':>7s} {'size<0.5%':>9s} {'size max%':>9s}"
     )
@@ -221,7 +251,7 @@ def main(argv=None) -> None:
             return f"{100 * a / b:6.1f}%" if b else "     -"
 
         print(
-            f"{lighting:8s} {t.n:5d} {pct(t.right, t.n)} {t.wrong:5d} {t.unknown:7d} "
+            f"{lighting:11s} {t.n:5d} {pct(t.right, t.n)} {t.wrong:5d} {t.unknown:7d} "
             f"{t.missed:6d} {pct(metal_right, metal_n)} {pct(solid_right, solid_n)} "
             f"{pct(*t.head)} {_rms(t.centre):7.3f} {max(t.centre, default=float('nan')):7.3f} "
             f"{max(t.yaw, default=float('nan')):7.2f} {100 * within:8.1f}% "
@@ -231,6 +261,12 @@ def main(argv=None) -> None:
         if t.wrong_examples:
             shown = ", ".join(f"{a} as {b}" for a, b in t.wrong_examples[:6])
             print(f"wrong under {lighting}: {shown}")
+    if colour_twin is not None and colour_twin.n:
+        t = colour_twin
+        print(
+            f"back+colour twin (each back-lit frame with the next scene's {COLOUR_LIGHTING} "
+            f"frame): {t.right} right, {t.wrong} wrong, {t.unknown} unknown of {t.n} parts"
+        )
     if twin is not None:
         on, off = twin
         print(

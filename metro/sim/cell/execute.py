@@ -6,7 +6,11 @@ waypoint's joints) against the true grip point (the part's physics pose, at the 
 height: :func:`metro.robot.plans.grip_height_mm`), in mm, split into the plane (``xy``) and the
 height (``z``); the TCP's yaw against the part's, modulo the grip's symmetry
 (:func:`metro.robot.plans.grip_symmetry_deg`; None for a circle); and where the part came to
-rest after it was let go: inside its bin's walls, or over its hole.
+rest after it was let go: inside its bin's walls, or in its hole: the solid upright (within
+:data:`UPRIGHT_DEG`) and its footprint at rest wholly inside the *true* hole (the physics plate's
+pose and the catalogue's hole, not where the camera saw it), so both its place and its turn are
+checked (a 25 mm cube in a 26 mm square hole fits turned by at most 2.3 deg), with the turn
+against the hole's (``hole_yaw_error_deg``, modulo the hole's symmetry).
 
 The servos follow each joint move as ``movej`` does (every joint along a straight line in joint
 space, all arriving together, at most :data:`JOINT_SPEED_RAD_S`), then the arm settles until its
@@ -51,6 +55,8 @@ SETTLE_RAD_S = 1e-5
 SETTLE_MAX_S = 1.0
 #: After the last part: time for the dropped parts to come to rest (s).
 REST_S = 0.5
+#: A solid in a hole stands upright: its axis within this of the vertical (deg).
+UPRIGHT_DEG = 1.0
 
 
 def _wrap_deg(x: float, period: float) -> float:
@@ -84,6 +90,7 @@ class PartRun:
     final_mm: tuple[float, float, float] | None = None  # the part's centre of mass at rest
     in_target: bool | None = None
     final_yaw_deg: float | None = None  # the part's x axis at rest, from world +x toward +y
+    hole_yaw_error_deg: float | None = None  # at rest, minus the true hole's, modulo its symmetry
 
     @property
     def grasp_xy_error_mm(self) -> float | None:
@@ -105,6 +112,7 @@ class PartRun:
             "final_mm": None if self.final_mm is None else list(self.final_mm),
             "in_target": self.in_target,
             "final_yaw_deg": self.final_yaw_deg,
+            "hole_yaw_error_deg": self.hole_yaw_error_deg,
         }
 
 
@@ -247,20 +255,54 @@ def _target_name(plan) -> str | None:
     return f"hole {target['hole']} of {target['plate']}"
 
 
-def _in_target(cell: PhysicsCell, plan, k: int, bins) -> bool | None:
+def _in_target(
+    cell: PhysicsCell, plan, k: int, bins, part_index: dict
+) -> tuple[bool | None, float | None]:
+    """(whether part ``k`` rests in its target, its yaw minus its hole's; see the module)."""
     target = plan.get("place") if isinstance(plan, dict) else plan.target
     centre = cell.part_centre_mm(k)
     if target["to"] == "bin":
         b = next((b for b in bins if b.name == target["bin"]), None)
         if b is None:
-            return None
+            return None, None
         inside = np.all(np.abs(centre[:2] - np.asarray(b.xyz_mm[:2])) <= BIN_INNER_MM / 2)
-        return bool(inside)
-    # a hole (the plate is visual only: the solid stands on the plane): centred to within half
-    # the clearance
-    place = plan["place"]["world_mm"] if isinstance(plan, dict) else plan.T_world_place.translation
-    clearance = target["clearance_mm"]
-    return bool(math.dist(centre[:2], place[:2]) <= max(clearance, 0.0) / 2)
+        return bool(inside), None
+    plate_k = part_index.get(target["plate"])
+    if plate_k is None:  # the plate the plan saw is no physics part: nothing to be in
+        return None, None
+    return _in_hole(cell, k, plate_k, target["hole"] - 1)
+
+
+def _in_hole(cell: PhysicsCell, k: int, plate_k: int, hole_idx: int) -> tuple[bool, float | None]:
+    """Part ``k`` (a solid) upright, its footprint inside hole ``hole_idx`` of the plate part
+    ``plate_k`` (the plate's frame: its pose in physics, its catalogue geometry)."""
+    from metro.sim.parts_scene import SYMMETRY_DEG, _hole_shape, _part_pieces, _Sphere
+
+    plate = cell.spec.parts[plate_k].part
+    hole = plate.holes[hole_idx]
+    shape = _hole_shape(hole.shape, hole.size, plate.hole_centres()[hole_idx])
+    T_plate_world = cell.part_pose(plate_k).inv()
+    T_world_part = cell.part_pose(k)
+    (piece,), _material = _part_pieces(cell.spec.parts[k].part)
+    if isinstance(piece, _Sphere):  # it may roll: its footprint is under its centre
+        upright = True
+        centre = T_plate_world.apply(cell.part_centre_mm(k))[:2]
+        points, radius = centre[None], piece.radius
+    else:
+        axis = T_world_part.rotation.apply([0.0, 0.0, 1.0])
+        upright = math.degrees(math.acos(min(1.0, axis[2]))) <= UPRIGHT_DEG
+        corners = np.column_stack([piece.shape.corners, np.zeros(len(piece.shape.corners))])
+        points, radius = (T_plate_world * T_world_part).apply(corners)[:, :2], 0.0
+    if shape.corners is None:  # a circular hole
+        inside = np.all(np.hypot(*(points - shape.centre).T) + radius <= shape.radius)
+    else:
+        inside = np.all(points @ shape.normals.T + radius <= shape.offsets)
+    yaw_error = None
+    if hole.shape != "circle" and not isinstance(piece, _Sphere):
+        x = (T_plate_world * T_world_part).rotation.apply([1.0, 0.0, 0.0])
+        # the hole's yaw in the plate's frame: a triangle's vertex along +x, a square's side
+        yaw_error = _wrap_deg(math.degrees(math.atan2(x[1], x[0])), SYMMETRY_DEG[hole.shape])
+    return bool(upright and inside), yaw_error
 
 
 def execute_plans(
@@ -319,8 +361,9 @@ def execute_plans(
         r = runs[i]
         final = tuple(float(v) for v in cell.part_centre_mm(k))
         x = cell.part_pose(k).rotation.apply([1.0, 0.0, 0.0])
+        in_target, hole_yaw = _in_target(cell, plan, k, cell.spec.bins, part_index)
         runs[i] = PartRun(
             r.part_id, r.part_class, True, None, r.grasp_error_mm, r.yaw_error_deg, r.target,
-            final, _in_target(cell, plan, k, cell.spec.bins), math.degrees(math.atan2(x[1], x[0])),
+            final, in_target, math.degrees(math.atan2(x[1], x[0])), hole_yaw,
         )  # fmt: skip
     return runs

@@ -92,11 +92,18 @@ def test_plan_waypoints_reads_picks_json_rows():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seen_off_mm", [0.0, 2.0], ids=["seen-true", "twin-seen-2mm-off"])
-def test_solids_go_into_the_holes_of_a_plate_turned_to_fit(mujoco, seen_off_mm):
+@pytest.mark.parametrize(
+    ("seen_off_mm", "seen_turned_deg"),
+    [(0.0, 0.0), (2.0, 0.0), (0.0, 5.0)],
+    ids=["seen-true", "twin-seen-2mm-off", "twin-seen-turned-5deg"],
+)
+def test_solids_go_into_the_holes_of_a_plate_turned_to_fit(mujoco, seen_off_mm, seen_turned_deg):
     """The dissertation's second system: a sphere, a cube and a triangular prism planned into
     the circle, square and triangle of a plate turned 20 deg. The plate is visual only in MuJoCo
-    (a hull would fill its holes): each solid stands on the plane in its hole's footprint."""
+    (a hull would fill its holes): each solid stands on the plane in its hole's footprint,
+    checked against the true hole (its footprint inside it: place and turn). The twins: seen
+    2 mm off (more than half the 1 mm clearance), or turned 5 deg (a 25 mm cube fits a 26 mm
+    square turned by at most 2.3 deg; the sphere has no turn to get wrong)."""
     from tests.robot.test_cell_plans import plate_row, row
 
     rows = [
@@ -116,6 +123,9 @@ def test_solids_go_into_the_holes_of_a_plate_turned_to_fit(mujoco, seen_off_mm):
     # the twin: the camera saw each solid 2 mm off in x (a base error would not do: a constant
     # shift of the base cancels between the grasp and the place, but for the turn in between)
     seen = [{**r, "x_mm": r["x_mm"] + seen_off_mm} if k else r for k, r in enumerate(rows)]
+    for r in seen[1:]:
+        if r["yaw_deg"] is not None:
+            r["yaw_deg"] += seen_turned_deg
     plans = plan_cell(seen, CAT, arm, DEFAULT_T_BASE_WORLD, DEFAULT_BINS, home_rad=UR_HOME)
     cell = PhysicsCell(
         CellSpec(arm, DEFAULT_T_BASE_WORLD.inv(), tuple(parts), DEFAULT_BINS), UR_HOME
@@ -128,7 +138,12 @@ def test_solids_go_into_the_holes_of_a_plate_turned_to_fit(mujoco, seen_off_mm):
         if seen_off_mm:  # the twin: 2 mm off is more than half a 1 mm clearance: no fit
             assert not r.in_target, r
             continue
+        if seen_turned_deg and shape != "circle":  # the twin: centred but turned: no fit
+            assert not r.in_target and abs(r.hole_yaw_error_deg) > 4.9, r
+            continue
         assert r.in_target, r
+        if shape != "circle":
+            assert abs(r.hole_yaw_error_deg) < 0.1, r
         hole = holes[shape]
         # it fits: off the hole's centre by less than half the clearance (26 mm holes, 25 mm
         # solids; measured 0.002 - 0.06 mm: the release)
