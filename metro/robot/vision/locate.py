@@ -71,6 +71,7 @@ SHAPE_DOF = 12
 #: The narrowest lit band (half angle, rad) a front-lit bolt's shank is fitted with.
 BOLT_MIN_HALF_ANGLE = 0.15
 PRESELECT_SIGMA = 1.25 * ACCEPT_SIGMA  # the area hardly moves with the pose: not this part
+PRESELECT_START = 2.0  # at the start pose (not fitted yet): this many times looser
 #: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
 #: (eroded) pixels that must be of one catalogue colour, and the most of the ring just outside
 #: it (the table there by the back light) that may be of that colour. Either fails: the colour
@@ -310,10 +311,14 @@ class Locator:
                 self.bodies[part.name] if body is None else body, centre, theta, self.projector
             )
             terms = convex_union_terms(sil.pieces)
-            if k == 0:  # far off in area: not this part (the pose is not fitted yet: looser)
+            if k < 2:  # far off in area: not this part (the pose is not fitted yet: looser)
                 area = signed_area(*terms)  # the region's area, without its moments
                 rough = abs(obs.area - area) / (2 * math.sqrt(math.pi * area) * sigma_mm)
-                if rough > PRESELECT_SIGMA:
+                # the start pose of a tall part at the field's edge may be off (its yaw taken
+                # from a silhouette that is not its footprint) and its area with it: a 25 mm cube
+                # there was 7.5-8.5 off at the start, under 1 when fitted: one step before a
+                # near miss is rejected
+                if rough > PRESELECT_SIGMA * (PRESELECT_START if k == 0 else 1.0):
                     return _Fit(part, centre, theta, None, [], rough, "area", body)
             pred = region_of(*terms, powers)
             step = obs.centroid - pred.centroid
