@@ -22,11 +22,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import RigidTransform, Rotation
 
 from metro.robot.kinematics import Arm
+
+if TYPE_CHECKING:
+    from metro.robot.placements import Bin
 
 __all__ = ["CellPart", "CellSpec", "cell_mjcf", "dh_row_transform"]
 
@@ -45,9 +49,13 @@ TIMESTEP_S = 0.001
 #: hold every catalogue part within 0.003 mm of where it was put (measured over 4 s).
 CONTACT_TIMECONST_S = 0.004
 NOSLIP_ITERATIONS = 5
-#: Bins: inner side, wall height and thickness (mm).
+#: Bins: inner side, wall height and thickness (mm). A bin that takes only solids is deeper:
+#: they are dropped onto each other (25 mm tall; a bin is one part wide), and a sphere that
+#: lands on a prism (its centre 37.5 mm up) or on two (62.5 mm) rolled off over a 12 mm wall
+#: and off the table (``metro simulate``, seeds 1 and 5).
 BIN_INNER_MM = 44.0
 BIN_WALL_MM = 12.0
+BIN_WALL_SOLIDS_MM = 80.0
 BIN_WALL_THICKNESS_MM = 2.0
 #: The table's top is this far below the back-lit plate's (m): the plate's top is the plane z = 0.
 TABLE_BELOW_M = 1e-4
@@ -180,11 +188,16 @@ def _part_xml(k: int, cp: CellPart) -> tuple[str, str]:
     return "\n".join(assets), "\n".join(body)
 
 
+def bin_wall_mm(b: Bin) -> float:
+    """The wall height of bin ``b`` (a :class:`metro.robot.placements.Bin`), mm."""
+    return BIN_WALL_SOLIDS_MM if tuple(b.kinds) == ("solid",) else BIN_WALL_MM
+
+
 def _bin_xml(k: int, b) -> str:
     x, y = b.xyz_mm[0] * MM, b.xyz_mm[1] * MM
     half = BIN_INNER_MM / 2 * MM
     t = BIN_WALL_THICKNESS_MM / 2 * MM
-    h = BIN_WALL_MM / 2 * MM
+    h = bin_wall_mm(b) / 2 * MM
     walls = [
         ((half + t, 0.0), (t, half + 2 * t)),
         ((-half - t, 0.0), (t, half + 2 * t)),

@@ -153,3 +153,40 @@ def test_solids_go_into_the_holes_of_a_plate_turned_to_fit(mujoco, seen_off_mm, 
             period = {"square": 90.0, "triangle": 120.0}[shape]
             off = (r.final_yaw_deg - hole["yaw_deg"] + period / 2) % period - period / 2
             assert abs(off) < 0.1, (r, hole)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("wall_mm", [None, 12.0], ids=["solids-bin", "twin-12mm-walls"])
+def test_solids_dropped_onto_each_other_stay_in_their_bin(mujoco, monkeypatch, wall_mm):
+    """A yellow hexagonal prism, then a yellow sphere and a yellow triangular prism, into the
+    yellow bin: the sphere lands on the prism (its centre 37.5 mm up) and must not roll out.
+    The twin: with the metal bins' 12 mm walls it rolls over them (``metro simulate`` seed 1
+    lost a sphere off the table so)."""
+    import metro.sim.cell.scene as scene_module
+
+    if wall_mm is not None:
+        monkeypatch.setattr(scene_module, "BIN_WALL_SOLIDS_MM", wall_mm)
+    names = [
+        ("yellow hexagonal prism", 120.0, 120.0, 0.0),
+        ("yellow sphere", 200.0, 120.0, 0.0),
+        ("yellow triangular prism", 260.0, 100.0, 15.0),
+    ]
+    parts, rows = [], []
+    for k, (name, x, y, yaw) in enumerate(names):
+        pose = RigidTransform.from_components([x, y, 0.0], Rotation.from_euler("z", yaw, True))
+        parts.append(CellPart(CAT.by_name[name], pose))
+        rows.append(
+            {"id": f"p{k + 1}", "class": name, "x_mm": x, "y_mm": y, "yaw_deg": yaw,
+             "pickable": True, "reason": None, "inside_validity_region": True}
+        )  # fmt: skip
+    arm = gripper_arm()
+    plans = plan_cell(rows, CAT, arm, DEFAULT_T_BASE_WORLD, DEFAULT_BINS, home_rad=UR_HOME)
+    cell = PhysicsCell(
+        CellSpec(arm, DEFAULT_T_BASE_WORLD.inv(), tuple(parts), DEFAULT_BINS), UR_HOME
+    )
+    runs = execute_plans(cell, plans, {r["id"]: k for k, r in enumerate(rows)}, CAT)
+    assert [r.target for r in runs] == ["bin yellow solids"] * 3
+    if wall_mm is None:
+        assert all(r.in_target for r in runs), runs
+    else:
+        assert not runs[1].in_target, runs[1]
