@@ -299,6 +299,22 @@ def local_contrast(gray: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, flo
     return contrast, max(spread, 1.0 / 255.0), residual, sigma
 
 
+#: A part's edge under front light: where its contrast crosses half of the highest contrast
+#: within this reach (px) inside it. A step blurred by the optics (sigma ~0.7 px) has risen to
+#: 99.8 % of its height 2 px inside its edge, so there it is the face's own level and the half
+#: is where the edge is, whatever the face's brightness (a fixed level is low on a bright
+#: face's step: its outline grew by up to a pixel, and every size with it).
+EDGE_REACH_PX = 2
+
+
+def _half_step(log_gray: np.ndarray) -> np.ndarray:
+    """The log contrast halfway between the table and the brightest pixel within
+    ``EDGE_REACH_PX`` (float32, per pixel)."""
+    reach = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * EDGE_REACH_PX + 1,) * 2)
+    top = cv2.dilate(np.expm1(log_gray), reach)
+    return np.log1p(np.float32(0.5) * np.maximum(top, 0))
+
+
 def foreground(
     gray: np.ndarray, lighting: str, options: SegmentOptions, image: np.ndarray | None = None
 ) -> np.ndarray:
@@ -311,7 +327,9 @@ def foreground(
     the noise's; a part lit dimly, its top a few texture spreads above the table, is found), or
     (given the colour ``image``) more colourful than the grey table's noise allows
     (:func:`chroma_threshold`): a painted part's walls, dim at a grazing light, still have its
-    colour.
+    colour. A region's edge: where it crosses halfway between the table and the region's mean
+    level, within ``TABLE_LOW_SIGMAS`` and ``TABLE_SIGMAS``, and no lower than halfway up its
+    own blurred step (:data:`EDGE_REACH_PX`).
     """
     invert = lighting == "back"
     kind = cv2.THRESH_BINARY_INV if invert else cv2.THRESH_BINARY
@@ -348,7 +366,9 @@ def foreground(
             count = np.bincount(labels.ravel(), minlength=n)
             half = total / np.maximum(count, 1) / 2
             level = np.clip(half, TABLE_LOW_SIGMAS * sigma, TABLE_SIGMAS * sigma)
-            bright = (seeded[labels] & (log_gray > level[labels].astype(np.float32))) | (
+            # and no lower than halfway up its own blurred step (:func:`_half_step`)
+            edge_level = np.maximum(level[labels].astype(np.float32), _half_step(log_gray))
+            bright = (seeded[labels] & (log_gray > edge_level)) | (
                 coloured & ~(log_gray > np.float32(TABLE_SIGMAS * sigma))
             )
             mask = np.where(bright, np.uint8(255), np.uint8(0))

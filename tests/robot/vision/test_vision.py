@@ -311,6 +311,30 @@ def test_front_light_finds_a_dim_top_against_the_table_beside_it(monkeypatch):
     assert 6 not in found
 
 
+@pytest.mark.slow
+def test_front_lit_edges_are_halfway_up_their_step(monkeypatch):
+    """A bright part (4x the table): its blurred step crosses the region's levels (a few of the
+    table's spreads) low, a pixel outside its edge; at half its own height (within 2 px) the
+    edge is where it is: the 60 x 60 px square is 3600 px to 1 %. The twin: at the region's
+    levels alone it is over 4 % too big."""
+    from metro.robot.vision import segment as seg
+    from metro.robot.vision.segment import foreground, gray_of
+
+    image, squares, _ = _front_lit_frame(dim_top=4.0)
+    gray = gray_of(image, "front")
+    options = SegmentOptions(lighting="front")
+
+    def area():
+        mask = foreground(gray, "front", options, image)
+        found, spurious = _found(mask, squares)
+        assert 6 in found and spurious == 0
+        return int(np.count_nonzero(mask[190:270, 70:150]))
+
+    assert area() == pytest.approx(3600, rel=0.01)
+    monkeypatch.setattr(seg, "_half_step", lambda log_gray: np.zeros_like(log_gray))
+    assert area() > 1.04 * 3600
+
+
 # --- picks on rendered scenes ------------------------------------------------------------------
 
 METAL = ("M6 nut", "M8 nut", "M12 nut", "M8 washer", "M12 washer", "M8x40 bolt", "M12x60 bolt")
