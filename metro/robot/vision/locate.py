@@ -864,7 +864,7 @@ def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray |
     if plate - part < GREY_MIN_CONTRAST:
         return None
     coverage = _Coverage(g8, plate, part, cv2.dilate(filled, disc) > 0, (x0, y0))
-    area = float(coverage.at(coverage.near).sum())
+    area = float(coverage.near_values.sum())
     holes = []
     for contour in blob.holes:
         inside = np.zeros(g8.shape, np.uint8)
@@ -914,9 +914,9 @@ def _box_plate_pixels(mask: np.ndarray, box: tuple[int, int, int, int]) -> np.nd
 
 @dataclass(frozen=True, eq=False)
 class _Coverage:
-    """A blob's grey-level part coverage ``(plate - g) / (plate - part)`` in its box: the box's
-    grey levels, the two levels, the pixels within its reach (bool) and the box's corner in the
-    frame (px). The image (:attr:`cover`) is made only when asked (a bolt's shank strip)."""
+    """A blob's grey-level part coverage ``(plate - g) / (plate - part)`` in its box (0 beyond
+    the reach): the box's grey levels, the two levels, the pixels within its reach (bool) and
+    the box's corner in the frame (px). Computed for the pixels within reach only."""
 
     gray: np.ndarray
     plate: float
@@ -929,21 +929,20 @@ class _Coverage:
         return (self.plate - self.gray[pixels].astype(np.float32)) / (self.plate - self.part)
 
     @functools.cached_property
-    def cover(self) -> np.ndarray:
-        """The coverage image (float32, the box; 0 beyond the reach)."""
-        cover = (self.plate - self.gray.astype(np.float32)) / (self.plate - self.part)
-        cover[~self.near] = 0.0
-        return cover
+    def near_values(self) -> np.ndarray:
+        """The coverage of the pixels within reach, row by row."""
+        return self.at(self.near)
 
     @functools.cached_property
     def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The covered pixels (cover != 0), row by row: their u, v in the frame (px, float)
         and their coverage."""
-        covered = self.cover != 0
-        (h, w), (x0, y0) = self.cover.shape, self.origin
-        u = np.broadcast_to(np.arange(x0, x0 + w, dtype=np.float64), (h, w))[covered]
-        v = np.broadcast_to(np.arange(y0, y0 + h, dtype=np.float64)[:, None], (h, w))[covered]
-        return u, v, self.cover[covered]
+        (h, w), (x0, y0) = self.gray.shape, self.origin
+        u = np.broadcast_to(np.arange(x0, x0 + w, dtype=np.float64), (h, w))[self.near]
+        v = np.broadcast_to(np.arange(y0, y0 + h, dtype=np.float64)[:, None], (h, w))[self.near]
+        values = self.near_values
+        covered = values != 0
+        return u[covered], v[covered], values[covered]
 
 
 def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:

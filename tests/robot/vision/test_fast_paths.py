@@ -71,12 +71,12 @@ def test_grey_areas_read_the_plate_in_the_box_as_in_the_frame():
         a, b = _grey_areas(blob, gray, mask, frame), _grey_areas(blob, gray, mask)
         assert (a is None) == (b is None)
         if a is not None:
-            assert a[:2] == b[:2] and np.array_equal(a[2].cover, b[2].cover)
+            assert a[:2] == b[:2] and np.array_equal(a[2].near_values, b[2].near_values)
             compared += 1
     assert compared >= 2
 
 
-def test_coverage_image_and_its_covered_pixels():
+def test_coverage_and_its_covered_pixels():
     rng = np.random.default_rng(5)
     gray = rng.integers(0, 256, (7, 9)).astype(np.uint8)
     gray[2, 3] = 200  # the plate's level: no coverage although near
@@ -85,8 +85,7 @@ def test_coverage_image_and_its_covered_pixels():
     coverage = _Coverage(gray, 200.0, 40.5, near, (100, 200))
     plain = (200.0 - gray.astype(np.float32)) / np.float32(200.0 - 40.5)
     plain[~near] = 0.0
-    assert np.array_equal(coverage.cover, plain)
-    assert np.array_equal(coverage.at(near), plain[near])
+    assert np.array_equal(coverage.near_values, plain[near])
     u, v, values = coverage.pixels
     ys, xs = np.nonzero(plain)
     assert np.array_equal(u, xs + 100.0) and np.array_equal(v, ys + 200.0)
