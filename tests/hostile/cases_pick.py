@@ -179,7 +179,13 @@ CASES = [
         "pick-colour-16-bit",
         PICK + " --colour {bad}",
         combine(BASE, data("deep.png", _colour_png(1920, 1080, "uint16"))),
-        stderr=r"a 16-bit image: a colour image must be 8-bit",
+        stderr=r"a 16-bit image: only 8-bit images are picked",
+    ),
+    Case(
+        "pick-image-16-bit",
+        "pick {bad} --transform {transform} -o {tmp}/picks.json",
+        combine(_transform, data("deep.png", png(1920, 1080, bit_depth=16))),
+        stderr=r"a 16-bit image: only 8-bit images are picked",
     ),
     Case(
         "pick-colour-is-the-image",
