@@ -284,6 +284,26 @@ def demo(
     )
     if picked is not None:
         _print_demo_pick(output, *picked)
+    _demo_simulate(output, seed)
+
+
+def _demo_simulate(output: Path, seed: int) -> None:
+    """The demo's short closed loop in physics (``metro simulate``), when MuJoCo is installed."""
+    from metro.cli.simulate import print_run
+    from metro.workflows.demo import DEMO_SIMULATE_PARTS, demo_simulate
+
+    typer.echo("")
+    with _progress() as step:
+        doc, reason = demo_simulate(output / "simulate", seed, progress=step)
+    if doc is None:
+        typer.echo(f"the closed loop (metro simulate) is skipped: {reason}")
+        return
+    typer.echo(
+        f"the closed loop (metro simulate --seed {seed} --parts {DEMO_SIMULATE_PARTS}): the "
+        "cell certified from its rendered board views and the arm's touches, the parts picked "
+        "with the certified chain and placed by a UR5e in MuJoCo"
+    )
+    print_run(doc, output / "simulate")
 
 
 def _print_demo_pick(output: Path, doc: dict, comparison: dict) -> None:

@@ -33,11 +33,19 @@ def simulate(
     hole. Needs MuJoCo (metro's sim extra). Exit 3 when the camera or the robot's base fails
     its verification (nothing is picked then).
     """
-    from rich.markup import escape
-
     from metro.workflows.simulate import run_simulate
 
     doc = run_simulate(output, seed=seed, n_parts=parts, force=force)
+    if not print_run(doc, output):
+        raise typer.Exit(3)
+
+
+def print_run(doc: dict, output: Path) -> bool:
+    """What a run certified, its table of parts and its summary (``metro simulate`` and
+    ``metro demo`` print it alike); False when it stopped out of tolerance."""
+    from rich.markup import escape
+
+    seed = doc["seed"]
     c, r = doc["camera_transform"], doc["robot_base"]
     typer.echo(
         f"certified (metro certify, {output}/{doc['certificate']['report']}): camera from "
@@ -48,7 +56,7 @@ def simulate(
     )
     if doc["verdict"] != "pass":
         typer.echo(f"OUT OF TOLERANCE: {doc['stopped']}; nothing picked; wrote {output}/run.json")
-        raise typer.Exit(3)
+        return False
     rows = []
     for p in doc["parts"]:
         s = p["shares"] or {}
@@ -92,3 +100,4 @@ def simulate(
         f"wrote {output}/: run.json, run.rrd (open it with rerun), picks.json, scene.png, "
         "colour.png, cell/ (the cell's files), certificate/ (metro certify's results and report)"
     )
+    return True

@@ -128,6 +128,34 @@ def _rays_to_board(rays: np.ndarray, T_camera_board: RigidTransform):
     return hit[:, 0].reshape(shape), hit[:, 1].reshape(shape)
 
 
+def _sheet_rays_to_board(rays: np.ndarray, T_camera_board: RigidTransform, sheet) -> tuple:
+    """:func:`_rays_to_board` where the rays can hit the sheet; NaN (a miss) elsewhere.
+
+    The sheet is a rectangle on the board plane: with its four corners in front of the camera
+    its image in the normalised (undistorted) plane is a convex quadrilateral, so every ray
+    that hits it has x and y within the corners' range. Rays are cast only in the window of the
+    grid where that holds, widened by what the sampling reads beyond the hits
+    (``BOX_MARGIN_PX`` and the bilinear neighbour): the same numbers there as casting them all.
+    """
+    x0, y0, x1, y1 = sheet
+    corners = T_camera_board.apply([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+    if np.any(corners[:, 2] <= 0):  # the sheet reaches behind the camera: cast every ray
+        return _rays_to_board(rays, T_camera_board)
+    xy = corners[:, :2] / corners[:, 2:]
+    (xmin, ymin), (xmax, ymax) = xy.min(axis=0), xy.max(axis=0)
+    rx, ry = rays[..., 0], rays[..., 1]
+    near = (rx >= xmin) & (rx <= xmax) & (ry >= ymin) & (ry <= ymax)
+    rows, cols = np.flatnonzero(near.any(axis=1)), np.flatnonzero(near.any(axis=0))
+    gx = np.full(rays.shape[:2], np.nan)
+    gy = np.full(rays.shape[:2], np.nan)
+    if len(rows):
+        pad = BOX_MARGIN_PX + 2
+        r0, r1 = max(0, rows[0] - pad), min(rays.shape[0], rows[-1] + pad + 1)
+        c0, c1 = max(0, cols[0] - pad), min(rays.shape[1], cols[-1] + pad + 1)
+        gx[r0:r1, c0:c1], gy[r0:r1, c0:c1] = _rays_to_board(rays[r0:r1, c0:c1], T_camera_board)
+    return gx, gy
+
+
 def render_board(
     board: Board,
     camera_matrix: np.ndarray,
@@ -195,8 +223,8 @@ def render_board(
             f"rays must have shape {(height + 2, width + 2, 2)} (pixel_rays of a "
             f"{width}x{height} camera), got {rays.shape}"
         )
-    gx, gy = _rays_to_board(rays, T_camera_board)
     x0, y0, x1, y1 = paper_extent_mm(board)
+    gx, gy = _sheet_rays_to_board(rays, T_camera_board, (x0, y0, x1, y1))
     # s x s sample centres per pixel, symmetric about the pixel centre: the mean is unbiased.
     offs = (np.arange(s) + 0.5) / s - 0.5
     # Off the sheet every sample is the background: a pixel whose samples all miss the sheet

@@ -246,6 +246,29 @@ seed = 0
     return path
 
 
+#: Parts on the plate in the demo's closed loop (``metro simulate``): a short run.
+DEMO_SIMULATE_PARTS = 4
+
+
+def demo_simulate(
+    output: Path, seed: int = DEMO_SEED, progress: Callable[[str], None] | None = None
+) -> tuple[dict | None, str | None]:
+    """The demo's short closed loop: ``metro simulate -o OUTPUT --seed SEED --parts 4``
+    (:func:`metro.workflows.simulate.run_simulate`; with the demo's seed its plate cell is the
+    demo's). Needs MuJoCo (the ``sim`` extra): without it nothing is written and the reason
+    comes back instead. Returns (the run's ``run.json`` document or None, the reason or None).
+    """
+    from metro.errors import MetroError
+    from metro.sim.cell.physics import import_mujoco
+    from metro.workflows.simulate import run_simulate
+
+    try:
+        import_mujoco()
+    except MetroError as exc:
+        return None, str(exc)
+    return run_simulate(output, seed=seed, n_parts=DEMO_SIMULATE_PARTS, progress=progress), None
+
+
 def run_demo(
     output: Path,
     seed: int = DEMO_SEED,

@@ -74,20 +74,25 @@ def _gripper_arm_text() -> str:
     return out
 
 
-#: The board the camera is calibrated from (the demo's), its views' poses (as the demo's: tilt
+#: The board the camera is calibrated from (the demo's) and its views' poses (as the demo's: tilt
 #: about x, about y and yaw, rad, and the board centre's offset from the plate centre, mm): flat,
-#: then seven tilted 25 deg towards directions 45 deg apart, turned and shifted.
+#: tilted 25 deg about x, then about y towards the image's left and right edges, then 18 deg
+#: about both towards its corners. The plate fills the image: views at its middle only leave
+#: the lens' distortion unmeasured at the edges (seed 7's plate check max 0.147 mm with eight
+#: views within 40 mm of the middle, 0.093 mm with these; the true camera's 0.093 mm).
 CALIBRATION_BOARD = "chessboard:11x8:20"
-CALIBRATION_POSES = ((0.0, 0.0, 0.0, 0.0, 0.0, 0.0),) + tuple(
-    (
-        math.radians(25.0) * math.cos(a),
-        math.radians(25.0) * math.sin(a),
-        math.radians(15.0) * math.sin(2 * a),
-        40.0 * math.sin(a),
-        -25.0 * math.cos(a),
-        0.0,
+CALIBRATION_POSES = tuple(
+    (math.radians(ax), math.radians(ay), math.radians(az), dx, dy, 0.0)
+    for ax, ay, az, dx, dy in (
+        (0, 0, 0, 0, 0),
+        (25, 0, 15, 0, -20),
+        (-25, 0, -15, 0, 20),
+        (0, 25, 10, -85, 0),
+        (0, -25, -10, 85, 0),
+        (18, 18, 20, 75, 15),
+        (-18, -18, -20, -75, -15),
+        (-18, 18, -25, 70, -10),
     )
-    for a in (2 * math.pi * k / 7 for k in range(7))
 )
 #: The Monte Carlo trials of the certification (the plane's and the robot's uncertainty).
 CERTIFY_TRIALS = 200
@@ -415,6 +420,7 @@ def run_simulate(
             }
             per_part.append(entry)
         executed = [p for p in per_part if p["executed"]]
+        robot_U = _robot_uncertainty(per_part, rows, tmp / "cell", results["robot"], seed)
         summary = {
             "parts_in_scene": len(scene.truth),
             "picks": len(rows),
@@ -433,6 +439,7 @@ def run_simulate(
             summary[f"{share}_share_norm_mm"] = _stats(
                 float(np.linalg.norm(p["shares"][f"{share}_mm"])) for p in executed if p["shares"]
             )
+        summary["robot_share_within_U"] = robot_U
         document = {
             **base,
             "verdict": "pass",
@@ -452,6 +459,70 @@ def run_simulate(
         _copy_into(tmp, out)
         write_json_atomic(out / "run.json", document)
     return document
+
+
+#: Monte Carlo trials of the robot's share's uncertainty at each grasp.
+GRASP_U_TRIALS = 2000
+SEED_GRASP_U = 404
+
+
+def _robot_uncertainty(per_part: list[dict], rows: list[dict], cell: Path, robot: dict, seed: int):
+    """The robot's share's uncertainty at each executed grasp: ``robot_U_mm`` per part.
+
+    ``T_base_world`` is fitted again in each of ``GRASP_U_TRIALS`` trials on the control touches
+    perturbed by the robot's sigma (the certificate's, estimated from the control residuals) and
+    the CMM points by their own, as the certificate's Monte Carlo does; each trial maps the
+    plan's world grasp point into the base frame. U (95 %, k = 2.80: a ball) of that point is
+    the uncertainty of where the certified base sends the TCP, which is the robot share (the
+    TCP the grasp joints reach through the true base minus the planned point). Returns how many
+    executed grasps' robot share lies within its U (about 95 % if U is right).
+    """
+    from metro.io.points_csv import read_reference
+    from metro.metrology.uncertainty import coverage_factor, expanded_uncertainty
+    from metro.robot.registration import procrustes
+
+    tcp = read_reference(
+        cell / "touches.tcp.csv", kind="robot points", require_z=True, default_role=None
+    )
+    ref = read_reference(cell / "artefact.cmm.csv", require_z=True)
+    ref_index = ref.index()
+    ids = [i for i in tcp.ids if ref.roles[ref_index[i]] == "control"]
+    tcp_index = tcp.index()
+    base = tcp.xyz[[tcp_index[i] for i in ids]]
+    world = ref.xyz[[ref_index[i] for i in ids]]
+    world_sigma = (
+        np.zeros_like(world) if ref.sigma is None else ref.sigma[[ref_index[i] for i in ids]]
+    )
+    robot_sigma = robot["uncertainty"]["robot_sigma_mm"]
+    grasp = {r["id"]: r["grasp"]["world_mm"] for r in rows if r.get("grasp")}
+    done = [p for p in per_part if p["executed"] and p["shares"]]
+    for p in per_part:
+        p["robot_U_mm"] = None
+    if not done:
+        return {"n": 0, "within_U": 0}
+    points = np.array([grasp[p["id"]] for p in done], dtype=float)
+    rng = np.random.default_rng(seed + SEED_GRASP_U)
+    mapped = np.empty((GRASP_U_TRIALS, len(points), 3))
+    for t in range(GRASP_U_TRIALS):
+        fit = procrustes(
+            world + rng.normal(size=world.shape) * world_sigma,
+            base + rng.normal(0.0, robot_sigma, base.shape),
+        )  # world -> base, this trial's
+        mapped[t] = points @ fit.rotation.T + fit.translation
+    centred = mapped - mapped.mean(axis=0)
+    cov = np.einsum("tni,tnj->nij", centred, centred) / (GRASP_U_TRIALS - 1)
+    U = expanded_uncertainty(cov, coverage_factor(3))
+    within = 0
+    for p, u in zip(done, U, strict=True):
+        p["robot_U_mm"] = float(u)
+        within += bool(np.linalg.norm(p["shares"]["robot_mm"]) <= u)
+    return {
+        "n": len(done),
+        "within_U": within,
+        "U_mm": _stats(U.tolist()),
+        "trials": GRASP_U_TRIALS,
+        "robot_sigma_mm": robot_sigma,
+    }
 
 
 def _copy_into(work: Path, out: Path) -> None:

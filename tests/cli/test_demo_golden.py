@@ -7,6 +7,13 @@ legitimately changes from run to run is removed: the creation time, the report i
 the command line and output folder, and the hashes of files that embed them. Floats are hashed
 through ``json.dumps`` (shortest repr, an exact round trip), so a change in the last bit shows.
 
+The demo's closed loop (``metro simulate``, when MuJoCo is installed: the sim extra) is digested
+too, by its own keys (``simulate...``): its printed part, each section of its ``run.json`` (every
+figure of the run, the certificate's verdict and numbers among them; its timings and provenance
+dropped) and each of its cell's files (the rendered board views, the arm's touches). Two runs on
+one machine give the same bytes (MuJoCo's physics is deterministic for one build). Without
+MuJoCo the demo says it skipped the run and those keys are not compared (CI requires MuJoCo).
+
 A deliberate change to the maths changes the digest: regenerate the file with
 ``METRO_UPDATE_GOLDEN=1 python -m pytest tests/cli/test_demo_golden.py`` and say why in the
 commit.
@@ -31,6 +38,9 @@ GOLDEN = Path(__file__).resolve().parents[1] / "data" / "demo_golden_v1.json"
 VOLATILE_KEYS = {"created_utc", "report_id", "command_line", "model_sha256", "sha256"}
 OUT = "<OUT>"
 SEED = 2019
+# Where the demo's printed closed loop begins (run or skipped), and what of its run.json varies.
+SIMULATE_MARKER = "\nthe closed loop (metro simulate"
+SIMULATE_VOLATILE = {"time_s", "provenance"}
 
 
 def _normalised(value, out: str):
@@ -43,6 +53,14 @@ def _normalised(value, out: str):
     return value
 
 
+def _dropped(value, keys: set[str]):
+    if isinstance(value, dict):
+        return {k: _dropped(v, keys) for k, v in value.items() if k not in keys}
+    if isinstance(value, list):
+        return [_dropped(v, keys) for v in value]
+    return value
+
+
 def _sha(value) -> str:
     text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -51,7 +69,20 @@ def _sha(value) -> str:
 def demo_digest(out: Path, stdout: str) -> dict[str, str]:
     """section / file name -> sha256 of its normalised content."""
     folder = str(out)
-    digest: dict[str, str] = {"stdout": _sha(stdout.replace(folder, OUT))}
+    stdout = stdout.replace(folder, OUT)
+    printed, marker, simulated = stdout.partition(SIMULATE_MARKER)
+    digest: dict[str, str] = {"stdout": _sha(printed)}
+    run = out / "simulate" / "run.json"
+    if run.is_file():
+        digest["simulate:stdout"] = _sha(marker + simulated)
+        doc = _normalised(json.loads(run.read_text()), folder)
+        for key, value in doc.items():
+            if key not in SIMULATE_VOLATILE:
+                digest[f"simulate/run.json:{key}"] = _sha(_dropped(value, SIMULATE_VOLATILE))
+        for path in sorted((out / "simulate" / "cell").rglob("*")):
+            if path.is_file():
+                name = f"simulate/cell/{path.relative_to(out / 'simulate' / 'cell')}"
+                digest[name] = hashlib.sha256(path.read_bytes()).hexdigest()
     results = _normalised(json.loads((out / "results" / "results.json").read_text()), folder)
     for key, value in results.items():
         digest[f"results.json:{key}"] = _sha(value)
@@ -71,6 +102,19 @@ def demo_digest(out: Path, stdout: str) -> dict[str, str]:
     return digest
 
 
+def _have_mujoco() -> bool:
+    from metro.errors import MetroError
+    from metro.sim.cell.physics import import_mujoco
+
+    try:
+        import_mujoco()
+    except MetroError:
+        if os.environ.get("METRO_REQUIRE_MUJOCO"):
+            pytest.fail("METRO_REQUIRE_MUJOCO is set but MuJoCo is not installed")
+        return False
+    return True
+
+
 @pytest.mark.slow
 def test_demo_results_match_the_golden_digest(tmp_path):
     out = tmp_path / "demo"
@@ -80,6 +124,11 @@ def test_demo_results_match_the_golden_digest(tmp_path):
     if os.environ.get("METRO_UPDATE_GOLDEN") == "1":
         GOLDEN.write_text(json.dumps(digest, indent=1, sort_keys=True) + "\n")
     golden = json.loads(GOLDEN.read_text())
+    if not _have_mujoco():  # the closed loop was skipped, and said so: the rest is compared
+        assert "the closed loop (metro simulate) is skipped: the simulated cell needs MuJoCo" in (
+            r.stdout
+        )
+        golden = {k: v for k, v in golden.items() if not k.startswith("simulate")}
     assert sorted(digest) == sorted(golden), "the demo writes other sections or files"
     changed = [name for name in golden if digest[name] != golden[name]]
     assert not changed, f"the demo's output changed in: {', '.join(changed)}"
@@ -102,3 +151,30 @@ def test_the_digest_sees_a_last_bit_change(tmp_path):
         "results.json:plane",
         "results.json:plane.rms",
     }
+
+
+def test_the_digest_sees_the_closed_loops_figures_not_its_timings(tmp_path):
+    """Twin for the closed loop's run.json: a figure one ulp off changes its section's digest;
+    its timings and provenance (they differ on every run) do not count."""
+    out = tmp_path / "demo"
+    for sub in ("results", "cell", "simulate/cell"):
+        (out / sub).mkdir(parents=True)
+    (out / "results" / "results.json").write_text(json.dumps({"plane": {"rms": 0.1}}))
+    run = {
+        "summary": {"grasp_rms_mm": 0.02},
+        "certificate": {"verdict": "pass", "time_s": {"certify": 3.0}},
+        "provenance": {"created_utc": "t0"},
+    }
+    path = out / "simulate" / "run.json"
+    path.write_text(json.dumps(run))
+    printed = "demo\nthe closed loop (metro simulate --seed 1): table"
+    before = demo_digest(out, printed)
+    run["certificate"]["time_s"]["certify"] = 9.0
+    run["provenance"]["created_utc"] = "t1"
+    path.write_text(json.dumps(run))
+    assert demo_digest(out, printed) == before
+    run["summary"]["grasp_rms_mm"] = math.nextafter(0.02, 1.0)
+    path.write_text(json.dumps(run))
+    after = demo_digest(out, printed)
+    assert {k for k in before if before[k] != after[k]} == {"simulate/run.json:summary"}
+    assert demo_digest(out, printed + " changed")["stdout"] == before["stdout"]

@@ -54,12 +54,14 @@ def test_simulate_closes_the_loop(run):
         assert p["yaw_error_deg"] is None or abs(p["yaw_error_deg"]) <= 1.0, p
         assert p["class_right"], p
         assert np.linalg.norm(p["shares"]["control_mm"]) < 0.01, p
+        assert 0 < p["robot_U_mm"] < 0.1, p  # the base fit's U at this grasp (95 %)
     for p in doc["parts"]:
         if not p["executed"]:
             assert p["reason"], p  # not picked: the reason given, the run goes on
     s = doc["summary"]
     assert s["executed"] == len(executed) and s["in_target"] == len(executed)
     assert s["grasp_error_norm_mm"]["n"] == len(executed)
+    assert s["robot_share_within_U"]["n"] == len(executed)
 
 
 @pytest.mark.slow
