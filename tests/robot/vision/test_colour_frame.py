@@ -102,3 +102,48 @@ def test_a_colour_frame_of_another_scene_is_caught(pair, frame):
     assert len(unknown) >= 4, right
     for _name, why in unknown:
         assert "is it of this scene, unmoved?" in why, why
+
+
+# --- the consistency check alone, on a drawn frame (fast) ------------------------------------
+
+
+def _drawn(shift_px: int = 0, colour_bgr=(40, 40, 200), cover: float = 1.0):
+    """A back-lit mask of one 60 px square blob and a colour frame: a grey table with the
+    square painted (red by default) ``shift_px`` to the right, only its left ``cover`` share."""
+    import cv2
+
+    from metro.robot.vision.segment import Blob, find_blobs
+
+    mask = np.zeros((200, 300), np.uint8)
+    mask[70:130, 100:160] = 255
+    (blob,) = find_blobs(mask)
+    assert isinstance(blob, Blob)
+    frame = np.full((200, 300, 3), 90, np.uint8)
+    x0 = 100 + shift_px
+    cv2.rectangle(frame, (x0, 70), (x0 + int(60 * cover) - 1, 129), colour_bgr, -1)
+    return blob, frame, mask
+
+
+def _colour_of(blob, frame, mask):
+    from types import SimpleNamespace
+
+    return Locator._colour_of_frame(SimpleNamespace(catalogue=default_parts()), blob, frame, mask)
+
+
+def test_a_colour_frame_that_shows_the_blob_gives_its_colour():
+    assert _colour_of(*_drawn()) == ("red", "")
+    assert _colour_of(*_drawn(2)) == ("red", "")  # within the 3 px erosion: no matter
+
+
+@pytest.mark.parametrize(
+    ("frame", "why"),
+    [
+        pytest.param(dict(shift_px=12), "beyond its outline", id="shifted-12px"),
+        pytest.param(dict(cover=0.5), "shows 5", id="half-painted"),  # 5x% red there
+        pytest.param(dict(colour_bgr=(90, 90, 90)), "no catalogue colour", id="grey-table"),
+    ],
+)
+def test_a_colour_frame_that_does_not_show_it_there_gives_none(frame, why):
+    """The twin: the frame is not of this scene (or it moved): no colour, with the reason."""
+    colour, reason = _colour_of(*_drawn(**frame))
+    assert colour is None and why in reason and "is it of this scene, unmoved?" in reason
