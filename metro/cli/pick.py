@@ -123,6 +123,7 @@ def pick(
         colour_paths=colour or None,
     )
     print_picks(doc)
+    _note_colour_astray(doc)
     if robot is not None:
         from metro.cli.common import note
 
@@ -131,6 +132,24 @@ def pick(
             note(text)
     wrote = [str(output)] + ([str(urscript)] if urscript else [])
     typer.echo(f"wrote {' and '.join(wrote)}" + (f" and overlays in {overlay}/" if overlay else ""))
+
+
+def _note_colour_astray(doc: dict) -> None:
+    """Say so once per image when its colour image does not show parts where the image does."""
+    from metro.cli.common import note
+    from metro.robot.vision.locate import COLOUR_FRAME_ASTRAY
+
+    for image in doc["images"]:
+        if "colour_image" not in image:
+            continue
+        astray = [p["id"] for p in image["parts"] if COLOUR_FRAME_ASTRAY in (p["reason"] or "")]
+        if astray:
+            note(
+                f"{len(astray)} part(s) of {image['file']} ({', '.join(astray[:8])}"
+                f"{', ...' if len(astray) > 8 else ''}) are not where the colour image "
+                f"{image['colour_image']['file']} shows them: is it of this scene, taken with "
+                "the parts unmoved?"
+            )
 
 
 def _floats(text: str, option: str) -> list[float]:

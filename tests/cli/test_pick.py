@@ -110,6 +110,15 @@ def test_pick_with_a_colour_image_names_the_solids(cell, tmp_path):
         "blue cube": "blue",
         "yellow sphere": "yellow",
     }
+    assert "note:" not in result.stderr
+    # the twin: a colour image of the scene moved: the solids unknown, said once
+    shifted = tmp_path / "shifted.png"
+    cv2.imwrite(str(shifted), np.roll(front.image, 30, axis=1))
+    result = CliRunner().invoke(app, [*argv, "--colour", str(shifted), "-o", str(tmp_path / "s")])
+    assert result.exit_code == 0, result.output
+    parts = json.loads((tmp_path / "s").read_text())["images"][0]["parts"]
+    assert sorted(p["class"] for p in parts) == ["M8 nut", "unknown", "unknown", "unknown"]
+    assert "note: 3 part(s) of" in result.stderr and "is it of this scene" in result.stderr
     result = CliRunner().invoke(app, [*argv, "-o", str(tmp_path / "b")])
     parts = json.loads((tmp_path / "b").read_text())["images"][0]["parts"]
     assert "colour_image" not in json.loads((tmp_path / "b").read_text())["images"][0]

@@ -78,6 +78,8 @@ PRESELECT_START = 2.0  # at the start pose (not fitted yet): this many times loo
 #: frame does not show this blob where the back-lit frame does (another scene, or moved).
 COLOUR_SHARE_MIN = 0.8
 COLOUR_RING_MAX = 0.2
+#: The end of the reason of a blob whose colour frame does not show it where it is.
+COLOUR_FRAME_ASTRAY = "is it of this scene, unmoved?"
 
 
 @dataclass(frozen=True)
@@ -594,13 +596,13 @@ class Locator:
         if best is None or share < COLOUR_SHARE_MIN:
             seen = f"{share:.0%} {best}" if best else "no catalogue colour"
             return None, (
-                f"the colour frame shows {seen} there (under {COLOUR_SHARE_MIN:.0%}): is it of "
-                "this scene, unmoved?"
+                f"the colour frame shows {seen} there (under {COLOUR_SHARE_MIN:.0%}): "
+                + COLOUR_FRAME_ASTRAY
             )
         if ring_share > COLOUR_RING_MAX:
             return None, (
                 f"the colour frame shows {best} beyond its outline ({ring_share:.0%} of the table "
-                "around it): is it of this scene, unmoved?"
+                f"around it): {COLOUR_FRAME_ASTRAY}"
             )
         return best, ""
 
