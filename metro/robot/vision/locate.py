@@ -70,6 +70,8 @@ FRONT_TOP_KINDS = ("nut", "washer", "solid", "plate")
 SHAPE_DOF = 12
 #: The narrowest lit band (half angle, rad) a front-lit bolt's shank is fitted with.
 BOLT_MIN_HALF_ANGLE = 0.15
+#: The turns (rad) of the lit band's middle a front-lit bolt is fitted with, 0 first.
+BOLT_BAND_TURNS = (0.0, -0.35, 0.35, -0.7, 0.7)
 PRESELECT_SIGMA = 1.25 * ACCEPT_SIGMA  # the area hardly moves with the pose: not this part
 PRESELECT_START = 2.0  # at the start pose (not fitted yet): this many times looser
 #: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
@@ -393,26 +395,32 @@ class Locator:
     def _fit_lit_bolt(self, part, obs: Region, sigma_mm: float, best: _Fit) -> _Fit:
         """Front light: the best of ``best`` and the fits of the bolt's lit band and head flats
         (:func:`~.silhouette.bolt_lit_body`), the band's half angle solved so that the
-        predicted area is the observed one (at the start, then at the fitted pose)."""
+        predicted area is the observed one (at the start, then at the fitted pose); its turn
+        (a lamp to one side) 0 first, then the others of ``BOLT_BAND_TURNS`` while no fit is
+        within half the acceptance."""
         centre, theta = self._start(part, obs)
-        for flats in (1, 3):
-            angle = self._band_angle(part, flats, obs.area, centre, theta)
-            f = None
-            for _ in range(2):
-                body = bolt_lit_body(part, angle, flats)
-                f = self._fit(part, obs, [], sigma_mm, body)
-                angle = self._band_angle(part, flats, obs.area, f.centre, f.theta, angle)
-            if f.score < best.score:
-                best = f
+        for turn in BOLT_BAND_TURNS:
+            if turn and best.score <= ACCEPT_SIGMA / 2:
+                break
+            for flats in (1, 3):
+                angle = self._band_angle(part, flats, turn, obs.area, centre, theta)
+                f = None
+                for _ in range(2):
+                    body = bolt_lit_body(part, angle, flats, turn)
+                    f = self._fit(part, obs, [], sigma_mm, body)
+                    angle = self._band_angle(part, flats, turn, obs.area, f.centre, f.theta, angle)
+                if f.score < best.score:
+                    best = f
         return best
 
-    def _band_angle(self, part, flats, area, centre, theta, start=None) -> float:
+    def _band_angle(self, part, flats, turn, area, centre, theta, start=None) -> float:
         """The lit band's half angle (rad) whose predicted area at the pose is ``area``
-        (secant steps; area grows with the angle), within its bounds."""
-        lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2
+        (secant steps; area grows with the angle), within its bounds (the band within the
+        shank's upper half)."""
+        lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2 - abs(turn)
 
         def area_at(angle):
-            body = bolt_lit_body(part, angle, flats)
+            body = bolt_lit_body(part, angle, flats, turn)
             return _area_of(silhouette(body, centre, theta, self.projector))
 
         a0 = lo if start is None else max(lo, start - 0.1)

@@ -181,11 +181,13 @@ def _bolt_frame(bolt):
     return place
 
 
-def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1) -> Body:
+def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1, turn: float = 0.0) -> Body:
     """What front light shows of a bolt: the band of its shank whose surface faces up within
     ``half_angle`` (rad; a lit cylinder is bright where it faces the light and as dark as the
-    table on its flanks) and its head's flats that face up (``head_flats`` 1: the top flat; 3:
-    with the two slanted beside it). The band's half angle is the lighting's, fitted."""
+    table on its flanks), its middle turned by ``turn`` (rad, toward the body's +y: a lamp to
+    one side lights that side), and its head's flats that face up (``head_flats`` 1: the top
+    flat; 3: with the two slanted beside it). The band's half angle and turn are the
+    lighting's, fitted."""
     place = _bolt_frame(bolt)
     r, length, k, af = (
         bolt.shank_diameter / 2,
@@ -193,7 +195,7 @@ def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1) -> Body:
         bolt.head_height,
         bolt.head_across_flats,
     )
-    phi = np.linspace(-half_angle, half_angle, max(3, int(math.ceil(half_angle / 0.1)) + 1))
+    phi = turn + np.linspace(-half_angle, half_angle, max(3, int(math.ceil(half_angle / 0.1)) + 1))
     w, n = r * np.sin(phi), r * np.cos(phi)
     band = np.vstack([place(np.full(len(phi), a), n, w) for a in (0.0, length)])
     hexagon = regular_polygon(6, af / math.sqrt(3))  # (w, n): vertices at n = 0, +-af/2

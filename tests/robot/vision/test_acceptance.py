@@ -195,3 +195,25 @@ def test_front_light_edge_noise(front_lit_bolts, monkeypatch):
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert all(c in (name, "unknown") for name, c in found)
     assert sum(name == c for name, c in found) < right - 4
+
+
+@pytest.mark.slow
+def test_bolts_lit_from_one_side(monkeypatch):
+    """Under one lamp to the side (point light) a bolt's lit band is not on top of its shank
+    but turned toward the lamp: fitted with its turn, 3 of the 10 bolts are recognised (the
+    others unknown, none wrong). The twin: with the band on top only, none is."""
+    from metro.robot.vision import locate
+    from metro.sim.parts_scene import demo_camera, render_parts_scene
+
+    catalogue = default_parts()
+    names = [*BOLTS, *BOLTS, "M8 nut", "M12 nut"]
+    scene = render_parts_scene(
+        catalogue, names, demo_camera(), np.random.default_rng(SEED + 5), "point"
+    )
+    view = PlaneView.from_transform(demo_transform())
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert all(c in (name, "unknown") for name, c in found), found
+    assert sum(name == c for name, c in found if name in BOLTS) >= 3
+    monkeypatch.setattr(locate, "BOLT_BAND_TURNS", (0.0,))
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert not any(name == c for name, c in found if name in BOLTS)

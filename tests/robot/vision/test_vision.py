@@ -610,6 +610,12 @@ def test_front_lit_bolt_band(catalogue):
             assert head[:, 0].max() - head[:, 0].min() == pytest.approx(
                 bolt.head_height * math.cos(tilt), abs=bolt.head_across_flats * math.sin(tilt)
             )
+    # a lamp to one side: the band turned toward it by t spans r sin(t - a) .. r sin(t + a)
+    r = bolt.shank_diameter / 2
+    for turn in (-0.5, 0.3):
+        band, _ = silhouette(bolt_lit_body(bolt, 0.4, 1, turn), (0.0, 0.0), 0.0, None).pieces
+        assert band[:, 1].min() == pytest.approx(r * math.sin(turn - 0.4))
+        assert band[:, 1].max() == pytest.approx(r * math.sin(turn + 0.4))
     # the whole body's silhouette: the shank as wide as its diameter, the head as its corners
     shank, head = silhouette(body_of(bolt), (0.0, 0.0), 0.0, None).pieces
     assert np.ptp(shank[:, 1]) == pytest.approx(bolt.shank_diameter)
