@@ -88,11 +88,22 @@ def gray_of(image: np.ndarray, lighting: str) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
+#: Back light: the lit plate is the brightest thing in the frame, so the frame's 99th percentile
+#: is within this factor of its median (metro's back-lit scenes: 1.06); under front light parts
+#: and highlights are brighter than the table (a raking lamp's frames: 2.5-3.6).
+BACK_LIT_SPREAD = 1.5
+
+
 def lighting_of(gray: np.ndarray) -> str:
-    """``back`` when the median pixel is above Otsu's level (a bright plate), else ``front``."""
+    """``back`` when the median pixel is above Otsu's level (a bright plate) and the frame has
+    little brighter than its median (its 99th percentile within ``BACK_LIT_SPREAD`` of it),
+    else ``front``. (A front-lit table with long shadows has its median above Otsu's level
+    too: the split is then between the shadows and the lit table; its parts are brighter.)"""
     level, _ = cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
     sample = gray[::8, ::8]
-    return "back" if float(np.median(sample)) > level else "front"
+    median, top = np.percentile(sample, (50, 99))
+    back = float(median) > level and float(top) <= BACK_LIT_SPREAD * float(median)
+    return "back" if back else "front"
 
 
 def midpoint_level(gray: np.ndarray) -> float:

@@ -178,6 +178,16 @@ def test_border_blobs_and_lighting():
     bright[40:60, 40:60] = 20
     assert lighting_of(bright) == "back"
     assert lighting_of(255 - bright) == "front"
+    # a raking lamp: a dark table (27), long shadows (3), parts brighter than the table (90):
+    # its median is above Otsu's level (the split between the shadows and the lit table), but
+    # the parts are brighter than it: front. The twin: by the median and Otsu's level alone,
+    # back (5 of the 16 raking tuning scenes were taken for back light so)
+    raking = np.full((100, 100), 27, np.uint8)
+    raking[60:95, :] = 3
+    raking[10:26, 10:26] = 90
+    assert lighting_of(raking) == "front"
+    level, _ = cv2.threshold(raking, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    assert np.median(raking[::8, ::8]) > level
 
 
 def test_segment_options_are_checked():
