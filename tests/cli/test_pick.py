@@ -87,7 +87,9 @@ def test_pick_with_a_colour_image_names_the_solids(cell, tmp_path):
     """``--colour``: the back-lit image's geometry, the front-lit image's colours; picks.json
     records the colour image. The twin: the same back-lit image without it leaves the solids
     unknown."""
+    from metro.errors import InputError
     from metro.io.output import sha256_file
+    from metro.io.picks import load_picks
     from metro.sim.parts_scene import render_lit_scenes
 
     names = ["red cube", "blue cube", "yellow sphere", "M8 nut"]
@@ -103,6 +105,11 @@ def test_pick_with_a_colour_image_names_the_solids(cell, tmp_path):
     doc = json.loads((tmp_path / "c").read_text())
     entry = doc["images"][0]
     assert entry["colour_image"] == {"file": str(colour), "sha256": sha256_file(colour)}
+    load_picks(tmp_path / "c")  # the recording's reader takes it (an optional key of v1)
+    entry["colour_image"]["sha256"] = 7  # its twin: a value that is not what it should be
+    (tmp_path / "bad.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"images\[0\]\.colour_image\.sha256"):
+        load_picks(tmp_path / "bad.json")
     assert entry["lighting"] == "back"
     assert sorted(p["class"] for p in entry["parts"]) == sorted(names)
     assert {p["class"]: p["colour"] for p in entry["parts"] if p["kind"] == "solid"} == {
