@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from metro.errors import InputError
 from metro.robot.vision import segment as seg
 from metro.robot.vision.shape import (
     Region,
@@ -992,6 +993,14 @@ def locate_parts(
     (``COLOUR_SHARE_MIN``, ``COLOUR_RING_MAX``: a blob the colour frame does not show where
     ``image`` does is ``unknown``, with the reason).
     """
+    if colour_image is not None:
+        expected = (*image.shape[:2], 3)
+        if colour_image.shape != expected or colour_image.dtype != np.uint8:
+            # another size crashed in OpenCV or read the wrong pixels; grey or float, wrong hues
+            raise InputError(
+                f"colour_image is {colour_image.shape} {colour_image.dtype}: expected "
+                f"{expected} uint8 (BGR), the image's size"
+            )
     options = locator.options.segment
     lighting = options.lighting
     gray = seg.gray_of(image, "back" if lighting == "auto" else lighting)

@@ -147,3 +147,43 @@ def test_a_colour_frame_that_does_not_show_it_there_gives_none(frame, why):
     """The twin: the frame is not of this scene (or it moved): no colour, with the reason."""
     colour, reason = _colour_of(*_drawn(**frame))
     assert colour is None and why in reason and "is it of this scene, unmoved?" in reason
+
+
+@pytest.fixture(scope="module")
+def plate_locator():
+    """The demo transform's locator and a blank back-lit plate (no blob: nothing to colour)."""
+    catalogue = default_parts()
+    locator = Locator(PlaneView.from_transform(demo_transform()), catalogue, PickOptions())
+    return np.full((1080, 1920, 3), 230, np.uint8), locator
+
+
+@pytest.mark.parametrize(
+    ("frame", "message"),
+    [
+        pytest.param(
+            np.zeros((540, 960, 3), np.uint8),
+            r"\(540, 960, 3\) uint8.*\(1080, 1920, 3\)",
+            id="smaller",
+        ),
+        pytest.param(np.zeros((1180, 2020, 3), np.uint8), r"\(1180, 2020, 3\)", id="larger"),
+        pytest.param(np.zeros((1080, 1920), np.uint8), r"\(1080, 1920\) uint8", id="grey"),
+        pytest.param(np.zeros((1080, 1920, 4), np.uint8), r"\(1080, 1920, 4\)", id="four-channel"),
+        pytest.param(
+            np.zeros((1080, 1920, 3), np.float32), r"\(1080, 1920, 3\) float32", id="float"
+        ),
+    ],
+)
+def test_a_colour_frame_not_of_the_image_shape_is_refused(plate_locator, frame, message):
+    """The API's check (the CLI's is ``read_colour_image``): a smaller frame crashed in OpenCV
+    (or indexed out of the box), a larger one was silently read at the wrong pixels."""
+    from metro.errors import InputError
+
+    image, locator = plate_locator
+    with pytest.raises(InputError, match=r"colour_image is " + message):
+        locate_parts(image, locator, frame)
+
+
+def test_a_colour_frame_of_the_image_shape_is_taken(plate_locator):
+    """The twin: a BGR uint8 frame of the image's size passes the check (a blank plate: no part)."""
+    image, locator = plate_locator
+    assert locate_parts(image, locator, np.full_like(image, 40)) == ([], "back")
