@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from tests.hostile.cases_input import png
-from tests.hostile.catalogue import Case, combine, data, existing, text
+from tests.hostile.catalogue import Case, combine, data, existing, folder, text
 
 
 def _transform(tmp: Path, valid) -> dict[str, Path]:
@@ -69,6 +69,22 @@ def _grey_png(width: int, height: int) -> bytes:
     import numpy as np
 
     return cv2.imencode(".png", np.full((height, width), 100, np.uint8))[1].tobytes()
+
+
+def _equal_channels_png(width: int, height: int) -> bytes:
+    """A three-channel 8-bit PNG whose channels are equal (a grey image saved as BGR)."""
+    import cv2
+    import numpy as np
+
+    grey = np.random.default_rng(1).integers(0, 256, (height, width)).astype(np.uint8)
+    return cv2.imencode(".png", cv2.merge([grey, grey, grey]))[1].tobytes()
+
+
+def _copy_of_plate(tmp: Path, valid) -> dict[str, Path]:
+    """The image's very bytes under another name: not a second exposure."""
+    path = tmp / "copy.png"
+    path.write_bytes(_plate(tmp, valid)["plate"].read_bytes())
+    return {"bad": path}
 
 
 def _colour(tmp: Path, valid) -> dict[str, Path]:
@@ -193,6 +209,38 @@ CASES = [
         BASE,
         stderr=r"the same image as .*plate.png",
         blame="plate",
+    ),
+    Case(
+        "pick-colour-truncated",
+        PICK + " --colour {bad}",
+        combine(BASE, data("cut.png", _colour_png(1920, 1080)[:5000])),
+        stderr=r"truncated|corrupt",
+    ),
+    Case(
+        "pick-colour-a-folder",
+        PICK + " --colour {bad}",
+        combine(BASE, folder("colour.png")),
+        stderr=r"is a folder; expected an image file",
+    ),
+    Case(
+        "pick-colour-equal-channels",
+        PICK + " --colour {bad}",
+        combine(BASE, data("grey3.png", _equal_channels_png(1920, 1080))),
+        stderr=r"a grey image \(its three channels are equal\)",
+    ),
+    Case(
+        "pick-colour-copy-of-the-image",
+        PICK + " --colour {bad}",
+        combine(BASE, _copy_of_plate),
+        stderr=r"copy.png: the same image as .*plate.png",
+    ),
+    Case(
+        "pick-colour-fewer-than-images",
+        "pick {plate} {plate} --transform {transform} --transform {transform} --colour {colour}"
+        " -o {tmp}/picks.json",
+        combine(BASE, _colour),
+        stderr=r"1 colour image\(s\) for 2 image\(s\)",
+        blame="",
     ),
     Case(
         "pick-colour-count-differs",
