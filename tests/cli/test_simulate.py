@@ -87,3 +87,26 @@ def test_a_camera_out_of_tolerance_stops_the_run_with_exit_3(tmp_path, mujoco):
     doc = json.loads((out / "run.json").read_text())
     assert doc["verdict"] == "fail" and doc["camera_transform"]["check_radial_max_mm"] > 0.1
     assert "parts" not in doc and not (out / "picks.json").exists()
+
+
+@pytest.mark.slow
+def test_a_robot_base_out_of_tolerance_stops_the_run_with_exit_3(tmp_path, mujoco, monkeypatch):
+    """The controller's touches 20x noisier than the arm's repeatability (0.2 mm a coordinate):
+    the certificate's robot section fails at its check points, nothing is exported for it, and
+    the run stops before the parts, its certificate (with the report) kept."""
+    from metro.workflows import simulate
+
+    monkeypatch.setattr(simulate, "TOUCH_NOISE_MM", 0.2)
+    out = tmp_path / "run"
+    result = CliRunner().invoke(app, ["simulate", "-o", str(out), "--seed", "0"])
+    assert result.exit_code == 3, result.output
+    assert "OUT OF TOLERANCE: the robot's base failed its verification" in result.stdout
+    doc = json.loads((out / "run.json").read_text())
+    assert doc["verdict"] == "fail" and doc["camera_transform"]["verdict"] == "pass"
+    assert doc["robot_base"]["verdict"] == "fail" and doc["robot_base"]["file"] is None
+    assert doc["robot_base"]["check_radial_max_mm"] > doc["robot_base"]["tolerance_mm"]
+    assert (
+        doc["certificate"]["verdict"] == "fail" and (out / doc["certificate"]["report"]).is_file()
+    )
+    assert not (out / "certificate" / "cell.robot_base.json").exists()
+    assert "parts" not in doc and not (out / "picks.json").exists()
