@@ -169,3 +169,21 @@ def test_the_robot_shares_uncertainty_covers_the_base_fits_error(tmp_path, monke
     coverage = _robot_share_coverage(tmp_path / "right", 25)
     assert 0.85 <= coverage <= 1.0, coverage
     assert _robot_share_coverage(tmp_path / "small", 25, sigma_factor=0.2) < 0.7
+
+
+def test_the_cell_file_is_one_metro_certify_reads(tmp_path):
+    """Fast twin of the certified cell: the cell file simulate writes parses as metro certify's
+    (its files present, empty), with the camera model, its eight views and the [robot]."""
+    views = [tmp_path / "camera" / f"view{k}.png" for k in range(1, 9)]
+    (tmp_path / "camera").mkdir()
+    names = ["reference.csv", "image_points.csv", "touches.tcp.csv", "artefact.cmm.csv"]
+    for path in [*views, *(tmp_path / n for n in names)]:
+        path.write_bytes(b"")
+    (tmp_path / "cell.toml").write_text(simulate._cell_text(3, views))
+    config = load_cell(tmp_path / "cell.toml")
+    assert config.plane.certify == "camera" and config.plane.compare == ("camera",)
+    assert [p.name for p in config.plane.camera.images] == [p.name for p in views]
+    assert config.plane.camera.board == simulate.CALIBRATION_BOARD
+    assert config.robot.arm == "ur5e" and config.robot.robot_points.name == "touches.tcp.csv"
+    assert config.tolerance_mm == simulate.TOLERANCE_MM and config.seed == 3
+    assert config.trials == simulate.CERTIFY_TRIALS
