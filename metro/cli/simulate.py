@@ -74,6 +74,7 @@ def print_run(doc: dict, output: Path) -> bool:
                 _mm(p["grasp_error_norm_mm"]),
                 _mm(norm("camera_mm")),
                 _mm(norm("robot_mm")),
+                _mm(p.get("robot_U_mm")),
                 _mm(norm("control_mm")),
                 "-" if p["yaw_error_deg"] is None else f"{p['yaw_error_deg']:.3f}",
                 escape(p["target"] or "-"),
@@ -82,8 +83,8 @@ def print_run(doc: dict, output: Path) -> bool:
         )
     print_table(
         f"metro simulate: seed {seed}, {doc['summary']['parts_in_scene']} parts",
-        ["id", "class", "true class", "picked", "grasp mm", "camera", "robot", "control",
-         "yaw deg", "target", "in it"],
+        ["id", "class", "true class", "picked", "grasp mm", "camera", "robot", "robot U",
+         "control", "yaw deg", "target", "in it"],
         rows,
     )  # fmt: skip
     s = doc["summary"]
@@ -92,6 +93,11 @@ def print_run(doc: dict, output: Path) -> bool:
         f"{s['executed']} of {s['picks']} picks executed, {s['in_target']} in their bin or hole; "
         f"grasp error RMS {_mm(g['rms'])} mm, max {_mm(g['max'])} mm; yaw error max "
         f"{'-' if y['max'] is None else format(y['max'], '.3f')} deg"
+    )
+    u = s["robot_share_within_U"]
+    typer.echo(
+        f"robot share within its U (95 %, the base fit's Monte Carlo at each grasp): "
+        f"{u['within_U']} of {u['n']}"
     )
     for item in s["not_picked"]:
         typer.echo(f"not picked: {escape(item['id'])} ({escape(item['class'])}): "

@@ -26,6 +26,7 @@ def test_simulate_closes_the_loop(run):
     out, result = run
     assert result.exit_code == 0, result.output
     assert "picks executed" in result.stdout and "grasp mm" in result.stdout
+    assert "robot share within its U" in result.stdout and "robot U" in result.stdout
     doc = json.loads((out / "run.json").read_text())
     files = {"run.json", "picks.json", "scene.png", "colour.png", "cell", "certificate"}
     assert {p.name for p in out.iterdir()} >= files
