@@ -672,9 +672,8 @@ class Locator:
             side = np.array([-0.25, 0.0, 0.25]) * part.shank_diameter
             pieces = [p for p, s in zip(fit.pred.polygons, fit.pred.signs, strict=True) if s > 0]
             across = fit.theta + math.pi / 2
-            if fit.body is not None:  # front light, the lit band: chords within its width
-                lo, hi = region_of([pieces[0]], powers=()).extent(across)
-                side = np.array([-0.25, 0.0, 0.25]) * (hi - lo)
+            if fit.body is not None:  # front light, the lit band: chords within it
+                side = _band_offsets(pieces[0], fit.centre, across)
             len_o = _chord_widths(obs.polygons[0], fit.centre, across, side)
             len_p = _union_chords(pieces, fit.centre, across, side)
             if fit.body is not None:
@@ -795,6 +794,16 @@ class Locator:
                 p = self.view.plane_to_footprint(p[None, :], fit.part.height)[0]
         out.first_point_mm = (float(p[0]), float(p[1]))
         out.yaw_scan_deg = _yaw_deg(math.atan2(p[1] - fit.centre[1], p[0] - fit.centre[0]), 3)
+
+
+def _band_offsets(band: np.ndarray, centre: np.ndarray, across: float) -> np.ndarray:
+    """Offsets (mm, along ``across`` from ``centre``) of the lines a front-lit bolt's length is
+    measured on: a quarter of its predicted lit band's width either side of its middle and the
+    middle (the band is narrow, off the axis when turned, and seen shifted from the
+    footprint's axis by its height: lines about the axis may miss it)."""
+    off = (band - centre) @ np.array([math.cos(across), math.sin(across)])
+    lo, hi = float(off.min()), float(off.max())
+    return (lo + hi) / 2 + np.array([-0.25, 0.0, 0.25]) * (hi - lo)
 
 
 def _area_of(sil) -> float:

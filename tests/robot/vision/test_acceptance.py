@@ -217,3 +217,34 @@ def test_bolts_lit_from_one_side(monkeypatch):
     monkeypatch.setattr(locate, "BOLT_BAND_TURNS", (0.0,))
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert not any(name == c for name, c in found if name in BOLTS)
+
+
+@pytest.mark.slow
+def test_front_lit_bolt_lengths(front_lit_bolts, monkeypatch):
+    """A front-lit bolt's length from chords along its axis through its lit band: within 1 %
+    of nominal for every recognised bolt of the scene. The twin: the chords on lines about the
+    footprint's axis (a quarter of the band's width either side) miss the narrow band where it
+    is seen shifted by its height, and some length is over 5 % off."""
+    from metro.robot.vision import locate
+
+    catalogue, scene, view = front_lit_bolts
+
+    def lengths():
+        located, _ = locate_parts(scene.image, Locator(view, catalogue, PickOptions()))
+        return [
+            p.deviation_pct["length"]
+            for t, p, _ in match(located, scene.truth)
+            if p is not None and p.cls == t.name and t.kind == "bolt"
+        ]
+
+    right = lengths()
+    assert len(right) >= 8 and max(abs(v) for v in right) <= 1.0
+
+    band_offsets = locate._band_offsets
+
+    def about_axis(band, centre, across):
+        off = band_offsets(band, centre, across)
+        return off - off[1]
+
+    monkeypatch.setattr(locate, "_band_offsets", about_axis)
+    assert max(abs(v) for v in lengths()) > 5.0
