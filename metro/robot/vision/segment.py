@@ -113,6 +113,13 @@ def midpoint_level(gray: np.ndarray) -> float:
     where the true edge is. Otsu's level itself lies nearer the more populous class (the plate)
     and the classes' means are pulled by the edge pixels between them, either of which would
     move every edge by a fraction of a pixel and bias every size; the medians are not.
+
+    A silhouette is near black against the lit plate. When Otsu's dark class is not (its median
+    above half the bright one's), the parts are too few pixels to be a class and Otsu split the
+    plate's own shading (a lens' vignetting: 197-243 on metro's scenes): the plate is then the
+    whole frame's median, the parts the pixels darker than half of it, and with none there is
+    no part (a level under every pixel). Otherwise a lone small part was lost in a frame-wide
+    blob of the plate's darker edge, and an empty plate was one part cut by the border.
     """
     hist = cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel()
     level, _ = cv2.threshold(gray[::4, ::4], 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
@@ -122,6 +129,13 @@ def midpoint_level(gray: np.ndarray) -> float:
         return float(level)
     median_low = float(np.searchsorted(low, low[-1] / 2))
     median_high = float(k + np.searchsorted(high, high[-1] / 2))
+    if median_low > median_high / 2:
+        total = np.cumsum(hist)
+        plate = float(np.searchsorted(total, total[-1] / 2))
+        dark = total[: int(plate / 2) + 1]  # the pixels at or below half the plate's level
+        if dark[-1] == 0:
+            return -1.0
+        return (float(np.searchsorted(dark, dark[-1] / 2)) + plate) / 2
     return (median_low + median_high) / 2
 
 
