@@ -1131,6 +1131,7 @@ def _robot_section(config: CellConfig, out: Path) -> dict:
         trials=config.trials,
         seed=config.seed,
         arm=rc.arm,
+        recorded=lambda p: _relative(p, folder),  # as the cell's inputs: not where it was run
     )
     cal, doc = run.calibration, run.document
     (out / "models").mkdir(parents=True, exist_ok=True)

@@ -8,7 +8,7 @@ caller's (the command checks the output before any work).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +40,7 @@ def calibrate_robot_files(
     seed: int = 0,
     arm: str | Path | None = None,
     argv: Sequence[str] | None = None,
+    recorded: Callable[[Path], str] = str,
 ) -> RobotCalibrationRun:
     """Fit ``T_base_world`` from a touch file and a CMM file; verify it; build its document.
 
@@ -54,6 +55,9 @@ def calibrate_robot_files(
         See :func:`metro.robot.registration.calibrate_robot`; the seed is recorded.
     arm : path or built-in name, optional
         The arm, recorded in the document (its file's sha256 among the inputs).
+    recorded : callable, optional
+        How an input's path is recorded (the verification's context, the provenance's inputs):
+        default as given; ``metro certify`` records them relative to the cell file's folder.
     """
     notes: list[str] = []
     inputs = [Path(robot_points), Path(reference)]
@@ -79,9 +83,14 @@ def calibrate_robot_files(
         rule=rule,
         robot_sigma_mm=robot_sigma_mm,
         trials=trials,
-        context={"robot_points": str(robot_points), "reference": str(reference)},
+        context={
+            "robot_points": recorded(Path(robot_points)),
+            "reference": recorded(Path(reference)),
+        },
     )
     prov = provenance(inputs, argv)
+    for entry in prov["inputs"]:
+        entry["path"] = recorded(Path(entry["path"]))
     prov["seed"] = seed
     document = robot_base_document(calibration, prov, arm_description)
     return RobotCalibrationRun(

@@ -5,6 +5,7 @@ executed by the arm in the MuJoCo cell — and its figures checked against their
 from __future__ import annotations
 
 import json
+import tempfile
 
 import numpy as np
 import pytest
@@ -17,13 +18,18 @@ from metro.io.output import sha256_file
 @pytest.fixture(scope="module")
 def run(tmp_path_factory, mujoco):
     out = tmp_path_factory.mktemp("simulate") / "run"
-    result = CliRunner().invoke(app, ["simulate", "-o", str(out), "--seed", "0", "--parts", "6"])
-    return out, result
+    scratch = tmp_path_factory.mktemp("scratch")  # where the run's work folder is made
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tempfile, "tempdir", str(scratch))
+        args = ["simulate", "-o", str(out), "--seed", "0", "--parts", "6"]
+        result = CliRunner().invoke(app, args)
+    assert [p.name for p in scratch.iterdir()] == []  # the work folder was made there, and gone
+    return out, result, scratch
 
 
 @pytest.mark.slow
 def test_simulate_closes_the_loop(run):
-    out, result = run
+    out, result, _scratch = run
     assert result.exit_code == 0, result.output
     assert "picks executed" in result.stdout and "grasp mm" in result.stdout
     assert "robot share within its U" in result.stdout and "robot U" in result.stdout
@@ -66,10 +72,31 @@ def test_simulate_closes_the_loop(run):
 
 
 @pytest.mark.slow
+def test_the_certificate_names_no_path_of_the_runs_work_folder(run):
+    out, result, scratch = run
+    assert result.exit_code == 0, result.output
+    cert = out / "certificate"
+    files = [cert / "results.json", cert / "report.html", cert / "cell.robot_base.json"]
+    files += sorted((cert / "models").glob("*.json"))
+    for path in files:
+        text = path.read_text()
+        assert str(scratch) not in text and str(scratch.resolve()) not in text, path
+    results = json.loads((cert / "results.json").read_text())
+    # as metro certify records a cell's inputs: relative to the cell file, here DIR/cell/
+    context = results["robot"]["verification"]["context"]
+    assert context["robot_points"] == "touches.tcp.csv", context
+    assert context["reference"] == "artefact.cmm.csv", context
+    assert (out / "cell" / context["robot_points"]).is_file()
+    robot_base = json.loads((cert / "cell.robot_base.json").read_text())
+    recorded = [i["path"] for i in robot_base["provenance"]["inputs"]]
+    assert recorded == ["touches.tcp.csv", "artefact.cmm.csv"], recorded
+
+
+@pytest.mark.slow
 def test_simulate_records_the_run(run):
     from metro.viz import recorded_columns, recorded_entities
 
-    out, result = run
+    out, result, _scratch = run
     entities = recorded_entities(out / "run.rrd")
     want = {"/world/arm", "/world/tcp", "/world/parts", "/world/bins", "/world/plate"}
     assert want | {"/world/picks", "/world/camera/image"} <= set(entities), entities
