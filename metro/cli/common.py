@@ -267,7 +267,7 @@ def print_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
             table.add_row(*row)
         Console().print(table)
         return
-    widths = [max(len(str(c)), *(len(str(r[k])) for r in rows)) for k, c in enumerate(columns)]
+    widths = [max([len(str(c)), *(len(str(r[k])) for r in rows)]) for k, c in enumerate(columns)]
     typer.echo(title)
     typer.echo(
         "  ".join(

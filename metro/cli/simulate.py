@@ -47,15 +47,21 @@ def print_run(doc: dict, output: Path) -> bool:
 
     seed = doc["seed"]
     c, r = doc["camera_transform"], doc["robot_base"]
+    # a run that stopped was not certified: its first word must not say it was
+    certified = "certified" if doc["verdict"] == "pass" else "NOT certified"
     typer.echo(
-        f"certified (metro certify, {output}/{doc['certificate']['report']}): camera from "
+        f"{certified} (metro certify, {output}/{doc['certificate']['report']}): camera from "
         f"{doc['certificate']['camera']['views']} rendered board views, check points max "
         f"{c['check_radial_max_mm']:.4f} mm -> {c['verdict'].upper()}; robot base from the "
         f"arm's touches, check points max {r['check_radial_max_mm']:.4f} mm -> "
         f"{r['verdict'].upper()} (tolerance {c['tolerance_mm']:g} mm)"
     )
     if doc["verdict"] != "pass":
-        typer.echo(f"OUT OF TOLERANCE: {doc['stopped']}; nothing picked; wrote {output}/run.json")
+        typer.echo(
+            f"OUT OF TOLERANCE: {doc['stopped']}; nothing picked; wrote {output}/: run.json, "
+            f"cell/ (the cell's files), certificate/ ({doc['certificate']['report']} names "
+            "which check points failed)"
+        )
         return False
     rows = []
     for p in doc["parts"]:

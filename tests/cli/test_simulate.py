@@ -138,3 +138,42 @@ def test_a_robot_base_out_of_tolerance_stops_the_run_with_exit_3(tmp_path, mujoc
     )
     assert not (out / "certificate" / "cell.robot_base.json").exists()
     assert "parts" not in doc and not (out / "picks.json").exists()
+
+
+def _stopped_doc(camera_verdict: str, robot_verdict: str) -> dict:
+    """A run.json of a run that stopped at its certificate (the fields the printer reads)."""
+    figures = {"check_radial_max_mm": 0.1466, "tolerance_mm": 0.1}
+    return {
+        "seed": 7,
+        "verdict": "fail",
+        "stopped": "the camera's transform failed its verification: not exported",
+        "certificate": {"report": "certificate/report.html", "camera": {"views": 8}},
+        "camera_transform": {**figures, "verdict": camera_verdict},
+        "robot_base": {**figures, "check_radial_max_mm": 0.0292, "verdict": robot_verdict},
+    }
+
+
+def test_a_run_stopped_out_of_tolerance_says_not_certified(capsys, tmp_path):
+    """Its first line said "certified (metro certify, ...) ... -> FAIL": now NOT certified, and
+    where the failing check points are named (the report), with all it wrote."""
+    from metro.cli.simulate import print_run
+
+    assert print_run(_stopped_doc("fail", "pass"), tmp_path / "run7") is False
+    first, stop = capsys.readouterr().out.splitlines()
+    assert first.startswith(f"NOT certified (metro certify, {tmp_path / 'run7'}/certificate/")
+    assert "camera from 8 rendered board views, check points max 0.1466 mm -> FAIL" in first
+    assert stop.startswith("OUT OF TOLERANCE: the camera's transform failed its verification")
+    assert "cell/" in stop and "certificate/report.html" in stop and "which check points" in stop
+
+
+def test_twin_a_certified_run_says_certified(capsys, tmp_path):
+    from metro.cli.simulate import print_run
+
+    doc = {**_stopped_doc("pass", "pass"), "verdict": "pass", "parts": []}
+    doc["summary"] = {
+        "parts_in_scene": 0, "executed": 0, "picks": 0, "in_target": 0, "not_picked": [],
+        "grasp_error_norm_mm": {"rms": None, "max": None}, "yaw_error_deg": {"max": None},
+        "robot_share_within_U": {"within_U": 0, "n": 0},
+    }  # fmt: skip
+    assert print_run(doc, tmp_path / "run") is True
+    assert capsys.readouterr().out.startswith("certified (metro certify, ")
