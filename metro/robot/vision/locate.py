@@ -73,6 +73,9 @@ SHAPE_DOF = 12
 BOLT_MIN_HALF_ANGLE = 0.15
 #: The turns (rad) of the lit band's middle a front-lit bolt is fitted with, 0 first.
 BOLT_BAND_TURNS = (0.0, -0.35, 0.35, -0.7, 0.7)
+#: The band's half angle is solved until its area is the observed one to this fraction (the
+#: area's own noise, the perimeter times the edge noise, is ~5 % of a bolt's).
+BAND_AREA_TOLERANCE = 1e-3
 PRESELECT_SIGMA = 1.25 * ACCEPT_SIGMA  # the area hardly moves with the pose: not this part
 PRESELECT_START = 2.0  # at the start pose (not fitted yet): this many times looser
 #: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
@@ -405,11 +408,9 @@ class Locator:
                 break
             for flats in (1, 3):
                 angle = self._band_angle(part, flats, turn, obs.area, centre, theta)
-                f = None
-                for _ in range(2):
-                    body = bolt_lit_body(part, angle, flats, turn)
-                    f = self._fit(part, obs, [], sigma_mm, body)
-                    angle = self._band_angle(part, flats, turn, obs.area, f.centre, f.theta, angle)
+                f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, angle, flats, turn))
+                angle = self._band_angle(part, flats, turn, obs.area, f.centre, f.theta, angle)
+                f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, angle, flats, turn))
                 if f.score < best.score:
                     best = f
         return best
@@ -433,7 +434,7 @@ class Locator:
             a2 = min(hi, max(lo, a1 - f1 * (a1 - a0) / (f1 - f0)))
             a0, f0 = a1, f1
             a1, f1 = a2, area_at(a2) - area
-            if abs(a1 - a0) < 1e-3:
+            if abs(a1 - a0) < 1e-3 or abs(f1) < BAND_AREA_TOLERANCE * area:
                 break
         return a1
 
