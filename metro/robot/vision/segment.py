@@ -250,6 +250,20 @@ def chroma_of(image: np.ndarray) -> np.ndarray:
 #: (``6 Phi(-r / sqrt 2)``), and its median is 1.588 sigma.
 CHROMA_RANGE_SIGMAS = 7.2
 RANGE_MEDIAN_SIGMAS = 1.588
+#: ... and a coloured region is grown from those pixels into the connected ones whose chroma
+#: exceeds this many sigma (a grey pixel's, with probability ~3e-4): a painted wall in its own
+#: shadow, its colour a few noise sigmas strong, is found whole, not in patches.
+CHROMA_LOW_SIGMAS = 5.5
+CHROMA_LOW_FRACTION = np.float32(CHROMA_LOW_SIGMAS / CHROMA_RANGE_SIGMAS)
+
+
+def _grown(seeds: np.ndarray, low: np.ndarray) -> np.ndarray:
+    """The pixels of ``low`` (bool) 8-connected to a pixel of ``seeds`` (a hysteresis)."""
+    n, labels = cv2.connectedComponents((low | seeds).astype(np.uint8), connectivity=8)
+    hit = np.zeros(n, bool)
+    hit[np.unique(labels[seeds])] = True
+    hit[0] = False
+    return hit[labels]
 
 
 def chroma_threshold(chroma: np.ndarray, value: np.ndarray, table: np.ndarray) -> np.ndarray:
@@ -351,10 +365,11 @@ def foreground(
     contrast's spread (:func:`local_contrast`: the table's texture followed, so the spread is
     the noise's; a part lit dimly, its top a few texture spreads above the table, is found), or
     (given the colour ``image``) more colourful than the grey table's noise allows
-    (:func:`chroma_threshold`): a painted part's walls, dim at a grazing light, still have its
-    colour. A region's edge: where it crosses halfway between the table and the region's mean
-    level, within ``TABLE_LOW_SIGMAS`` and ``TABLE_SIGMAS``, and no lower than halfway up its
-    own blurred step (:data:`EDGE_REACH_PX`).
+    (:func:`chroma_threshold`; grown into the connected pixels above ``CHROMA_LOW_SIGMAS``): a
+    painted part's walls, dim at a grazing light, still have its colour. A region's edge:
+    where it crosses halfway between the table and the region's mean level, within
+    ``TABLE_LOW_SIGMAS`` and ``TABLE_SIGMAS``, and no lower than halfway up its own blurred
+    step (:data:`EDGE_REACH_PX`).
     """
     invert = lighting == "back"
     kind = cv2.THRESH_BINARY_INV if invert else cv2.THRESH_BINARY
@@ -376,7 +391,8 @@ def foreground(
             coloured = np.zeros_like(bright)
             if image is not None and image.ndim == 3:
                 chroma = chroma_of(image)
-                coloured = chroma > chroma_threshold(chroma, gray, ~bright)
+                limit = chroma_threshold(chroma, gray, ~bright)
+                coloured = _grown(chroma > limit, chroma > limit * CHROMA_LOW_FRACTION)
             # or far enough above the table beside it (its texture followed: a lower level)
             bright |= (contrast > np.float32(TABLE_SIGMAS * spread)) | coloured
             # hysteresis: grown from those into the connected pixels above TABLE_LOW_SIGMAS

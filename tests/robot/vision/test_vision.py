@@ -345,6 +345,36 @@ def test_front_lit_edges_are_halfway_up_their_step(monkeypatch):
     assert area() > 1.04 * 3600
 
 
+def test_front_light_grows_a_faintly_coloured_wall_from_its_colour(monkeypatch):
+    """A painted wall in its own shadow: as bright as the table (its value channel the table's),
+    its chroma a few noise sigmas (16 % of its level: between the grown level and the seeds'),
+    with a patch of stronger colour. Grown from the patch, most of its 60 x 60 px are found
+    (3180); the twin, without the growth, a quarter (967)."""
+    from metro.robot.vision import segment as seg
+    from metro.robot.vision.segment import foreground, gray_of
+
+    rng = np.random.default_rng(5)
+    h, w = 240, 320
+    light = 40.0 * 2.0 ** np.linspace(0.0, 1.0, w)[None, :] * np.ones((h, 1))
+    frame = np.repeat(light[:, :, None], 3, axis=2)
+    y, x = 90, 130
+    wall = light[y : y + 60, x : x + 60]
+    frame[y : y + 60, x : x + 60] = np.stack([wall, 0.84 * wall, 0.84 * wall], axis=2)  # BGR
+    patch = wall[24:36, 24:36]
+    frame[y + 24 : y + 36, x + 24 : x + 36] = np.stack([patch, 0.5 * patch, 0.5 * patch], axis=2)
+    frame = cv2.GaussianBlur(frame, (0, 0), 0.7) + rng.normal(0.0, 2.0, frame.shape)
+    image = np.clip(np.rint(frame), 0, 255).astype(np.uint8)
+    gray = gray_of(image, "front")
+    options = SegmentOptions(lighting="front")
+
+    def found():
+        return int(np.count_nonzero(foreground(gray, "front", options, image)[80:160, 120:200]))
+
+    assert 2800 < found() <= 3700
+    monkeypatch.setattr(seg, "CHROMA_LOW_FRACTION", np.float32(1.0))
+    assert found() < 1500
+
+
 # --- picks on rendered scenes ------------------------------------------------------------------
 
 METAL = ("M6 nut", "M8 nut", "M12 nut", "M8 washer", "M12 washer", "M8x40 bolt", "M12x60 bolt")
