@@ -87,8 +87,9 @@ def print_run(doc: dict, output: Path) -> bool:
                 {True: "yes", False: "NO", None: "-"}[p["in_target"]],
             ]
         )
+    n = doc["summary"]["parts_in_scene"]
     print_table(
-        f"metro simulate: seed {seed}, {doc['summary']['parts_in_scene']} parts",
+        f"metro simulate: seed {seed}, {n} part{'' if n == 1 else 's'}",
         ["id", "class", "true class", "picked", "grasp mm", "camera", "robot", "robot U",
          "control", "yaw deg", "target", "in it"],
         rows,

@@ -177,3 +177,21 @@ def test_twin_a_certified_run_says_certified(capsys, tmp_path):
     }  # fmt: skip
     assert print_run(doc, tmp_path / "run") is True
     assert capsys.readouterr().out.startswith("certified (metro certify, ")
+
+
+def test_the_table_title_counts_parts_in_words(capsys, tmp_path):
+    from metro.cli.simulate import print_run
+
+    doc = {**_stopped_doc("pass", "pass"), "verdict": "pass", "parts": []}
+    doc["summary"] = {
+        "parts_in_scene": 1, "executed": 0, "picks": 0, "in_target": 0, "not_picked": [],
+        "grasp_error_norm_mm": {"rms": None, "max": None}, "yaw_error_deg": {"max": None},
+        "robot_share_within_U": {"within_U": 0, "n": 0},
+    }  # fmt: skip
+    print_run(doc, tmp_path / "run")
+    out = capsys.readouterr().out
+    assert "1 part\n" in out or "1 part " in out, out
+    assert "1 parts" not in out
+    doc["summary"]["parts_in_scene"] = 2  # twin: more than one
+    print_run(doc, tmp_path / "run")
+    assert "2 parts" in capsys.readouterr().out
