@@ -15,11 +15,22 @@ A bins file (TOML, ``--bins``)::
 
     [[bin]]
     name = "nuts"
-    xyz_mm = [60.0, -60.0, 40.0]   # where the TCP lets go of the part, world frame, mm
+    xyz_mm = [60.0, -60.0, 40.0]   # the bin's centre (x, y) and the TCP's drop height, world mm
     kinds = ["nut"]                 # and/or classes = ["M8 nut"], colours = ["red"]
+    inner_mm = [44.0, 44.0]         # optional: inner sides along world x, y (default 44, 44)
+    spot_mm = 40.0                  # optional: the drop spots' pitch (default: one, the centre)
 
 A bin takes a part when each criterion it gives matches (kind, catalogue class, colour); the
 first bin in file order that takes a part is its bin.
+
+Drop spots: a bin with ``spot_mm`` is a grid of cells that size inside its inner area (as many
+as fit along x and along y, the grid centred), and the k-th part a plan puts into the bin is let
+go over the k-th cell's centre (:meth:`Bin.drop_mm`; first the row nearest the plate, y the
+highest, along +x): each part's footprint clear of the walls and of the other spots when the
+pitch is at least the footprint's largest width (a bin takes a part at any yaw). When there are
+more parts than spots the count wraps around: the next part is let go over the first spot again,
+onto what lies there (a second layer), as a bin of one spot always does; the place says which
+spot and which round (``spot``, ``spots``, ``round``).
 """
 
 from __future__ import annotations
@@ -37,6 +48,7 @@ if TYPE_CHECKING:
     from metro.robot.parts import Catalogue, Part, Solid
 
 __all__ = [
+    "BIN_INNER_MM",
     "Bin",
     "DEFAULT_BINS",
     "HOLE_FOR",
@@ -54,19 +66,43 @@ MAX_CLEARANCE_MM = 3.0
 #: The period (deg) of a hole's yaw: a triangle 120, a square 90; a circle has none.
 HOLE_PERIOD_DEG = {"circle": None, "triangle": 120.0, "square": 90.0}
 
-_BIN_KEYS = ("name", "xyz_mm", "kinds", "classes", "colours")
+_BIN_KEYS = ("name", "xyz_mm", "kinds", "classes", "colours", "inner_mm", "spot_mm")
+#: A bin's inner sides (mm) unless its file gives them.
+BIN_INNER_MM = 44.0
 _KINDS = ("bolt", "nut", "washer", "solid", "plate")
 
 
 @dataclass(frozen=True)
 class Bin:
-    """A place parts are dropped: where the TCP lets go (world mm) and which parts it takes."""
+    """A place parts are dropped: its centre and drop height (world mm), which parts it takes,
+    its inner sides (world x, y, mm) and the pitch of its drop spots (None: one, the centre)."""
 
     name: str
     xyz_mm: tuple[float, float, float]
     kinds: tuple[str, ...] = ()
     classes: tuple[str, ...] = ()
     colours: tuple[str, ...] = ()
+    inner_mm: tuple[float, float] = (BIN_INNER_MM, BIN_INNER_MM)
+    spot_mm: float | None = None
+
+    def spots_mm(self) -> tuple[tuple[float, float], ...]:
+        """The drop spots (x, y, world mm) in the order they are filled (module docstring)."""
+        if self.spot_mm is None:
+            return ((self.xyz_mm[0], self.xyz_mm[1]),)
+        n = [max(1, math.floor(side / self.spot_mm + 1e-9)) for side in self.inner_mm]
+        offsets = [[(i - (m - 1) / 2) * self.spot_mm for i in range(m)] for m in n]
+        return tuple(
+            (self.xyz_mm[0] + dx, self.xyz_mm[1] + dy)
+            for dy in reversed(offsets[1])
+            for dx in offsets[0]
+        )
+
+    def drop_mm(self, k: int) -> tuple[tuple[float, float, float], int, int]:
+        """Where the ``k``-th part (from 0) put into the bin is let go (world mm), its spot
+        (from 1) and round (from 1): the spots wrap around when there are more parts."""
+        spots = self.spots_mm()
+        x, y = spots[k % len(spots)]
+        return (x, y, self.xyz_mm[2]), k % len(spots) + 1, k // len(spots) + 1
 
     def takes(self, part: Part) -> bool:
         """True when each criterion the bin gives matches ``part`` (a catalogue part)."""
@@ -83,19 +119,31 @@ class Bin:
             "kinds": list(self.kinds),
             "classes": list(self.classes),
             "colours": list(self.colours),
+            "inner_mm": list(self.inner_mm),
+            "spot_mm": self.spot_mm,
         }
 
 
 def _row_of_bins(y_mm: float, z_mm: float, x0_mm: float, pitch_mm: float, specs) -> tuple:
-    return tuple(
-        Bin(name, (x0_mm + k * pitch_mm, y_mm, z_mm), **criteria)
-        for k, (name, criteria) in enumerate(specs)
-    )
+    out = []
+    for k, (name, criteria) in enumerate(specs):
+        depth = criteria.get("inner_mm", (BIN_INNER_MM, BIN_INNER_MM))[1]
+        # the bin's near wall where a one-spot bin's is: deeper bins reach away from the plate
+        y = y_mm - (depth - BIN_INNER_MM) / 2
+        out.append(Bin(name, (x0_mm + k * pitch_mm, y, z_mm), **criteria))
+    return tuple(out)
 
+
+#: The default solids' bins: one 40 mm spot wide (a 25 mm cube at any yaw is 35.4 mm across,
+#: a triangular or hexagonal prism 28.9 mm), five deep.
+SOLIDS_BIN = {"kinds": ("solid",), "inner_mm": (BIN_INNER_MM, 200.0), "spot_mm": 40.0}
 
 #: metro's default bins: the dissertation's sorting (metal parts by kind, solids by colour), in a
-#: row 60 mm in front of the work plane's near edge (world y = -60 mm), 50 mm apart, let go of
-#: with the TCP 40 mm above the plane. Give a cell's own with ``--bins``.
+#: row in front of the work plane's near edge, 50 mm apart, their near walls 38 mm from it, let go
+#: of with the TCP 40 mm above the plane. The metal parts' bins (44 mm) have one spot (they lie
+#: flat on each other; a 60 mm bolt is longer than the bin); the solids' (44 x 200 mm) five, the
+#: first at world y = -58 mm (a one-spot bin's centre: -60), then 40 mm apart away from the
+#: plate. Give a cell's own with ``--bins``.
 DEFAULT_BINS = _row_of_bins(
     -60.0,
     40.0,
@@ -105,10 +153,10 @@ DEFAULT_BINS = _row_of_bins(
         ("bolts", {"kinds": ("bolt",)}),
         ("nuts", {"kinds": ("nut",)}),
         ("washers", {"kinds": ("washer",)}),
-        ("red solids", {"kinds": ("solid",), "colours": ("red",)}),
-        ("green solids", {"kinds": ("solid",), "colours": ("green",)}),
-        ("blue solids", {"kinds": ("solid",), "colours": ("blue",)}),
-        ("yellow solids", {"kinds": ("solid",), "colours": ("yellow",)}),
+        ("red solids", {**SOLIDS_BIN, "colours": ("red",)}),
+        ("green solids", {**SOLIDS_BIN, "colours": ("green",)}),
+        ("blue solids", {**SOLIDS_BIN, "colours": ("blue",)}),
+        ("yellow solids", {**SOLIDS_BIN, "colours": ("yellow",)}),
     ),
 )
 
@@ -252,7 +300,31 @@ def parse_bins(text: str, path: str | Path, catalogue: Catalogue | None = None) 
             bad = [c for c in criteria.get("colours", ()) if c not in catalogue.colours]
             if bad:
                 fail(f"{where}: unknown colour {bad[0]!r}", i, "colours")
-        bins.append(Bin(name, tuple(float(v) for v in xyz), **criteria))
+        geometry = {}
+        if "inner_mm" in table:
+            inner = table["inner_mm"]
+            ok = (
+                isinstance(inner, list)
+                and len(inner) == 2
+                and all(isinstance(v, int | float) and not isinstance(v, bool) for v in inner)
+                and all(math.isfinite(v) and v > 0 for v in inner)
+            )
+            if not ok:
+                fail(f"{where}: inner_mm must be [x, y], two positive numbers in mm", i, "inner_mm")
+            geometry["inner_mm"] = tuple(float(v) for v in inner)
+        if "spot_mm" in table:
+            spot = table["spot_mm"]
+            inner = geometry.get("inner_mm", (BIN_INNER_MM, BIN_INNER_MM))
+            ok = isinstance(spot, int | float) and not isinstance(spot, bool)
+            if not ok or not math.isfinite(spot) or not 0 < spot <= min(inner):
+                fail(
+                    f"{where}: spot_mm must be a number of mm, > 0 and at most the bin's inner "
+                    f"sides ({inner[0]:g} x {inner[1]:g} mm)",
+                    i,
+                    "spot_mm",
+                )
+            geometry["spot_mm"] = float(spot)
+        bins.append(Bin(name, tuple(float(v) for v in xyz), **criteria, **geometry))
     return tuple(bins)
 
 

@@ -421,6 +421,7 @@ def plan_cell(
     refuse = above_the_plane(arm, T_base_world, plane_z_mm)
     holes = plate_holes(rows, catalogue)
     taken: set = set()
+    filled: dict[str, int] = {}  # parts planned into each bin so far: the next one's spot
     plans = []
     for row in rows:
         pid, cls = row["id"], row["class"]
@@ -467,10 +468,12 @@ def plan_cell(
             yaws = _equivalent_yaws(None if hole_yaw is None else np.radians(hole_yaw), period)
             xyz = (hole["x_mm"], hole["y_mm"], z)  # a through hole: it rests on the plane
         else:
-            target = {"to": "bin", "bin": home_bin.name}
+            xyz, spot, lap = home_bin.drop_mm(filled.get(home_bin.name, 0))
+            n_spots = len(home_bin.spots_mm())
+            target = {"to": "bin", "bin": home_bin.name, "spot": spot, "spots": n_spots}
+            target["round"] = lap
             grasp_yaw = grasp.T_world_grasp.rotation.as_euler("ZYX")[0]
             yaws = _equivalent_yaws(grasp_yaw, None)  # a bin takes any yaw; the grasp's first
-            xyz = home_bin.xyz_mm
         try:
             T_place, place = plan_tool_down(
                 arm, T_base_world, *xyz, yaws, q_after,
@@ -482,6 +485,8 @@ def plan_cell(
             continue
         if hole is not None:
             taken.add((hole["plate"], hole["index"]))
+        else:
+            filled[home_bin.name] = filled.get(home_bin.name, 0) + 1
         plans.append(PartPlan(pid, cls, True, None, grasp, target, T_place, place, note))
         q = place[-1].joints_rad
     return plans

@@ -109,7 +109,8 @@ def urscript_program(
             continue
         target = plan.target
         where = (
-            f"bin {target['bin']}"
+            f"bin {target['bin']}, spot {target['spot']} of {target['spots']}"
+            + (f" (round {target['round']})" if target["round"] > 1 else "")
             if target["to"] == "bin"
             else f"hole {target['hole']} ({target['shape']}) of {target['plate']}"
         )

@@ -100,6 +100,9 @@ def test_pick_plans_every_part_for_the_arm(cell, tmp_path):
         "class": "yellow hexagonal prism",
         "to": "bin",
         "bin": "yellow solids",
+        "spot": 1,  # the first part into its bin: the bin's first drop spot
+        "spots": 5,
+        "round": 1,
         "reason": "no hole takes a hex prism: the plate has none",
     }
     assert places["M8 nut"]["bin"] == "nuts"

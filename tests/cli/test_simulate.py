@@ -195,3 +195,28 @@ def test_the_table_title_counts_parts_in_words(capsys, tmp_path):
     doc["summary"]["parts_in_scene"] = 2  # twin: more than one
     print_run(doc, tmp_path / "run")
     assert "2 parts" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [6, 7])
+def test_a_bins_parts_are_dropped_at_their_own_spots_and_all_stay_in(tmp_path, mujoco, seed):
+    """Seeds 6 and 7 of 12 parts put four solids into one bin (blue; green): dropped at one spot,
+    the fourth pushed the pile out (seed 6 a blue triangular prism, seed 7 a green sphere and a
+    green triangular prism ended outside). Each at its own spot, every part ends in its target."""
+    out = tmp_path / "run"
+    result = CliRunner().invoke(
+        app, ["simulate", "-o", str(out), "--seed", str(seed), "--parts", "12"]
+    )
+    assert result.exit_code == 0, result.output
+    doc = json.loads((out / "run.json").read_text())
+    executed = [p for p in doc["parts"] if p["executed"]]
+    assert len(executed) == 12 and all(p["in_target"] for p in executed), doc["summary"]
+    places = json.loads((out / "picks.json").read_text())["placements"]
+    by_bin: dict[str, list[int]] = {}
+    for p in places:
+        if p.get("to") == "bin":
+            by_bin.setdefault(p["bin"], []).append(p["spot"])
+    assert max(len(s) for s in by_bin.values()) == 4, by_bin  # the bin of four solids
+    for name, spots in by_bin.items():
+        if name.endswith("solids"):
+            assert spots == list(range(1, len(spots) + 1)), (name, spots)  # each its own spot

@@ -146,10 +146,16 @@ def test_solids_go_into_the_hole_of_their_shape_turned_to_fit(arm, plans):
 
 def test_a_solid_no_hole_fits_goes_to_its_bin_and_says_why(plans):
     hexagon = plans["p5"]
-    assert hexagon.pickable and hexagon.target == {"to": "bin", "bin": "yellow solids"}
+    assert hexagon.pickable and hexagon.target == {
+        "to": "bin",
+        "bin": "yellow solids",
+        "spot": 1,
+        "spots": 5,
+        "round": 1,
+    }
     assert "no hole takes a hex prism" in hexagon.note
     for pid, name in (("p1", "nuts"), ("p7", "bolts"), ("p8", "washers")):
-        assert plans[pid].target == {"to": "bin", "bin": name}
+        assert plans[pid].target == {"to": "bin", "bin": name, "spot": 1, "spots": 1, "round": 1}
 
 
 def test_bins_are_reached_at_their_point(arm, plans):
@@ -157,7 +163,8 @@ def test_bins_are_reached_at_their_point(arm, plans):
     for plan in plans.values():
         if plan.pickable and plan.target["to"] == "bin":
             put = world_pose(arm, plan.place_waypoints[1].joints_rad)
-            np.testing.assert_allclose(put.translation, bins[plan.target["bin"]].xyz_mm, atol=1e-6)
+            spot, _k, _round = bins[plan.target["bin"]].drop_mm(plan.target["spot"] - 1)
+            np.testing.assert_allclose(put.translation, spot, atol=1e-6)
 
 
 def test_the_plate_and_unknown_parts_are_not_picked(plans):
@@ -170,7 +177,7 @@ def test_twin_a_hole_too_small_is_not_forced(arm):
     scene = [plate_row("p1", 175.0, 60.0, 20.0, sizes=[26.0, 24.0, 29.5]), SCENE[3], SCENE[5]]
     got = {p.part_id: p for p in plan_cell(scene, CAT, arm, DEFAULT_T_BASE_WORLD, DEFAULT_BINS)}
     prism, cube = got["p4"], got["p6"]
-    assert prism.target == {"to": "bin", "bin": "blue solids"}
+    assert prism.target["to"] == "bin" and prism.target["bin"] == "blue solids"
     assert "no triangle hole fits a 25 mm tri prism" in prism.note
     # 29.5 mm leaves 4.5 mm: more than the 3 mm a fit allows, another part's hole
     assert cube.target["to"] == "bin" and "no square hole fits" in cube.note
@@ -180,7 +187,7 @@ def test_a_hole_takes_one_solid(arm):
     scene = [SCENE[1], SCENE[5], row("p7", "red cube", 300.0, 200.0, 0.0)]
     got = {p.part_id: p for p in plan_cell(scene, CAT, arm, DEFAULT_T_BASE_WORLD, DEFAULT_BINS)}
     assert got["p6"].target["to"] == "hole"
-    assert got["p7"].target == {"to": "bin", "bin": "red solids"}
+    assert got["p7"].target["bin"] == "red solids" and got["p7"].target["spot"] == 1
     assert "already filled" in got["p7"].note
 
 
@@ -268,6 +275,14 @@ def test_row_fields_are_json_ready(plans):
         ('[[bin]]\nname = "a"\nxyz_mm = [0, 0, 1]\nclasses = ["M9 nut"]\n', r"no part 'M9 nut'"),
         ('[[bin]]\nname = "a"\nxyz_mm = [0, 0, 1]\ncolor = ["red"]\n', r"line 4: .*unknown key"),
         ('[bins]\nname = "a"\n', r"unknown key 'bins'"),
+        (
+            '[[bin]]\nname = "a"\nxyz_mm = [0, 0, 1]\nkinds = ["nut"]\ninner_mm = [40, -1]\n',
+            r"line 5: .*inner_mm must be \[x, y\], two positive",
+        ),
+        (
+            '[[bin]]\nname = "a"\nxyz_mm = [0, 0, 1]\nkinds = ["nut"]\nspot_mm = 50\n',
+            r"line 5: .*spot_mm must be .* at most the bin's inner sides \(44 x 44 mm\)",
+        ),
     ],
 )
 def test_a_bad_bins_file_is_refused_by_line(text, message):
@@ -275,6 +290,71 @@ def test_a_bad_bins_file_is_refused_by_line(text, message):
 
     with pytest.raises(InputError, match=message):
         parse_bins(text, "bins.toml", CAT)
+
+
+def _footprint_mm(part) -> float:
+    """A solid's largest width at any yaw (its circumscribed circle's diameter), mm."""
+    import math
+
+    return {
+        "sphere": part.size,
+        "cube": part.size * math.sqrt(2),
+        "tri_prism": part.size * 2 / math.sqrt(3),
+        "hex_prism": part.size * 2 / math.sqrt(3),
+    }[part.shape]
+
+
+def _spots_clear(b: Bin, footprint_mm: float) -> bool:
+    """Every spot's footprint inside the bin's inner area, and the spots that far apart."""
+    xy = np.asarray(b.spots_mm())
+    centre, half = np.asarray(b.xyz_mm[:2]), np.asarray(b.inner_mm) / 2
+    inside = np.all(np.abs(xy - centre) + footprint_mm / 2 <= half + 1e-9)
+    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
+    return bool(inside and np.all(gaps >= footprint_mm - 1e-9))
+
+
+def test_the_solids_bins_have_five_spots_clear_of_the_walls_and_of_each_other():
+    """The default solids' bins: five spots each, inside the bin, apart by the widest solid."""
+    widest = max(_footprint_mm(p) for p in CAT.parts if p.kind == "solid")
+    for b in DEFAULT_BINS:
+        if b.kinds == ("solid",):
+            assert len(b.spots_mm()) == 5 and _spots_clear(b, widest), b
+
+
+@pytest.mark.slow
+def test_each_part_a_bin_takes_is_dropped_at_its_own_spot(arm):
+    """Planned: five blue prisms into their bin, one spot each, the sixth back at the first."""
+    scene = [row(f"p{k}", "blue triangular prism", 40.0 + 50 * k, 100.0, 10.0) for k in range(6)]
+    plans = plan_cell(scene, CAT, arm, DEFAULT_T_BASE_WORLD, DEFAULT_BINS)
+    assert all(p.pickable for p in plans), [p.reason for p in plans]
+    assert [(p.target["spot"], p.target["round"]) for p in plans] == [
+        (1, 1), (2, 1), (3, 1), (4, 1), (5, 1), (1, 2)
+    ]  # fmt: skip
+    put = [world_pose(arm, p.place_waypoints[1].joints_rad).translation for p in plans]
+    blue = next(b for b in DEFAULT_BINS if b.name == "blue solids")
+    np.testing.assert_allclose([q[:2] for q in put[:5]], blue.spots_mm(), atol=1e-6)
+    np.testing.assert_allclose(put[5], put[0], atol=1e-6)
+
+
+def test_twin_a_bin_one_spot_wide_drops_every_part_at_the_same_spot():
+    """The wrong model: the old one-spot bin, or a pitch below a cube's width, is not clear."""
+    cube = _footprint_mm(CAT.by_name["blue cube"])
+    one = Bin("one", (0.0, 0.0, 40.0), kinds=("solid",))
+    assert one.drop_mm(0)[0] == one.drop_mm(3)[0] and one.drop_mm(3)[1:] == (1, 4)
+    tight = Bin("tight", (0.0, 0.0, 40.0), kinds=("solid",), inner_mm=(44.0, 200.0), spot_mm=30.0)
+    assert len(tight.spots_mm()) == 6 and not _spots_clear(tight, cube)
+    wide = Bin("wide", (0.0, 0.0, 40.0), kinds=("solid",), inner_mm=(90.0, 90.0), spot_mm=44.0)
+    assert len(wide.spots_mm()) == 4 and _spots_clear(wide, cube)
+
+
+def test_a_bins_file_gives_a_bins_size_and_spots():
+    text = (
+        '[[bin]]\nname = "wide"\nxyz_mm = [10, 20, 40]\nkinds = ["solid"]\n'
+        "inner_mm = [90, 90]\nspot_mm = 44\n"
+    )
+    (b,) = parse_bins(text, "bins.toml", CAT)
+    assert b.inner_mm == (90.0, 90.0) and b.spot_mm == 44.0
+    assert b.spots_mm() == ((-12.0, 42.0), (32.0, 42.0), (-12.0, -2.0), (32.0, -2.0))
 
 
 def test_a_bins_file_is_read_in_order():

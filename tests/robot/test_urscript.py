@@ -94,6 +94,8 @@ def test_the_program_is_the_plan(planned):
     assert program.count("def ") == 3 and len(re.findall(r"^\s*end$", program, re.M)) == 3
     assert "# p2 (hole plate): not picked" in program
     assert "# p4 (blue triangular prism) -> hole 2 (triangle) of p2" in program
+    assert "# p5 (yellow hexagonal prism) -> bin yellow solids, spot 1 of 5" in program
+    assert "# p1 (M8 nut) -> bin nuts, spot 1 of 1" in program
     program.encode("ascii")
 
 

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import RigidTransform, Rotation
 
 from metro.sim.cell.physics import compile_cell, import_mujoco
-from metro.sim.cell.scene import BIN_INNER_MM, MM, CellSpec, cell_mjcf
+from metro.sim.cell.scene import MM, CellSpec, cell_mjcf
 
 if TYPE_CHECKING:
     from metro.robot.parts import Catalogue
@@ -265,7 +265,7 @@ def _in_target(
         b = next((b for b in bins if b.name == target["bin"]), None)
         if b is None:
             return None, None
-        inside = np.all(np.abs(centre[:2] - np.asarray(b.xyz_mm[:2])) <= BIN_INNER_MM / 2)
+        inside = np.all(np.abs(centre[:2] - np.asarray(b.xyz_mm[:2])) <= np.asarray(b.inner_mm) / 2)
         return bool(inside), None
     plate_k = part_index.get(target["plate"])
     if plate_k is None:  # the plate the plan saw is no physics part: nothing to be in

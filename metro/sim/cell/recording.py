@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from metro.sim.cell.scene import BIN_INNER_MM, CellSpec
+from metro.sim.cell.scene import CellSpec
 
 if TYPE_CHECKING:
     from metro.sim.cell.execute import Frame
@@ -50,12 +50,12 @@ def write_recording(
         w, h = spec.plane_size_mm
         plate = np.array([[0, 0, 0], [w, 0, 0], [w, h, 0], [0, h, 0], [0, 0, 0]], dtype=float)
         rec.log("world/plate", rr.LineStrips3D([plate], colors=[(230, 230, 230)]), static=True)
-        half = BIN_INNER_MM / 2
         boxes = []
         for b in spec.bins:
             x, y = b.xyz_mm[0], b.xyz_mm[1]
-            c = [[x - half, y - half], [x + half, y - half], [x + half, y + half],
-                 [x - half, y + half], [x - half, y - half]]  # fmt: skip
+            hx, hy = b.inner_mm[0] / 2, b.inner_mm[1] / 2
+            c = [[x - hx, y - hy], [x + hx, y - hy], [x + hx, y + hy],
+                 [x - hx, y + hy], [x - hx, y - hy]]  # fmt: skip
             boxes.append(np.column_stack([c, np.zeros(5)]))
         if boxes:
             labels = [b.name for b in spec.bins]

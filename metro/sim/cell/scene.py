@@ -49,11 +49,10 @@ TIMESTEP_S = 0.001
 #: hold every catalogue part within 0.003 mm of where it was put (measured over 4 s).
 CONTACT_TIMECONST_S = 0.004
 NOSLIP_ITERATIONS = 5
-#: Bins: inner side, wall height and thickness (mm). A bin that takes only solids is deeper:
-#: they are dropped onto each other (25 mm tall; a bin is one part wide), and a sphere that
-#: lands on a prism (its centre 37.5 mm up) or on two (62.5 mm) rolled off over a 12 mm wall
-#: and off the table (``metro simulate``, seeds 1 and 5).
-BIN_INNER_MM = 44.0
+#: Bins (their inner sides are the ``Bin``'s): wall height and thickness (mm). A bin that takes
+#: only solids has higher walls: when its bin was one spot wide they were dropped onto each other
+#: (25 mm tall), and a sphere that landed on a prism (its centre 37.5 mm up) or on two (62.5 mm)
+#: rolled off over a 12 mm wall and off the table (``metro simulate``, seeds 1 and 5).
 BIN_WALL_MM = 12.0
 BIN_WALL_SOLIDS_MM = 80.0
 BIN_WALL_THICKNESS_MM = 2.0
@@ -195,14 +194,14 @@ def bin_wall_mm(b: Bin) -> float:
 
 def _bin_xml(k: int, b) -> str:
     x, y = b.xyz_mm[0] * MM, b.xyz_mm[1] * MM
-    half = BIN_INNER_MM / 2 * MM
+    hx, hy = (side / 2 * MM for side in b.inner_mm)
     t = BIN_WALL_THICKNESS_MM / 2 * MM
     h = bin_wall_mm(b) / 2 * MM
     walls = [
-        ((half + t, 0.0), (t, half + 2 * t)),
-        ((-half - t, 0.0), (t, half + 2 * t)),
-        ((0.0, half + t), (half, t)),
-        ((0.0, -half - t), (half, t)),
+        ((hx + t, 0.0), (t, hy + 2 * t)),
+        ((-hx - t, 0.0), (t, hy + 2 * t)),
+        ((0.0, hy + t), (hx, t)),
+        ((0.0, -hy - t), (hx, t)),
     ]
     out = [f'<body name="bin{k}" pos="{_f([x, y, 0.0])}">']
     for (dx, dy), (sx, sy) in walls:
