@@ -194,6 +194,31 @@ CASES = [
         stderr=r"line 4: bin 'a': no part 'M9 nut' in the parts catalogue",
     ),
     Case(
+        "pick-bins-inner-not-positive",
+        RUN + " --bins {bad}",
+        combine(
+            VALID,
+            text(
+                "bins.toml",
+                '[[bin]]\nname = "a"\nxyz_mm = [0, 0, 40]\nkinds = ["nut"]\ninner_mm = [44, 0]\n',
+            ),
+        ),
+        stderr=r"line 5: bin 'a': inner_mm must be \[x, y\], two positive numbers in mm",
+    ),
+    Case(
+        "pick-bins-spot-wider-than-the-bin",
+        RUN + " --bins {bad}",
+        combine(
+            VALID,
+            text(
+                "bins.toml",
+                '[[bin]]\nname = "a"\nxyz_mm = [0, 0, 40]\nkinds = ["nut"]\n'
+                "inner_mm = [44, 200]\nspot_mm = 45\n",
+            ),
+        ),
+        stderr=r"line 6: bin 'a': spot_mm must be .* at most the bin's inner sides \(44 x 200 mm\)",
+    ),
+    Case(
         "pick-bins-not-toml",
         RUN + " --bins {bad}",
         combine(VALID, text("bins.toml", "[[bin]\n")),
