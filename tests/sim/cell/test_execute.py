@@ -159,10 +159,21 @@ def test_solids_go_into_the_holes_of_a_plate_turned_to_fit(mujoco, seen_off_mm, 
 @pytest.mark.parametrize("wall_mm", [None, 12.0], ids=["solids-bin", "twin-12mm-walls"])
 def test_solids_dropped_onto_each_other_stay_in_their_bin(mujoco, monkeypatch, wall_mm):
     """A yellow hexagonal prism, then a yellow sphere and a yellow triangular prism, into the
-    yellow bin: the sphere lands on the prism (its centre 37.5 mm up) and must not roll out.
-    The twin: with the metal bins' 12 mm walls it rolls over them (``metro simulate`` seed 1
-    lost a sphere off the table so)."""
+    yellow bin made one spot wide (a full bin's spots wrap around so): the sphere lands on the
+    prism (its centre 37.5 mm up) and must not roll out. The twin: with the metal bins' 12 mm
+    walls it rolls over them (``metro simulate`` seed 1 lost a sphere off the table so)."""
+    import dataclasses
+
     import metro.sim.cell.scene as scene_module
+
+    bins = tuple(
+        dataclasses.replace(
+            b, xyz_mm=(b.xyz_mm[0], -60.0, b.xyz_mm[2]), inner_mm=(44.0, 44.0), spot_mm=None
+        )
+        if b.name == "yellow solids"
+        else b
+        for b in DEFAULT_BINS
+    )
 
     if wall_mm is not None:
         monkeypatch.setattr(scene_module, "BIN_WALL_SOLIDS_MM", wall_mm)
@@ -180,10 +191,9 @@ def test_solids_dropped_onto_each_other_stay_in_their_bin(mujoco, monkeypatch, w
              "pickable": True, "reason": None, "inside_validity_region": True}
         )  # fmt: skip
     arm = gripper_arm()
-    plans = plan_cell(rows, CAT, arm, DEFAULT_T_BASE_WORLD, DEFAULT_BINS, home_rad=UR_HOME)
-    cell = PhysicsCell(
-        CellSpec(arm, DEFAULT_T_BASE_WORLD.inv(), tuple(parts), DEFAULT_BINS), UR_HOME
-    )
+    plans = plan_cell(rows, CAT, arm, DEFAULT_T_BASE_WORLD, bins, home_rad=UR_HOME)
+    assert [(p.target["spot"], p.target["round"]) for p in plans] == [(1, 1), (1, 2), (1, 3)]
+    cell = PhysicsCell(CellSpec(arm, DEFAULT_T_BASE_WORLD.inv(), tuple(parts), bins), UR_HOME)
     runs = execute_plans(cell, plans, {r["id"]: k for k, r in enumerate(rows)}, CAT)
     assert [r.target for r in runs] == ["bin yellow solids"] * 3
     if wall_mm is None:
