@@ -92,17 +92,26 @@ def gray_of(image: np.ndarray, lighting: str) -> np.ndarray:
 #: is within this factor of its median (metro's back-lit scenes: 1.06); under front light parts
 #: and highlights are brighter than the table (a raking lamp's frames: 2.5-3.6).
 BACK_LIT_SPREAD = 1.5
+#: Back light: the lit plate is exposed bright, its median in the upper half of the 8-bit range
+#: (metro's back-lit plates: 228; the front-lit tables: 31-53). Without it an empty front-lit
+#: table, one mode and no parts, falls on either side of Otsu's meaningless split.
+BACK_LIT_MIN = 128
 
 
 def lighting_of(gray: np.ndarray) -> str:
-    """``back`` when the median pixel is above Otsu's level (a bright plate) and the frame has
-    little brighter than its median (its 99th percentile within ``BACK_LIT_SPREAD`` of it),
-    else ``front``. (A front-lit table with long shadows has its median above Otsu's level
-    too: the split is then between the shadows and the lit table; its parts are brighter.)"""
+    """``back`` when the median pixel is above Otsu's level and at least ``BACK_LIT_MIN`` (a
+    bright plate) and the frame has little brighter than its median (its 99th percentile within
+    ``BACK_LIT_SPREAD`` of it), else ``front``. (A front-lit table with long shadows has its
+    median above Otsu's level too: the split is then between the shadows and the lit table; its
+    parts are brighter.)"""
     level, _ = cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
     sample = gray[::8, ::8]
     median, top = np.percentile(sample, (50, 99))
-    back = float(median) > level and float(top) <= BACK_LIT_SPREAD * float(median)
+    back = (
+        float(median) > level
+        and float(median) >= BACK_LIT_MIN
+        and float(top) <= BACK_LIT_SPREAD * float(median)
+    )
     return "back" if back else "front"
 
 

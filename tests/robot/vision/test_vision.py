@@ -190,6 +190,21 @@ def test_border_blobs_and_lighting():
     assert np.median(raking[::8, ::8]) > level
 
 
+def test_an_empty_front_lit_table_is_front_lit():
+    # a dim table, nothing on it (the dome's 53 +- noise, its corners vignetted to 45): Otsu
+    # splits the table from its corners, the median above the split; the plate's brightness
+    # says front (an empty dome frame of metro's was taken for back light, phantom parts "cut by
+    # the image border" found). Twin: the same frame brightened as a back-lit plate is back
+    rng = np.random.default_rng(3)
+    table = rng.normal(53, 2, (270, 480))
+    table[:40, :] -= 8
+    table = np.clip(table, 0, 255).astype(np.uint8)
+    level, _ = cv2.threshold(table, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    assert np.median(table[::8, ::8]) > level  # by Otsu and the median alone: back
+    assert lighting_of(table) == "front"
+    assert lighting_of(table + 175) == "back"
+
+
 def test_segment_options_are_checked():
     from metro.errors import InputError
 
@@ -492,6 +507,18 @@ def test_empty_scene_is_no_parts(cell, catalogue):
     results, _ = locate_parts(
         np.full((h, w), 220, np.uint8), Locator(view, catalogue, PickOptions())
     )
+    assert results == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lighting", ["back", "diffuse", "ring", "raking", "point"])
+def test_an_empty_rendered_table_is_no_parts_under_auto(cell, catalogue, lighting):
+    from metro.sim.parts_scene import render_parts_scene
+
+    view = camera_plane_view(cell.camera)
+    scene = render_parts_scene(catalogue, 0, cell.camera, np.random.default_rng(5), lighting)
+    results, used = locate_parts(scene.image, Locator(view, catalogue, PickOptions()))
+    assert used == ("back" if lighting == "back" else "front")
     assert results == []
 
 
