@@ -177,7 +177,9 @@ def _decode_capturing_stderr(buffer: np.ndarray, colour: bool = False):
         saved = os.dup(2)
         try:
             os.dup2(capture.fileno(), 2)
-            flags = cv2.IMREAD_COLOR if colour else cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH
+            # the stored depth kept either way: a caller that needs 8 bits checks the dtype
+            # (cv2's IMREAD_COLOR alone scales a 16-bit file down, silently)
+            flags = (cv2.IMREAD_COLOR if colour else cv2.IMREAD_GRAYSCALE) | cv2.IMREAD_ANYDEPTH
             image = cv2.imdecode(buffer, flags)
         except cv2.error as exc:
             image, said = None, str(exc).strip().splitlines()[-1:]
@@ -192,7 +194,7 @@ def _decode_capturing_stderr(buffer: np.ndarray, colour: bool = False):
 
 
 def read_image(path: str | Path, max_pixels: int | None = None, colour: bool = False) -> np.ndarray:
-    """Read an image file as an 8- or 16-bit grey array (h, w), or 8-bit BGR (h, w, 3).
+    """Read an image file as an 8- or 16-bit grey array (h, w), or 8- or 16-bit BGR (h, w, 3).
 
     Parameters
     ----------
@@ -202,7 +204,7 @@ def read_image(path: str | Path, max_pixels: int | None = None, colour: bool = F
         Refuse images with more pixels (default :func:`max_image_pixels`), checked in the
         header before decoding.
     colour : bool
-        Decode as 8-bit BGR (a grey file is expanded to three equal channels).
+        Decode as BGR, at the file's depth (a grey file is expanded to three equal channels).
 
     Raises
     ------

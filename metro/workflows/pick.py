@@ -157,24 +157,19 @@ def check_image_size(image: np.ndarray, camera: Camera, image_path: Path) -> Non
         )
 
 
-def _stored_channels(path: Path) -> int:
-    """The channels of an image file as stored (1 grey, 3 BGR, 4 with alpha); refused unless
-    it stores 8 bits a sample (``read_image(colour=True)`` would scale 16 bits down silently)."""
-    import cv2
-
-    as_stored = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if as_stored is None or as_stored.dtype != np.uint8:
-        depth = "" if as_stored is None else f"{as_stored.dtype.itemsize * 8}-bit "
-        raise InputError(f"a {depth}image: only 8-bit images are picked", path=path)
-    return 1 if as_stored.ndim == 2 else int(as_stored.shape[2])
+def _check_8_bit(image: np.ndarray, path: Path) -> None:
+    if image.dtype != np.uint8:
+        depth = image.dtype.itemsize * 8
+        raise InputError(f"a {depth}-bit image: only 8-bit images are picked", path=path)
 
 
 def read_colour_image(path: Path, image: np.ndarray, image_path: Path) -> np.ndarray:
     """Read and check a colour frame (``--colour``) for the back-lit ``image``: (h, w, 3) uint8.
 
     Refused (an :class:`InputError` naming ``path``): what :func:`metro.io.images.read_image`
-    refuses; the very same bytes as the image (no second exposure); not 8-bit; grey (one
-    channel, or three equal ones: no colour to read); not of the image's size (another camera).
+    refuses; the very same bytes as the image (no second exposure); not 8-bit; grey (a grey
+    file is read as three equal channels: no colour to read); not of the image's size (another
+    camera).
     """
     from metro.io.images import read_image
     from metro.io.output import sha256_file
@@ -186,8 +181,7 @@ def read_colour_image(path: Path, image: np.ndarray, image_path: Path) -> np.nda
             "front-lit (without it the colour is read from the image itself)",
             path=path,
         )
-    if _stored_channels(path) < 3:
-        raise InputError("a grey image: a colour image needs 3 channels (BGR)", path=path)
+    _check_8_bit(colour, path)
     h, w = image.shape[:2]
     if colour.shape[:2] != (h, w):
         raise InputError(
@@ -433,7 +427,7 @@ def pick(
     images = []
     for path, camera in zip(image_paths, cameras, strict=True):
         image = read_image(path, colour=True)
-        _stored_channels(path)  # 8-bit
+        _check_8_bit(image, path)
         check_image_size(image, camera, path)
         images.append(image)
     colours = [None] * len(images)
