@@ -110,7 +110,7 @@ def procrustes(src: ArrayLike, dst: ArrayLike, with_scale: bool = False) -> Proc
     return Procrustes(R, t, scale, mirrored, sse_rotation, sse_reflection, spread)
 
 
-def _batched_rigid(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def batched_rigid(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Kabsch for every trial at once: src, dst (T, n, 3) -> R (T, 3, 3), t (T, 3)."""
     cs, cd = src.mean(axis=1), dst.mean(axis=1)
     H = np.einsum("tni,tnj->tij", src - cs[:, None], dst - cd[:, None])
@@ -382,7 +382,7 @@ def _monte_carlo(base, world, world_sigma, control, check, robot_sigma_mm, rng, 
     n = len(base)
     base_t = base + rng.normal(0.0, robot_sigma_mm, (trials, n, 3))
     world_t = world + rng.normal(size=(trials, n, 3)) * world_sigma
-    R, t = _batched_rigid(base_t[:, control], world_t[:, control])
+    R, t = batched_rigid(base_t[:, control], world_t[:, control])
     mapped = np.einsum("tij,tnj->tni", R, base_t[:, check]) + t[:, None]
     centred = mapped - mapped.mean(axis=0)
     cov = np.einsum("tni,tnj->nij", centred, centred) / (trials - 1)

@@ -34,6 +34,7 @@ import math
 import shutil
 import tempfile
 from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -151,6 +152,9 @@ def _cell_text(seed: int, views: Sequence[Path]) -> str:
 id = "SIM-CELL-{seed}"
 description = "metro simulate: the demo's plate camera and a UR5e with a 150 mm probe"
 robot = "UR5e (simulated, MuJoCo)"
+
+[certificate]
+calibration_date = {datetime.now(UTC).date().isoformat()}  # the run's: the touches are made now
 
 [reference]
 file = "reference.csv"
@@ -479,7 +483,7 @@ def _robot_uncertainty(per_part: list[dict], rows: list[dict], cell: Path, robot
     """
     from metro.io.points_csv import read_reference
     from metro.metrology.uncertainty import coverage_factor, expanded_uncertainty
-    from metro.robot.registration import procrustes
+    from metro.robot.registration import batched_rigid
 
     tcp = read_reference(
         cell / "touches.tcp.csv", kind="robot points", require_z=True, default_role=None
@@ -502,13 +506,11 @@ def _robot_uncertainty(per_part: list[dict], rows: list[dict], cell: Path, robot
         return {"n": 0, "within_U": 0}
     points = np.array([grasp[p["id"]] for p in done], dtype=float)
     rng = np.random.default_rng(seed + SEED_GRASP_U)
-    mapped = np.empty((GRASP_U_TRIALS, len(points), 3))
-    for t in range(GRASP_U_TRIALS):
-        fit = procrustes(
-            world + rng.normal(size=world.shape) * world_sigma,
-            base + rng.normal(0.0, robot_sigma, base.shape),
-        )  # world -> base, this trial's
-        mapped[t] = points @ fit.rotation.T + fit.translation
+    shape = (GRASP_U_TRIALS, *world.shape)
+    world_t = world + rng.normal(size=shape) * world_sigma
+    base_t = base + rng.normal(0.0, robot_sigma, shape)
+    R, t = batched_rigid(world_t, base_t)  # world -> base, one fit per trial
+    mapped = np.einsum("tij,nj->tni", R, points) + t[:, None]
     centred = mapped - mapped.mean(axis=0)
     cov = np.einsum("tni,tnj->nij", centred, centred) / (GRASP_U_TRIALS - 1)
     U = expanded_uncertainty(cov, coverage_factor(3))

@@ -25,6 +25,7 @@ import hashlib
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -34,8 +35,20 @@ from metro.cli.app import app
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "demo_golden_v1.json"
 # Keys whose values differ on every run (time, the id made from it, argv, hashes of files that
-# hold them); dropped wherever they occur.
-VOLATILE_KEYS = {"created_utc", "report_id", "command_line", "model_sha256", "sha256"}
+# hold them) or every day (the demo's cell is calibrated on the day it runs); dropped wherever
+# they occur.
+VOLATILE_KEYS = {
+    "created_utc",
+    "report_id",
+    "command_line",
+    "model_sha256",
+    "sha256",
+    "calibration_date",
+    "issue_date",
+    "recalibration_due",
+}
+# The cell files' own line of that day.
+CALIBRATION_DAY = re.compile(rb"^calibration_date = \d{4}-\d\d-\d\d", re.MULTILINE)
 OUT = "<OUT>"
 SEED = 2019
 # Where the demo's printed closed loop begins (run or skipped), and what of its run.json varies.
@@ -61,6 +74,10 @@ def _dropped(value, keys: set[str]):
     return value
 
 
+def _undated(text: bytes) -> bytes:
+    return CALIBRATION_DAY.sub(b"calibration_date = <DAY>", text)
+
+
 def _sha(value) -> str:
     text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -82,7 +99,7 @@ def demo_digest(out: Path, stdout: str) -> dict[str, str]:
         for path in sorted((out / "simulate" / "cell").rglob("*")):
             if path.is_file():
                 name = f"simulate/cell/{path.relative_to(out / 'simulate' / 'cell')}"
-                digest[name] = hashlib.sha256(path.read_bytes()).hexdigest()
+                digest[name] = hashlib.sha256(_undated(path.read_bytes())).hexdigest()
     results = _normalised(json.loads((out / "results" / "results.json").read_text()), folder)
     for key, value in results.items():
         digest[f"results.json:{key}"] = _sha(value)
@@ -97,7 +114,7 @@ def demo_digest(out: Path, stdout: str) -> dict[str, str]:
         if path.is_file():
             text = path.read_bytes()
             if path.suffix in (".toml", ".csv"):
-                text = text.decode().replace(folder, OUT).encode()
+                text = _undated(text.decode().replace(folder, OUT).encode())
             digest[f"cell/{path.relative_to(out / 'cell')}"] = hashlib.sha256(text).hexdigest()
     return digest
 
