@@ -10,18 +10,19 @@ BASE   := $(VENV)/.installed-base
 FULL   := $(VENV)/.installed-test
 
 # Debian packages the tests need: libusb for open3d (the 3-D CAD checks), chromium for the
-# report's browser tests, EGL and Mesa's software OpenGL for MuJoCo's headless rendering (the
-# physics cell). Installed when missing (as root).
+# report's browser tests, EGL and Mesa's software OpenGL for the one test that renders through
+# the physics cell's MuJoCo camera (metro itself imports MuJoCo with OpenGL off). Installed when
+# missing (as root).
 DEBS := libusb-1.0-0 chromium fonts-dejavu-core libegl1 libegl-mesa0 libgl1-mesa-dri
 
 .PHONY: demo test test-fast bench lint clean system-deps
 
-# The demo needs metro's own dependencies only; the tests add pytest and friends, open3d and
-# MuJoCo (the physics cell).
+# The demo needs metro's own dependencies and MuJoCo (its closed loop, the physics cell: no
+# OpenGL needed); the tests add pytest and friends and open3d.
 $(BASE): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e .
+	$(BIN)/pip install --quiet -e '.[sim]'
 	touch $(BASE)
 
 $(FULL): $(BASE)

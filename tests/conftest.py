@@ -13,6 +13,11 @@ import pytest
 import typer.main
 import typer.testing
 
+# One test renders through the cell's MuJoCo camera (tests/sim/cell/test_scene.py): headless
+# OpenGL through EGL (Mesa on the CPU), chosen before anything imports mujoco; metro itself
+# imports it with OpenGL off (metro.sim.cell.physics).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("METRO_SHARED_DATA", REPO.parent / "shared" / "data"))
 

@@ -1,5 +1,5 @@
-"""MuJoCo, imported as the physics cell needs it: headless (EGL), and with a clear message when
-the ``sim`` extra is not installed."""
+"""MuJoCo, imported as the physics cell needs it: physics only (no OpenGL), and with a clear
+message when the ``sim`` extra is not installed."""
 
 from __future__ import annotations
 
@@ -14,16 +14,19 @@ if TYPE_CHECKING:
 
 
 def import_mujoco() -> ModuleType:
-    """The ``mujoco`` module, rendering off-screen through EGL (Mesa on the CPU when no GPU).
+    """The ``mujoco`` module, with its OpenGL context off unless the user asks for one.
 
-    ``MUJOCO_GL`` must be set before the first ``import mujoco``; a value the user set is kept.
+    metro steps MuJoCo's physics and draws every image with its own renderer (MuJoCo's cameras
+    are pinholes), so ``MUJOCO_GL`` defaults to ``disable``: ``import mujoco`` then loads no
+    OpenGL library, and runs on a machine without EGL or a display. It must be set before the
+    first ``import mujoco``; a value the user set (``egl`` to render, as the tests do) is kept.
 
     Raises
     ------
     MetroError
         MuJoCo is not installed (``pip install 'metro[sim]'``).
     """
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("MUJOCO_GL", "disable")
     try:
         import mujoco
     except ImportError as exc:
