@@ -393,6 +393,9 @@ def run_simulate(
             [image], [transform], tmp / "picks.json", robot_path=base_path, arm=arm_path,
             home_deg=UR_HOME_DEG, colour_paths=[colour],
         )  # fmt: skip
+        # the files it names are copied into OUTPUT under the same names: say so in picks.json
+        doc = _relabelled(doc, str(tmp), str(Path(output)))
+        write_json_atomic(tmp / "picks.json", doc, force=True)
         rows = doc["images"][0]["parts"]
         say("physics: the arm executes the plans")
         arm = load_arm(arm_path)
@@ -525,6 +528,17 @@ def _robot_uncertainty(per_part: list[dict], rows: list[dict], cell: Path, robot
         "trials": GRASP_U_TRIALS,
         "robot_sigma_mm": robot_sigma,
     }
+
+
+def _relabelled(value, work: str, out: str):
+    """``value`` with every path under the work folder ``work`` named under ``out`` instead."""
+    if isinstance(value, dict):
+        return {k: _relabelled(v, work, out) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_relabelled(v, work, out) for v in value]
+    if isinstance(value, str) and (value == work or value.startswith(work + "/")):
+        return out + value[len(work) :]
+    return value
 
 
 def _copy_into(work: Path, out: Path) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -90,6 +91,24 @@ def test_the_certificate_names_no_path_of_the_runs_work_folder(run):
     robot_base = json.loads((cert / "cell.robot_base.json").read_text())
     recorded = [i["path"] for i in robot_base["provenance"]["inputs"]]
     assert recorded == ["touches.tcp.csv", "artefact.cmm.csv"], recorded
+
+
+@pytest.mark.slow
+def test_picks_json_names_the_files_in_the_output_folder(run):
+    out, result, scratch = run
+    assert result.exit_code == 0, result.output
+    text = (out / "picks.json").read_text()
+    assert str(scratch) not in text and str(scratch.resolve()) not in text
+    picks = json.loads(text)
+    image = picks["images"][0]
+    named = [picks["transforms"][0]["file"], picks["robot"]["file"], image["file"]]
+    named.append(image["colour_image"]["file"])
+    for file in named:
+        assert Path(file).is_file() and Path(file).parent.resolve() in (
+            out.resolve(),
+            (out / "certificate").resolve(),
+        ), file
+    assert sha256_file(Path(image["file"])) == image["sha256"]
 
 
 @pytest.mark.slow
