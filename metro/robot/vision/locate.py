@@ -73,6 +73,9 @@ SHAPE_DOF = 12
 BOLT_MIN_HALF_ANGLE = 0.15
 #: The turns (rad) of the lit band's middle a front-lit bolt is fitted with, 0 first.
 BOLT_BAND_TURNS = (0.0, -0.35, 0.35, -0.7, 0.7)
+#: The sides (toward the body's -y, +y) a front-lit bolt's band reaching its limb is tried on
+#: (one lamp well to a side, :func:`_limb_body`), when no band of ``BOLT_BAND_TURNS`` fits.
+BOLT_LIMB_SIDES = (-1.0, 1.0)
 #: The band's half angle is solved until its area is the observed one to this fraction (the
 #: area's own noise, the perimeter times the edge noise, is ~5 % of a bolt's).
 BAND_AREA_TOLERANCE = 1e-3
@@ -413,16 +416,29 @@ class Locator:
                 f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, angle, flats, turn))
                 if f.score < best.score:
                     best = f
+        for side in BOLT_LIMB_SIDES:
+            if best.score <= ACCEPT_SIGMA / 2:
+                break
+            angle = self._band_angle(part, 2, side, obs.area, centre, theta, limb=True)
+            f = self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side))
+            angle = self._band_angle(part, 2, side, obs.area, f.centre, f.theta, angle, True)
+            f = self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side))
+            if f.score < best.score:
+                best = f
         return best
 
-    def _band_angle(self, part, flats, turn, area, centre, theta, start=None) -> float:
+    def _band_angle(self, part, flats, turn, area, centre, theta, start=None, limb=False) -> float:
         """The lit band's half angle (rad) whose predicted area at the pose is ``area``
         (secant steps; area grows with the angle), within its bounds (the band within the
-        shank's upper half)."""
-        lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2 - abs(turn)
+        shank's upper half). ``limb``: the band reaches the shank's limb on the side of
+        ``turn``'s sign (:func:`_limb_body`)."""
+        lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2 - (0.0 if limb else abs(turn))
 
         def area_at(angle):
-            body = bolt_lit_body(part, angle, flats, turn)
+            if limb:
+                body = _limb_body(part, angle, turn)
+            else:
+                body = bolt_lit_body(part, angle, flats, turn)
             return _area_of(silhouette(body, centre, theta, self.projector))
 
         a0 = lo if start is None else max(lo, start - 0.1)
@@ -795,6 +811,17 @@ class Locator:
                 p = self.view.plane_to_footprint(p[None, :], fit.part.height)[0]
         out.first_point_mm = (float(p[0]), float(p[1]))
         out.yaw_scan_deg = _yaw_deg(math.atan2(p[1] - fit.centre[1], p[0] - fit.centre[0]), 3)
+
+
+def _limb_body(bolt, half_angle: float, side: float):
+    """A bolt under one lamp well to the side of it (``side`` +1: toward the body's +y, -1
+    toward -y): a surface is lit where its normal is within some angle of the lamp's direction,
+    and with the lamp more than that angle off the vertical, the lit band of its shank runs
+    from the limb on the lamp's side (the last of the shank the camera sees there) to where it
+    turns from the lamp past the lit level (its half angle ``half_angle``: the band turned by
+    ``pi / 2 - half_angle``); of the head's flats the top one and the slanted one on the lamp's
+    side face the lamp within that angle (the far slanted flat faces away from it: dark)."""
+    return bolt_lit_body(bolt, half_angle, 2, math.copysign(math.pi / 2 - half_angle, side))
 
 
 def _band_offsets(band: np.ndarray, centre: np.ndarray, across: float) -> np.ndarray:

@@ -186,8 +186,8 @@ def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1, turn: floa
     ``half_angle`` (rad; a lit cylinder is bright where it faces the light and as dark as the
     table on its flanks), its middle turned by ``turn`` (rad, toward the body's +y: a lamp to
     one side lights that side), and its head's flats that face up (``head_flats`` 1: the top
-    flat; 3: with the two slanted beside it). The band's half angle and turn are the
-    lighting's, fitted."""
+    flat; 2: with the slanted one beside it on the side of ``turn``, toward the lamp; 3: with
+    both slanted beside it). The band's half angle and turn are the lighting's, fitted."""
     place = _bolt_frame(bolt)
     r, length, k, af = (
         bolt.shank_diameter / 2,
@@ -199,7 +199,9 @@ def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1, turn: floa
     w, n = r * np.sin(phi), r * np.cos(phi)
     band = np.vstack([place(np.full(len(phi), a), n, w) for a in (0.0, length)])
     hexagon = regular_polygon(6, af / math.sqrt(3))  # (w, n): vertices at n = 0, +-af/2
-    top = hexagon[[1, 2]] if head_flats == 1 else hexagon[[0, 1, 2, 3]]
+    # hexagon vertices 1-2: the top flat; 0-1 the slanted flat on the +w side, 2-3 on the -w
+    toward_lamp = [0, 1, 2] if math.copysign(1.0, turn) > 0 else [1, 2, 3]
+    top = hexagon[{1: [1, 2], 2: toward_lamp, 3: [0, 1, 2, 3]}[head_flats]]
     head = np.vstack(
         [place(np.full(len(top), a), top[:, 1], top[:, 0]) for a in (length, length + k)]
     )

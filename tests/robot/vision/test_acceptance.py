@@ -197,12 +197,9 @@ def test_front_light_edge_noise(front_lit_bolts, monkeypatch):
     assert sum(name == c for name, c in found) < right - 4
 
 
-@pytest.mark.slow
-def test_bolts_lit_from_one_side(monkeypatch):
-    """Under one lamp to the side (point light) a bolt's lit band is not on top of its shank
-    but turned toward the lamp: fitted with its turn, 3 of the 10 bolts are recognised (the
-    others unknown, none wrong). The twin: with the band on top only, none is."""
-    from metro.robot.vision import locate
+@pytest.fixture(scope="module")
+def point_lit_bolts():
+    """Under one lamp to the side (point light): the catalogue's five bolts twice, two nuts."""
     from metro.sim.parts_scene import demo_camera, render_parts_scene
 
     catalogue = default_parts()
@@ -210,13 +207,47 @@ def test_bolts_lit_from_one_side(monkeypatch):
     scene = render_parts_scene(
         catalogue, names, demo_camera(), np.random.default_rng(SEED + 5), "point"
     )
-    view = PlaneView.from_transform(demo_transform())
+    return catalogue, scene, PlaneView.from_transform(demo_transform())
+
+
+@pytest.mark.slow
+def test_bolts_lit_from_one_side(point_lit_bolts, monkeypatch):
+    """Under one lamp to the side (point light) a bolt's lit band is not on top of its shank
+    but turned toward the lamp: fitted with its turn, 3 of the 10 bolts are recognised (the
+    others unknown, none wrong). The twin: with the band on top only, none is."""
+    from metro.robot.vision import locate
+
+    catalogue, scene, view = point_lit_bolts
+    monkeypatch.setattr(locate, "BOLT_LIMB_SIDES", ())
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert all(c in (name, "unknown") for name, c in found), found
     assert sum(name == c for name, c in found if name in BOLTS) >= 3
     monkeypatch.setattr(locate, "BOLT_BAND_TURNS", (0.0,))
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert not any(name == c for name, c in found if name in BOLTS)
+
+
+@pytest.mark.slow
+def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
+    """A lamp further off the vertical than the lit level's angle lights a bolt's shank from
+    its limb on the lamp's side to where it turns away, and its head's top flat with the
+    slanted one on that side (``_limb_body``): with that model 8 of the 10 bolts are
+    recognised, the nuts too, none wrongly. The twins: without it 3 are; with a catalogue that
+    lacks the M10x50 bolt, neither M10x50 is taken for another part."""
+    from metro.robot.vision import locate
+
+    catalogue, scene, view = point_lit_bolts
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert all(c in (name, "unknown") for name, c in found), found
+    assert sum(name == c for name, c in found if name in BOLTS) >= 8
+    assert all(name == c for name, c in found if name not in BOLTS)
+    lacking = replace(catalogue, parts=tuple(p for p in catalogue.parts if p.name != "M10x50 bolt"))
+    found = _classes(scene, Locator(view, lacking, PickOptions()))
+    assert [c for name, c in found if name == "M10x50 bolt"] == ["unknown", "unknown"]
+    assert all(c in (name, "unknown") for name, c in found if name != "M10x50 bolt")
+    monkeypatch.setattr(locate, "BOLT_LIMB_SIDES", ())
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert sum(name == c for name, c in found if name in BOLTS) <= 3
 
 
 @pytest.mark.slow

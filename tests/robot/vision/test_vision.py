@@ -683,6 +683,22 @@ def test_front_lit_bolt_band(catalogue):
         band, _ = silhouette(bolt_lit_body(bolt, 0.4, 1, turn), (0.0, 0.0), 0.0, None).pieces
         assert band[:, 1].min() == pytest.approx(r * math.sin(turn - 0.4))
         assert band[:, 1].max() == pytest.approx(r * math.sin(turn + 0.4))
+    # the top flat and the slanted one toward the lamp (+y for a turn > 0): 3 af / (2 sqrt 3)
+    # wide, from the top flat's far end to the head's corner on the lamp's side (twin: the
+    # other side's)
+    big = bolt.head_across_flats / math.sqrt(3)
+    for turn, (low, high) in ((0.3, (-big / 2, big)), (-0.3, (-big, big / 2))):
+        _, head = silhouette(bolt_lit_body(bolt, 0.4, 2, turn), (0.0, 0.0), 0.0, None).pieces
+        assert (head[:, 1].min(), head[:, 1].max()) == pytest.approx((low, high))
+        assert head[:, 1].min() != pytest.approx(-high)
+    # the band to the limb (locate._limb_body): from r cos(2 a) to r on the lamp's side
+    from metro.robot.vision.locate import _limb_body
+
+    for angle in (0.3, 0.9):
+        band, _ = silhouette(_limb_body(bolt, angle, 1.0), (0.0, 0.0), 0.0, None).pieces
+        assert (band[:, 1].min(), band[:, 1].max()) == pytest.approx((r * math.cos(2 * angle), r))
+        band, _ = silhouette(_limb_body(bolt, angle, -1.0), (0.0, 0.0), 0.0, None).pieces
+        assert (band[:, 1].min(), band[:, 1].max()) == pytest.approx((-r, -r * math.cos(2 * angle)))
     # the whole body's silhouette: the shank as wide as its diameter, the head as its corners
     shank, head = silhouette(body_of(bolt), (0.0, 0.0), 0.0, None).pieces
     assert np.ptp(shank[:, 1]) == pytest.approx(bolt.shank_diameter)
