@@ -41,6 +41,7 @@ from metro.robot.vision.silhouette import (
     body_of,
     bolt_lit_body,
     silhouette,
+    silhouette_holes,
     symmetry_of,
 )
 
@@ -317,10 +318,10 @@ class Locator:
         obs_angle = obs.angle(sym)
         shift = np.zeros(2)
         powers = _POWERS[sym]
+        body_fitted = self.bodies[part.name] if body is None else body
         for k in range(MAX_ITERATIONS):
-            sil = silhouette(
-                self.bodies[part.name] if body is None else body, centre, theta, self.projector
-            )
+            posed = centre, theta  # the pose of the last prediction (its holes: after the fit)
+            sil = silhouette(body_fitted, centre, theta, self.projector, holes=False)
             terms = convex_union_terms(sil.pieces)
             if k < 2:  # far off in area: not this part (the pose is not fitted yet: looser)
                 area = signed_area(*terms)  # the region's area, without its moments
@@ -356,6 +357,9 @@ class Locator:
                     best = (err, t, s2, p2)
             _, theta, sil, pred = best
             shift = np.zeros(2)
+            hole_polys = sil.holes
+        else:
+            hole_polys = silhouette_holes(body_fitted, *posed, self.projector)
         hull = np.vstack(sil.pieces)
         perimeter = cv2.arcLength(cv2.convexHull(hull.astype(np.float32)), True)
         e_area = abs(obs.area - pred.area) / (perimeter * sigma_mm)
@@ -366,11 +370,11 @@ class Locator:
         chi2 = SHAPE_DOF * (math.sqrt(float((dh * dh).sum()) / len(dh)) / sigma_mm) ** 2
         e_shape = max(0.0, (chi2 - SHAPE_DOF) / math.sqrt(2 * SHAPE_DOF))
         worst, why = max((e_area, "area"), (e_shape, "shape"))
-        holes_pred = [region_of([h + shift], powers=()) for h in sil.holes if len(h) >= 3]
+        holes_pred = [region_of([h + shift], powers=()) for h in hole_polys if len(h) >= 3]
         if len(holes_pred) != len(obs_holes):
             return _Fit(part, centre, theta, pred, holes_pred, math.inf, "holes", body)
         used = set()
-        for hp, poly in zip(holes_pred, sil.holes, strict=True):
+        for hp, poly in zip(holes_pred, hole_polys, strict=True):
             k = min(
                 (i for i in range(len(obs_holes)) if i not in used),
                 key=lambda i: float(np.linalg.norm(obs_holes[i].centroid - hp.centroid)),
@@ -937,8 +941,7 @@ def _median_of_histogram(hist: np.ndarray) -> float:
     the middle one, or the mean of the two middle ones."""
     cum = np.cumsum(hist.ravel())
     n = int(cum[-1])
-    low = int(np.searchsorted(cum, (n - 1) // 2, side="right"))
-    high = int(np.searchsorted(cum, n // 2, side="right"))
+    low, high = np.searchsorted(cum, ((n - 1) // 2, n // 2), side="right").tolist()
     return (low + high) / 2
 
 
@@ -985,12 +988,12 @@ class _Coverage:
     def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The covered pixels (cover != 0), row by row: their u, v in the frame (px, float)
         and their coverage."""
-        (h, w), (x0, y0) = self.gray.shape, self.origin
-        u = np.broadcast_to(np.arange(x0, x0 + w, dtype=np.float64), (h, w))[self.near]
-        v = np.broadcast_to(np.arange(y0, y0 + h, dtype=np.float64)[:, None], (h, w))[self.near]
+        w, (x0, y0) = self.gray.shape[1], self.origin
         values = self.near_values
         covered = values != 0
-        return u[covered], v[covered], values[covered]
+        at = np.flatnonzero(self.near)[covered]  # row by row, as the values
+        row, col = np.divmod(at, w)
+        return (col + x0).astype(np.float64), (row + y0).astype(np.float64), values[covered]
 
 
 def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:

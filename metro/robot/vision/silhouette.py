@@ -30,7 +30,7 @@ import numpy as np
 if TYPE_CHECKING:
     from metro.robot.parts import Part
 
-__all__ = ["Body", "Silhouette", "body_of", "silhouette", "symmetry_of"]
+__all__ = ["Body", "Silhouette", "body_of", "silhouette", "silhouette_holes", "symmetry_of"]
 
 MAX_LIT_WALL_SIDES = 8  # prisms of up to this many sides have their walls tried one by one
 CIRCLE_SIDES = 72  # polygon standing in for a circle: area low by 0.13 %, radius by 0.1 %
@@ -91,6 +91,13 @@ class Body:
             return np.zeros((0, 3)), []
         ends = np.cumsum([len(a) for a in arrays]).tolist()
         return np.vstack(arrays), [slice(e - len(a), e) for a, e in zip(arrays, ends, strict=True)]
+
+    @cached_property
+    def stacked_complex(self) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`stacked`'s points as ``x + iy`` (complex) and their heights ``z``: a pose is
+        then one complex product (:meth:`Projector.posed_complex`)."""
+        points = self.stacked[0]
+        return points[:, 0] + 1j * points[:, 1], np.ascontiguousarray(points[:, 2])
 
     def top_faces(self) -> Body:
         """What front light shows of a shiny, flat-topped part: its top faces and the top
@@ -300,11 +307,14 @@ def silhouette(
     centre: Sequence[float] | np.ndarray,
     theta: float,
     project: Projector | None,
+    holes: bool = True,
 ) -> Silhouette:
     """The body at pose (``centre`` (2,) mm, ``theta`` rad) as ``project`` maps it to the plane.
 
     ``project`` maps (n, 3) mm (plane frame, z up) to (n, 2) mm on the plane; None means
-    orthographic (the footprint).
+    orthographic (the footprint). ``holes`` False: the outer pieces only (no holes; a fit's
+    iterations need only those), :func:`silhouette_holes` gives them at the same pose, to the
+    bit.
     """
     if body.sphere_radius is not None:
         r = body.sphere_radius
@@ -326,25 +336,51 @@ def silhouette(
         ring = ring_centre + rho * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
         return Silhouette((_hull(project(ring)),), ())
     points, where = body.stacked
-    if project is None:
-        flat = _pose(points, centre, theta)[:, :2]
-    else:  # posed and projected in one go (the same arithmetic as _pose, then project)
-        flat = project.posed(points, centre, theta)
-    flat32 = flat.astype(np.float32)  # the hulls are taken in float32 (cv2.convexHull)
-    outlines = [flat32[w] for w in where]
     n = len(body.pieces)
-    pieces = tuple(_hull32(p).astype(np.float64) for p in outlines[:n])
+    stop = where[n - 1].stop if n and not holes else len(points)
+    flat32 = _flat32(body, centre, theta, project, slice(0, stop))
+    pieces = tuple(_hull32(flat32[w]).astype(np.float64) for w in where[:n])
+    return Silhouette(pieces, _hole_polygons(flat32, where[n:]) if holes else ())
+
+
+def silhouette_holes(
+    body: Body, centre: Sequence[float] | np.ndarray, theta: float, project: Projector | None
+) -> tuple[np.ndarray, ...]:
+    """:func:`silhouette`'s holes alone (the hole openings posed, not the pieces), the same to
+    the bit."""
+    if not body.holes or body.sphere_radius is not None:
+        return ()
+    where = body.stacked[1][len(body.pieces) :]
+    start = where[0].start
+    flat32 = _flat32(body, centre, theta, project, slice(start, None))
+    return _hole_polygons(flat32, [slice(w.start - start, w.stop - start) for w in where])
+
+
+def _flat32(body: Body, centre, theta: float, project: Projector | None, part: slice):
+    """The body's stacked points ``part`` posed and projected, (m, 2) float32 (the hulls are
+    taken in float32, ``cv2.convexHull``); each point's the same whatever the slice."""
+    if project is None:
+        flat = _pose(body.stacked[0][part], centre, theta)[:, :2]
+    else:  # posed and projected in one go (_pose, then project, to rounding)
+        q, z = body.stacked_complex
+        flat = project.posed_complex(q[part], z[part], centre, theta)
+    return flat.astype(np.float32)
+
+
+def _hole_polygons(flat32: np.ndarray, where: Sequence[slice]) -> tuple[np.ndarray, ...]:
+    """Each through hole's (bottom, top) openings' hulls intersected (light passes only where
+    both let it); an empty (0, 2) where they do not overlap."""
     holes = []
-    for k in range(len(body.holes)):
-        a = _hull32(outlines[n + 2 * k])
-        b = _hull32(outlines[n + 2 * k + 1])
+    for k in range(len(where) // 2):
+        a = _hull32(flat32[where[2 * k]])
+        b = _hull32(flat32[where[2 * k + 1]])
         area, inter = cv2.intersectConvexConvex(a, b)
         holes.append(
             np.zeros((0, 2))
             if inter is None or area <= 0
             else inter.reshape(-1, 2).astype(np.float64)
         )
-    return Silhouette(pieces, tuple(holes))
+    return tuple(holes)
 
 
 @dataclass(frozen=True, eq=False)
@@ -370,3 +406,16 @@ class Projector:
         out[:, 0] = cam[0] + (x * c - y * s + centre[0] - cam[0]) * scale
         out[:, 1] = cam[1] + (x * s + y * c + centre[1] - cam[1]) * scale
         return out
+
+    def posed_complex(
+        self, q: np.ndarray, z: np.ndarray, centre: Sequence[float] | np.ndarray, theta: float
+    ) -> np.ndarray:
+        """:meth:`posed` of the points ``q = x + iy`` (complex) at heights ``z`` (n, 2) mm, to
+        rounding (a few 1e-14 mm): the rotation is one complex product, three numpy passes
+        in all instead of a dozen."""
+        cam = self.centre_mm
+        origin = complex(cam[0], cam[1])
+        scale = cam[2] / (cam[2] - z)
+        shift = complex(centre[0] - cam[0], centre[1] - cam[1])
+        moved = (q * complex(math.cos(theta), math.sin(theta)) + shift) * scale + origin
+        return moved.view(np.float64).reshape(-1, 2)

@@ -22,7 +22,14 @@ from metro.robot.vision.locate import (
 )
 from metro.robot.vision.segment import find_blobs
 from metro.robot.vision.shape import convex_union_terms, region_of, signed_area
-from metro.robot.vision.silhouette import Projector, _pose, body_of, regular_polygon, silhouette
+from metro.robot.vision.silhouette import (
+    Projector,
+    _pose,
+    body_of,
+    regular_polygon,
+    silhouette,
+    silhouette_holes,
+)
 
 
 def _mask_of_discs(rng: np.random.Generator, shape=(120, 160), n=9) -> np.ndarray:
@@ -105,6 +112,20 @@ def test_projected_pose_is_the_pose_projected_to_the_bit():
         assert not np.allclose(project.posed(points, centre, -theta), expected)
 
 
+def test_a_complex_pose_is_the_pose_projected_to_rounding():
+    rng = np.random.default_rng(7)
+    project = Projector(np.array([175.0, 112.6, 620.0]))
+    points = np.column_stack([rng.normal(size=(50, 2)) * 20, rng.uniform(0, 15, 50)])
+    q, z = points[:, 0] + 1j * points[:, 1], points[:, 2]
+    for _ in range(10):
+        centre, theta = rng.uniform(-200, 400, 2), float(rng.uniform(-4, 4))
+        expected = project(_pose(points, centre, theta))
+        got = project.posed_complex(q, z, centre, theta)
+        assert got.shape == expected.shape and np.abs(got - expected).max() < 1e-12
+        # twin: the rotation's sense matters
+        assert np.abs(project.posed_complex(q, z, centre, -theta) - expected).max() > 1e-3
+
+
 def test_a_silhouettes_area_without_its_moments():
     catalogue = default_parts()
     project = Projector(np.array([175.0, 112.6, 620.0]))
@@ -117,3 +138,22 @@ def test_a_silhouettes_area_without_its_moments():
             assert signed_area(polys, [1.0] * len(polys)) > area * (1 + 1e-3)
     square = regular_polygon(4, math.sqrt(2) * 5, math.pi / 4)  # 10 x 10
     assert math.isclose(signed_area([square, square[::-1] * 0.5], [1.0, -1.0]), 75.0)
+
+
+def test_a_silhouettes_holes_apart_are_its_holes_to_the_bit():
+    catalogue = default_parts()
+    for project in (Projector(np.array([175.0, 112.6, 620.0])), None):
+        for part in catalogue.parts:
+            body = body_of(part)
+            pose = (310.0, -35.0), 0.4
+            whole = silhouette(body, *pose, project)
+            outer = silhouette(body, *pose, project, holes=False)
+            holes = silhouette_holes(body, *pose, project)
+            assert outer.holes == () and len(holes) == len(whole.holes)
+            for a, b in zip(outer.pieces, whole.pieces, strict=True):
+                assert np.array_equal(a, b)
+            for a, b in zip(holes, whole.holes, strict=True):
+                assert np.array_equal(a, b)
+            if body.holes:  # twin: the holes of another pose are not these
+                moved = silhouette_holes(body, (310.0, -35.0), 0.41, project)
+                assert not np.array_equal(moved[0], whole.holes[0])
