@@ -29,6 +29,7 @@ import numpy as np
 
 from metro.errors import InputError
 from metro.robot.vision import segment as seg
+from metro.robot.vision.edges import refine_frame
 from metro.robot.vision.shape import (
     Region,
     convex_union_terms,
@@ -99,6 +100,9 @@ class PickOptions:
     segment: seg.SegmentOptions = field(default_factory=seg.SegmentOptions)
     min_area_mm2: float = 20.0
     height_correction: bool = True
+    #: Front light with a camera model: refine each recognised part's pose and sizes against the
+    #: image's edges (:mod:`.edges`); off, the outline's fit stands.
+    edge_fit: bool = True
 
 
 @dataclass
@@ -1070,4 +1074,6 @@ def locate_parts(
         located = locator.locate(b, outer_mm, holes_mm, image, edges_px, mask, colour_image)
         if located is not None:
             out.append(located)
+    if lighting == "front" and locator.projector is not None and locator.options.edge_fit:
+        out = refine_frame(out, gray, locator.view, locator.projector)
     return out, lighting

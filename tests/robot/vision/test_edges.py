@@ -1,0 +1,238 @@
+"""The front-light edge fit (:mod:`metro.robot.vision.edges`) on synthetic images whose edges are
+known exactly: a straight-down pinhole camera 620 mm over a point off the image (so the walls
+facing it are seen), faces drawn with 16x16 supersampling (each pixel its faces' coverage), the
+lens' blur and read plus shot noise. Each check has a twin that fails: a part 2 % larger than
+the catalogue's is measured 2 % large; a part whose contrast is under the noise gives no fit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from metro.robot.parts import default_parts
+from metro.robot.vision import edges
+from metro.robot.vision.locate import Located
+from metro.robot.vision.silhouette import Projector, hole_polygon
+from metro.robot.vision.view import PlaneView
+
+H_MM = 620.0
+F_PX = 2500.0  # 0.248 mm a pixel, the demo cell's scale
+NADIR_PX = (-300.0, -200.0)  # the point under the camera, off the image: walls are seen
+SIZE = (200, 170)  # (w, h) px: 50 x 42 mm
+SUPER = 16
+TABLE, TOP, WALL, INNER = 40.0, 150.0, 75.0, 60.0
+
+
+def _view() -> PlaneView:
+    cx, cy = NADIR_PX
+
+    def to_plane(px):
+        px = np.asarray(px, float)
+        return np.column_stack([(px[:, 0] - cx) * H_MM / F_PX, (px[:, 1] - cy) * H_MM / F_PX])
+
+    return PlaneView(to_plane, np.array([0.0, 0.0, H_MM]), "camera", SIZE)
+
+
+def _to_px(mm: np.ndarray) -> np.ndarray:
+    return mm * F_PX / H_MM + np.array(NADIR_PX)
+
+
+def _project(points3: np.ndarray) -> np.ndarray:
+    """(n, 3) mm -> where the camera sees them on the plane (mm)."""
+    return Projector(np.array([0.0, 0.0, H_MM]))(points3)
+
+
+def _fill(canvas: np.ndarray, polygon_mm: np.ndarray, value: float) -> None:
+    px = _to_px(polygon_mm)
+    hi = ((px + 0.5) * SUPER - 0.5) * 16  # cv2.fillPoly with 4 fractional bits
+    cv2.fillPoly(canvas, [np.round(hi).astype(np.int32).reshape(-1, 1, 2)], value, shift=4)
+
+
+def _render(
+    outline: np.ndarray,
+    height: float,
+    centre,
+    theta: float,
+    hole: np.ndarray | None = None,
+    top=TOP,
+    wall=WALL,
+    seed=0,
+    shadow=False,
+) -> np.ndarray:
+    """A prism over ``outline`` (body frame, mm), ``height`` tall, at the pose, with a through
+    ``hole``: the table, the walls facing the nadir, the top face, the hole (its far wall, then
+    the table where its openings overlap), blurred 0.7 px, noisy, 8 bits."""
+    c, s = math.cos(theta), math.sin(theta)
+    R = np.array([[c, -s], [s, c]])
+    ring = outline @ R.T + centre
+    w, h = SIZE
+    canvas = np.full((h * SUPER, w * SUPER), TABLE, np.float32)
+    if shadow:  # a shadow on the table beside the part, away from the nadir
+        away = np.asarray(centre) / np.linalg.norm(centre)
+        hull = cv2.convexHull(np.vstack([ring, ring + 4.0 * away]).astype(np.float32))
+        _fill(canvas, hull.reshape(-1, 2).astype(np.float64), TABLE * 0.5)
+    top3 = np.column_stack([ring, np.full(len(ring), height)])
+    bottom3 = np.column_stack([ring, np.zeros(len(ring))])
+    top_px, bottom = _project(top3), _project(bottom3)
+    for i in range(len(ring)):
+        j = (i + 1) % len(ring)
+        _fill(canvas, np.array([bottom[i], bottom[j], top_px[j], top_px[i]]), wall)
+    _fill(canvas, top_px, top)
+    if hole is not None:
+        hr = hole @ R.T + centre
+        h_top = _project(np.column_stack([hr, np.full(len(hr), height)]))
+        h_bottom = hr
+        _fill(canvas, h_top, INNER)
+        area, inter = cv2.intersectConvexConvex(
+            h_top.astype(np.float32), h_bottom.astype(np.float32)
+        )
+        _fill(canvas, inter.reshape(-1, 2).astype(np.float64), TABLE)
+    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
+    image = cv2.GaussianBlur(image, (0, 0), 0.7)
+    rng = np.random.default_rng(seed)
+    sigma = np.sqrt(4.0 + 4.0 * np.maximum(image, 0) / 255.0)
+    return np.clip(np.rint(image + sigma * rng.standard_normal(image.shape)), 0, 255).astype(
+        np.uint8
+    )
+
+
+def _part(name):
+    return default_parts().by_name[name]
+
+
+CENTRE = np.array([99.0, 70.0])  # mm: about 120 mm from the nadir
+THETA = math.radians(17.0)
+
+
+def _fit(part, image, start=(0.4, -0.3), turn_deg=1.5):
+    return edges.fit_edges(
+        part,
+        CENTRE + np.array(start),
+        THETA + math.radians(turn_deg),
+        image,
+        _view(),
+        Projector(np.array([0.0, 0.0, H_MM])),
+        edges.noise_model(image),
+    )
+
+
+def _cube_image(scale=1.0, **kw):
+    cube = _part("red cube")
+    return cube, _render(
+        hole_polygon("square", cube.size * scale), cube.height, CENTRE, THETA, **kw
+    )
+
+
+def test_a_cube_is_found_where_it_is_and_its_size_measured():
+    cube, image = _cube_image()
+    fit = _fit(cube, image)
+    assert fit is not None and fit.pose_ok
+    assert np.hypot(*(fit.centre - CENTRE)) < 0.02
+    assert abs(math.degrees(fit.theta - THETA)) < 0.05
+    assert abs(fit.scales["size"] - 1.0) < 0.001  # within 0.1 % (the target: 0.5 %)
+
+
+def test_twin_a_cube_2_percent_larger_is_measured_2_percent_large():
+    cube, image = _cube_image(scale=1.02)
+    fit = _fit(cube, image)
+    assert fit is not None
+    assert abs(fit.scales["size"] - 1.02) < 0.001  # it fails the 0.5 % check, as it must
+
+
+def test_a_wall_lit_like_the_table_and_a_shadow_beside_the_part_do_not_move_it():
+    # the seen walls' bottom edges are no step (the wall at the table's level): not used; a
+    # shadow on the table on the far side: the top face's edge against it is still the edge
+    cube, image = _cube_image(wall=TABLE, shadow=True, seed=3)
+    fit = _fit(cube, image)
+    assert fit is not None and fit.pose_ok
+    assert np.hypot(*(fit.centre - CENTRE)) < 0.02
+    assert abs(fit.scales["size"] - 1.0) < 0.001
+
+
+def test_twin_a_part_under_the_noise_gives_no_fit():
+    cube, image = _cube_image(top=TABLE + 2.0, wall=TABLE + 1.0)
+    fit = _fit(cube, image)
+    assert fit is None or (not fit.pose_ok and not fit.scales)
+
+
+def test_a_nuts_across_flats_and_hole_from_their_own_edges():
+    nut = _part("M12 nut")
+    image = _render(
+        hole_polygon("hexagon", nut.across_flats),
+        nut.thickness,
+        CENTRE,
+        THETA,
+        hole=hole_polygon("circle", nut.hole_diameter),
+    )
+    fit = _fit(nut, image, turn_deg=-2.0)
+    assert fit is not None and fit.pose_ok
+    assert np.hypot(*(fit.centre - CENTRE)) < 0.02
+    assert abs(math.degrees(fit.theta - THETA)) < 0.1
+    assert abs(fit.scales["across_flats"] - 1.0) < 0.002
+    assert abs(fit.scales["hole_diameter"] - 1.0) < 0.003
+    # twin: a hole 3 % large (the nut's outside nominal) is measured so, the flats are not
+    image = _render(
+        hole_polygon("hexagon", nut.across_flats),
+        nut.thickness,
+        CENTRE,
+        THETA,
+        hole=hole_polygon("circle", nut.hole_diameter * 1.03),
+    )
+    fit = _fit(nut, image, turn_deg=-2.0)
+    assert abs(fit.scales["hole_diameter"] - 1.03) < 0.003
+    assert abs(fit.scales["across_flats"] - 1.0) < 0.002
+
+
+def test_the_noise_is_measured():
+    rng = np.random.default_rng(5)
+    level = np.repeat(np.linspace(20, 230, 300)[None, :], 400, axis=0)
+    sigma = np.sqrt(4.0 + 0.05 * level)
+    image = np.clip(np.rint(level + sigma * rng.standard_normal(level.shape)), 0, 255)
+    a, b = edges.noise_model(image.astype(np.uint8))
+    mid = 4.0 + 0.05 * 125
+    assert abs((a + b * 125) / mid - 1) < 0.1
+    assert abs(b / 0.05 - 1) < 0.3
+
+
+def _located(part, x, y, theta, sizes):
+    return Located(
+        cls=part.name,
+        kind=part.kind,
+        colour=getattr(part, "colour", None),
+        x_mm=x,
+        y_mm=y,
+        yaw_deg=math.degrees(theta),
+        size_mm=dict(sizes),
+        deviation_pct={k: 0.0 for k in sizes},
+        px=(0.0, 0.0),
+        reason=None,
+        theta=theta,
+        part=part,
+    )
+
+
+def test_refine_keeps_the_class_and_moves_the_pose_and_sizes():
+    cube, image = _cube_image()
+    start = _located(cube, CENTRE[0] + 0.4, CENTRE[1] - 0.3, THETA + 0.02, {"size": 25.4})
+    noise = edges.noise_model(image)
+    out = edges.refine_located(start, image, _view(), Projector(np.array([0, 0, H_MM])), noise)
+    assert out.cls == start.cls and out.part is cube
+    assert math.hypot(out.x_mm - CENTRE[0], out.y_mm - CENTRE[1]) < 0.02
+    assert abs(out.size_mm["size"] - cube.size) < 0.025
+    assert abs(out.deviation_pct["size"]) < 0.1
+    # an unknown part, or a part without an edge model (a bolt), is returned as it is
+    bolt = _part("M8x40 bolt")
+    b = _located(bolt, *CENTRE, THETA, {"length": 40.3})
+    assert edges.refine_located(b, image, _view(), Projector(np.array([0, 0, H_MM])), noise) is b
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_twin_a_start_far_off_is_not_refined_into_another_pose(seed):
+    # 5 mm off: the edges near the prediction are not the part's; the fit must not wander
+    cube, image = _cube_image(seed=seed)
+    fit = _fit(cube, image, start=(5.0, 0.0))
+    assert fit is None or not fit.pose_ok or np.hypot(*(fit.centre - CENTRE)) < 0.05
