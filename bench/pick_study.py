@@ -138,6 +138,11 @@ def run_scenes(lighting, seeds, n_parts, catalogue, camera, view, twin=False):
 
     tally = Tally()
     with_colour = (Tally(), Tally()) if lighting == "back" else None
+    # front light: the same frames picked with the edge fit off (its before / after)
+    unrefined = Tally() if lighting != "back" else None
+    no_edges = Locator(
+        view, catalogue, PickOptions(segment=SegmentOptions(lighting="auto"), edge_fit=False)
+    )
     pairs = []
     edge_on, edge_off = [], []
     render_s = pick_s = 0.0
@@ -168,6 +173,8 @@ def run_scenes(lighting, seeds, n_parts, catalogue, camera, view, twin=False):
             with_colour[0].add(match(coloured, scene.truth), catalogue)
         matched = match(located, scene.truth)
         tally.add(matched, catalogue)
+        if unrefined is not None:
+            unrefined.add(match(locate_parts(scene.image, no_edges)[0], scene.truth), catalogue)
         edge = [(t, p, d) for t, p, d in matched if np.hypot(*(t.centre_mm - nadir)) > EDGE_MM]
         edge_on += [d for t, p, d in edge if p is not None and p.cls == t.name]
         if twin:
@@ -183,7 +190,7 @@ def run_scenes(lighting, seeds, n_parts, catalogue, camera, view, twin=False):
             other = pairs[(k + 1) % len(pairs)][1]
             located, _ = locate_parts(scene.image, locator, other.image)
             with_colour[1].add(match(located, scene.truth), catalogue)
-    return tally, edge_on, edge_off, render_s, pick_s, with_colour
+    return tally, edge_on, edge_off, render_s, pick_s, with_colour, unrefined
 
 
 def _rms(values) -> float:
@@ -221,10 +228,12 @@ def main(argv=None) -> None:
         # renders the very scenes of the full run's rows
         k = LIGHTINGS.index(lighting)
         seeds = [args.seed + 1000 * k + s for s in range(args.scenes)]
-        tally, edge, edge_off, render_s, pick_s, with_colour = run_scenes(
+        tally, edge, edge_off, render_s, pick_s, with_colour, unrefined = run_scenes(
             lighting, seeds, args.parts, catalogue, camera, view, twin=lighting == "back"
         )
         rows.append((lighting, tally, edge, render_s, pick_s))
+        if unrefined is not None:
+            rows.append((f"{lighting}-e", unrefined, None, 0.0, 0.0))
         if lighting == "back":
             twin = (edge, edge_off)
             rows.append(("back+colour", with_colour[0], None, 0.0, 0.0))
@@ -257,6 +266,8 @@ def main(argv=None) -> None:
             f"{max(t.yaw, default=float('nan')):7.2f} {100 * within:8.1f}% "
             f"{max(t.sizes, default=float('nan')):9.2f}"
         )
+    if any(r[0].endswith("-e") for r in rows):
+        print("(-e: the same frames picked with the edge fit off, PickOptions(edge_fit=False))")
     for lighting, t, _, _, _ in rows:
         if t.wrong_examples:
             shown = ", ".join(f"{a} as {b}" for a, b in t.wrong_examples[:6])
