@@ -17,6 +17,7 @@ fills pinholes and specular gaps, and the contours of the blobs are traced with 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -363,6 +364,63 @@ def _half_step(log_gray: np.ndarray) -> np.ndarray:
     return np.log1p(np.float32(0.5) * np.maximum(top, 0))
 
 
+#: A region found only against the table beside it (:func:`_beside_darker_table`) is a part's
+#: when it is bounded by an edge: the mean gradient along its outline is beyond this many of the
+#: table's own gradient spreads above the table's median gradient (a part's outline is a blurred
+#: step, 25 of those spreads on metro's raking frames; the table's texture is smooth, a bump of it
+#: standing out against its surroundings 1-4).
+EDGE_SIGMAS = 6.0
+
+
+def _beside_darker_table(inside, beside, labels, seeded, spread, log_gray, sigma, grown):
+    """The pixels ``inside`` (bool: above each region's edge level against the lit table's
+    field), and in the regions whose table is darker than the field there, those against the
+    table beside them instead.
+
+    A part whose own table is darker than the field (the table's texture, a raking lamp's
+    gradient the field does not follow) may cross the field's levels nowhere, though it is
+    many of the contrast's spreads above the table around it (``beside``: the log of
+    :func:`local_contrast`'s contrast): its edge is then where that contrast crosses halfway
+    between the table and the region's mean, within ``TABLE_LOW_SIGMAS`` and ``TABLE_SIGMAS`` of
+    its spread and no lower than halfway up its own step, as against the field. A region is
+    taken so when the field's levels keep less than half of what the contrast's keep, and its
+    outline is an edge (:data:`EDGE_SIGMAS`): a bump of the table's texture, excluded from the
+    table around it, stands out against it too, but has no step at its edge.
+    """
+    n = int(labels.max()) + 1
+    count = np.bincount(labels.ravel(), minlength=n)
+    total = np.bincount(labels.ravel(), weights=beside.ravel(), minlength=n)
+    level = np.clip(
+        total / np.maximum(count, 1) / 2,
+        math.log1p(TABLE_LOW_SIGMAS * spread),
+        math.log1p(TABLE_SIGMAS * spread),
+    )
+    besides = seeded[labels] & (
+        beside > np.maximum(level[labels].astype(np.float32), _half_step(beside))
+    )
+    n_field = np.bincount(labels[seeded[labels] & inside], minlength=n)
+    n_beside = np.bincount(labels[besides], minlength=n)
+    darker = n_field < n_beside / 2
+    darker[0] = False
+    if not darker.any():
+        return inside
+    candidate = (besides & darker[labels]).astype(np.uint8)
+    outline = candidate.astype(bool) & (cv2.erode(candidate, _KERNEL) == 0)
+    smooth = cv2.GaussianBlur(log_gray, (0, 0), LOCAL_SMOOTH_PX)
+    gradient = np.hypot(
+        cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
+    ) / np.float32(8)
+    table = (~grown & (log_gray > np.float32(-FIELD_CLIP_SIGMAS * sigma)))[::4, ::4]
+    on_table = gradient[::4, ::4][table]
+    median = float(np.median(on_table))
+    spread_g = 1.4826 * float(np.median(np.abs(on_table - median)))
+    sums = np.bincount(labels[outline], weights=gradient[outline], minlength=n)
+    edges = np.bincount(labels[outline], minlength=n)
+    sharp = sums > (median + EDGE_SIGMAS * spread_g) * edges
+    use = darker & sharp & (edges > 0)
+    return np.where(use[labels], besides, inside)
+
+
 def foreground(
     gray: np.ndarray, lighting: str, options: SegmentOptions, image: np.ndarray | None = None
 ) -> np.ndarray:
@@ -418,7 +476,11 @@ def foreground(
             level = np.clip(half, TABLE_LOW_SIGMAS * sigma, TABLE_SIGMAS * sigma)
             # and no lower than halfway up its own blurred step (:func:`_half_step`)
             edge_level = np.maximum(level[labels].astype(np.float32), _half_step(log_gray))
-            bright = (seeded[labels] & (log_gray > edge_level)) | (
+            beside = np.log1p(np.maximum(contrast, np.float32(-0.99)))
+            inside = _beside_darker_table(
+                log_gray > edge_level, beside, labels, seeded, spread, log_gray, sigma, grown
+            )
+            bright = (seeded[labels] & inside) | (
                 coloured & ~(log_gray > np.float32(TABLE_SIGMAS * sigma))
             )
             mask = np.where(bright, np.uint8(255), np.uint8(0))

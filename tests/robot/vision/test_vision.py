@@ -293,11 +293,16 @@ def test_front_light_follows_the_lit_tables_field(monkeypatch):
     found, spurious = _found(foreground(gray, "front", options, image), squares)
     assert found == {0, 1, 2, 3, 4, 5} and spurious == 0
     # the twins: without the colour the dim painted square is not found; without the
-    # hysteresis the dim metal square is only its highlight; one global level for the frame
-    # (the table's mode + 6 sigma, as before the field) loses the dark side
+    # hysteresis the dim metal square is only its highlight (unless its edges are placed
+    # against the table beside it, which it is many spreads above: found then too); one
+    # global level for the frame (the table's mode + 6 sigma, as before the field) loses the
+    # dark side
     found, _ = _found(foreground(gray, "front", options), squares)
     assert found == {0, 1, 2, 3, 5}
     monkeypatch.setattr(seg, "TABLE_LOW_SIGMAS", seg.TABLE_SIGMAS)
+    found, _ = _found(foreground(gray, "front", options, image), squares)
+    assert found == {0, 1, 2, 3, 4, 5}
+    monkeypatch.setattr(seg, "_beside_darker_table", lambda inside, *args: inside)
     found, _ = _found(foreground(gray, "front", options, image), squares)
     assert found == {0, 1, 2, 3, 4}
     hist = np.bincount(gray.ravel(), minlength=256)
@@ -334,6 +339,58 @@ def test_front_light_finds_a_dim_top_against_the_table_beside_it(monkeypatch):
     monkeypatch.setattr(seg, "local_contrast", no_local)
     found, _ = _found(foreground(gray, "front", options, image), squares)
     assert 6 not in found
+
+
+def _dipped_table_frame(bump=0.5):
+    """A front-lit table (texture 8 %, a 2x fall-off) with a smooth dip (to 0.7 of the table,
+    40 px wide: the field's polynomial does not follow it) under a grey 60 x 60 px square 1.6x
+    the table there (so about the field's level: under its 4 spreads), and a smooth bump of the
+    table (``bump`` higher, 8 px wide: no edge) on the right."""
+    rng = np.random.default_rng(4)
+    h, w = 240, 480
+    yy, xx = np.mgrid[0:h, 0:w]
+    light = 30.0 * 2.0 ** np.linspace(0.0, 1.0, w)[None, :] * np.ones((h, 1))
+    texture = cv2.resize(rng.normal(0.0, 1.0, (h // 24 + 2, w // 24 + 2)), (w, h))
+    table = light * (1.0 + 0.08 * texture)
+    table *= 1.0 - 0.3 * np.exp(-((yy - 120) ** 2 + (xx - 120) ** 2) / (2 * 40.0**2))
+    table *= 1.0 + bump * np.exp(-((yy - 120) ** 2 + (xx - 360) ** 2) / (2 * 8.0**2))
+    table[90:150, 90:150] *= 1.6
+    frame = np.repeat(table[:, :, None], 3, axis=2)
+    frame = cv2.GaussianBlur(frame, (0, 0), 0.7) + rng.normal(0.0, 2.0, frame.shape)
+    return np.clip(np.rint(frame), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.slow
+def test_front_light_finds_a_part_on_a_table_darker_than_the_field(monkeypatch):
+    """A part whose own table is darker than the field there (a dip the field does not follow:
+    a raking frame's lit washers at 2.5-3.5 field spreads): it crosses the field's levels
+    almost nowhere, though it is 11 of the contrast's spreads above the table beside it; its
+    edges are placed against that table instead, and it is found whole (the outline's pixel
+    centres span 59 x 59 px: 3481 px2). A smooth bump of the table, as bright against its
+    surroundings, is not a part: it has no edge. Twins: with the field's levels alone the
+    square is a ragged 60 %; without the edge test the bump is a blob too."""
+    from metro.robot.vision import segment as seg
+    from metro.robot.vision.segment import foreground, gray_of, local_contrast
+
+    image = _dipped_table_frame()
+    gray = gray_of(image, "front")
+    contrast, spread, residual, sigma = local_contrast(gray)
+    assert residual[100:140, 100:140].mean() < seg.TABLE_LOW_SIGMAS * sigma
+    assert contrast[100:140, 100:140].mean() > 2 * seg.TABLE_SIGMAS * spread
+    assert contrast[118:122, 358:362].mean() > 2 * seg.TABLE_SIGMAS * spread  # the bump too
+    options = SegmentOptions(lighting="front")
+
+    def blobs():
+        found = find_blobs(foreground(gray, "front", options, image), min_area_px=320)
+        return [(int(b.outer[:, 0].min()), cv2.contourArea(b.outer)) for b in found]
+
+    assert [x for x, _ in blobs()] == [90]
+    assert blobs()[0][1] == pytest.approx(3481, rel=0.03)
+    monkeypatch.setattr(seg, "EDGE_SIGMAS", 0.0)
+    assert sorted(x for x, _ in blobs()) == [90, 347]
+    monkeypatch.setattr(seg, "EDGE_SIGMAS", 6.0)
+    monkeypatch.setattr(seg, "_beside_darker_table", lambda inside, *args: inside)
+    assert blobs()[0][1] < 0.7 * 3481
 
 
 @pytest.mark.slow
