@@ -60,6 +60,10 @@ ACCEPT_SIGMA = 6.0
 #: +-1.28 blur sigmas of the face's edge, a spread of 2.56 sigma_b / sqrt(12) on top of the
 #: pixel grid's; with the optics' blur (``FRONT_BLUR_PX``, the demo cell's camera) 0.59 px.
 FRONT_BLUR_PX = 0.7
+#: Under back light: the optics' blur of the demo cell's camera there with the pixel's own
+#: area (a box of variance 1/12 px^2), as one Gaussian (px): a silhouette's vertex blurred by
+#: it and thresholded at half the step is rounded (:func:`_rounded_support`).
+BACK_BLUR_PX = math.hypot(0.6, EDGE_SIGMA_PX)
 FRONT_EDGE_SIGMA_PX = math.hypot(EDGE_SIGMA_PX, 2 * 1.2816 * FRONT_BLUR_PX / math.sqrt(12))
 MAX_ITERATIONS = 4
 CONVERGED_MM = 0.05  # a step this small changes the predicted offset by < 0.001 mm
@@ -367,7 +371,11 @@ class Locator:
         hull = np.vstack(sil.pieces)
         perimeter = cv2.arcLength(cv2.convexHull(hull.astype(np.float32)), True)
         e_area = abs(obs.area - pred.area) / (perimeter * sigma_mm)
-        dh = obs.support() - pred.support()
+        if self.lit_from_front or part.kind != "solid" or not sym or len(sil.pieces) != 1:
+            dh = obs.support() - pred.support()
+        else:  # a back-lit prism's vertices, blurred and thresholded, are rounded
+            blur_mm = BACK_BLUR_PX * sigma_mm / EDGE_SIGMA_PX
+            dh = obs.support() - _rounded_support(sil.pieces[0], pred.centroid, blur_mm)
         # the shape as a chi-square over the support function's directions, as a normal deviate
         # (neighbouring directions share their extreme point: SHAPE_DOF independent ones)
         dh -= dh.mean()
@@ -819,6 +827,75 @@ class Locator:
                 p = self.view.plane_to_footprint(p[None, :], fit.part.height)[0]
         out.first_point_mm = (float(p[0]), float(p[1]))
         out.yaw_scan_deg = _yaw_deg(math.atan2(p[1] - fit.centre[1], p[0] - fit.centre[0]), 3)
+
+
+@functools.lru_cache(maxsize=256)
+def vertex_cut(interior_deg: int) -> float:
+    """How far (in blur sigmas) the half-level edge of a blurred corner lies inside its apex,
+    along its bisector: the corner (interior angle ``interior_deg``) is the intersection of
+    two half-planes, and a Gaussian blur of it is, at a point, the probability that a normal
+    deviate about the point lies in both: a bivariate normal's CDF at ``(a, a)``, ``a`` the
+    point's distance to either boundary, correlation ``r = -cos(angle)`` (the half-planes'
+    normals' product), by Plackett's identity ``Phi(a)^2 + 1 / (2 pi) integral_0^asin(r)
+    exp(-a^2 / (1 + sin t)) dt``; the edge is where that is 1/2 (bisected). 0 for a straight
+    edge; 1.28 for 60 degrees (a triangle's vertex: its apex only 1/6 up), 0.77 for 90, 0.45
+    for 120."""
+    half = math.radians(interior_deg) / 2
+    if half >= math.pi / 2 - 1e-9:
+        return 0.0
+    end = math.asin(-math.cos(2 * half))
+    nodes, weights = np.polynomial.legendre.leggauss(32)
+    t = (nodes + 1) / 2 * end
+    w = weights * end / 2 / (2 * math.pi)
+    lift = 1 / (1 + np.sin(t))
+
+    def level(x: float) -> float:
+        a = x * math.sin(half)
+        phi = 0.5 * (1 + math.erf(a / math.sqrt(2)))
+        return phi * phi + float(np.dot(w, np.exp(-a * a * lift)))
+
+    lo, hi = 0.0, 10.0
+    for _ in range(50):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if level(mid) < 0.5 else (lo, mid)
+    return (lo + hi) / 2
+
+
+def _rounded_support(hull: np.ndarray, centre: np.ndarray, blur_mm: float) -> np.ndarray:
+    """The support function (:data:`~.shape.DIRECTIONS`) about ``centre`` of a convex polygon
+    ``hull`` (m, 2) mm as a blurred image thresholded at half its step shows it: each vertex
+    rounded by the arc tangent to its two edges that is cut back along the bisector by
+    :func:`vertex_cut` blur sigmas (``blur_mm``): radius ``cut sin(b) / (1 - sin(b))``, ``b``
+    the vertex's half angle (no larger than half the shorter adjacent edge allows)."""
+    from metro.robot.vision.shape import DIRECTIONS
+
+    poly = hull if _shoelace(hull) > 0 else hull[::-1]
+    prev, nxt = np.roll(poly, 1, axis=0), np.roll(poly, -1, axis=0)
+    e_in, e_out = poly - prev, nxt - poly
+    len_in, len_out = np.hypot(*e_in.T), np.hypot(*e_out.T)
+    n_in = np.column_stack([e_in[:, 1], -e_in[:, 0]]) / len_in[:, None]  # outward (ccw)
+    n_out = np.column_stack([e_out[:, 1], -e_out[:, 0]]) / len_out[:, None]
+    cos_turn = np.clip(np.einsum("ij,ij->i", n_in, n_out), -1.0, 1.0)
+    half = (math.pi - np.arccos(cos_turn)) / 2  # half the interior angle
+    cut = np.array([vertex_cut(int(round(math.degrees(2 * b)))) for b in half]) * blur_mm
+    sin_b = np.sin(half)
+    radius = np.where(sin_b < 1 - 1e-9, cut * sin_b / np.maximum(1 - sin_b, 1e-9), 0.0)
+    radius = np.minimum(radius, np.minimum(len_in, len_out) / 2 * np.tan(half))
+    points = [poly]
+    for k in range(len(poly)):
+        if radius[k] <= 0:
+            continue
+        # the arc's centre: the vertex moved in along the bisector by radius / sin(b)
+        m = (n_in[k] + n_out[k]) / (1 + cos_turn[k])
+        a0, a1 = math.atan2(n_in[k, 1], n_in[k, 0]), math.atan2(n_out[k, 1], n_out[k, 0])
+        a = a0 + np.linspace(0.0, 1.0, 9) * ((a1 - a0) % (2 * math.pi))
+        arc = poly[k] - radius[k] * m + radius[k] * np.column_stack([np.cos(a), np.sin(a)])
+        points.append(arc)
+    pts = np.vstack(points)
+    # the vertices themselves are cut off: only the arcs' and the cut vertices' neighbours
+    keep = np.ones(len(pts), bool)
+    keep[: len(poly)] = radius <= 0
+    return ((pts[keep] - centre) @ DIRECTIONS).max(axis=0)
 
 
 def _limb_body(bolt, half_angle: float, side: float):

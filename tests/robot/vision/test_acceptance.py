@@ -251,6 +251,39 @@ def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
 
 
 @pytest.mark.slow
+def test_back_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
+    """A back-lit triangular prism's 60 degree vertices, blurred by the lens and thresholded at
+    half the step, are cut back 1.28 blur sigmas (``locate.vertex_cut``): with its predicted
+    silhouette's vertices rounded so, every one of 16 (one colour in the catalogue, so told
+    without it) is recognised within 1.5 sigma. The twins: the sharp polygon (no blur) scores
+    some over 3 sigma (on the study's seeds a few over the acceptance's 6: unknown); a blur
+    twice the camera's over-rounds them (some over 2 sigma)."""
+    from metro.robot.vision import locate
+    from metro.sim.parts_scene import demo_camera, render_parts_scene
+
+    catalogue = default_parts()
+    name = next(p.name for p in catalogue.parts if p.kind == "solid" and p.shape == "tri_prism")
+    one = replace(
+        catalogue, parts=tuple(p for p in catalogue.parts if p.kind != "solid" or p.name == name)
+    )
+    scene = render_parts_scene(one, [name] * 16, demo_camera(), np.random.default_rng(7120), "back")
+    view = PlaneView.from_transform(demo_transform())
+
+    def scores():
+        located, _ = locate_parts(scene.image, Locator(view, one, PickOptions()))
+        found = match(located, scene.truth)
+        assert all(p is not None and p.cls in (name, "unknown") for _, p, _ in found)
+        return [p.score if p.cls == name else math.inf for _, p, _ in found]
+
+    blur = locate.BACK_BLUR_PX
+    assert max(scores()) < 1.5
+    monkeypatch.setattr(locate, "BACK_BLUR_PX", 0.0)
+    assert max(scores()) > 3.0
+    monkeypatch.setattr(locate, "BACK_BLUR_PX", 2 * blur)
+    assert max(scores()) > 2.0
+
+
+@pytest.mark.slow
 def test_front_lit_bolt_lengths(front_lit_bolts, monkeypatch):
     """A front-lit bolt's length from chords along its axis through its lit band: within 1 %
     of nominal for every recognised bolt of the scene. The twin: the chords on lines about the

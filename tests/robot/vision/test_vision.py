@@ -760,3 +760,54 @@ def test_front_lit_bolt_band(catalogue):
     shank, head = silhouette(body_of(bolt), (0.0, 0.0), 0.0, None).pieces
     assert np.ptp(shank[:, 1]) == pytest.approx(bolt.shank_diameter)
     assert np.ptp(head[:, 1]) == pytest.approx(2 * bolt.head_across_flats / math.sqrt(3))
+
+
+def test_vertex_cut_is_the_blurred_corners_half_level():
+    """A corner blurred by a Gaussian crosses half its step this far inside its apex, along
+    its bisector (``vertex_cut``, in sigmas): checked against a finely rasterised corner
+    blurred numerically, for a triangle's 60 degrees, a square's 90 and a hexagon's 120. The
+    twin: at the sharp corner's apex itself the blurred level is its angle's share of the
+    turn (1/6, 1/4, 1/3), not the half the threshold is at (the vertex is cut back)."""
+    from metro.robot.vision.locate import vertex_cut
+
+    step = 0.05  # sigmas per raster cell; the apex at the raster's centre, bisector along +x
+    x = (np.arange(240) - 120) * step
+    gx, gy = np.meshgrid(x, x)
+    for angle in (60, 90, 120):
+        half = math.radians(angle) / 2
+        wedge = (np.abs(np.arctan2(gy, gx)) < half).astype(float)
+        blurred = cv2.GaussianBlur(wedge, (0, 0), 1 / step, borderType=cv2.BORDER_CONSTANT)
+        along = blurred[120, 120:]
+        depth = np.interp(0.5, along, x[120:])  # the level rises along the bisector
+        assert vertex_cut(angle) == pytest.approx(depth, abs=0.03)
+        assert along[0] == pytest.approx(angle / 360, abs=0.01)
+        assert abs(along[0] - 0.5) > 0.15
+    assert vertex_cut(180) == 0.0
+
+
+def test_rounded_support_cuts_each_vertex_by_its_blur():
+    """A square's support function as a blurred, half-thresholded image shows it: at its
+    corners' directions cut back by the 90 degree corner's cut (0.77 blur sigmas), and at
+    psi off a corner by the tangent arc's ``r (cos psi / sin 45 - 1)``, ``r`` its radius
+    ``cut sin 45 / (1 - sin 45)``. The twin: the sharp square's support is not cut."""
+    from metro.robot.vision.locate import _rounded_support, vertex_cut
+    from metro.robot.vision.shape import DIRECTIONS
+
+    square = regular_polygon(4, 10.0 / math.sqrt(2))  # corners on the axes
+    blur = 0.3
+    sharp = region_of([square]).support()
+    rounded = _rounded_support(square, np.zeros(2), blur)
+    off = np.degrees(np.arctan2(DIRECTIONS[1], DIRECTIONS[0])) % 90
+    off = np.minimum(off, 90 - off)  # the direction's angle from the nearest corner
+    cut = vertex_cut(90) * blur
+    radius = cut * math.sin(math.pi / 4) / (1 - math.sin(math.pi / 4))
+    arc = off < 45
+    expected = radius * (np.cos(np.radians(off)) / math.sin(math.pi / 4) - 1)
+    # the arc is drawn with 8 chords: its support short by up to r (1 - cos(chord's half angle))
+    chords = radius * (1 - math.cos(math.pi / 2 / 8 / 2))
+    assert sharp[arc] - rounded[arc] == pytest.approx(expected[arc], abs=chords + 1e-9)
+    corners = np.isclose(off, 0)
+    assert (sharp - rounded)[corners] == pytest.approx([cut] * 4, abs=1e-9)
+    assert np.all(rounded <= sharp + 1e-12)
+    assert np.max(sharp - region_of([square]).support()) == 0.0
+    assert not np.allclose(sharp[corners], rounded[corners], atol=0.1)
