@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from metro.robot.vision.silhouette import SOLID_OUTLINE, hole_polygon, symmetry_of
+from metro.robot.vision.silhouette import CIRCLE_SIDES, SOLID_OUTLINE, hole_polygon, symmetry_of
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -61,6 +61,11 @@ GRADIENT_BASE_PX = 1.0
 CLEAR_PX = 2.5
 #: A ring of more sides than this is a circle's polygon (one smooth edge).
 SMOOTH_SIDES = 12
+#: A step's gradient this far inside its peak (px) is below this fraction of it: with the
+#: optics' 0.7 px blur and the profile's own smoothing (1 px difference, bilinear, the pixel)
+#: its spread is ~0.9 px, and exp(-2^2 / (2 0.9^2)) = 0.085.
+STEP_TAIL_PX = 2.0
+STEP_TAIL = 0.25
 #: A gradient extremum is an edge when it exceeds this many sigmas of its noise.
 ACCEPT_NOISE = 5.0
 #: Fitting stops when the pose moves less than this (mm, rad) and the scales less than this.
@@ -70,8 +75,8 @@ TUKEY_C = 4.685
 #: A fitted parameter is kept only when its standard error is below these (the targets are
 #: 0.10 mm RMS, 1 deg, 0.5 % of a size) and its edges are at least MIN_SAMPLES.
 MAX_SE_MM = 0.03
-MAX_SE_RAD = math.radians(0.3)
-MAX_SE_SCALE = 0.002
+MAX_SE_RAD = math.radians(0.5)
+MAX_SE_SCALE = 0.0025
 MIN_SAMPLES = 12
 #: ... and the move it makes is within what the outline's fit can be off by.
 MAX_MOVE_MM = 1.5
@@ -120,6 +125,7 @@ class _Polygon:
     centre: np.ndarray
     scale: int | None = None
     scale_xy: tuple[int, int] | None = None
+    sphere: bool = False  # a sphere's limb (``vertices`` unused; its radius is ``top`` / 2)
 
 
 @dataclass(frozen=True)
@@ -156,6 +162,9 @@ def _model_of(part) -> _Model | None:
     if kind == "solid" and part.shape in ("cube", "hex_prism", "tri_prism"):
         outline = hole_polygon(SOLID_OUTLINE[part.shape], part.size)
         return _Model((_Polygon(outline, part.height, False, origin, 0),), ("size",), (part.size,))
+    if kind == "solid" and part.shape == "sphere":
+        limb = _Polygon(np.zeros((0, 2)), part.size, False, origin, 0, sphere=True)
+        return _Model((limb,), ("size",), (part.size,))
     if kind == "plate":
         L, W, T = part.length, part.width, part.thickness
         rect = np.array([[L / 2, W / 2], [-L / 2, W / 2], [-L / 2, -W / 2], [L / 2, -W / 2]])
@@ -178,6 +187,10 @@ def _rings(model: _Model, centre, theta: float, params: np.ndarray, project) -> 
     t = theta + params[2]
     out = []
     for poly in model.polygons:
+        if poly.sphere:
+            limb = _limb(poly.top / 2 * (1.0 + params[3 + poly.scale]), c, project)
+            out.append((limb, limb))
+            continue
         v = poly.vertices - poly.centre
         if poly.scale is not None:
             v = v * (1.0 + params[3 + poly.scale])
@@ -192,6 +205,23 @@ def _rings(model: _Model, centre, theta: float, params: np.ndarray, project) -> 
         flat = project.posed(pts, c, t)
         out.append((flat[:n], flat[n:]))
     return out
+
+
+def _limb(radius: float, centre, project) -> np.ndarray:
+    """A sphere's outline on the plane (``CIRCLE_SIDES``, (n, 2), always in the same order): the
+    circle where the cone from the camera centre touches it, projected (as
+    :func:`~.silhouette.silhouette` has it, without the hull's reordering)."""
+    s = np.array([centre[0], centre[1], radius])
+    axis = project.centre_mm - s
+    dist = float(np.linalg.norm(axis))
+    axis /= dist
+    ring_centre = s + axis * (radius * radius / dist)
+    rho = radius * math.sqrt(1.0 - (radius / dist) ** 2)
+    e1 = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    a = 2 * np.pi * np.arange(CIRCLE_SIDES) / CIRCLE_SIDES
+    return project(ring_centre + rho * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2))
 
 
 def _orientation(ring: np.ndarray) -> float:
@@ -214,6 +244,8 @@ class _Samples:
     tangent: np.ndarray
     edge_id: np.ndarray  # the face boundary it lies on (its sign is that boundary's)
     window: np.ndarray  # the search's half-width (px) for each sample
+    expect: np.ndarray  # the step's sign along the outward normal where known (-1), else 0
+    ramp: np.ndarray  # a sphere's limb: its shading steepens into it (checked: STEP_TAIL)
 
 
 def _segments_dist(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -244,15 +276,24 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
                 outward = -outward  # from the material into the hole
             for i in range(n):
                 a, b = ring[i], nxt[i]
-                if ring_index == 0:
-                    used.append((k, 0, i, a, b, outward[i]))
-                    continue
+                if poly.sphere and ring_index == 1:
+                    break  # a sphere has no walls
                 mid = (a + b) / 2
+                if ring_index == 0:
+                    # against the table (an outer edge whose wall is hidden, a sphere's limb) a
+                    # front-lit part's face is brighter: its step falls outward
+                    hidden = not poly.hole and (
+                        poly.sphere
+                        or float(np.dot(outward[i], nadir - (bottom[i] + bottom[(i + 1) % n]) / 2))
+                        <= 0
+                    )
+                    used.append((k, 0, i, a, b, outward[i], -1.0 if hidden else 0.0))
+                    continue
                 # a wall facing the nadir is seen (an outer wall whose outward normal points
                 # at it; a hole's wall on its far side, whose normal into the hole points away)
                 facing = float(np.dot(-outward[i] if poly.hole else outward[i], nadir - mid))
                 if facing > 0 and not poly.hole:
-                    used.append((k, 1, i, a, b, outward[i]))
+                    used.append((k, 1, i, a, b, outward[i], 0.0))
                     others.append((ring[i], top[i]))
                     others.append((nxt[i], top[(i + 1) % n]))
                 elif poly.hole and facing < 0:
@@ -267,7 +308,7 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
     all_b = all_b.reshape(-1, 2)
     rows = []
     run = {}  # (polygon, ring) -> arc length (px) sampled so far: a circle's short segments
-    for e, (k, ring, i, a, b, normal) in enumerate(used):
+    for e, (k, ring, i, a, b, normal, expect) in enumerate(used):
         length_px = float(np.hypot(*(b - a))) / mm_per_px
         start = run.get((k, ring), 0.0)
         run[(k, ring)] = start + length_px
@@ -276,7 +317,7 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
         # a face's step keeps its sign along a straight edge, or along 30 deg of a circle's
         group = e if len(rings[k][0]) <= SMOOTH_SIDES else (k, ring, i * 12 // len(rings[k][0]))
         for f in ((at - start) / length_px).tolist():
-            rows.append((k, ring, i, f, e, normal, hash(group)))
+            rows.append((k, ring, i, f, e, normal, hash(group), expect))
     if not rows:
         return None
     poly = np.array([r[0] for r in rows])
@@ -286,6 +327,8 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
     edge_id = np.array([r[4] for r in rows])
     normal = np.array([r[5] for r in rows])
     group = np.array([r[6] for r in rows])
+    expect = np.array([r[7] for r in rows])
+    ramp = np.array([model.polygons[r[0]].sphere for r in rows])
     point = seg_a[edge_id] + frac[:, None] * (seg_b[edge_id] - seg_a[edge_id])
     tangent = np.column_stack([-normal[:, 1], normal[:, 0]])
     dist = _segments_dist(point, all_a, all_b)
@@ -313,6 +356,8 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
         tangent[sel],
         group[sel],
         window[sel],
+        expect[sel],
+        ramp[sel],
     )
 
 
@@ -440,6 +485,12 @@ def _find_edges(gray32, imap: _ImageMap, s: _Samples, points: np.ndarray, noise)
     denom = l0 - 2 * l1 + l2
     off = np.where(denom < 0, 0.5 * (l0 - l2) / np.where(denom < 0, denom, -1.0), 0.0)
     ok &= np.abs(off) <= 1.0
+    ok &= (s.expect == 0) | (np.sign(value) == s.expect)
+    # a blurred step's gradient is down to STEP_TAIL of its peak STEP_TAIL_PX inside it; a
+    # shaded surface steepening into its limb keeps a gradient there: its peak is not the edge
+    tail = int(round(STEP_TAIL_PX / PROFILE_STEP_PX))
+    inner = np.clip(peak - tail, 0, len(at) - 1)
+    ok &= ~s.ramp | (np.abs(grad[rows, inner]) < STEP_TAIL * np.abs(value))
     s_px = at[p] + np.clip(off, -1, 1) * PROFILE_STEP_PX
     found = imap.to_plane(u + s_px[:, None] * m)
     d = np.einsum("ij,ij->i", found - points, s.normal)

@@ -16,7 +16,7 @@ import pytest
 from metro.robot.parts import default_parts
 from metro.robot.vision import edges
 from metro.robot.vision.locate import Located
-from metro.robot.vision.silhouette import Projector, hole_polygon
+from metro.robot.vision.silhouette import Body, Projector, hole_polygon, silhouette
 from metro.robot.vision.view import PlaneView
 
 H_MM = 620.0
@@ -236,3 +236,35 @@ def test_twin_a_start_far_off_is_not_refined_into_another_pose(seed):
     cube, image = _cube_image(seed=seed)
     fit = _fit(cube, image, start=(5.0, 0.0))
     assert fit is None or not fit.pose_ok or np.hypot(*(fit.centre - CENTRE)) < 0.05
+
+
+def _sphere_image(level: float, scale: float = 1.0) -> tuple:
+    sphere = _part("red sphere")
+    r = sphere.size / 2 * scale
+    body = Body((), (), sphere_radius=r)
+    limb = silhouette(body, CENTRE, 0.0, Projector(np.array([0.0, 0.0, H_MM]))).pieces[0]
+    w, h = SIZE
+    canvas = np.full((h * SUPER, w * SUPER), TABLE, np.float32)
+    _fill(canvas, limb, level)
+    image = cv2.GaussianBlur(cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA), (0, 0), 0.7)
+    noisy = image + 2.0 * np.random.default_rng(7).standard_normal(image.shape)
+    return sphere, np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+
+
+def test_a_spheres_limb_gives_its_diameter_and_centre():
+    sphere, image = _sphere_image(140.0)
+    fit = _fit(sphere, image, turn_deg=0.0)
+    assert fit is not None and fit.pose_ok
+    assert np.hypot(*(fit.centre - CENTRE)) < 0.02
+    assert abs(fit.scales["size"] - 1.0) < 0.001
+    # twin: a sphere 2 % large is measured so
+    sphere, image = _sphere_image(140.0, scale=1.02)
+    assert abs(_fit(sphere, image, turn_deg=0.0).scales["size"] - 1.02) < 0.001
+
+
+def test_twin_a_limb_darker_than_the_table_is_not_taken_for_its_edge():
+    # a ring light leaves a sphere's limb dark (lit at a right angle): its step has the wrong
+    # sign for a face against the table, and is not used
+    sphere, image = _sphere_image(15.0)
+    fit = _fit(sphere, image, turn_deg=0.0)
+    assert fit is None or not fit.scales
