@@ -66,6 +66,10 @@ SMOOTH_SIDES = 12
 #: its spread is ~0.9 px, and exp(-2^2 / (2 0.9^2)) = 0.085.
 STEP_TAIL_PX = 2.0
 STEP_TAIL = 0.25
+#: An 8-bit sensor's clipped level (a profile reaching it is saturated there), and how near
+#: a gradient's peak it may not be reached (px).
+SATURATED = 254.5
+CLIPPED_PX = 0.75
 #: A gradient extremum is an edge when it exceeds this many sigmas of its noise.
 ACCEPT_NOISE = 5.0
 #: Fitting stops when the pose moves less than this (mm, rad) and the scales less than this.
@@ -486,6 +490,11 @@ def _find_edges(gray32, imap: _ImageMap, s: _Samples, points: np.ndarray, noise)
     off = np.where(denom < 0, 0.5 * (l0 - l2) / np.where(denom < 0, denom, -1.0), 0.0)
     ok &= np.abs(off) <= 1.0
     ok &= (s.expect == 0) | (np.sign(value) == s.expect)
+    # a step clipped by the sensor's range (a saturated highlight beside it) below its midpoint
+    # is cut before its gradient peaks: the peak is then where it saturates, off the edge,
+    # toward the dark side (clipped above its midpoint, the peak is unharmed)
+    near = np.abs(at[None, :] - at[peak][:, None]) <= CLIPPED_PX
+    ok &= ~np.any(near & (g[:, step:-step] >= SATURATED), axis=1)
     # a blurred step's gradient is down to STEP_TAIL of its peak STEP_TAIL_PX inside it; a
     # shaded surface steepening into its limb keeps a gradient there: its peak is not the edge
     tail = int(round(STEP_TAIL_PX / PROFILE_STEP_PX))
