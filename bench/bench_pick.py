@@ -11,12 +11,16 @@ and ``cv2.connectedComponentsWithStats``. They are timed in pairs, one right aft
 median and the range of each, and of the pairs' ratios, are printed with the frames per
 second; then the same with OpenCV on one thread, in CPU time (the work itself, not the
 machine's load). Both sides run in this one process with the same OpenCV thread count; the
-core's per-blob work (features, fits, sizes) is Python on one thread either way. The machine's
-load is printed before and after (the other engineers share these cores).
+core's per-blob work (features, fits, sizes) is Python on one thread either way. Last, what a
+cell would run on two cores: two frames in flight, two worker processes (forked, OpenCV on one
+thread each) each running ``THROUGHPUT_FRAMES`` frames, started together; the frames per second
+of the pair, wall clock, for each side in turn (``THROUGHPUT_ROUNDS`` rounds, alternated). The
+machine's load is printed before and after (the other engineers share these cores).
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import time
 
 import cv2
@@ -28,6 +32,9 @@ from metro.robot.vision.segment import SegmentOptions
 
 N_PARTS = 30
 REPEAT = 20
+THROUGHPUT_FRAMES = 20
+THROUGHPUT_ROUNDS = 3
+WORKERS = 2
 KERNEL = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 
 
@@ -83,7 +90,55 @@ def main() -> None:
             "(target >= 60)"
         )
     cv2.setNumThreads(threads)
+    print(
+        f"two frames in flight: {WORKERS} worker processes, OpenCV threads 1 each, "
+        f"{THROUGHPUT_FRAMES} frames each, {THROUGHPUT_ROUNDS} rounds:"
+    )
+    sides = {
+        "core": lambda: locate_parts(scene.image, locator),
+        "bare": lambda: bare_pipeline(scene.image),
+    }
+    rates = {name: [] for name in sides}
+    for _ in range(THROUGHPUT_ROUNDS):
+        for name, fn in sides.items():
+            rates[name].append(_throughput(fn))
+    for name, label in (("bare", "bare OpenCV"), ("core", "metro pick core")):
+        r = np.array(rates[name])
+        print(f"  {label + ':':16s} median {np.median(r):6.1f} frames/s (range {r.min():.1f} .. "
+              f"{r.max():.1f})")  # fmt: skip
+    ratio = np.array(rates["bare"]) / np.array(rates["core"])
+    print(
+        f"  ratio core / bare (time a frame): median {np.median(ratio):.2f} (range "
+        f"{ratio.min():.2f} .. {ratio.max():.2f}); core {np.median(rates['core']):.1f} frames/s "
+        "on 2 cores (target >= 60)"
+    )
     print(f"after: {load()}")
+
+
+def _throughput(fn) -> float:
+    """Frames per second of ``WORKERS`` forked processes each running ``fn`` (one frame)
+    ``THROUGHPUT_FRAMES`` times, wall clock from their common start to the last one's end."""
+    ctx = multiprocessing.get_context("fork")
+    start = ctx.Barrier(WORKERS + 1)
+    workers = [ctx.Process(target=_work, args=(fn, start)) for _ in range(WORKERS)]
+    for w in workers:
+        w.start()
+    start.wait()
+    t0 = time.perf_counter()
+    for w in workers:
+        w.join()
+    wall = time.perf_counter() - t0
+    if any(w.exitcode for w in workers):
+        raise RuntimeError("a throughput worker failed")
+    return WORKERS * THROUGHPUT_FRAMES / wall
+
+
+def _work(fn, start) -> None:
+    cv2.setNumThreads(1)
+    fn()  # warm (the forked copy's caches)
+    start.wait()
+    for _ in range(THROUGHPUT_FRAMES):
+        fn()
 
 
 def _spread(seconds: np.ndarray) -> str:

@@ -22,7 +22,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import cv2
 import numpy as np
@@ -31,6 +31,7 @@ from metro.errors import InputError
 from metro.robot.vision import segment as seg
 from metro.robot.vision.edges import refine_frame
 from metro.robot.vision.shape import (
+    N_DIRECTIONS,
     Region,
     convex_union_terms,
     region_of,
@@ -87,6 +88,16 @@ BOLT_LIMB_SIDES = (-1.0, 1.0)
 BAND_AREA_TOLERANCE = 1e-3
 PRESELECT_SIGMA = 1.25 * ACCEPT_SIGMA  # the area hardly moves with the pose: not this part
 PRESELECT_START = 2.0  # at the start pose (not fitted yet): this many times looser
+#: A fit's shape score exceeds ACCEPT_SIGMA once the root mean square of its support functions'
+#: difference (less its mean) exceeds this many edge sigmas...
+SHAPE_RMS_SIGMA = math.sqrt((SHAPE_DOF + ACCEPT_SIGMA * math.sqrt(2 * SHAPE_DOF)) / SHAPE_DOF)
+#: ... which it does once the observed widths' range (max - min over the directions' axes)
+#: differs from the predicted one's by this many: that root mean square is at least the
+#: difference over 2 sqrt(N_DIRECTIONS) (:meth:`Locator._hopeless`).
+WIDTH_RANGE_SIGMA = 2 * math.sqrt(N_DIRECTIONS) * SHAPE_RMS_SIGMA
+#: Float32 hulls and float64 bounds: the slack (mm, relative) the bounds are given for rounding.
+BOUND_SLACK_MM = 1e-3
+BOUND_SLACK = 1e-5
 #: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
 #: (eroded) pixels that must be of one catalogue colour, and the most of the ring just outside
 #: it (the table there by the back light) that may be of that colour. Either fails: the colour
@@ -247,6 +258,10 @@ class Locator:
                 for p in first
             ]
         )
+        # what bounds a vertical prism's silhouette wherever its fit ends (Locator._hopeless)
+        self._prism_bounds = {
+            self._keys[p.name]: _prism_bounds(p, self.bodies[p.name]) for p in first
+        }
         self._shape_table = (
             np.array([self.nominal_area[p.name] for p in first]),
             np.array([self.nominal_perimeter[p.name] for p in first]),
@@ -265,6 +280,66 @@ class Locator:
             high = k * k * a + k * (k - 1) * r * perimeter
         low = self._front_low_area if self.lit_from_front else a
         return (holes == n_holes) & (low - slack <= obs.area) & (obs.area <= high + slack)
+
+    def _worth_fitting(self, shapes: list, obs: Region, obs_holes, sigma_mm: float) -> list:
+        """The shapes whose fit may come within ``ACCEPT_SIGMA`` (:meth:`_hopeless` sets the
+        others aside; under front light every one: a lit face is not the whole body)."""
+        if self.lit_from_front:
+            return shapes
+        bounds = self._prism_bounds
+        return [
+            parts
+            for parts in shapes
+            if not self._hopeless(bounds[self._keys[parts[0].name]], obs, obs_holes, sigma_mm)
+        ]
+
+    def _hopeless(self, bounds, obs: Region, obs_holes, sigma_mm: float) -> bool:
+        """Is the score of a vertical prism's fit (:meth:`_fit`) above ``ACCEPT_SIGMA``
+        wherever the fit ends, without fitting it? (``bounds``: :func:`_prism_bounds`; None:
+        not a vertical prism, never set aside.)
+
+        Every point of the body, at height ``z`` over its footprint's point ``p``, is seen at
+        ``p + (k(z) - 1) (p - N)`` (``N`` the nadir, ``k(z) = H / (H - z)``, at most ``k`` at
+        the top): within a segment ``(k - 1) (c - N)`` (``c`` the footprint centre) and a disc
+        of ``(k - 1) R`` of it (``R`` the body's reach from ``c``). So the predicted centroid is
+        within ``k R + (k - 1) |c - N|`` of ``c``, each fit step puts ``c`` that far from the
+        observed centroid (``r`` from ``N``), and from the start (nearer ``N`` than ``r``) no
+        step takes it further from ``N`` than ``x = (r + k R) / (2 - k)``. The silhouette holds
+        the footprint (its bottom face): each of its widths is at least the footprint's (its
+        least ``w``) and at most the footprint's diameter ``D`` plus ``(k - 1) (x + 2 R)``.
+
+        - Shape: with ``d`` the support functions' difference less its mean at the
+          ``N_DIRECTIONS`` directions, a width's difference is two of ``d``'s plus twice its
+          mean, so ``sum d^2`` is at least a quarter of the range of the widths' differences
+          squared, which is at least the difference of the two widths' ranges. An observed
+          range beyond the prediction's largest by ``WIDTH_RANGE_SIGMA`` edge sigmas is a
+          shape score above ``ACCEPT_SIGMA``.
+        - Hole (one): the predicted hole is within its bottom opening (light passes where both
+          openings let it), so its area and perimeter are at most the opening's: an observed
+          hole larger than that by ``ACCEPT_SIGMA`` perimeter sigmas is a hole score above it.
+        """
+        if bounds is None:
+            return False
+        spread, reach, top, hole_area, hole_perimeter, cut = bounds
+        # a back-lit solid's predicted vertices are rounded (_rounded_support): each support
+        # value down by at most its deepest vertex cut (and the arcs' nine points short of
+        # their arc by under 1/64 of it), each width by twice that
+        grow = 2.0 * 1.02 * cut * BACK_BLUR_PX * sigma_mm / EDGE_SIGMA_PX
+        if self.projector is not None:
+            k = self.view.height_mm / (self.view.height_mm - top)
+            r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
+            x = (r + k * reach) / (2.0 - k)
+            grow += (k - 1.0) * (x + 2.0 * reach)
+        h = obs.support()
+        widths = h[: N_DIRECTIONS // 2] + h[N_DIRECTIONS // 2 :]
+        beyond = float(widths.max() - widths.min()) - (spread + grow) * (1 + BOUND_SLACK)
+        if beyond > WIDTH_RANGE_SIGMA * sigma_mm + BOUND_SLACK_MM:
+            return True
+        if hole_area is not None and len(obs_holes) == 1:
+            excess = obs_holes[0].area - hole_area * (1 + BOUND_SLACK) - BOUND_SLACK_MM
+            if excess > ACCEPT_SIGMA * sigma_mm * hole_perimeter * (1 + BOUND_SLACK):
+                return True
+        return False
 
     def _area_possible(self, part, obs: Region, sigma_mm: float) -> bool:
         """Can this part's silhouette have the observed area anywhere on the plane?
@@ -484,7 +559,7 @@ class Locator:
         """One blob: ``outer_mm``/``holes_mm`` its contours on the plane, ``edges_px`` the same
         contours in the image (moved onto the edge), outer first. ``colour_image``: a separate
         frame the colour is read from (see :func:`locate_parts`)."""
-        obs = region_of([outer_mm])
+        obs = region_of([outer_mm], powers=())  # its moments as the candidates need them
         jacobian = obs.area / _shoelace(edges_px[0])  # local mm^2 per px^2
         scale_mm_per_px = math.sqrt(jacobian)
         grey = None
@@ -526,21 +601,13 @@ class Locator:
         shapes = [
             parts for parts, ok in zip(self.shapes.values(), possible.tolist(), strict=True) if ok
         ]
-        keep = shapes
+        keep = self._worth_fitting(shapes, obs, obs_holes, sigma)
         colour = None
-        fits = []
-        for parts in keep:
-            f = self._fit(parts[0], obs, obs_holes, sigma)
-            if self.lit_from_front and parts[0].name in self.front_bodies:
-                f = self._fit_lit_walls(parts[0], obs, obs_holes, sigma, f)
-            if self.lit_from_front and parts[0].kind == "bolt":
-                f = self._fit_lit_bolt(parts[0], obs, sigma, f)
-            fits.extend(
-                _Fit(p, f.centre, f.theta, f.pred, f.holes_pred, f.score, f.why, f.body)
-                for p in parts
-            )
-        fits.sort(key=lambda f: f.score)
+        fits = self._fits(keep, obs, obs_holes, sigma)
         fits_ok = [f for f in fits if f.score <= ACCEPT_SIGMA]
+        if not fits_ok and len(keep) < len(shapes):
+            # those set aside are not accepted either, but the nearest of all names the reason
+            fits = self._fits(shapes, obs, obs_holes, sigma)
         if not fits_ok:
             if fits:
                 near = fits[0]
@@ -596,6 +663,22 @@ class Locator:
             )
         best = fits_ok[0]
         return self._result(best, obs, obs_holes, blob, colour, base, coverage, jacobian)
+
+    def _fits(self, shapes: list, obs: Region, obs_holes, sigma: float) -> list[_Fit]:
+        """Every part of ``shapes`` fitted (the parts of one body once), best first."""
+        fits = []
+        for parts in shapes:
+            f = self._fit(parts[0], obs, obs_holes, sigma)
+            if self.lit_from_front and parts[0].name in self.front_bodies:
+                f = self._fit_lit_walls(parts[0], obs, obs_holes, sigma, f)
+            if self.lit_from_front and parts[0].kind == "bolt":
+                f = self._fit_lit_bolt(parts[0], obs, sigma, f)
+            fits.extend(
+                _Fit(p, f.centre, f.theta, f.pred, f.holes_pred, f.score, f.why, f.body)
+                for p in parts
+            )
+        fits.sort(key=lambda f: f.score)
+        return fits
 
     def _colour(self, blob, image) -> str | None:
         x, y, w, h = cv2.boundingRect(blob.outer.reshape(-1, 1, 2))
@@ -1087,6 +1170,46 @@ def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:
     inside = np.zeros((h, w), np.uint8)
     cv2.drawContours(inside, [contour.reshape(-1, 1, 2) - [x, y]], -1, 1, -1)
     return int(np.count_nonzero(inside & (mask[y : y + h, x : x + w] == 0)))
+
+
+class _PrismBounds(NamedTuple):
+    """What bounds a vertical prism's predicted silhouette anywhere (:meth:`Locator._hopeless`)."""
+
+    spread: float  # its footprint's widths' range: diameter less least width (mm)
+    reach: float  # its body's farthest point from its footprint centre (mm)
+    top: float  # its height (mm)
+    hole_area: float | None  # with one hole: that hole's bottom opening's area (mm^2)
+    hole_perimeter: float | None  # ... and perimeter (mm)
+    cut: float  # a back-lit solid's deepest vertex rounding (blur sigmas, :func:`vertex_cut`)
+
+
+def _prism_bounds(part, body) -> _PrismBounds | None:
+    """:class:`_PrismBounds` of a vertical prism (nut, washer, solid but the sphere, plate);
+    None for other bodies (a bolt's tilted pieces, a sphere)."""
+    if part.kind not in ("nut", "washer", "solid", "plate") or body.sphere_radius is not None:
+        return None
+    (prism,) = body.pieces
+    footprint = cv2.convexHull(prism[:, :2].astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    diameter = float(np.max(np.linalg.norm(footprint[:, None] - footprint[None], axis=2)))
+    edges = np.roll(footprint, -1, axis=0) - footprint
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.hypot(*edges.T)[:, None]
+    across = footprint @ normals.T
+    least = float(np.min(across.max(axis=0) - across.min(axis=0)))  # at an edge's normal
+    points, _ = body.stacked
+    reach = float(np.max(np.hypot(points[:, 0], points[:, 1])))
+    top = float(points[:, 2].max())
+    hole_area = hole_perimeter = None
+    if len(body.holes) == 1:
+        opening = body.holes[0][0][:, :2]
+        hole_area = _shoelace(opening)
+        hole_perimeter = float(np.sum(np.hypot(*(np.roll(opening, -1, axis=0) - opening).T)))
+    cut = 0.0
+    if part.kind == "solid":  # its sharpest vertex (the silhouette's are no sharper), a degree less
+        a, b = edges, np.roll(edges, -1, axis=0)
+        turn = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b))
+        sharpest = 180.0 - math.degrees(float(np.max(np.abs(turn))))
+        cut = vertex_cut(max(1, math.floor(sharpest) - 1))
+    return _PrismBounds(diameter - least, reach, top, hole_area, hole_perimeter, cut)
 
 
 def _geometry_key(part) -> tuple:

@@ -94,9 +94,19 @@ class Region:
             self._cache[symmetry] = self._angle(symmetry)
         return self._cache[symmetry]
 
+    def moment(self, n: int) -> complex:
+        """The integral of ``(z - centroid)^n dA`` (complex): :attr:`moments`' entry, computed
+        the first time it is asked for when :func:`region_of` was not given ``n`` (the same to
+        the bit)."""
+        if n not in self.moments:
+            z, b, weight = self.edges
+            self.moments.update(_integrals(z, b, weight, (n,))[1])
+        return self.moments[n]
+
     def _angle(self, symmetry: int) -> float:
         if symmetry in (1, 2):
-            axis = 0.5 * math.atan2(self.moments[2].imag, self.moments[2].real)
+            m2 = self.moment(2)
+            axis = 0.5 * math.atan2(m2.imag, m2.real)
             if symmetry == 2:
                 return axis
             z, b, weight = self.edges
@@ -107,7 +117,7 @@ class Region:
             # xa^3 + xa^2 xb + xa xb^2 + xb^3, factorised (only the sign is used)
             skew = float((s2 * ((xa * xa + xb * xb) * (xa + xb))).sum())
             return axis if skew < 0 else axis + math.pi
-        c = self.moments[symmetry]
+        c = self.moment(symmetry)
         return math.atan2(c.imag, c.real) / symmetry
 
     def support(self) -> np.ndarray:

@@ -8,20 +8,26 @@ done wrongly (a box dilated without its reach, an overlap counted twice) differs
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
 
-from metro.robot.parts import default_parts
+from metro.robot.parts import Catalogue, default_parts
 from metro.robot.vision.locate import (
+    ACCEPT_SIGMA,
     GREY_RING_PX,
+    MIN_HOLE_AREA_MM2,
+    Locator,
+    PickOptions,
     _box_plate_pixels,
     _Coverage,
     _grey_areas,
+    locate_parts,
     plate_pixels,
 )
-from metro.robot.vision.segment import find_blobs
-from metro.robot.vision.shape import convex_union_terms, region_of, signed_area
+from metro.robot.vision.segment import SegmentOptions, find_blobs
+from metro.robot.vision.shape import convex_union_terms, region_of, signed_area, union_of_convex
 from metro.robot.vision.silhouette import (
     Projector,
     _pose,
@@ -30,6 +36,7 @@ from metro.robot.vision.silhouette import (
     silhouette,
     silhouette_holes,
 )
+from metro.robot.vision.view import PlaneView
 
 
 def _mask_of_discs(rng: np.random.Generator, shape=(120, 160), n=9) -> np.ndarray:
@@ -157,3 +164,102 @@ def test_a_silhouettes_holes_apart_are_its_holes_to_the_bit():
             if body.holes:  # twin: the holes of another pose are not these
                 moved = silhouette_holes(body, (310.0, -35.0), 0.41, project)
                 assert not np.array_equal(moved[0], whole.holes[0])
+
+
+def _camera_view(mm_per_px: float = 0.2) -> PlaneView:
+    """A view with the demo camera's centre, the image mapped onto the plane by a scale."""
+    return PlaneView(lambda px: px * mm_per_px, np.array([175.0, 112.6, 620.0]), "camera")
+
+
+def _observed(locator: Locator, part, centre, theta):
+    """A part's predicted silhouette as an observation: its region and its holes' regions."""
+    sil = silhouette(locator.bodies[part.name], centre, theta, locator.projector)
+    holes = [region_of([h]) for h in sil.holes if len(h) >= 3]
+    return union_of_convex(list(sil.pieces)), [h for h in holes if h.area >= MIN_HOLE_AREA_MM2]
+
+
+def test_a_prism_set_aside_would_not_be_accepted_by_its_fit():
+    catalogue = default_parts()
+    locator = Locator(_camera_view(), catalogue, PickOptions())
+    shapes = list(locator.shapes.values())
+    rng = np.random.default_rng(8)
+    sigma, aside = 0.072, 0
+    for parts in shapes:  # each body seen somewhere on the plate, each other one tried on it
+        seen = parts[0]
+        obs, obs_holes = _observed(
+            locator, seen, rng.uniform((0.0, -50.0), (350.0, 275.0)), float(rng.uniform(-3, 3))
+        )
+        keep = locator._worth_fitting(shapes, obs, obs_holes, sigma)
+        assert parts in keep  # never the part itself
+        for other in shapes:
+            if other not in keep:
+                aside += 1
+                assert locator._fit(other[0], obs, obs_holes, sigma).score > ACCEPT_SIGMA
+    assert aside >= 20
+
+
+def test_twin_a_prism_bound_without_the_parallax_sets_aside_the_part_itself():
+    catalogue = default_parts()
+    locator = Locator(_camera_view(), catalogue, PickOptions())
+    cube = catalogue.by_name["red cube"]
+    key = locator._keys[cube.name]
+    obs, holes = _observed(locator, cube, (340.0, 265.0), 0.3)  # far from the nadir: tall
+    sigma = 0.072
+    assert not locator._hopeless(locator._prism_bounds[key], obs, holes, sigma)
+    flat = locator._prism_bounds[key]._replace(top=0.0)  # on the plane: no parallax allowed for
+    assert locator._hopeless(flat, obs, holes, sigma)
+    assert locator._fit(cube, obs, holes, sigma).score <= ACCEPT_SIGMA
+
+
+def test_twin_a_hole_bound_without_the_edge_noise_sets_aside_the_part_itself():
+    catalogue = default_parts()
+    locator = Locator(_camera_view(), catalogue, PickOptions())
+    washer = catalogue.by_name["M8 washer"]
+    bounds = locator._prism_bounds[locator._keys[washer.name]]
+    obs, (hole,) = _observed(locator, washer, (200.0, 100.0), 0.0)
+    sigma = 0.072
+    # the hole seen larger than its opening by half the acceptance's noise
+    hole = replace(hole, area=bounds.hole_area + 0.5 * ACCEPT_SIGMA * sigma * bounds.hole_perimeter)
+    assert not locator._hopeless(bounds, obs, [hole], sigma)
+    assert hole.area > bounds.hole_area  # the opening's area alone would set it aside
+    assert locator._fit(washer, obs, [hole], sigma).score <= ACCEPT_SIGMA
+
+
+def test_a_blob_no_part_matches_names_the_nearest_of_those_set_aside_too(monkeypatch):
+    catalogue = default_parts()
+    no_bolts = Catalogue(tuple(p for p in catalogue.parts if p.kind != "bolt"), catalogue.colours)
+    image = np.full((1080, 1920), 220, np.uint8)
+    cv2.rectangle(image, (860, 520), (1060, 560), 30, -1)  # a 40 x 8 mm bar: no such part
+    image = cv2.GaussianBlur(image, (0, 0), 0.8)
+    options = PickOptions(segment=SegmentOptions(lighting="back"))
+    locator = Locator(_camera_view(), no_bolts, options)
+    aside = []
+    worth = locator._worth_fitting
+
+    def counted(shapes, *args):
+        keep = worth(shapes, *args)
+        aside.append(len(shapes) - len(keep))
+        return keep
+
+    monkeypatch.setattr(locator, "_worth_fitting", counted)
+    (found,), _ = locate_parts(image, locator)
+    plain = Locator(_camera_view(), no_bolts, options)
+    monkeypatch.setattr(plain, "_worth_fitting", lambda shapes, *args: shapes)
+    (expected,), _ = locate_parts(image, plain)
+    assert sum(aside) >= 1 and found.cls == expected.cls == "unknown"
+    assert "nearest" in expected.reason and found.reason == expected.reason
+
+
+def test_a_moment_asked_for_later_is_the_eager_one_to_the_bit():
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        outline = rng.normal(size=(40, 2)) * [20.0, 6.0] + [300.0, -40.0]
+        polygon = outline[np.argsort(np.arctan2(*(outline - outline.mean(axis=0)).T[::-1]))]
+        eager = region_of([polygon])
+        lazy = region_of([polygon], powers=())
+        assert lazy.moments == {}
+        for n in (6, 2, 4, 3):
+            assert lazy.moment(n) == eager.moments[n]
+        for symmetry in (1, 2, 3, 4, 6):
+            assert region_of([polygon], powers=()).angle(symmetry) == eager.angle(symmetry)
+        assert lazy.moment(3) != lazy.moment(4)  # twin: each power its own
