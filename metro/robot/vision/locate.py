@@ -83,6 +83,7 @@ BOLT_BAND_TURNS = (0.0, -0.35, 0.35, -0.7, 0.7)
 #: The sides (toward the body's -y, +y) a front-lit bolt's band reaching its limb is tried on
 #: (one lamp well to a side, :func:`_limb_body`), when no band of ``BOLT_BAND_TURNS`` fits.
 BOLT_LIMB_SIDES = (-1.0, 1.0)
+BOLT_TURN_TO_CAMERA = True
 #: The band's half angle is solved until its area is the observed one to this fraction (the
 #: area's own noise, the perimeter times the edge noise, is ~5 % of a bolt's).
 BAND_AREA_TOLERANCE = 1e-3
@@ -497,7 +498,10 @@ class Locator:
         (a lamp to one side) 0 first, then the others of ``BOLT_BAND_TURNS`` while no fit is
         within half the acceptance."""
         centre, theta = self._start(part, obs)
-        for turn in BOLT_BAND_TURNS:
+        turns = BOLT_BAND_TURNS
+        if self.projector is not None and BOLT_TURN_TO_CAMERA:
+            turns = (*turns, self._camera_turn(part, centre, theta))
+        for turn in turns:
             if turn and best.score <= ACCEPT_SIGMA / 2:
                 break
             for flats in (1, 3):
@@ -517,6 +521,18 @@ class Locator:
             if f.score < best.score:
                 best = f
         return best
+
+    def _camera_turn(self, part, centre, theta: float) -> float:
+        """The turn (rad, toward the body's +y) of the direction from a bolt's axis midpoint
+        to the camera, in the shank's cross-section: where a lamp at the lens (a ring light)
+        lights the shank brightest (its surface facing the lens, and the lamps around it)."""
+        tilt = part.axis_tilt_rad
+        c, s = math.cos(theta), math.sin(theta)
+        up = np.array([-math.sin(tilt) * c, -math.sin(tilt) * s, math.cos(tilt)])
+        side = np.array([-s, c, 0.0])
+        mid = np.array([centre[0], centre[1], part.resting_height / 2])
+        to = self.projector.centre_mm - mid
+        return math.atan2(float(to @ side), float(to @ up))
 
     def _band_angle(self, part, flats, turn, area, centre, theta, start=None, limb=False) -> float:
         """The lit band's half angle (rad) whose predicted area at the pose is ``area``

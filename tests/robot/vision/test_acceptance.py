@@ -251,6 +251,29 @@ def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
 
 
 @pytest.mark.slow
+def test_ring_lit_bolts_band_faces_the_lens(monkeypatch):
+    """Under a ring light round the lens a bolt's shank is brightest where it faces the lens:
+    its lit band is turned toward the camera (``Locator._camera_turn``, from the transform's
+    camera centre). With that turn tried all 10 bolts of a ring-lit scene are recognised, the
+    nuts too, none wrongly. The twin: with the fixed turns alone one is not."""
+    from metro.robot.vision import locate
+    from metro.sim.parts_scene import demo_camera, render_parts_scene
+
+    catalogue = default_parts()
+    names = [*BOLTS, *BOLTS, "M8 nut", "M12 nut"]
+    scene = render_parts_scene(
+        catalogue, names, demo_camera(), np.random.default_rng(SEED + 5), "ring"
+    )
+    view = PlaneView.from_transform(demo_transform())
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert all(name == c for name, c in found), found
+    monkeypatch.setattr(locate, "BOLT_TURN_TO_CAMERA", False)
+    found = _classes(scene, Locator(view, catalogue, PickOptions()))
+    assert all(c in (name, "unknown") for name, c in found), found
+    assert sum(name == c for name, c in found if name in BOLTS) == 9
+
+
+@pytest.mark.slow
 def test_back_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
     """A back-lit triangular prism's 60 degree vertices, blurred by the lens and thresholded at
     half the step, are cut back 1.28 blur sigmas (``locate.vertex_cut``): with its predicted

@@ -811,3 +811,18 @@ def test_rounded_support_cuts_each_vertex_by_its_blur():
     assert np.all(rounded <= sharp + 1e-12)
     assert np.max(sharp - region_of([square]).support()) == 0.0
     assert not np.allclose(sharp[corners], rounded[corners], atol=0.1)
+
+
+def test_camera_turn_is_the_lens_direction_in_the_shank_section():
+    """A bolt 100 mm from the nadir with its axis across that direction: the lens is turned
+    ``atan2(100, (H - z) cos(tilt))`` from its shank's top toward the nadir (the body's +y
+    there for yaw 90 degrees, -y for -90: the twin's sign); along the direction, 0."""
+    bolt = default_parts().by_name["M10x50 bolt"]
+    locator = Locator.__new__(Locator)  # the method needs the camera centre alone
+    locator.projector = Projector(np.array([175.0, 112.5, 620.0]))
+    eye = locator.projector.centre_mm
+    at = eye[:2] + [100.0, 0.0]
+    expected = math.atan2(100.0, (eye[2] - bolt.resting_height / 2) * math.cos(bolt.axis_tilt_rad))
+    assert locator._camera_turn(bolt, at, math.pi / 2) == pytest.approx(expected)
+    assert locator._camera_turn(bolt, at, -math.pi / 2) == pytest.approx(-expected)
+    assert locator._camera_turn(bolt, at, 0.0) == pytest.approx(0.0, abs=1e-12)
