@@ -82,6 +82,13 @@ MAX_SE_MM = 0.03
 MAX_SE_RAD = math.radians(0.5)
 MAX_SE_SCALE = 0.0025
 MIN_SAMPLES = 12
+#: A scale determined only to within LOOSE_SE_SCALE replaces the outline's measure when the two
+#: differ by more than LOOSE_DISAGREE of its standard errors.
+#: and by at least twice the target (an outline's measure within it is kept: a small hole's
+#: rim has biases its edges' scatter does not show, a few tenths of a per cent).
+LOOSE_SE_SCALE = 0.01
+LOOSE_DISAGREE = 4.0
+LOOSE_MIN_GAP = 0.01
 #: ... and the move it makes is within what the outline's fit can be off by.
 MAX_MOVE_MM = 1.5
 MAX_TURN_RAD = math.radians(4.0)
@@ -515,6 +522,9 @@ class EdgeFit:
     centre: np.ndarray
     theta: float
     scales: dict  # size key -> relative scale (1 + e) of the determined dimensions
+    #: size key -> (scale, its standard error) of the dimensions determined only to between
+    #: MAX_SE_SCALE and LOOSE_SE_SCALE
+    loose: dict
     pose_ok: bool
     n_edges: int
     n_samples: int
@@ -622,14 +632,16 @@ def fit_edges(
         and math.hypot(params[0], params[1]) < MAX_MOVE_MM
         and abs(params[2]) < MAX_TURN_RAD
     )
-    scales = {}
+    scales, loose = {}, {}
     for k, key in enumerate(model.size_keys):
-        if free[3 + k] and se[3 + k] < MAX_SE_SCALE and abs(params[3 + k]) < MAX_SCALE:
-            scales[key] = 1.0 + float(params[3 + k])
+        if free[3 + k] and se[3 + k] < LOOSE_SE_SCALE and abs(params[3 + k]) < MAX_SCALE:
+            value = 1.0 + float(params[3 + k])
+            (scales if se[3 + k] < MAX_SE_SCALE else loose)[key] = (value, float(se[3 + k]))
     return EdgeFit(
         centre=np.array([centre[0] + params[0], centre[1] + params[1]]),
         theta=float(theta + params[2]),
-        scales=scales,
+        scales={key: v for key, (v, _) in scales.items()},
+        loose=loose,
         pose_ok=bool(pose_ok),
         n_edges=n_used,
         n_samples=n_samples,
@@ -661,12 +673,26 @@ def refine_located(
     sizes, deviation = dict(located.size_mm), dict(located.deviation_pct)
     holes = [dict(h) for h in located.holes]
     for key, nominal in zip(model.size_keys, model.nominal, strict=True):
-        if key not in fit.scales:
+        plate_hole = key.startswith("hole") and part.kind == "plate"
+        k = int(key[4:]) if plate_hole else -1
+        if key in fit.scales:
+            value = nominal * fit.scales[key]
+        elif key in fit.loose:
+            # determined less well than the target asks, it still beats the outline's measure
+            # when the two differ by more than LOOSE_DISAGREE of its standard errors and by
+            # LOOSE_MIN_GAP (the outline's is then off by more than the edges' own error)
+            scale, se = fit.loose[key]
+            earlier = (
+                holes[k]["size_mm"]["size"] if 0 <= k < len(holes) else sizes.get(key, math.nan)
+            )
+            gap = max(LOOSE_DISAGREE * se, LOOSE_MIN_GAP)
+            if not abs(earlier - nominal * scale) > gap * nominal:
+                continue
+            value = nominal * scale
+        else:
             continue
-        value = nominal * fit.scales[key]
         dev = 100.0 * (value - nominal) / nominal
-        if key.startswith("hole") and part.kind == "plate":
-            k = int(key[4:])
+        if plate_hole:
             if k < len(holes):
                 holes[k]["size_mm"] = {"size": value}
                 holes[k]["deviation_pct"] = {"size": dev}

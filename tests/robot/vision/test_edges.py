@@ -268,3 +268,33 @@ def test_twin_a_limb_darker_than_the_table_is_not_taken_for_its_edge():
     sphere, image = _sphere_image(15.0)
     fit = _fit(sphere, image, turn_deg=0.0)
     assert fit is None or not fit.scales
+
+
+def test_a_loosely_determined_size_replaces_only_an_outline_measure_clearly_off(monkeypatch):
+    # a small hole's rim gives its scale to 0.4 % (over the 0.25 % a kept size needs): it
+    # replaces the outline's measure when they disagree by over 4 of its errors and 1 %, and
+    # its twin: an outline's measure 0.6 % off is kept
+    nut = _part("M6 nut")
+
+    def fake_fit(*args, **kwargs):
+        return edges.EdgeFit(
+            centre=CENTRE,
+            theta=THETA,
+            scales={"across_flats": 1.001},
+            loose={"hole_diameter": (1.003, 0.004)},
+            pose_ok=True,
+            n_edges=50,
+            n_samples=60,
+            rms_mm=0.03,
+        )
+
+    monkeypatch.setattr(edges, "fit_edges", fake_fit)
+    project = Projector(np.array([0.0, 0.0, H_MM]))
+    image = np.zeros((SIZE[1], SIZE[0]), np.uint8)
+    for earlier, replaced in ((1.10, True), (1.006, False)):
+        sizes = {"across_flats": 10.3, "hole_diameter": nut.hole_diameter * earlier}
+        start = _located(nut, *CENTRE, THETA, sizes)
+        out = edges.refine_located(start, image, _view(), project, (4.0, 0.0))
+        assert out.size_mm["across_flats"] == pytest.approx(nut.across_flats * 1.001)
+        expect = nut.hole_diameter * (1.003 if replaced else earlier)
+        assert out.size_mm["hole_diameter"] == pytest.approx(expect)
