@@ -421,6 +421,103 @@ def _beside_darker_table(inside, beside, labels, seeded, spread, log_gray, sigma
     return np.where(use[labels], besides, inside)
 
 
+#: Front light, parts in a shadow (:func:`in_shadow`): the shadowed table is a region of its
+#: own, lit by the ambient alone, and a part in it is brighter than it. Its pixels are smoothed
+#: within the shadow over this Gaussian reach (px; the shadowed table is a few grey levels, the
+#: noise as large) ...
+SHADOW_SMOOTH_PX = 1.5
+#: ... away from the lit table by this much (px: a lamp's penumbra, blurred by the optics, rises
+#: from the shadow's level to the lit table's over about this reach: its lit side is brighter than
+#: the shadow and is no part) ...
+SHADOW_PENUMBRA_PX = 5.0
+#: ... and the shadowed table's level near a pixel is the highest of its local means within this
+#: reach (px): a shadow may have several levels (shadows that overlap), and a part is brighter
+#: than each shadow around it, while a lighter shadow is brighter only than a darker one.
+SHADOW_REACH_PX = 12
+
+
+def in_shadow(
+    gray: np.ndarray,
+    log_gray: np.ndarray,
+    sigma: float,
+    found: np.ndarray,
+    painted: np.ndarray | None = None,
+) -> np.ndarray:
+    """Front light: the pixels of parts lying in a shadow (bool).
+
+    A part in another's shadow is lit by the ambient alone (a raking lamp's: 0.06 of the lamp),
+    a few grey levels above the shadowed table and far below the lit one: the lit table's field
+    and the table beside it call it shadow (darker than the field by ``FIELD_CLIP_SIGMAS``). The
+    shadow is a region with its own level: its pixels (away from the lit table by the penumbra,
+    ``SHADOW_PENUMBRA_PX``) smoothed over ``SHADOW_SMOOTH_PX`` within the shadow, its table the
+    mean of those within 6 px (16 px where a part leaves too few), parts found left out (twice),
+    then the highest such mean within ``SHADOW_REACH_PX``. The noise is the spread of the
+    smoothed pixels about their table, measured there. A part's pixels: above that table by
+    ``TABLE_SIGMAS`` spreads, grown into the connected ones above ``TABLE_LOW_SIGMAS``, edged
+    halfway between the table and the region's mean within those levels; a region whose growth
+    over the shadow's pixels (the penumbra too) reaches the lit table is the lit table's edge,
+    no part; one touching a ``painted`` pixel (a coloured part's, found by its chroma) is left
+    to it. Empty where the frame has no shadow.
+    """
+    dark = log_gray < np.float32(-FIELD_CLIP_SIGMAS * sigma)
+    if dark.sum() < 100:
+        return np.zeros_like(dark)
+    lit_table = ~dark & ~found
+    away = cv2.distanceTransform((~lit_table).astype(np.uint8), cv2.DIST_L2, 5)
+    core = dark & (away > np.float32(SHADOW_PENUMBRA_PX))
+    g = gray.astype(np.float32)
+
+    def within(values, weights, reach):
+        num = cv2.GaussianBlur(values * weights, (0, 0), reach)
+        den = cv2.GaussianBlur(weights, (0, 0), reach)
+        return num / np.maximum(den, np.float32(1e-6)), den
+
+    smooth, den = within(g, dark.astype(np.float32), SHADOW_SMOOTH_PX)
+    if core.sum() < 100:
+        return np.zeros_like(dark)
+    reach = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * SHADOW_REACH_PX + 1,) * 2)
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    exclude = np.zeros_like(core)
+    for _ in range(LOCAL_ITERATIONS + 1):
+        w = (core & (cv2.dilate(exclude.astype(np.uint8), disc) == 0)).astype(np.float32)
+        if w.sum() < 100:
+            return np.zeros_like(dark)
+        near, den1 = within(smooth, w, 6.0)
+        wide, _ = within(smooth, w, LOCAL_FILL_PX)
+        table = np.where(den1 > 0.2, near, wide)
+        d = (smooth - table)[::2, ::2][w[::2, ::2] > 0]
+        centre = float(np.median(d))
+        noise = max(1.4826 * float(np.median(np.abs(d - centre))), 0.05)
+        exclude = core & (smooth - table > np.float32(TABLE_LOW_SIGMAS * noise))
+    above = smooth - cv2.dilate(table, reach)
+    seeds = core & (above > np.float32(TABLE_SIGMAS * noise))
+    if not seeds.any():
+        return np.zeros_like(dark)
+    # a region grown over the whole shadow (its penumbra too) into the lit table is its edge
+    low = dark & (den > 0.3) & (above > np.float32(TABLE_LOW_SIGMAS * noise))
+    n, labels = cv2.connectedComponents((low | lit_table).astype(np.uint8), connectivity=8)
+    edge_of_lit = np.zeros(n, bool)
+    edge_of_lit[np.unique(labels[lit_table])] = True
+    seeds &= ~edge_of_lit[labels]
+    grown = _grown(seeds, core & (above > np.float32(TABLE_LOW_SIGMAS * noise)))
+    n, labels = cv2.connectedComponents(grown.astype(np.uint8), connectivity=8)
+    total = np.bincount(labels.ravel(), weights=above.ravel(), minlength=n)
+    count = np.bincount(labels.ravel(), minlength=n)
+    level = np.clip(
+        total / np.maximum(count, 1) / 2, TABLE_LOW_SIGMAS * noise, TABLE_SIGMAS * noise
+    )
+    inside = grown & (above > level[labels].astype(np.float32))
+    if painted is not None and painted.any():
+        # a painted part's wall in its own shadow is its colour's (the chroma's growth): a
+        # region touching a coloured one is left to it
+        n, labels = cv2.connectedComponents(inside.astype(np.uint8), connectivity=8)
+        touching = np.zeros(n, bool)
+        touching[np.unique(labels[cv2.dilate(painted.astype(np.uint8), _KERNEL) > 0])] = True
+        touching[0] = False
+        inside &= ~touching[labels]
+    return inside
+
+
 def foreground(
     gray: np.ndarray, lighting: str, options: SegmentOptions, image: np.ndarray | None = None
 ) -> np.ndarray:
@@ -483,6 +580,7 @@ def foreground(
             bright = (seeded[labels] & inside) | (
                 coloured & ~(log_gray > np.float32(TABLE_SIGMAS * sigma))
             )
+            bright |= in_shadow(gray, log_gray, sigma, bright, coloured)
             mask = np.where(bright, np.uint8(255), np.uint8(0))
     if options.closing:
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _closing_kernel(options.closing))

@@ -394,6 +394,54 @@ def test_front_light_finds_a_part_on_a_table_darker_than_the_field(monkeypatch):
 
 
 @pytest.mark.slow
+def test_front_light_finds_a_washer_in_another_parts_shadow(monkeypatch):
+    """A metal washer (1.9x the table's albedo) in a raking lamp's shadow, lit by the ambient
+    alone (0.17 of the lamp): a few grey levels above the shadowed table, far below the lit
+    one. The shadow is a region of its own level: the washer is found against it, with its
+    hole (its outline's pixel centres about a 31.5 px circle: 3117 px2, the edge a little
+    inside where shadows that overlap raise the table's level). Its twin: without keeping
+    the penumbra's rise out, the lit table's edge is one blob with the whole shadow. A region
+    touching a painted part's pixels is left to that part's colour."""
+    from metro.robot.vision import segment as seg
+
+    rng = np.random.default_rng(6)
+    h, w = 240, 480
+    yy, xx = np.mgrid[0:h, 0:w]
+    light = 26.0 * (1.0 - 0.3 * np.linspace(-0.5, 0.5, w))[None, :] * np.ones((h, 1))
+    texture = cv2.resize(rng.normal(0.0, 1.0, (h // 24 + 2, w // 24 + 2)), (w, h))
+    albedo = 1.0 + 0.12 * texture
+    r = np.hypot(yy - 120, xx - 180)
+    albedo[(r < 32) & (r > 17)] *= 1.9
+    lamp = np.ones((h, w))
+    lamp[40:200, 100:420] = 0.0
+    lamp = cv2.GaussianBlur(lamp, (0, 0), 1.5)  # the penumbra
+    shade = 0.17 + 0.83 * lamp
+    shade[40:200, 330:420] = np.maximum(shade[40:200, 330:420] - 0.17, 0)  # two shadows
+    frame = cv2.GaussianBlur(light * albedo * shade, (0, 0), 0.7) + rng.normal(0.0, 2.0, (h, w))
+    gray = np.clip(np.rint(frame), 0, 255).astype(np.uint8)
+    assert 3 < np.median(gray[60:180, 260:320]) < 6 < np.median(gray[120, 150:160]) < 10
+    log_gray = (np.log(np.maximum(gray, 1)) - np.log(light)).astype(np.float32)
+    found = np.zeros((h, w), bool)
+
+    def blobs():
+        mask = seg.in_shadow(gray, log_gray, 0.11, found).astype(np.uint8) * 255
+        return find_blobs(mask, min_area_px=100)
+
+    (washer,) = blobs()
+    assert len(washer.holes) == 1
+    assert cv2.contourArea(washer.outer) == pytest.approx(math.pi * 31.5**2, rel=0.1)
+    assert np.hypot(*(washer.outer.mean(axis=0) - (180, 120))).max() < 1.0
+    # a painted part's wall in its own shadow is left to its colour: a region touching a
+    # coloured pixel is not added (the same washer, one coloured pixel at its rim)
+    painted = np.zeros((h, w), bool)
+    painted[120, 211] = True
+    mask = seg.in_shadow(gray, log_gray, 0.11, found, painted).astype(np.uint8) * 255
+    assert find_blobs(mask, min_area_px=100) == []
+    monkeypatch.setattr(seg, "SHADOW_PENUMBRA_PX", 0.0)
+    assert max(cv2.contourArea(b.outer) for b in blobs()) > 40000
+
+
+@pytest.mark.slow
 def test_front_lit_edges_are_halfway_up_their_step(monkeypatch):
     """A bright part (4x the table): its blurred step crosses the region's levels (a few of the
     table's spreads) low, a pixel outside its edge; at half its own height (within 2 px) the
