@@ -14,7 +14,8 @@ machine's load). Both sides run in this one process with the same OpenCV thread 
 core's per-blob work (features, fits, sizes) is Python on one thread either way. Last, what a
 cell would run on two cores: two frames in flight, two worker processes (forked, OpenCV on one
 thread each) each running ``THROUGHPUT_FRAMES`` frames, started together; the frames per second
-of the pair, wall clock, for each side in turn (``THROUGHPUT_ROUNDS`` rounds, alternated). The
+of the pair, wall clock, for each side in turn (``THROUGHPUT_ROUNDS`` rounds, alternated), and
+the workers' CPU time a frame, which gives the frames per second two free cores would. The
 machine's load is printed before and after (the other engineers share these cores).
 """
 
@@ -99,46 +100,56 @@ def main() -> None:
         "bare": lambda: bare_pipeline(scene.image),
     }
     rates = {name: [] for name in sides}
+    cpus = {name: [] for name in sides}
     for _ in range(THROUGHPUT_ROUNDS):
         for name, fn in sides.items():
-            rates[name].append(_throughput(fn))
+            rate, cpu = _throughput(fn)
+            rates[name].append(rate)
+            cpus[name].append(cpu)
     for name, label in (("bare", "bare OpenCV"), ("core", "metro pick core")):
-        r = np.array(rates[name])
+        r, c = np.array(rates[name]), np.array(cpus[name]) * 1e3
         print(f"  {label + ':':16s} median {np.median(r):6.1f} frames/s (range {r.min():.1f} .. "
-              f"{r.max():.1f})")  # fmt: skip
+              f"{r.max():.1f}); a worker's CPU time {np.median(c):.2f} ms a frame, so "
+              f"{WORKERS * 1e3 / np.median(c):.1f} frames/s on {WORKERS} free cores")  # fmt: skip
     ratio = np.array(rates["bare"]) / np.array(rates["core"])
+    free = WORKERS / np.median(cpus["core"])
     print(
         f"  ratio core / bare (time a frame): median {np.median(ratio):.2f} (range "
         f"{ratio.min():.2f} .. {ratio.max():.2f}); core {np.median(rates['core']):.1f} frames/s "
-        "on 2 cores (target >= 60)"
+        f"on these 2 cores, {free:.1f} on 2 free ones (target >= 60)"
     )
     print(f"after: {load()}")
 
 
-def _throughput(fn) -> float:
+def _throughput(fn) -> tuple[float, float]:
     """Frames per second of ``WORKERS`` forked processes each running ``fn`` (one frame)
-    ``THROUGHPUT_FRAMES`` times, wall clock from their common start to the last one's end."""
+    ``THROUGHPUT_FRAMES`` times, wall clock from their common start to the last one's end, and
+    the workers' CPU time a frame (s: what a frame costs a core, whatever the others' load)."""
     ctx = multiprocessing.get_context("fork")
     start = ctx.Barrier(WORKERS + 1)
-    workers = [ctx.Process(target=_work, args=(fn, start)) for _ in range(WORKERS)]
+    cpu = ctx.Queue()
+    workers = [ctx.Process(target=_work, args=(fn, start, cpu)) for _ in range(WORKERS)]
     for w in workers:
         w.start()
     start.wait()
     t0 = time.perf_counter()
+    seconds = [cpu.get() for _ in workers]
     for w in workers:
         w.join()
     wall = time.perf_counter() - t0
     if any(w.exitcode for w in workers):
         raise RuntimeError("a throughput worker failed")
-    return WORKERS * THROUGHPUT_FRAMES / wall
+    return WORKERS * THROUGHPUT_FRAMES / wall, sum(seconds) / (WORKERS * THROUGHPUT_FRAMES)
 
 
-def _work(fn, start) -> None:
+def _work(fn, start, cpu) -> None:
     cv2.setNumThreads(1)
     fn()  # warm (the forked copy's caches)
     start.wait()
+    t0 = time.process_time()
     for _ in range(THROUGHPUT_FRAMES):
         fn()
+    cpu.put(time.process_time() - t0)
 
 
 def _spread(seconds: np.ndarray) -> str:
