@@ -372,6 +372,25 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
     )
 
 
+def _turned(s: _Samples, rings) -> _Samples:
+    """The samples with their normals and tangents from their segments on ``rings`` (the
+    pose moved: the edges turned), each on the same side as before."""
+    a = np.empty((len(s.poly), 2))
+    b = np.empty((len(s.poly), 2))
+    for k in np.unique(s.poly).tolist():
+        for r in (0, 1):
+            sel = (s.poly == k) & (s.ring == r)
+            if sel.any():
+                ring = rings[k][r]
+                a[sel], b[sel] = ring[s.seg[sel]], ring[(s.seg[sel] + 1) % len(ring)]
+    edge = b - a
+    normal = np.column_stack([edge[:, 1], -edge[:, 0]])
+    normal /= np.maximum(np.hypot(normal[:, 0], normal[:, 1]), 1e-12)[:, None]
+    normal[np.einsum("ij,ij->i", normal, s.normal) < 0] *= -1.0
+    tangent = np.column_stack([-normal[:, 1], normal[:, 0]])
+    return replace(s, normal=normal, tangent=tangent)
+
+
 def _sample_points(rings, s: _Samples) -> np.ndarray:
     """The samples' plane points (n, 2) on ``rings`` (their fractions along their segments)."""
     out = np.empty((len(s.poly), 2))
@@ -557,11 +576,17 @@ def fit_edges(
     free = np.ones(n_par, bool)
     free[2] = symmetry_of(part) != 0  # a circle's yaw is not a parameter
     result = None
+    samples = None
     for _ in range(OUTER_ITERATIONS):
         rings = _rings(model, centre, theta, params, project)
-        samples = _samples(model, rings, nadir, mm_per_px)
         if samples is None:
-            return None
+            # which edges, where along them and clear of which: the body's own geometry, the
+            # same at the small moves the fit makes (chosen once, at the start pose)
+            samples = _samples(model, rings, nadir, mm_per_px)
+            if samples is None:
+                return None
+        else:
+            samples = _turned(samples, rings)
         points = _sample_points(rings, samples)
         d, sign = _find_edges(gray32, imap, samples, points, noise)
         good = np.isfinite(d)
