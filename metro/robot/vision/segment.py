@@ -467,9 +467,17 @@ def in_shadow(
     core = dark & (away > np.float32(SHADOW_PENUMBRA_PX))
     g = gray.astype(np.float32)
 
-    def within(values, weights, reach):
-        num = cv2.GaussianBlur(values * weights, (0, 0), reach)
-        den = cv2.GaussianBlur(weights, (0, 0), reach)
+    def within(values, weights, reach, step=1):
+        num, den = values * weights, weights
+        if step > 1:  # a wide reach on a coarser grid (the same to a fraction of its reach)
+            coarse = (max(1, gray.shape[1] // step), max(1, gray.shape[0] // step))
+            num = cv2.resize(num, coarse, interpolation=cv2.INTER_AREA)
+            den = cv2.resize(den, coarse, interpolation=cv2.INTER_AREA)
+        num = cv2.GaussianBlur(num, (0, 0), reach / step)
+        den = cv2.GaussianBlur(den, (0, 0), reach / step)
+        if step > 1:
+            num = cv2.resize(num, gray.shape[::-1], interpolation=cv2.INTER_LINEAR)
+            den = cv2.resize(den, gray.shape[::-1], interpolation=cv2.INTER_LINEAR)
         return num / np.maximum(den, np.float32(1e-6)), den
 
     smooth, den = within(g, dark.astype(np.float32), SHADOW_SMOOTH_PX)
@@ -483,7 +491,7 @@ def in_shadow(
         if w.sum() < 100:
             return np.zeros_like(dark)
         near, den1 = within(smooth, w, 6.0)
-        wide, _ = within(smooth, w, LOCAL_FILL_PX)
+        wide, _ = within(smooth, w, LOCAL_FILL_PX, step=4)
         table = np.where(den1 > 0.2, near, wide)
         d = (smooth - table)[::2, ::2][w[::2, ::2] > 0]
         centre = float(np.median(d))
