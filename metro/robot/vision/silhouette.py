@@ -18,6 +18,7 @@ footprint of the axis point halfway between the shank end and the head's end fac
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -175,15 +176,14 @@ def _bolt_frame(bolt):
     t = bolt.axis_tilt_rad
     r = bolt.shank_diameter / 2
     mid = (bolt.length + bolt.head_height) / 2
+    cos_t, sin_t = math.cos(t), math.sin(t)
 
-    def place(a, n, w):
-        return np.column_stack(
-            [
-                (a - mid) * math.cos(t) - n * math.sin(t),
-                w,
-                r * math.cos(t) + a * math.sin(t) + n * math.cos(t),
-            ]
-        )
+    def place(a, n, w):  # a: one offset or one per point
+        out = np.empty((len(n), 3))
+        out[:, 0] = (a - mid) * cos_t - n * sin_t
+        out[:, 1] = w
+        out[:, 2] = r * cos_t + a * sin_t + n * cos_t
+        return out
 
     return place
 
@@ -196,23 +196,27 @@ def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1, turn: floa
     flat; 2: with the slanted one beside it on the side of ``turn``, toward the lamp; 3: with
     both slanted beside it). The band's half angle and turn are the lighting's, fitted."""
     place = _bolt_frame(bolt)
-    r, length, k, af = (
-        bolt.shank_diameter / 2,
-        bolt.length,
-        bolt.head_height,
-        bolt.head_across_flats,
-    )
+    r, length = bolt.shank_diameter / 2, bolt.length
     phi = turn + np.linspace(-half_angle, half_angle, max(3, int(math.ceil(half_angle / 0.1)) + 1))
     w, n = r * np.sin(phi), r * np.cos(phi)
-    band = np.vstack([place(np.full(len(phi), a), n, w) for a in (0.0, length)])
+    band = np.vstack([place(a, n, w) for a in (0.0, length)])
+    head = _lit_head(bolt, head_flats, math.copysign(1.0, turn) > 0)
+    return Body((band, head), ())
+
+
+@functools.lru_cache(maxsize=256)
+def _lit_head(bolt: Part, head_flats: int, lamp_on_plus_w: bool) -> np.ndarray:
+    """:func:`bolt_lit_body`'s head (the same for every band): its flats that face up (n, 3)
+    (read-only: shared)."""
+    place = _bolt_frame(bolt)
+    length, k, af = bolt.length, bolt.head_height, bolt.head_across_flats
     hexagon = regular_polygon(6, af / math.sqrt(3))  # (w, n): vertices at n = 0, +-af/2
     # hexagon vertices 1-2: the top flat; 0-1 the slanted flat on the +w side, 2-3 on the -w
-    toward_lamp = [0, 1, 2] if math.copysign(1.0, turn) > 0 else [1, 2, 3]
+    toward_lamp = [0, 1, 2] if lamp_on_plus_w else [1, 2, 3]
     top = hexagon[{1: [1, 2], 2: toward_lamp, 3: [0, 1, 2, 3]}[head_flats]]
-    head = np.vstack(
-        [place(np.full(len(top), a), top[:, 1], top[:, 0]) for a in (length, length + k)]
-    )
-    return Body((band, head), ())
+    head = np.vstack([place(a, top[:, 1], top[:, 0]) for a in (length, length + k)])
+    head.flags.writeable = False
+    return head
 
 
 def _bolt_body(bolt) -> Body:

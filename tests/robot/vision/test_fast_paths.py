@@ -32,6 +32,7 @@ from metro.robot.vision.silhouette import (
     Projector,
     _pose,
     body_of,
+    bolt_lit_body,
     regular_polygon,
     silhouette,
     silhouette_holes,
@@ -263,3 +264,39 @@ def test_a_moment_asked_for_later_is_the_eager_one_to_the_bit():
         for symmetry in (1, 2, 3, 4, 6):
             assert region_of([polygon], powers=()).angle(symmetry) == eager.angle(symmetry)
         assert lazy.moment(3) != lazy.moment(4)  # twin: each power its own
+
+
+def _plain_lit_body(bolt, half_angle: float, head_flats: int, turn: float):
+    """:func:`bolt_lit_body` as first written: every point placed by the frame's formulas."""
+    t, r = bolt.axis_tilt_rad, bolt.shank_diameter / 2
+    mid = (bolt.length + bolt.head_height) / 2
+
+    def place(a, n, w):
+        return np.column_stack(
+            [(a - mid) * math.cos(t) - n * math.sin(t), w,
+             r * math.cos(t) + a * math.sin(t) + n * math.cos(t)]
+        )  # fmt: skip
+
+    phi = turn + np.linspace(-half_angle, half_angle, max(3, math.ceil(half_angle / 0.1) + 1))
+    w, n = r * np.sin(phi), r * np.cos(phi)
+    band = np.vstack([place(np.full(len(phi), a), n, w) for a in (0.0, bolt.length)])
+    hexagon = regular_polygon(6, bolt.head_across_flats / math.sqrt(3))
+    toward = [0, 1, 2] if math.copysign(1.0, turn) > 0 else [1, 2, 3]
+    top = hexagon[{1: [1, 2], 2: toward, 3: [0, 1, 2, 3]}[head_flats]]
+    ends = (bolt.length, bolt.length + bolt.head_height)
+    head = np.vstack([place(np.full(len(top), a), top[:, 1], top[:, 0]) for a in ends])
+    return band, head
+
+
+def test_a_bolts_lit_body_with_its_head_kept_is_the_plain_one_to_the_bit():
+    bolts = [p for p in default_parts().parts if p.kind == "bolt"]
+    for bolt in bolts:
+        for half_angle in (0.15, 0.4, 0.95, 1.5):
+            for flats in (1, 2, 3):
+                for turn in (0.0, -0.35, 0.7):
+                    band, head = bolt_lit_body(bolt, half_angle, flats, turn).pieces
+                    plain = _plain_lit_body(bolt, half_angle, flats, turn)
+                    assert np.array_equal(band, plain[0]) and np.array_equal(head, plain[1])
+    # twin: the head lit from the other side is not this one
+    (_, head), (_, other) = (bolt_lit_body(bolts[0], 0.4, 2, s).pieces for s in (0.35, -0.35))
+    assert not np.array_equal(head, other)
