@@ -84,6 +84,10 @@ BOLT_BAND_TURNS = (0.0, -0.35, 0.35, -0.7, 0.7)
 #: (one lamp well to a side, :func:`_limb_body`), when no band of ``BOLT_BAND_TURNS`` fits.
 BOLT_LIMB_SIDES = (-1.0, 1.0)
 BOLT_TURN_TO_CAMERA = True
+#: A bolt's band at its limb is placed only when the fit of its mirror image (lit from the
+#: other side, 3-5 mm across) is beyond this many times the acceptance: the limb model's own
+#: errors reach 8 sigma on a true pose while its mirror may fit within 1 (docs/lighting.md).
+MIRROR_SIGMA = 2.0
 #: The band's half angle is solved until its area is the observed one to this fraction (the
 #: area's own noise, the perimeter times the edge noise, is ~5 % of a bolt's).
 BAND_AREA_TOLERANCE = 1e-3
@@ -187,6 +191,7 @@ class _Fit:
     score: float
     why: str
     body: object = None  # the body whose outline was fitted (None: the part's silhouette)
+    mirror_mm: float | None = None  # a lit-band bolt fitting lit from either side: poses apart
 
 
 def _chord_widths(polygon: np.ndarray, centre, theta: float, at: np.ndarray) -> np.ndarray:
@@ -511,13 +516,26 @@ class Locator:
                 f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, angle, flats, turn))
                 if f.score < best.score:
                     best = f
+        if best.score <= ACCEPT_SIGMA / 2:
+            return best
+        sides = []
         for side in BOLT_LIMB_SIDES:
-            if best.score <= ACCEPT_SIGMA / 2:
-                break
             angle = self._band_angle(part, 2, side, obs.area, centre, theta, limb=True)
             f = self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side))
             angle = self._band_angle(part, 2, side, obs.area, f.centre, f.theta, angle, True)
-            f = self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side))
+            sides.append(self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side)))
+        # the band at one limb and the head's flats on that side, or the mirror image shifted
+        # across the axis: for one band width (cos^2 a = af / (4 sqrt 3 r)) the two outlines
+        # are the same, and near it the model's own errors (not the noise) decide which fits
+        # better (a mirror pose 4 mm off at 0.6 sigma, the true one at 3.1; or at 5.7 and 8.1).
+        # One within the acceptance and its mirror not far beyond it (MIRROR_SIGMA), poses
+        # apart by more than the noise allows: which side is lit (where it lies) is not seen
+        first, other = sorted(sides, key=lambda f: f.score) if len(sides) == 2 else (best, best)
+        if first.score <= ACCEPT_SIGMA and other.score <= MIRROR_SIGMA * ACCEPT_SIGMA:
+            apart = float(np.linalg.norm(first.centre - other.centre))
+            if apart > ACCEPT_SIGMA * sigma_mm:
+                sides = [replace(first, mirror_mm=apart)]
+        for f in sides:
             if f.score < best.score:
                 best = f
         return best
@@ -678,6 +696,15 @@ class Locator:
                 **{**base, "colour": colour},
             )
         best = fits_ok[0]
+        if best.mirror_mm is not None:
+            return Located(
+                cls="unknown",
+                reason=(
+                    f"ambiguous: {best.part.name} lit from either side ({best.score:.1f} sigma; "
+                    f"the two poses {best.mirror_mm:.1f} mm apart)"
+                ),
+                **{**base, "colour": colour},
+            )
         return self._result(best, obs, obs_holes, blob, colour, base, coverage, jacobian)
 
     def _fits(self, shapes: list, obs: Region, obs_holes, sigma: float) -> list[_Fit]:
@@ -689,10 +716,7 @@ class Locator:
                 f = self._fit_lit_walls(parts[0], obs, obs_holes, sigma, f)
             if self.lit_from_front and parts[0].kind == "bolt":
                 f = self._fit_lit_bolt(parts[0], obs, sigma, f)
-            fits.extend(
-                _Fit(p, f.centre, f.theta, f.pred, f.holes_pred, f.score, f.why, f.body)
-                for p in parts
-            )
+            fits.extend(replace(f, part=p) for p in parts)
         fits.sort(key=lambda f: f.score)
         return fits
 

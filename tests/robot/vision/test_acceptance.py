@@ -231,23 +231,33 @@ def test_bolts_lit_from_one_side(point_lit_bolts, monkeypatch):
 def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
     """A lamp further off the vertical than the lit level's angle lights a bolt's shank from
     its limb on the lamp's side to where it turns away, and its head's top flat with the
-    slanted one on that side (``_limb_body``): with that model 8 of the 10 bolts are
-    recognised, the nuts too, none wrongly. The twins: without it 3 are; with a catalogue that
-    lacks the M10x50 bolt, neither M10x50 is taken for another part."""
+    slanted one on that side (``_limb_body``): with that model 5 of the 10 bolts are
+    recognised, each within 1 mm of its centre, the nuts too, none wrongly; three bolts whose
+    mirror image (lit from the other side, 3-4 mm across) fits too are unknown. The twins:
+    without the limb band 3 bolts are recognised; without the mirror's check (MIRROR_SIGMA 0)
+    some bolt is placed over 2 mm off; with a catalogue that lacks the M10x50 bolt, neither
+    M10x50 is taken for another part."""
     from metro.robot.vision import locate
 
     catalogue, scene, view = point_lit_bolts
-    found = _classes(scene, Locator(view, catalogue, PickOptions()))
-    assert all(c in (name, "unknown") for name, c in found), found
-    assert sum(name == c for name, c in found if name in BOLTS) >= 8
-    assert all(name == c for name, c in found if name not in BOLTS)
+
+    def found(cat=catalogue):
+        located, _ = locate_parts(scene.image, Locator(view, cat, PickOptions()))
+        return [(t.name, p and p.cls, d) for t, p, d in match(located, scene.truth)]
+
+    picks = found()
+    assert all(c in (name, "unknown") for name, c, _ in picks), picks
+    assert sum(name == c for name, c, _ in picks if name in BOLTS) >= 5
+    assert all(d < 1.0 for name, c, d in picks if name == c)
+    assert all(name == c for name, c, _ in picks if name not in BOLTS)
     lacking = replace(catalogue, parts=tuple(p for p in catalogue.parts if p.name != "M10x50 bolt"))
-    found = _classes(scene, Locator(view, lacking, PickOptions()))
-    assert [c for name, c in found if name == "M10x50 bolt"] == ["unknown", "unknown"]
-    assert all(c in (name, "unknown") for name, c in found if name != "M10x50 bolt")
+    picks = found(lacking)
+    assert [c for name, c, _ in picks if name == "M10x50 bolt"] == ["unknown", "unknown"]
+    assert all(c in (name, "unknown") for name, c, _ in picks if name != "M10x50 bolt")
+    monkeypatch.setattr(locate, "MIRROR_SIGMA", 0.0)
+    assert max(d for name, c, d in found() if name == c) > 2.0
     monkeypatch.setattr(locate, "BOLT_LIMB_SIDES", ())
-    found = _classes(scene, Locator(view, catalogue, PickOptions()))
-    assert sum(name == c for name, c in found if name in BOLTS) <= 3
+    assert sum(name == c for name, c, _ in found() if name in BOLTS) <= 3
 
 
 @pytest.mark.slow

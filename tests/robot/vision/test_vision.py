@@ -874,3 +874,34 @@ def test_camera_turn_is_the_lens_direction_in_the_shank_section():
     assert locator._camera_turn(bolt, at, math.pi / 2) == pytest.approx(expected)
     assert locator._camera_turn(bolt, at, -math.pi / 2) == pytest.approx(-expected)
     assert locator._camera_turn(bolt, at, 0.0) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_bolt_lit_from_either_side_is_not_placed():
+    """A bolt's band at its limb with the head's flats on that side, and its mirror image
+    shifted across the axis, have the same outline for one band width (``cos^2 a = af / (4
+    sqrt 3 r)``): fitted to that outline both sides fit, 4.6 mm apart, and the fit says so
+    (``mirror_mm``: ``locate`` reports it ``ambiguous``, not a pose 4.6 mm off). The twins:
+    bands narrower and wider than that fit one side only, at the true centre."""
+    import types
+
+    from metro.robot.vision.locate import _Fit, _limb_body
+    from metro.robot.vision.shape import union_of_convex
+
+    catalogue = default_parts()
+    bolt = catalogue.by_name["M10x50 bolt"]
+    view = types.SimpleNamespace(has_camera=False)  # orthographic: the footprint
+    locator = Locator(view, catalogue, PickOptions(height_correction=False))
+    r, big = bolt.shank_diameter / 2, bolt.head_across_flats / math.sqrt(3)
+    same = math.acos(math.sqrt(big / (4 * r)))
+    for angle, mirrored in ((same, True), (0.3, False), (1.2, False)):
+        sil = silhouette(_limb_body(bolt, angle, 1.0), (100.0, 50.0), 0.4, None)
+        obs = union_of_convex(list(sil.pieces))
+        none = _Fit(bolt, None, 0.0, None, [], math.inf, "-")
+        fit = locator._fit_lit_bolt(bolt, obs, 0.15, none)
+        assert fit.score < 1.0
+        if mirrored:
+            # the mirror image shifted by r (1 + cos 2a) = the head's top flat's half width
+            assert fit.mirror_mm == pytest.approx(big / 2, rel=0.02)
+        else:
+            assert fit.mirror_mm is None
+            assert fit.centre == pytest.approx([100.0, 50.0], abs=0.01)
