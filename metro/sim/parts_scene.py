@@ -1286,12 +1286,19 @@ def _shadow_polygons(placed: _Placed, light: _Light):
 
 def _cast_shadows(radiance, table, camera, placements, lighting, centre, eye):
     """Take each light off the table where a part shadows it (polygons from the part's convex
-    pieces and holes, see :func:`_shadow_polygons`), edges softened by :data:`PENUMBRA_PX`."""
+    pieces and holes, see :func:`_shadow_polygons`), edges softened by :data:`PENUMBRA_PX`.
+
+    Per light, the parts' shadows are joined first (the largest shadow fraction at a pixel) and
+    the light taken off once: where two shadows of one lamp overlap the table is lit by the
+    others and the ambient, not darker than that (taking it off once per part went below the
+    ambient there, clipped black).
+    """
     width, height = camera.image_size
     pixel_rays = _pixel_rays(camera)
     pad = int(math.ceil(4 * PENUMBRA_PX)) + 2
-    for placed in placements:
-        for k, light in enumerate(lighting.lights):
+    for k, light in enumerate(lighting.lights):
+        dark = np.zeros((height, width), np.float32)  # this light's shadow fraction
+        for placed in placements:
             shadows, through = _shadow_polygons(placed, light)
             shadows_px = [_plane_polygon_px(camera, p) for p in shadows]
             through_px = [_plane_polygon_px(camera, p) for p in through]
@@ -1306,22 +1313,22 @@ def _cast_shadows(radiance, table, camera, placements, lighting, centre, eye):
                 for poly in polys:
                     pts = ((poly - [u0, v0] + 0.5) * 4 - 0.5) * 16
                     cv2.fillPoly(fine, [np.round(pts).astype(np.int32)], value, shift=4)
-            dark = cv2.resize(fine, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA)
-            dark = cv2.GaussianBlur(dark.astype(np.float32) / 255, (0, 0), PENUMBRA_PX)
-            where = dark > 1e-3
-            if not where.any():
-                continue
-            dirs = pixel_rays[v0:v1, u0:u1][where]
-            points = eye - (eye[2] / dirs[:, 2])[:, None] * dirs
-            up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), points.shape)
-            albedo = table[v0:v1, u0:u1][where][:, None] * np.ones(3)
-            only = np.zeros((len(points), len(lighting.lights)))
-            only[:, k] = 1.0
-            # this light's share of the table's radiance: shaded with it alone minus without
-            with_it = _shade(points, up, -dirs, albedo, 0.05, 5.0, lighting, only, centre)
-            without = _shade(points, up, -dirs, albedo, 0.05, 5.0, lighting, 0 * only, centre)
-            block = radiance[v0:v1, u0:u1]
-            block[where] -= (dark[where][:, None] * (with_it - without)).astype(block.dtype)
+            part = cv2.resize(fine, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA)
+            part = cv2.GaussianBlur(part.astype(np.float32) / 255, (0, 0), PENUMBRA_PX)
+            np.maximum(dark[v0:v1, u0:u1], part, out=dark[v0:v1, u0:u1])
+        where = dark > 1e-3
+        if not where.any():
+            continue
+        dirs = pixel_rays[where]
+        points = eye - (eye[2] / dirs[:, 2])[:, None] * dirs
+        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), points.shape)
+        albedo = table[where][:, None] * np.ones(3)
+        only = np.zeros((len(points), len(lighting.lights)))
+        only[:, k] = 1.0
+        # this light's share of the table's radiance: shaded with it alone minus without
+        with_it = _shade(points, up, -dirs, albedo, 0.05, 5.0, lighting, only, centre)
+        without = _shade(points, up, -dirs, albedo, 0.05, 5.0, lighting, 0 * only, centre)
+        radiance[where] -= (dark[where][:, None] * (with_it - without)).astype(radiance.dtype)
 
 
 def _sensor(radiance, lighting: _Lighting, rng) -> np.ndarray:

@@ -444,3 +444,24 @@ def test_one_placement_under_two_lights_shares_its_ray_casts(camera, monkeypatch
     monkeypatch.setattr(ps, "_render", lambda *a: render(*a[:8], None))
     back2, front2 = ps.render_lit_scenes(CAT, names, camera, np.random.default_rng(31))
     assert np.array_equal(back2.image, back.image) and np.array_equal(front2.image, front.image)
+
+
+@pytest.mark.slow
+def test_two_shadows_of_one_lamp_do_not_darken_the_table_below_its_ambient(camera):
+    """Where the raking lamp's shadows of two cubes overlap, the table is lit by the ambient
+    alone, as in either shadow alone (it was taken the lamp's light off twice: black). Its twin,
+    in the same pixels: a lone shadow is far below the lit table."""
+
+    def grey(parts):
+        scene = render_parts_scene(CAT, parts, camera, np.random.default_rng(5), "raking")
+        return scene.image.max(axis=2).astype(float)
+
+    a, b = ("red cube", 100.0, 100.0, 0.0), ("red cube", 100.0, 128.0, 0.0)
+    lit = grey([("M6 nut", 300.0, 20.0, 0.0)])  # the table lit, where the cubes' shadows fall
+    alone_a, alone_b, both = grey([a]), grey([b]), grey([a, b])
+    overlap = (alone_a < 0.6 * lit) & (alone_b < 0.6 * lit)
+    assert overlap.sum() > 2000  # the two shadows overlap over a few thousand pixels
+    ambient = np.median(alone_a[overlap])
+    assert np.median(alone_b[overlap]) == pytest.approx(ambient, abs=1.0)
+    assert ambient < 0.3 * np.median(lit[overlap])  # the twin: a shadow is dark
+    assert np.median(both[overlap]) == pytest.approx(ambient, abs=1.0)
