@@ -886,7 +886,9 @@ class Locator:
         predicted piece's, over the strip's length."""
         c, s = math.cos(fit.theta), math.sin(fit.theta)
         h, w = self.frame_gray.shape
-        # the plane's map is affine to ~0.01 mm over a part: taken at the box's centre
+        # the plane's map over a part is nearly affine (a pixel's along-axis offset within 0.14 mm
+        # over the largest box, measured), taken at the box's centre; pixels within
+        # STRIP_EXACT_MM of a cut are mapped exactly below
         ch, cw = coverage.gray.shape
         x0, y0 = coverage.origin
         p0 = np.array([x0 + cw / 2, y0 + ch / 2])
