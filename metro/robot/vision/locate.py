@@ -29,7 +29,7 @@ import numpy as np
 
 from metro.errors import InputError
 from metro.robot.vision import segment as seg
-from metro.robot.vision.edges import refine_frame
+from metro.robot.vision.edges import _ImageMap, refine_frame
 from metro.robot.vision.shape import (
     N_DIRECTIONS,
     Region,
@@ -88,6 +88,11 @@ BOLT_TURN_TO_CAMERA = True
 #: other side, 3-5 mm across) is beyond this many times the acceptance: the limb model's own
 #: errors reach 8 sigma on a true pose while its mirror may fit within 1 (docs/lighting.md).
 MIRROR_SIGMA = 2.0
+#: ... unless the grey image shows which side is unlit (:meth:`Locator._lit_side`): a pose's
+#: unlit strip this many table spreads (per pixel, not of the mean: the texture is correlated)
+#: below the table beside it, of at least ``DARK_SIDE_MIN_PX`` pixels each.
+DARK_SIDE_SIGMA = 3.0
+DARK_SIDE_MIN_PX = 50
 #: The band's half angle is solved until its area is the observed one to this fraction (the
 #: area's own noise, the perimeter times the edge noise, is ~5 % of a bolt's).
 BAND_AREA_TOLERANCE = 1e-3
@@ -192,6 +197,7 @@ class _Fit:
     why: str
     body: object = None  # the body whose outline was fitted (None: the part's silhouette)
     mirror_mm: float | None = None  # a lit-band bolt fitting lit from either side: poses apart
+    mirror: object = None  # that bolt's fit lit from the other side (a _Fit)
 
 
 def _chord_widths(polygon: np.ndarray, centre, theta: float, at: np.ndarray) -> np.ndarray:
@@ -534,7 +540,7 @@ class Locator:
         if first.score <= ACCEPT_SIGMA and other.score <= MIRROR_SIGMA * ACCEPT_SIGMA:
             apart = float(np.linalg.norm(first.centre - other.centre))
             if apart > ACCEPT_SIGMA * sigma_mm:
-                sides = [replace(first, mirror_mm=apart)]
+                sides = [replace(first, mirror_mm=apart, mirror=other)]
         for f in sides:
             if f.score < best.score:
                 best = f
@@ -697,6 +703,10 @@ class Locator:
             )
         best = fits_ok[0]
         if best.mirror_mm is not None:
+            lit = self._lit_side(best, blob, mask)
+            if lit is not None and lit.score <= ACCEPT_SIGMA:
+                best = lit
+        if best.mirror_mm is not None:
             return Located(
                 cls="unknown",
                 reason=(
@@ -706,6 +716,52 @@ class Locator:
                 **{**base, "colour": colour},
             )
         return self._result(best, obs, obs_holes, blob, colour, base, coverage, jacobian)
+
+    def _lit_side(self, fit: _Fit, blob, mask) -> _Fit | None:
+        """Of a limb-band bolt's two poses lit from either side (``fit`` and ``fit.mirror``,
+        the same outline), the one whose unlit half is seen in the grey image, or None.
+
+        Each pose puts the unlit half of the shank (and the head's far flats) on its own side
+        of the band: those pixels of its whole silhouette that are not the blob (nor any
+        foreground, 2 px off it). Under a lamp to one side they are lit by the ambient alone,
+        far darker than the lit table the other pose puts there: a pose is kept when its strip's
+        median grey is ``DARK_SIDE_SIGMA`` of the table's spread (that strip's pixels: its
+        texture and the frame's noise, measured) below the median of the other pose's strip
+        (under this pose, the table beside the band). Neither so (both strips table, or both
+        dark: a shadow or another part beside it): None (the bolt stays ambiguous)."""
+        if self.frame_gray is None or fit.mirror is None:
+            return None
+        strips = [self._unlit_strip(f, blob, mask) for f in (fit, fit.mirror)]
+        if min(len(v) for v in strips) < DARK_SIDE_MIN_PX:
+            return None
+        levels = [float(np.median(v)) for v in strips]
+        spreads = [
+            max(1.4826 * float(np.median(np.abs(v - m))), 0.5)
+            for v, m in zip(strips, levels, strict=True)
+        ]
+        for k, f in enumerate((fit, fit.mirror)):
+            if levels[k] < levels[1 - k] - DARK_SIDE_SIGMA * spreads[1 - k]:
+                return replace(f, part=fit.part, mirror_mm=None, mirror=None)
+        return None
+
+    def _unlit_strip(self, fit: _Fit, blob, mask) -> np.ndarray:
+        """The grey values (float64) of the pixels of the part's whole silhouette at ``fit``'s
+        pose (eroded by a pixel) that are not foreground (nor within 2 px of it)."""
+        gray = self.frame_gray
+        h, w = gray.shape
+        imap = _ImageMap(self.view, (w, h), fit.centre)
+        x, y, bw, bh = cv2.boundingRect(blob.outer.reshape(-1, 1, 2))
+        pad = 40  # px: a bolt's unlit half is at most its shank's diameter beyond the band
+        x0, y0 = max(x - pad, 0), max(y - pad, 0)
+        x1, y1 = min(x + bw + pad, w), min(y + bh + pad, h)
+        near = cv2.dilate((mask[y0:y1, x0:x1] > 0).astype(np.uint8), seg._KERNEL, iterations=2)
+        whole = silhouette(self.bodies[fit.part.name], fit.centre, fit.theta, self.projector)
+        inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        for piece in whole.pieces:
+            px = imap.to_image(np.asarray(piece, np.float64)) - [x0, y0]
+            cv2.fillPoly(inside, [np.round(px * 16).astype(np.int32)], 1, cv2.LINE_8, 4)
+        inside = cv2.erode(inside, seg._KERNEL, iterations=1)
+        return gray[y0:y1, x0:x1][(inside > 0) & (near == 0)].astype(np.float64)
 
     def _fits(self, shapes: list, obs: Region, obs_holes, sigma: float) -> list[_Fit]:
         """Every part of ``shapes`` fitted (the parts of one body once), best first."""

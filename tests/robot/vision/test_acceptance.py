@@ -231,12 +231,13 @@ def test_bolts_lit_from_one_side(point_lit_bolts, monkeypatch):
 def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
     """A lamp further off the vertical than the lit level's angle lights a bolt's shank from
     its limb on the lamp's side to where it turns away, and its head's top flat with the
-    slanted one on that side (``_limb_body``): with that model 5 of the 10 bolts are
-    recognised, each within 1 mm of its centre, the nuts too, none wrongly; three bolts whose
-    mirror image (lit from the other side, 3-4 mm across) fits too are unknown. The twins:
-    without the limb band 3 bolts are recognised; without the mirror's check (MIRROR_SIGMA 0)
-    some bolt is placed over 2 mm off; with a catalogue that lacks the M10x50 bolt, neither
-    M10x50 is taken for another part."""
+    slanted one on that side (``_limb_body``): with that model 7 of the 10 bolts are
+    recognised, each within 1 mm of its centre, the nuts too, none wrongly; of the three bolts
+    whose mirror image (lit from the other side, 3-4 mm across) fits too, two are placed by
+    their unlit half seen in the image (``Locator._lit_side``), one is unknown. The twins:
+    without the unlit half's check (DARK_SIDE_SIGMA huge) 5 bolts; without the limb band 3 are
+    recognised; without the mirror's check (MIRROR_SIGMA 0) some bolt is placed over 2 mm off;
+    with a catalogue that lacks the M10x50 bolt, neither M10x50 is taken for another part."""
     from metro.robot.vision import locate
 
     catalogue, scene, view = point_lit_bolts
@@ -247,9 +248,12 @@ def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
 
     picks = found()
     assert all(c in (name, "unknown") for name, c, _ in picks), picks
-    assert sum(name == c for name, c, _ in picks if name in BOLTS) >= 5
+    assert sum(name == c for name, c, _ in picks if name in BOLTS) >= 7
     assert all(d < 1.0 for name, c, d in picks if name == c)
     assert all(name == c for name, c, _ in picks if name not in BOLTS)
+    with monkeypatch.context() as m:
+        m.setattr(locate, "DARK_SIDE_SIGMA", 1e9)
+        assert sum(name == c for name, c, _ in found() if name in BOLTS) == 5
     lacking = replace(catalogue, parts=tuple(p for p in catalogue.parts if p.name != "M10x50 bolt"))
     picks = found(lacking)
     assert [c for name, c, _ in picks if name == "M10x50 bolt"] == ["unknown", "unknown"]

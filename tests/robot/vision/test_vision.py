@@ -905,3 +905,55 @@ def test_a_bolt_lit_from_either_side_is_not_placed():
         else:
             assert fit.mirror_mm is None
             assert fit.centre == pytest.approx([100.0, 50.0], abs=0.01)
+
+
+def test_the_unlit_half_tells_which_side_a_limb_bolt_is_lit_from():
+    """The limb band and its mirror image have one outline, but each pose puts the shank's
+    unlit half on its own side of the band: in a grey frame where the whole bolt is drawn
+    (the table 60 grey levels with a noise of 2, the band 200, the rest of the bolt 5, as
+    under the point lamp's ambient) ``Locator._lit_side`` keeps the pose whose unlit strip is
+    dark, at the true centre. The twins: the same band on the table without its dark half
+    (a synthetic band alone) stays ambiguous (None); the dark half drawn at the mirror pose
+    keeps the mirror pose."""
+    import types
+
+    from metro.robot.vision.locate import _Fit, _limb_body
+    from metro.robot.vision.shape import union_of_convex
+
+    catalogue = default_parts()
+    bolt = catalogue.by_name["M10x50 bolt"]
+    px_per_mm = 4.0
+    view = types.SimpleNamespace(has_camera=False, lookup=lambda px, size: px / px_per_mm)
+    locator = Locator(view, catalogue, PickOptions(height_correction=False))
+    r, big = bolt.shank_diameter / 2, bolt.head_across_flats / math.sqrt(3)
+    angle = math.acos(math.sqrt(big / (4 * r)))  # the width whose mirror has the same outline
+    band = silhouette(_limb_body(bolt, angle, 1.0), (100.0, 50.0), 0.4, None)
+    none = _Fit(bolt, None, 0.0, None, [], math.inf, "-")
+    fit = locator._fit_lit_bolt(bolt, union_of_convex(list(band.pieces)), 0.15, none)
+    assert fit.mirror is not None
+    true, mirror = sorted((fit, fit.mirror), key=lambda f: np.hypot(*(f.centre - [100, 50])))
+    assert (
+        np.hypot(*(true.centre - [100, 50])) < 0.05 < 2.0 < np.hypot(*(mirror.centre - true.centre))
+    )
+
+    def fill(image, pieces, level):
+        for piece in pieces:
+            cv2.fillPoly(image, [np.round(piece * px_per_mm * 16).astype(np.int32)], level, 8, 4)
+
+    def frame(dark_at):
+        rng = np.random.default_rng(7)
+        gray = np.clip(rng.normal(60.0, 2.0, (400, 800)), 0, 255).astype(np.uint8)
+        if dark_at is not None:
+            whole = silhouette(locator.bodies[bolt.name], dark_at.centre, dark_at.theta, None)
+            fill(gray, whole.pieces, 5)
+        fill(gray, band.pieces, 200)
+        mask = np.zeros_like(gray)
+        fill(mask, band.pieces, 255)
+        locator.frame_gray = gray
+        return locator._lit_side(fit, find_blobs(mask)[0], mask)
+
+    kept = frame(true)
+    assert kept is not None and kept.mirror is None
+    assert kept.centre == pytest.approx(true.centre)
+    assert frame(None) is None
+    assert frame(mirror).centre == pytest.approx(mirror.centre)
