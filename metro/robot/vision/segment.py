@@ -166,6 +166,11 @@ FIELD_DEGREE = 4
 FIELD_STEP = 16
 FIELD_CLIP_SIGMAS = 3.0
 FIELD_ITERATIONS = 6
+#: ... and once more from the samples a fit of this degree keeps, the narrower of the two taken
+#: (a raking lamp's field is the sensor's gain and the texture, smooth; a corner covered mostly
+#: by shadows and parts pulled the full degree's first fit down there, and in its iterations it
+#: had not let go of them: raking tuning seeds 101 and 111).
+FIELD_START_DEGREE = 2
 
 
 def _basis(n: int, size: int, degree: int) -> np.ndarray:
@@ -200,9 +205,11 @@ def table_field(gray: np.ndarray) -> tuple[np.ndarray, float]:
     The frame is averaged onto a coarse grid (``FIELD_STEP``), a polynomial surface of degree
     ``FIELD_DEGREE`` in u and v fitted to its log by least squares, and samples further than
     ``FIELD_CLIP_SIGMAS`` deviations from it (the parts, brighter; their shadows, darker)
-    dropped and the fit repeated. The table is the residuals' mode, its spread that of the
-    mode's peak (:func:`_mode_and_spread`). A global level cannot hold a table lit by a raking
-    or a point lamp: its brightness changes across the frame by more than parts differ from it.
+    dropped and the fit repeated; and again from the samples a fit of ``FIELD_START_DEGREE``
+    keeps: of the two, the one whose residuals' peak is the narrower. The table is the
+    residuals' mode, its spread that of the mode's peak (:func:`_mode_and_spread`). A global
+    level cannot hold a table lit by a raking or a point lamp: its brightness changes across
+    the frame by more than parts differ from it.
     """
     h, w = gray.shape
     step = FIELD_STEP
@@ -212,17 +219,28 @@ def table_field(gray: np.ndarray) -> tuple[np.ndarray, float]:
     bv = _basis(small.shape[0], h, FIELD_DEGREE)
     terms = [(i, j) for i in range(FIELD_DEGREE + 1) for j in range(FIELD_DEGREE + 1 - i)]
     a = np.stack([np.outer(bv[:, j], bu[:, i]).ravel() for i, j in terms], axis=1)
-    keep = np.ones(len(y), bool)
-    coef = np.zeros(len(terms))
-    for _ in range(FIELD_ITERATIONS):
-        kept = a[keep]  # the normal equations: a 15x15 solve (lstsq's SVD is 100x slower)
-        coef = np.linalg.solve(kept.T @ kept, kept.T @ y[keep])
-        r = y - a @ coef
-        centre, spread = _mode_and_spread(r[keep])
-        new = np.abs(r - centre) <= FIELD_CLIP_SIGMAS * spread
-        if np.array_equal(new, keep):
-            break
-        keep = new
+    fits = []
+    for degrees in ((FIELD_DEGREE,), (FIELD_START_DEGREE, FIELD_DEGREE)):
+        # two fits: the full degree's from all samples, and the full degree's from the samples
+        # a lower degree's fit keeps (it cannot bend into a corner that only shadows and parts
+        # cover); where they differ by more than the table's spread, one has bent, and the lit
+        # table's is the one that leaves its residuals' peak the narrower
+        keep = np.ones(len(y), bool)
+        for degree in degrees:
+            part = a[:, [i + j <= degree for i, j in terms]]
+            for _ in range(FIELD_ITERATIONS):
+                kept = part[keep]  # the normal equations (lstsq's SVD is 100x slower)
+                coef = np.linalg.solve(kept.T @ kept, kept.T @ y[keep])
+                r = y - part @ coef
+                centre, spread = _mode_and_spread(r[keep])
+                new = np.abs(r - centre) <= FIELD_CLIP_SIGMAS * spread
+                if np.array_equal(new, keep):
+                    break
+                keep = new
+        fits.append((spread, coef))
+    (spread_a, coef_a), (spread_b, coef_b) = fits
+    bent = float(np.abs(a @ (coef_a - coef_b)).max()) > min(spread_a, spread_b)
+    coef = coef_b if bent and spread_b < spread_a else coef_a
     # the field at every pixel, separably: V C U^T
     c = np.zeros((FIELD_DEGREE + 1, FIELD_DEGREE + 1))
     for (i, j), value in zip(terms, coef, strict=True):

@@ -442,6 +442,44 @@ def test_front_light_finds_a_washer_in_another_parts_shadow(monkeypatch):
 
 
 @pytest.mark.slow
+def test_a_raking_lamps_field_does_not_bend_into_a_corner_of_shadows(monkeypatch):
+    """A raking lamp is one direction: the lit table's level changes across the frame only by
+    the sensor's gain (its gradient and vignetting) and the table's texture, so the field's
+    largest over its smallest is bounded by theirs (2.5). Tuning seed 111 (raking): its lower
+    right mostly shadows and parts; the full degree's fit from all samples, pulled down there
+    by them, had not let go of them in its six iterations (the field 3.5 from top to bottom,
+    its residuals' peak 0.137 wide; the lit table there one blob with its parts). A second fit
+    starts from the samples the second degree's keeps (it cannot bend into a corner): 2.1, its
+    peak 0.082 wide; the two 0.8 apart, beyond the table's spread: the narrower taken. Its
+    twin: the second fit's start at the full degree too (three iterations, then three: the six
+    of before)."""
+    from metro.robot.vision import segment as seg
+    from metro.sim import parts_scene as ps
+
+    camera = ps.demo_camera()
+    scene = ps.render_parts_scene(default_parts(), 25, camera, np.random.default_rng(111), "raking")
+    gray = seg.gray_of(scene.image, "front")
+    lighting = ps._lighting("raking", camera, (0.0, 0.0))
+    h, w = gray.shape
+    gu, gv = np.meshgrid(np.linspace(-0.5, 0.5, w), np.linspace(-0.5, 0.5, h))
+    gain = (1 - lighting.vignetting * (gu**2 + gv**2) / 0.5) * (
+        1 + lighting.gradient[0] * gu + lighting.gradient[1] * gv
+    )
+    t = lighting.texture
+    bound = gain.max() / gain.min() * (1 + t) / (1 - t)
+    assert 2.3 < bound < 2.6
+
+    def ratio():
+        field_, _ = seg.table_field(gray)
+        return math.exp(float(field_.max() - field_.min()))
+
+    assert ratio() < bound
+    monkeypatch.setattr(seg, "FIELD_START_DEGREE", seg.FIELD_DEGREE)
+    monkeypatch.setattr(seg, "FIELD_ITERATIONS", seg.FIELD_ITERATIONS // 2)
+    assert ratio() > 1.3 * bound
+
+
+@pytest.mark.slow
 def test_front_lit_edges_are_halfway_up_their_step(monkeypatch):
     """A bright part (4x the table): its blurred step crosses the region's levels (a few of the
     table's spreads) low, a pixel outside its edge; at half its own height (within 2 px) the
