@@ -35,7 +35,13 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from metro.robot.vision.silhouette import CIRCLE_SIDES, SOLID_OUTLINE, hole_polygon, symmetry_of
+from metro.robot.vision.silhouette import (
+    CIRCLE_SIDES,
+    SOLID_OUTLINE,
+    _bolt_frame,
+    hole_polygon,
+    symmetry_of,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -45,7 +51,14 @@ if TYPE_CHECKING:
     from metro.robot.vision.silhouette import Projector
     from metro.robot.vision.view import PlaneView
 
-__all__ = ["EdgeFit", "fit_edges", "noise_model", "refine_frame", "refine_located"]
+__all__ = [
+    "EdgeFit",
+    "fit_edges",
+    "noise_model",
+    "refine_bolt_yaw",
+    "refine_frame",
+    "refine_located",
+]
 
 #: Edge samples along each predicted edge, this far apart in the image (px).
 SAMPLE_SPACING_PX = 2.0
@@ -744,11 +757,142 @@ def refine_located(
     return out
 
 
+#: A front-lit bolt's yaw from its lit band's two long edges (:func:`refine_bolt_yaw`): the
+#: stretch of the shank they are looked for on (fractions of its length from its end: clear of
+#: the tip's rounding and the head's flats), the samples each edge needs (and the share of its
+#: samples found), the standard error the turn must be within, how far the two edges' turns may
+#: disagree (sigmas), and the largest turn taken (the outline's fit is within a degree or so).
+BAND_SPAN = (0.12, 0.85)
+BAND_MIN_SAMPLES = 12
+BAND_MIN_SHARE = 0.6
+BAND_MAX_SE_RAD = math.radians(0.1)
+BAND_DISAGREE = 4.0
+BAND_MAX_TURN_RAD = math.radians(2.0)
+
+
+def _band_turn(gray32, imap: _ImageMap, a, b, inward, noise) -> tuple[float, float] | None:
+    """The turn (rad, counter-clockwise) that lines the predicted edge ``a`` -> ``b`` (plane
+    mm) up with the image's, and its standard error: the edge's displacement along its outward
+    normal (away from ``inward``) measured every ``SAMPLE_SPACING_PX``, a line fitted to it
+    along the edge (twice, the second time without the samples beyond 3 robust sigmas). None:
+    too few samples found."""
+    d = b - a
+    length = float(np.hypot(*d))
+    t = d / length
+    normal = np.array([t[1], -t[0]])
+    if np.dot(normal, inward - a) > 0:
+        normal = -normal
+    px = float(np.hypot(*(imap.to_image(b[None]) - imap.to_image(a[None]))[0]))
+    n = max(2, int((BAND_SPAN[1] - BAND_SPAN[0]) * px / SAMPLE_SPACING_PX))
+    along = np.linspace(BAND_SPAN[0], BAND_SPAN[1], n) * length
+    points = a + along[:, None] * t
+    zeros = np.zeros(n, np.intp)
+    s = _Samples(
+        poly=zeros,
+        ring=zeros,
+        seg=zeros,
+        frac=np.zeros(n),
+        point=points,
+        normal=np.tile(normal, (n, 1)),
+        tangent=np.tile(t, (n, 1)),
+        edge_id=zeros,
+        window=np.full(n, SEARCH_PX),
+        expect=np.zeros(n),  # the shank's flank may be brighter or darker than the table
+        ramp=np.zeros(n, bool),
+    )
+    disp, sign = _find_edges(gray32, imap, s, points, noise)
+    ok = np.isfinite(disp)
+    # one edge, one sign: the limb's step keeps it (a shadow's or a highlight's does not)
+    ok &= sign == (1.0 if np.sum(ok & (sign > 0)) > np.sum(ok & (sign < 0)) else -1.0)
+    if ok.sum() < max(BAND_MIN_SAMPLES, BAND_MIN_SHARE * n):
+        return None
+    x, y = along[ok] - along[ok].mean(), disp[ok]
+    keep = np.ones(len(x), bool)
+    for _ in range(2):
+        slope, icept = np.polyfit(x[keep], y[keep], 1)
+        res = y - (slope * x + icept)
+        sigma = 1.4826 * float(np.median(np.abs(res[keep])))
+        keep = np.abs(res) <= 3.0 * max(sigma, 1e-3)
+        if keep.sum() < BAND_MIN_SAMPLES:
+            return None
+    slope, icept = np.polyfit(x[keep], y[keep], 1)
+    res = y[keep] - (slope * x[keep] + icept)
+    se = float(np.sqrt(np.sum(res**2) / max(keep.sum() - 2, 1) / np.sum(x[keep] ** 2)))
+    # a turn by dtheta moves the edge's point ``along`` from its middle by dtheta * along to the
+    # left of ``t``: along the outward normal that is +-dtheta * along
+    left = np.array([-t[1], t[0]])
+    return float(slope / np.dot(left, normal)), se
+
+
+def refine_bolt_yaw(
+    located: Located,
+    gray: np.ndarray,
+    view: PlaneView,
+    project: Projector,
+    noise: tuple[float, float],
+) -> Located:
+    """A front-lit bolt fitted with its shank's lit band (``located.body``,
+    :func:`~.silhouette.bolt_lit_body`) with its yaw from the band's two long edges: they are
+    straight and parallel to the axis whatever the band's width and turn (the shank is the same
+    all along it), so the turn that lines each predicted edge up with the image's is the yaw's
+    error, to a small fraction of a degree over 20-50 mm of edge, however far the edge lies from
+    where the outline's threshold put it. Kept only when both edges are found above the noise,
+    agree, and determine the turn to ``BAND_MAX_SE_RAD``; the centre and the class are kept.
+    Anything else is returned as it is."""
+    from metro.robot.vision.locate import _yaw_deg
+
+    part, body = located.part, located.body
+    if located.cls == "unknown" or part is None or part.kind != "bolt" or body is None:
+        return located
+    if located.theta is None:
+        return located
+    # the shank's two limbs, from its end to the head (the camera's tangent rays touch it
+    # a little off w = +-r: along the axis, parallel to it all the same)
+    place, r = _bolt_frame(part), part.shank_diameter / 2
+    ends3 = np.vstack(
+        [place(a, np.zeros(1), np.array([w])) for w in (-r, r) for a in (0.0, part.length)]
+    )
+    centre = np.array([located.x_mm, located.y_mm], float)
+    h, w = gray.shape[:2]
+    imap = _ImageMap(view, (w, h), centre)
+    gray32 = gray.astype(np.float32) if gray.dtype != np.float32 else gray
+    theta = start = float(located.theta)
+    for _ in range(OUTER_ITERATIONS):
+        ends = project.posed(ends3, centre, theta)
+        middle = ends.mean(axis=0)
+        turns = [_band_turn(gray32, imap, ends[i], ends[i + 1], middle, noise) for i in (0, 2)]
+        if any(t is None for t in turns):
+            return located
+        (t1, s1), (t2, s2) = turns
+        if abs(t1 - t2) > BAND_DISAGREE * math.hypot(s1, s2):
+            return located
+        w1, w2 = 1.0 / s1**2, 1.0 / s2**2
+        turn, se = (w1 * t1 + w2 * t2) / (w1 + w2), 1.0 / math.sqrt(w1 + w2)
+        if se > BAND_MAX_SE_RAD:
+            return located
+        theta += turn
+        if abs(theta - start) > BAND_MAX_TURN_RAD:
+            return located
+        if abs(turn) < STEP_RAD:
+            break
+    sym = symmetry_of(part)
+    return replace(located, theta=theta, yaw_deg=_yaw_deg(theta, sym))
+
+
 def refine_frame(
     located: list[Located], gray: np.ndarray, view: PlaneView, project: Projector
 ) -> list[Located]:
     """:func:`refine_located` for every part of one front-lit frame (its noise measured once)."""
-    if not any(p.cls != "unknown" and _model_of(p.part) is not None for p in located):
+
+    def bolt(p):
+        return p.part is not None and p.part.kind == "bolt" and p.body is not None
+
+    if not any(p.cls != "unknown" and (_model_of(p.part) is not None or bolt(p)) for p in located):
         return located
     noise = noise_model(gray)
-    return [refine_located(p, gray, view, project, noise) for p in located]
+    return [
+        refine_bolt_yaw(p, gray, view, project, noise)
+        if bolt(p)
+        else refine_located(p, gray, view, project, noise)
+        for p in located
+    ]

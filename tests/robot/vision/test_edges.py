@@ -298,3 +298,56 @@ def test_a_loosely_determined_size_replaces_only_an_outline_measure_clearly_off(
         assert out.size_mm["across_flats"] == pytest.approx(nut.across_flats * 1.001)
         expect = nut.hole_diameter * (1.003 if replaced else earlier)
         assert out.size_mm["hole_diameter"] == pytest.approx(expect)
+
+
+def _bolt_image(theta: float, both_limbs: bool = True, seed: int = 0):
+    """An M8x25 bolt's shank lit (its projected outline between its limbs at TOP, over the
+    table), its head unlit; ``both_limbs`` False: only the half on its -w side is lit (the
+    other limb lit like the table: no step there)."""
+    from metro.robot.vision.silhouette import _bolt_frame
+
+    bolt = _part("M8x25 bolt")
+    place, r, length = _bolt_frame(bolt), bolt.shank_diameter / 2, bolt.length
+    one = np.ones(1)
+    n, w = (0.0, r) if both_limbs else (r, 0.0)  # the +w limb, or the shank's top line
+    limb = np.vstack([place(a, 0 * one, -r * one) for a in (0.0, length)])
+    other = np.vstack([place(a, n * one, w * one) for a in (length, 0.0)])
+    quad = Projector(np.array([0.0, 0.0, H_MM])).posed(np.vstack([limb, other]), CENTRE, theta)
+    w, h = SIZE
+    canvas = np.full((h * SUPER, w * SUPER), TABLE, np.float32)
+    _fill(canvas, quad, TOP)
+    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
+    image = cv2.GaussianBlur(image, (0, 0), 0.7)
+    rng = np.random.default_rng(seed)
+    sigma = np.sqrt(4.0 + 4.0 * image / 255.0)
+    noisy = np.clip(np.rint(image + sigma * rng.standard_normal(image.shape)), 0, 255)
+    return bolt, noisy.astype(np.uint8)
+
+
+def _bolt_refined(image_theta: float, start_theta: float, both_limbs: bool = True):
+    from dataclasses import replace
+
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    bolt, image = _bolt_image(image_theta, both_limbs)
+    located = replace(_located(bolt, *CENTRE, start_theta, {}), body=bolt_lit_body(bolt, 0.8))
+    project = Projector(np.array([0.0, 0.0, H_MM]))
+    out = edges.refine_bolt_yaw(located, image, _view(), project, edges.noise_model(image))
+    return located, out
+
+
+def test_a_front_lit_bolts_yaw_from_its_shanks_two_limbs():
+    located, out = _bolt_refined(THETA, THETA + math.radians(0.8))
+    assert abs(math.degrees(out.theta - THETA)) < 0.05
+    assert abs(out.yaw_deg - math.degrees(THETA)) < 0.05
+    assert (out.cls, out.x_mm, out.y_mm) == (located.cls, located.x_mm, located.y_mm)
+
+
+def test_twin_a_shank_seen_1_5_deg_off_the_truth_is_measured_1_5_deg_off():
+    _, out = _bolt_refined(THETA + math.radians(1.5), THETA + math.radians(0.8))
+    assert abs(math.degrees(out.theta - THETA) - 1.5) < 0.05
+
+
+def test_twin_one_limb_lit_like_the_table_leaves_the_yaw_as_fitted():
+    located, out = _bolt_refined(THETA, THETA + math.radians(0.8), both_limbs=False)
+    assert out is located
