@@ -156,6 +156,24 @@ class Located:
     body: object = None  # the body whose outline was fitted (None: the part's silhouette)
 
 
+def _holes_miss_mm(predicted, observed) -> float:
+    """How far predicted hole polygons (mm) miss the observed hole regions: the sum over the
+    predicted of the nearest observed one's miss, the hypotenuse of its centroid's offset and
+    its area's (per mm of the predicted hole's perimeter, as the fit's hole area error); inf
+    without holes."""
+    if not predicted or not observed:
+        return math.inf
+    total = 0.0
+    for poly in predicted:
+        h = region_of([poly], powers=())
+        p_h = cv2.arcLength(poly.astype(np.float32), True)
+        total += min(
+            math.hypot(float(np.linalg.norm(h.centroid - o.centroid)), abs(h.area - o.area) / p_h)
+            for o in observed
+        )
+    return total
+
+
 def _wrap(angle: float, period: float) -> float:
     return (angle + period / 2) % period - period / 2
 
@@ -436,18 +454,12 @@ class Locator:
                 shift = step  # the last prediction, moved by the last (tiny) step, is final
                 break
         if part.kind == "plate":  # the holes say which way round (axis found mod 180)
+            # by centroids and areas: the centroids alone do not tell a plate whose holes lie
+            # symmetric about its centre (a circle and a square of one size at its two ends)
             best = None
             for t in (theta, theta + math.pi):
                 s2, p2 = self._predict(part, centre, t, body)
-                holes = [region_of([h], powers=()) for h in s2.holes if len(h) >= 3]
-                err = (
-                    sum(
-                        min(float(np.linalg.norm(h.centroid - o.centroid)) for o in obs_holes)
-                        for h in holes
-                    )
-                    if obs_holes and holes
-                    else math.inf
-                )
+                err = _holes_miss_mm([h for h in s2.holes if len(h) >= 3], obs_holes)
                 if best is None or err < best[0]:
                     best = (err, t, s2, p2)
             _, theta, sil, pred = best

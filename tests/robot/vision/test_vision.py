@@ -98,6 +98,32 @@ def test_through_hole_seen_obliquely_is_narrower(catalogue):
     assert region_of([seen.holes[0]], powers=()).area < region_of([ortho.holes[0]], powers=()).area
 
 
+def test_a_plates_holes_say_which_way_round_by_their_areas(catalogue):
+    """A hole plate's circle and square (one size) lie symmetric about its centre, its triangle's
+    centroid at the centre: turned half a turn, its holes' centroids are where they were, and
+    the measured noise chose the turn (ring-111, diffuse-105: the plate unknown, its hole areas
+    12.5-12.8 sigma off). Its holes' areas tell. Observed: the holes of either pose; the nearer
+    pose is the observed one. Twin: the centroids alone (the old choice) tie."""
+    from metro.robot.vision.locate import _holes_miss_mm
+
+    body = body_of(catalogue.by_name["hole plate"])
+    poses = [silhouette(body, (150.0, 110.0), t, None).holes for t in (0.3, 0.3 + math.pi)]
+    regions = [[region_of([h], powers=()) for h in holes] for holes in poses]
+    assert len(regions[0]) == 3
+    for k in (0, 1):
+        miss = [_holes_miss_mm(poses[j], regions[k]) for j in (0, 1)]
+        assert miss[k] < 1e-9 and miss[1 - k] > 3.0  # mm: the circle's and the square's areas
+        by_centroid = [
+            sum(
+                min(float(np.linalg.norm(h.centroid - o.centroid)) for o in regions[k])
+                for h in regions[j]
+            )
+            for j in (0, 1)
+        ]
+        assert abs(by_centroid[0] - by_centroid[1]) < 0.01  # mm: a tie
+    assert _holes_miss_mm([], regions[0]) == math.inf
+
+
 # --- segmentation ------------------------------------------------------------------------------
 
 
