@@ -36,10 +36,10 @@ import cv2
 import numpy as np
 
 from metro.robot.vision.silhouette import (
-    CIRCLE_SIDES,
     SOLID_OUTLINE,
     _bolt_frame,
     hole_polygon,
+    sphere_limb,
     symmetry_of,
 )
 
@@ -233,19 +233,10 @@ def _rings(model: _Model, centre, theta: float, params: np.ndarray, project) -> 
 
 def _limb(radius: float, centre, project) -> np.ndarray:
     """A sphere's outline on the plane (``CIRCLE_SIDES``, (n, 2), always in the same order): the
-    circle where the cone from the camera centre touches it, projected (as
-    :func:`~.silhouette.silhouette` has it, without the hull's reordering)."""
+    circle where the cone from the camera centre touches it (:func:`~.silhouette.sphere_limb`,
+    as :func:`~.silhouette.silhouette` has it), projected without the hull's reordering."""
     s = np.array([centre[0], centre[1], radius])
-    axis = project.centre_mm - s
-    dist = float(np.linalg.norm(axis))
-    axis /= dist
-    ring_centre = s + axis * (radius * radius / dist)
-    rho = radius * math.sqrt(1.0 - (radius / dist) ** 2)
-    e1 = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
-    a = 2 * np.pi * np.arange(CIRCLE_SIDES) / CIRCLE_SIDES
-    return project(ring_centre + rho * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2))
+    return project(sphere_limb(s, radius, project.centre_mm))
 
 
 def _orientation(ring: np.ndarray) -> float:

@@ -306,6 +306,21 @@ def _hull32(points_2d: np.ndarray) -> np.ndarray:
     return cv2.convexHull(points_2d).reshape(-1, 2)
 
 
+def sphere_limb(s: np.ndarray, r: float, eye_mm: np.ndarray) -> np.ndarray:
+    """The circle (``CIRCLE_SIDES`` points, (n, 3) mm, in a fixed order) where the cone from the
+    camera centre ``eye_mm`` touches the sphere of centre ``s`` and radius ``r``: its outline."""
+    axis = eye_mm - s
+    dist = float(np.linalg.norm(axis))
+    axis /= dist
+    ring_centre = s + axis * (r * r / dist)
+    rho = r * math.sqrt(1.0 - (r / dist) ** 2)
+    e1 = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    a = 2 * np.pi * np.arange(CIRCLE_SIDES) / CIRCLE_SIDES
+    return ring_centre + rho * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+
+
 def silhouette(
     body: Body,
     centre: Sequence[float] | np.ndarray,
@@ -327,18 +342,7 @@ def silhouette(
         )
         if project is None:
             return Silhouette((regular_polygon(CIRCLE_SIDES, r) + s[:2],), ())
-        c_mm = project.centre_mm
-        axis = c_mm - s
-        dist = float(np.linalg.norm(axis))
-        axis /= dist
-        ring_centre = s + axis * (r * r / dist)
-        rho = r * math.sqrt(1.0 - (r / dist) ** 2)
-        e1 = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(axis, e1)
-        a = 2 * np.pi * np.arange(CIRCLE_SIDES) / CIRCLE_SIDES
-        ring = ring_centre + rho * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
-        return Silhouette((_hull(project(ring)),), ())
+        return Silhouette((_hull(project(sphere_limb(s, r, project.centre_mm))),), ())
     points, where = body.stacked
     n = len(body.pieces)
     stop = where[n - 1].stop if n and not holes else len(points)
