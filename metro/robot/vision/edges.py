@@ -410,7 +410,7 @@ def _sample_points(rings, s: _Samples) -> np.ndarray:
     return out
 
 
-class _ImageMap:
+class ImageMap:
     """Plane mm -> image px for the points near one part: a local affine inverse of the view's
     map refined by Newton steps through it (``view.lookup``)."""
 
@@ -483,7 +483,7 @@ def _noise_gain() -> float:
     return _NOISE_GAIN[0]
 
 
-def _find_edges(gray32, imap: _ImageMap, s: _Samples, points: np.ndarray, noise) -> tuple:
+def _find_edges(gray32, imap: ImageMap, s: _Samples, points: np.ndarray, noise) -> tuple:
     """Each sample's edge displacement along its normal (mm on the plane; nan: no edge) and the
     step's sign."""
     eps = 0.05
@@ -571,7 +571,7 @@ def fit_edges(
     if model is None:
         return None
     h, w = gray.shape
-    imap = _ImageMap(view, (w, h), np.asarray(centre, float))
+    imap = ImageMap(view, (w, h), np.asarray(centre, float))
     mm_per_px = math.sqrt(abs(np.linalg.det(np.linalg.inv(imap.A))))
     gray32 = gray.astype(np.float32) if gray.dtype != np.float32 else gray
     n_par = 3 + len(model.size_keys)
@@ -761,7 +761,7 @@ BAND_DISAGREE = 4.0
 BAND_MAX_TURN_RAD = math.radians(2.0)
 
 
-def _band_turn(gray32, imap: _ImageMap, a, b, inward, noise) -> tuple[float, float] | None:
+def _band_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[float, float] | None:
     """The turn (rad, counter-clockwise) that lines the predicted edge ``a`` -> ``b`` (plane
     mm) up with the image's, and its standard error: the edge's displacement along its outward
     normal (away from ``inward``) measured every ``SAMPLE_SPACING_PX``, a line fitted to it
@@ -845,7 +845,7 @@ def refine_bolt_yaw(
     )
     centre = np.array([located.x_mm, located.y_mm], float)
     h, w = gray.shape[:2]
-    imap = _ImageMap(view, (w, h), centre)
+    imap = ImageMap(view, (w, h), centre)
     gray32 = gray.astype(np.float32) if gray.dtype != np.float32 else gray
     theta = start = float(located.theta)
     for _ in range(OUTER_ITERATIONS):

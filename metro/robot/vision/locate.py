@@ -29,7 +29,7 @@ import numpy as np
 
 from metro.errors import InputError
 from metro.robot.vision import segment as seg
-from metro.robot.vision.edges import _ImageMap, refine_frame
+from metro.robot.vision.edges import ImageMap, refine_frame
 from metro.robot.vision.shape import (
     N_DIRECTIONS,
     Region,
@@ -761,7 +761,7 @@ class Locator:
         pose (eroded by a pixel) that are not foreground (nor within 2 px of it)."""
         gray = self.frame_gray
         h, w = gray.shape
-        imap = _ImageMap(self.view, (w, h), fit.centre)
+        imap = ImageMap(self.view, (w, h), fit.centre)
         x, y, bw, bh = cv2.boundingRect(blob.outer.reshape(-1, 1, 2))
         pad = 40  # px: a bolt's unlit half is at most its shank's diameter beyond the band
         x0, y0 = max(x - pad, 0), max(y - pad, 0)
