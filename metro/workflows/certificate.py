@@ -132,8 +132,10 @@ def _u_summary(verification: dict, uncertainty: dict | None) -> dict:
     }
 
 
-def _results(plane: dict | None, stereo: dict | None) -> list[dict]:
-    """One row per result the certificate states: measurand, value, U, tolerance, verdict."""
+def _results(plane: dict | None, stereo: dict | None, robot: dict | None = None) -> list[dict]:
+    """One row per result the certificate states: measurand, value, U, tolerance, verdict.
+    The robot-to-world link is one of them when the cell has one: its verdict is in the overall
+    verdict, so the results table must state it too."""
 
     def row(section: str, title: str, measurand: str, part: dict) -> dict:
         ver, stats = part["verification"], part["verification"]["statistics"]
@@ -187,6 +189,16 @@ def _results(plane: dict | None, stereo: dict | None) -> list[dict]:
                     "coverage_probability": lengths.get("coverage_probability"),
                 }
             )
+    if robot:
+        rows.append(
+            row(
+                "robot",
+                "Robot to world",
+                "|deviation| of a touched point (the TCP through the fitted base-to-world "
+                "transform) from its CMM position",
+                robot,
+            )
+        )
     return rows
 
 
@@ -227,6 +239,7 @@ def certificate_section(
     plane: dict | None,
     stereo: dict | None,
     decision: dict,
+    robot: dict | None = None,
 ) -> dict:
     """The ``certificate`` object of ``results.json`` for a certification made at ``created``."""
     f = config.certificate or CertificateFields(laboratory={}, customer={})
@@ -245,7 +258,7 @@ def certificate_section(
         "procedure": f.procedure,
         "method": _method(config, plane, stereo),
         "environment": dict(f.environment),
-        "results": _results(plane, stereo),
+        "results": _results(plane, stereo, robot),
         "decision_rule": {"rule": decision.get("rule"), "statement": decision.get("statement")},
         "traceability": trace,
         "statements": [ITEMS_STATEMENT, REPRODUCTION_STATEMENT],

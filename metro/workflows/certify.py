@@ -1010,7 +1010,9 @@ def certify(
         },
         "inputs": inputs,
         "decision": decision,
-        "certificate": certificate_section(config, created, metadata, plane, stereo, decision),
+        "certificate": certificate_section(
+            config, created, metadata, plane, stereo, decision, robot
+        ),
         "verdict": verdict,
         "temperature": temperature,
         "findings": [

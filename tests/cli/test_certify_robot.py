@@ -115,6 +115,12 @@ def test_certify_certifies_the_robot_with_the_camera(cell_folder, tmp_path):
     # in the summary, with its own tolerance, U and verdict
     row = next(s for s in results["sections"] if s["section"] == "robot")
     assert row["verdict"] == "pass" and row["n"] == 48 and row["U_mm"] > 0
+    # ... and in the certificate's results table, beside the camera's (its verdict is the
+    # cell's too)
+    cert = {r["section"]: r for r in results["certificate"]["results"]}
+    assert list(cert) == ["plane", "robot"]
+    assert cert["robot"]["n"] == 48 and cert["robot"]["verdict"] == "pass"
+    assert cert["robot"]["max_mm"] == stats["radial"]["max"] and cert["robot"]["U_max_mm"] > 0
     # the chain image -> world -> base exported, each file read by its own loader
     assert results["export"]["chain"] == ["image", "world", "base"]
     base = load_robot_base(out / results["export"]["robot_base"]["file"])
@@ -139,6 +145,8 @@ def test_twin_a_tcp_1_mm_off_fails_the_cell_and_exports_no_robot(cell_folder, tm
     robot = results["robot"]
     assert robot["verification"]["verdict"] == "fail" and results["verdict"] == "fail"
     assert robot["verification"]["statistics"]["radial"]["max"] > 0.3
+    cert = {r["section"]: r for r in results["certificate"]["results"]}
+    assert cert["robot"]["verdict"] == "fail" and cert["robot"]["max_mm"] > 0.3
     assert robot["export"]["file"] is None and "only a passed" in robot["export"]["refused"]
     assert "chain" not in results["export"] and not (out / "cell.robot_base.json").exists()
     # the camera passed and is still exported: its own link of the chain is good
