@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from metro.robot.vision.locate import Located
     from metro.robot.vision.view import PlaneView
 
-__all__ = ["draw_overlay", "printable"]
+__all__ = ["draw_overlay", "place_labels", "printable"]
 
 KNOWN = (60, 200, 60)
 UNKNOWN = (40, 40, 230)
@@ -34,9 +34,7 @@ def draw_overlay(
     h, w = canvas.shape[:2]
     scale = max(0.4, w / 2400)
     for row, loc in zip(rows, located, strict=True):
-        colour = (
-            UNKNOWN if row["class"] == "unknown" else KNOWN if row["pickable"] else NOT_PICKABLE
-        )
+        colour = _colour(row)
         cv2.polylines(canvas, [loc.outline_px.reshape(-1, 1, 2).astype(np.int32)], True, colour, 2)
         u, v = (int(round(c)) for c in row["px"])
         cv2.drawMarker(canvas, (u, v), colour, cv2.MARKER_CROSS, 14, 2)
@@ -52,27 +50,112 @@ def draw_overlay(
             direction /= np.linalg.norm(direction)
             tip = (int(round(u + 40 * direction[0])), int(round(v + 40 * direction[1])))
             cv2.arrowedLine(canvas, (u, v), tip, colour, 2, tipLength=0.3)
-        label = f"{row['id']} {row['class']}"
-        if row["yaw_deg"] is not None:
-            label += f" {row['yaw_deg']:.1f}deg"
-        cv2.putText(
-            canvas,
-            printable(label),
-            (u + 8, v - 8),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            scale,
-            (0, 0, 0),
-            4,
-            cv2.LINE_AA,
-        )
-        cv2.putText(
-            canvas,
-            printable(label),
-            (u + 8, v - 8),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            scale,
-            colour,
-            1,
-            cv2.LINE_AA,
-        )
+    labels = [_label(row) for row in rows]
+    thickness = 4  # the dark halo's: what the label covers
+    sizes = [cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, scale, thickness) for t in labels]
+    boxes = [_box(loc.outline_px) for loc in located]
+    centres = [tuple(int(round(c)) for c in row["px"]) for row in rows]
+    gap = int(6 * scale)
+    corners = place_labels(
+        [(tw, th + base) for (tw, th), base in sizes], boxes, centres, (w, h), gap=gap
+    )
+    for row, text, (x, y), ((tw, th), base), box, (u, v) in zip(
+        rows, labels, corners, sizes, boxes, centres, strict=True
+    ):
+        colour = _colour(row)
+        rect = (x, y, x + tw, y + th + base)
+        if _distance(rect, box) > gap + 1:  # moved away from its part: a leader says whose
+            near = (min(max(u, x), x + tw), min(max(v, y), y + th + base))
+            cv2.line(canvas, (u, v), near, colour, 1, cv2.LINE_AA)
+        for ink, width in (((0, 0, 0), thickness), (colour, 1)):
+            cv2.putText(
+                canvas, text, (x, y + th), cv2.FONT_HERSHEY_SIMPLEX, scale, ink, width, cv2.LINE_AA
+            )
     return canvas
+
+
+def _colour(row: dict) -> tuple[int, int, int]:
+    return UNKNOWN if row["class"] == "unknown" else KNOWN if row["pickable"] else NOT_PICKABLE
+
+
+def _label(row: dict) -> str:
+    label = f"{row['id']} {row['class']}"
+    if row["yaw_deg"] is not None:
+        label += f" {row['yaw_deg']:.1f}deg"
+    return printable(label)
+
+
+def _box(outline_px: np.ndarray) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) of an outline, pixels."""
+    x0, y0 = np.floor(outline_px.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(outline_px.max(axis=0)).astype(int)
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+def place_labels(
+    sizes: Sequence[tuple[int, int]],
+    boxes: Sequence[tuple[int, int, int, int]],
+    centres: Sequence[tuple[int, int]],
+    image_size: tuple[int, int],
+    gap: int = 6,
+) -> list[tuple[int, int]]:
+    """The top-left corner of each label (``sizes``: width, height), placed in turn where it
+    covers the least of the labels placed before it, the parts' boxes (x0, y0, x1, y1) and the
+    image's outside: beside its own part first (right, left, above, below), then further out.
+    Crowded scenes overlapped their labels when each was drawn at its centre."""
+    w, h = image_size
+    placed: list[tuple[int, int, int, int]] = []
+    corners = []
+    for k, ((tw, th), (x0, y0, x1, y1), (u, v)) in enumerate(
+        zip(sizes, boxes, centres, strict=True)
+    ):
+        candidates = []
+        for ring in range(4):  # 0: touching the part's box, then one label height further out
+            d = gap + ring * (th + gap)
+            candidates += [
+                (x1 + d, v - th // 2),  # right
+                (x0 - d - tw, v - th // 2),  # left
+                (u - tw // 2, y0 - d - th),  # above
+                (u - tw // 2, y1 + d),  # below
+                (x1 + d, y0 - d - th),  # the four corners
+                (x0 - d - tw, y0 - d - th),
+                (x1 + d, y1 + d),
+                (x0 - d - tw, y1 + d),
+            ]
+
+        others = [b for j, b in enumerate(boxes) if j != k]
+        costs = [_cost((x, y, x + tw, y + th), placed, others, (w, h)) for x, y in candidates]
+        best = candidates[int(np.argmin(costs))]  # the first of the cheapest: the nearest place
+        corners.append(best)
+        placed.append((best[0], best[1], best[0] + tw, best[1] + th))
+    return corners
+
+
+def _cost(
+    rect: tuple[int, int, int, int],
+    labels: Sequence[tuple[int, int, int, int]],
+    parts: Sequence[tuple[int, int, int, int]],
+    image_size: tuple[int, int],
+) -> float:
+    """What a label at ``rect`` hides: off the image is worst, another label next, a part least."""
+    area = (rect[2] - rect[0]) * (rect[3] - rect[1])
+    outside = area - _overlap(rect, (0, 0, *image_size))
+    return (
+        100.0 * outside
+        + 10.0 * sum(_overlap(rect, r) for r in labels)
+        + sum(_overlap(rect, r) for r in parts)
+    )
+
+
+def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> int:
+    """The area two rectangles (x0, y0, x1, y1) share."""
+    dx = min(a[2], b[2]) - max(a[0], b[0])
+    dy = min(a[3], b[3]) - max(a[1], b[1])
+    return max(dx, 0) * max(dy, 0)
+
+
+def _distance(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float:
+    """The gap between two rectangles (x0, y0, x1, y1); 0 where they touch or overlap."""
+    dx = max(b[0] - a[2], a[0] - b[2], 0)
+    dy = max(b[1] - a[3], a[1] - b[3], 0)
+    return math.hypot(dx, dy)

@@ -1,0 +1,47 @@
+"""The overlay's labels: each beside its part, none over another label, none off the image."""
+
+from __future__ import annotations
+
+import itertools
+
+from metro.robot.vision.overlay import _overlap, place_labels
+
+IMAGE = (640, 480)
+
+
+def _crowd() -> tuple[list, list, list]:
+    """Twelve 30 px parts in two tight rows (12 px apart), each with a 150x18 px label: drawn at
+    their centres the labels would all overlap their neighbours'."""
+    centres = [(60 + 42 * i, 200 + 42 * j) for j in range(2) for i in range(6)]
+    boxes = [(u - 15, v - 15, u + 15, v + 15) for u, v in centres]
+    return [(150, 18)] * len(centres), boxes, centres
+
+
+def _rects(corners, sizes):
+    return [(x, y, x + w, y + h) for (x, y), (w, h) in zip(corners, sizes, strict=True)]
+
+
+def test_crowded_labels_cover_no_other_label_and_stay_on_the_image():
+    sizes, boxes, centres = _crowd()
+    rects = _rects(place_labels(sizes, boxes, centres, IMAGE), sizes)
+    for a, b in itertools.combinations(rects, 2):
+        assert _overlap(a, b) == 0, (a, b)
+    for x0, y0, x1, y1 in rects:
+        assert 0 <= x0 and 0 <= y0 and x1 <= IMAGE[0] and y1 <= IMAGE[1]
+
+
+def test_twin_labels_drawn_at_their_centres_overlap():
+    """What the overlay did before place_labels: each label 8 px right of and above its centre."""
+    sizes, _, centres = _crowd()
+    rects = _rects([(u + 8, v - 8 - h) for (u, v), (_, h) in zip(centres, sizes)], sizes)
+    assert sum(_overlap(a, b) > 0 for a, b in itertools.combinations(rects, 2)) >= 10
+
+
+def test_a_lone_label_sits_right_beside_its_part():
+    corner = place_labels([(100, 20)], [(300, 200, 340, 240)], [(320, 220)], IMAGE, gap=6)
+    assert corner == [(346, 210)]
+
+
+def test_a_part_at_the_right_edge_gets_its_label_on_its_left():
+    corner = place_labels([(100, 20)], [(600, 200, 636, 240)], [(618, 220)], IMAGE, gap=6)
+    assert corner == [(494, 210)]
