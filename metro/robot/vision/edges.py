@@ -483,9 +483,12 @@ def _noise_gain() -> float:
     return _NOISE_GAIN[0]
 
 
-def _find_edges(gray32, imap: ImageMap, s: _Samples, points: np.ndarray, noise) -> tuple:
+def _find_edges(
+    gray32, imap: ImageMap, s: _Samples, points: np.ndarray, noise, signed: bool = False
+) -> tuple:
     """Each sample's edge displacement along its normal (mm on the plane; nan: no edge) and the
-    step's sign."""
+    step's sign. ``signed``: the strongest step of the sample's ``expect`` sign is looked for
+    (not the strongest step, then checked for its sign)."""
     eps = 0.05
     u = imap.to_image(points)
     un = imap.to_image(points + eps * s.normal)
@@ -504,6 +507,8 @@ def _find_edges(gray32, imap: ImageMap, s: _Samples, points: np.ndarray, noise) 
     sigma = np.sqrt(a + b * level) * _noise_gain() / GRADIENT_BASE_PX
     inside = np.abs(at)[None, :] <= s.window[:, None]
     mag = np.where(inside, np.abs(grad), -1.0)
+    if signed:
+        mag = np.where(np.sign(grad) == s.expect[:, None], mag, -1.0)
     peak = mag.argmax(axis=1)
     rows = np.arange(len(peak))
     value = grad[rows, peak]
@@ -761,12 +766,14 @@ BAND_DISAGREE = 4.0
 BAND_MAX_TURN_RAD = math.radians(2.0)
 
 
-def _band_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[float, float] | None:
+def _band_turn(
+    gray32, imap: ImageMap, a, b, inward, noise, sign: float
+) -> tuple[float, float] | None:
     """The turn (rad, counter-clockwise) that lines the predicted edge ``a`` -> ``b`` (plane
-    mm) up with the image's, and its standard error: the edge's displacement along its outward
-    normal (away from ``inward``) measured every ``SAMPLE_SPACING_PX``, a line fitted to it
-    along the edge (twice, the second time without the samples beyond 3 robust sigmas). None:
-    too few samples found."""
+    mm) up with the image's, and its standard error: each sample's strongest step of ``sign``
+    (+1: brighter outward) along the outward normal (away from ``inward``), every
+    ``SAMPLE_SPACING_PX``, a line fitted to their displacements along the edge (twice, the
+    second time without the samples beyond 3 robust sigmas). None: too few samples found."""
     d = b - a
     length = float(np.hypot(*d))
     t = d / length
@@ -788,13 +795,11 @@ def _band_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[float, floa
         tangent=np.tile(t, (n, 1)),
         edge_id=zeros,
         window=np.full(n, SEARCH_PX),
-        expect=np.zeros(n),  # the shank's flank may be brighter or darker than the table
+        expect=np.full(n, float(sign)),
         ramp=np.zeros(n, bool),
     )
-    disp, sign = _find_edges(gray32, imap, s, points, noise)
+    disp, _ = _find_edges(gray32, imap, s, points, noise, signed=True)
     ok = np.isfinite(disp)
-    # one edge, one sign: the limb's step keeps it (a shadow's or a highlight's does not)
-    ok &= sign == (1.0 if np.sum(ok & (sign > 0)) > np.sum(ok & (sign < 0)) else -1.0)
     if ok.sum() < max(BAND_MIN_SAMPLES, BAND_MIN_SHARE * n):
         return None
     x, y = along[ok] - along[ok].mean(), disp[ok]
@@ -813,6 +818,26 @@ def _band_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[float, floa
     # left of ``t``: along the outward normal that is +-dtheta * along
     left = np.array([-t[1], t[0]])
     return float(slope / np.dot(left, normal)), se
+
+
+def _limb_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[float, float] | None:
+    """One limb's turn (:func:`_band_turn`) and its standard error. The flank beside a limb may
+    be darker or brighter than the table, and under a ring light it is a dark line: the shading
+    falls into it and the table rises out of it within 2 px, two steps of opposite signs, and
+    the strongest step jumps between them along the limb (neither sign a clear majority). Both
+    are parallel to the axis (the shank is the same all along it): each sign's strongest step is
+    fitted on its own; when both are found they must agree (``BAND_DISAGREE``), and the better
+    determined is kept. None: neither found, or the two disagree."""
+    found = [
+        t
+        for t in (_band_turn(gray32, imap, a, b, inward, noise, sign) for sign in (1.0, -1.0))
+        if t is not None
+    ]
+    if len(found) == 2:
+        (t1, s1), (t2, s2) = found
+        if abs(t1 - t2) > BAND_DISAGREE * math.hypot(s1, s2):
+            return None
+    return min(found, key=lambda t: t[1]) if found else None
 
 
 def refine_bolt_yaw(
@@ -851,7 +876,7 @@ def refine_bolt_yaw(
     for _ in range(OUTER_ITERATIONS):
         ends = project.posed(ends3, centre, theta)
         middle = ends.mean(axis=0)
-        turns = [_band_turn(gray32, imap, ends[i], ends[i + 1], middle, noise) for i in (0, 2)]
+        turns = [_limb_turn(gray32, imap, ends[i], ends[i + 1], middle, noise) for i in (0, 2)]
         if any(t is None for t in turns):
             return located
         (t1, s1), (t2, s2) = turns

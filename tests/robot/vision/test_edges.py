@@ -351,3 +351,58 @@ def test_twin_a_shank_seen_1_5_deg_off_the_truth_is_measured_1_5_deg_off():
 def test_twin_one_limb_lit_like_the_table_leaves_the_yaw_as_fitted():
     located, out = _bolt_refined(THETA, THETA + math.radians(0.8), both_limbs=False)
     assert out is located
+
+
+def _dark_limbs_image(theta: float, taper_mm: float = 0.0, seed: int = 1):
+    """An M8x25 bolt's shank as a ring light shows it: its flanks as lit as the table but a
+    dark line along each limb (0.5 mm wide, the shading falling into the limb and the table
+    rising out of it: two steps of opposite signs and equal height); ``taper_mm``: each dark
+    line widens by that much toward the head (its inner step turned from the limb)."""
+    from metro.robot.vision.silhouette import _bolt_frame
+
+    bolt = _part("M8x25 bolt")
+    place, r, length = _bolt_frame(bolt), bolt.shank_diameter / 2, bolt.length
+    one = np.ones(1)
+    project = Projector(np.array([0.0, 0.0, H_MM]))
+    w, h = SIZE
+    canvas = np.full((h * SUPER, w * SUPER), 60.0, np.float32)
+    for side in (-1.0, 1.0):
+        inner = (r - 0.5, r - 0.5 - taper_mm)
+        strip = np.vstack(
+            [place(0.0, 0 * one, side * r * one), place(length, 0 * one, side * r * one)]
+            + [place(a, 0 * one, side * q * one) for a, q in ((length, inner[1]), (0.0, inner[0]))]
+        )
+        _fill(canvas, project.posed(strip, CENTRE, theta), 20.0)
+    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
+    image = cv2.GaussianBlur(image, (0, 0), 0.7)
+    rng = np.random.default_rng(seed)
+    noisy = np.clip(np.rint(image + 2.5 * rng.standard_normal(image.shape)), 0, 255)
+    return bolt, noisy.astype(np.uint8)
+
+
+def _dark_limbs_refined(taper_mm: float):
+    from dataclasses import replace
+
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    bolt, image = _dark_limbs_image(THETA, taper_mm)
+    start = THETA + math.radians(0.8)
+    located = replace(_located(bolt, *CENTRE, start, {}), body=bolt_lit_body(bolt, 0.8))
+    project = Projector(np.array([0.0, 0.0, H_MM]))
+    out = edges.refine_bolt_yaw(located, image, _view(), project, edges.noise_model(image))
+    return located, out
+
+
+def test_a_limb_seen_as_a_dark_line_gives_the_yaw_by_each_steps_sign():
+    # the strongest step along each limb jumps between the dark line's falling and rising
+    # sides (neither a clear majority); each sign's strongest step, fitted on its own, is a
+    # line parallel to the axis
+    located, out = _dark_limbs_refined(0.0)
+    assert abs(math.degrees(out.theta - THETA)) < 0.05
+    assert (out.cls, out.x_mm, out.y_mm) == (located.cls, located.x_mm, located.y_mm)
+
+
+def test_twin_a_dark_line_whose_two_sides_are_not_parallel_leaves_the_yaw_as_fitted():
+    # its inner side turned 1.1 deg from the limb: the two signs' turns disagree, not used
+    located, out = _dark_limbs_refined(0.5)
+    assert out is located
