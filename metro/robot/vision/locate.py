@@ -784,7 +784,7 @@ class Locator:
                 f = self._fit_lit_walls(parts[0], obs, obs_holes, sigma, f)
             if self.lit_from_front and parts[0].kind == "bolt":
                 f = self._fit_lit_bolt(parts[0], obs, sigma, f)
-            fits.extend(replace(f, part=p) for p in parts)
+            fits.extend(f if p is f.part else replace(f, part=p) for p in parts)
         fits.sort(key=lambda f: f.score)
         return fits
 
@@ -1262,12 +1262,11 @@ class _Coverage:
     def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The covered pixels (cover != 0), row by row: their u, v in the frame (px, float)
         and their coverage."""
-        w, (x0, y0) = self.gray.shape[1], self.origin
+        x0, y0 = self.origin
         values = self.near_values
         covered = values != 0
-        at = np.flatnonzero(self.near)[covered]  # row by row, as the values
-        row, col = np.divmod(at, w)
-        return (col + x0).astype(np.float64), (row + y0).astype(np.float64), values[covered]
+        row, col = np.nonzero(self.near)  # row by row, as the values
+        return col[covered] + float(x0), row[covered] + float(y0), values[covered]
 
 
 def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:

@@ -41,6 +41,10 @@ PARALLAX_ASSUMPTION = (
 
 
 TABLE_STEP_PX = 8
+#: :meth:`PlaneView.lookup` of this many points or fewer in plain Python floats (the same
+#: arithmetic on float64 points, each IEEE operation rounded alike: the same to the bit; a few
+#: points' numpy passes cost more than the points).
+SCALAR_LOOKUP_MAX = 4
 
 
 def camera_centre_from_homography(homography: np.ndarray, plane_point_mm: ArrayLike) -> np.ndarray:
@@ -93,28 +97,35 @@ class PlaneView:
         0.0003 mm of the exact map everywhere, and a frame's outlines are mapped in a few ms
         instead of undistorting every point. Built once per image size.
         """
-        table = self._table.get(tuple(image_size))
+        tables = self._table.get(tuple(image_size))
         step = TABLE_STEP_PX
-        if table is None:
+        if tables is None:
             w, h = image_size
             gx = np.arange(-step, w + 2 * step, step, dtype=np.float64)
             gy = np.arange(-step, h + 2 * step, step, dtype=np.float64)
             grid = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
             table = self.to_plane(grid).reshape(len(gy), len(gx), 2)
-            self._table[tuple(image_size)] = table
+            # x and y apart, each one flat array (a gather from each is a third of the time)
+            tables = table, np.ascontiguousarray(table[..., 0]), np.ascontiguousarray(table[..., 1])
+            self._table[tuple(image_size)] = tables
+        table, tx, ty = tables
+        rows, cols = table.shape[:2]
+        if len(image_px) <= SCALAR_LOOKUP_MAX and image_px.dtype == np.float64:
+            return _lookup_scalar(table, image_px, step, rows, cols)
         fx = image_px[:, 0] / step + 1.0
         fy = image_px[:, 1] / step + 1.0
-        rows, cols = table.shape[:2]
         ix = np.minimum(np.maximum(fx.astype(np.intp), 0), cols - 2)
         iy = np.minimum(np.maximum(fy.astype(np.intp), 0), rows - 2)
-        ax = (fx - ix)[:, None]
-        ay = (fy - iy)[:, None]
-        flat = table.reshape(-1, 2)  # the four corners by their flat index: one gather each
-        at = iy * cols + ix
-        top = flat.take(at, axis=0) * (1 - ax) + flat.take(at + 1, axis=0) * ax
-        at += cols
-        bottom = flat.take(at, axis=0) * (1 - ax) + flat.take(at + 1, axis=0) * ax
-        return top * (1 - ay) + bottom * ay
+        ax, ay = fx - ix, fy - iy
+        bx, by = 1 - ax, 1 - ay
+        at = iy * cols + ix  # the four corners by their flat index: one gather each
+        below = at + cols
+        out = np.empty((len(image_px), 2))
+        for k, t in enumerate((tx.ravel(), ty.ravel())):
+            top = t.take(at) * bx + t.take(at + 1) * ax
+            bottom = t.take(below) * bx + t.take(below + 1) * ax
+            out[:, k] = top * by + bottom * ay
+        return out
 
     @property
     def has_camera(self) -> bool:
@@ -222,3 +233,21 @@ def _centre_from_rays(image_to_world, offset_mm, mid_mm, model) -> np.ndarray:
         rhs += P @ p
     centre = np.linalg.solve(A, rhs)
     return centre - np.array([*np.asarray(offset_mm, dtype=float), 0.0])
+
+
+def _lookup_scalar(table: np.ndarray, image_px: np.ndarray, step: int, rows: int, cols: int):
+    """:meth:`PlaneView.lookup`'s bilinear interpolation of a few points, one at a time."""
+    out = []
+    for u, v in image_px.tolist():
+        fx, fy = u / step + 1.0, v / step + 1.0
+        ix, iy = min(max(int(fx), 0), cols - 2), min(max(int(fy), 0), rows - 2)
+        ax, ay = fx - ix, fy - iy
+        (c00, c01), (c10, c11) = table[iy : iy + 2, ix : ix + 2].tolist()
+        out.append(
+            [
+                (c00[k] * (1 - ax) + c01[k] * ax) * (1 - ay)
+                + (c10[k] * (1 - ax) + c11[k] * ax) * ay
+                for k in (0, 1)
+            ]
+        )
+    return np.array(out, dtype=np.float64).reshape(-1, 2)

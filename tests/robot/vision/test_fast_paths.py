@@ -300,3 +300,66 @@ def test_a_bolts_lit_body_with_its_head_kept_is_the_plain_one_to_the_bit():
     # twin: the head lit from the other side is not this one
     (_, head), (_, other) = (bolt_lit_body(bolts[0], 0.4, 2, s).pieces for s in (0.35, -0.35))
     assert not np.array_equal(head, other)
+
+
+def _plain_lookup(view: PlaneView, image_px: np.ndarray, size) -> np.ndarray:
+    """:meth:`PlaneView.lookup` as first written: the (rows, cols, 2) table's four corners
+    gathered as (n, 2) rows."""
+    view.lookup(image_px[:1].astype(np.float64), size)  # the table built
+    table = view._table[tuple(size)][0]
+    step = 8
+    f = image_px / step + 1.0
+    rows, cols = table.shape[:2]
+    ix = np.minimum(np.maximum(f[:, 0].astype(np.intp), 0), cols - 2)
+    iy = np.minimum(np.maximum(f[:, 1].astype(np.intp), 0), rows - 2)
+    ax, ay = (f[:, 0] - ix)[:, None], (f[:, 1] - iy)[:, None]
+    flat = table.reshape(-1, 2)
+    at = iy * cols + ix
+    top = flat.take(at, axis=0) * (1 - ax) + flat.take(at + 1, axis=0) * ax
+    bottom = flat.take(at + cols, axis=0) * (1 - ax) + flat.take(at + cols + 1, axis=0) * ax
+    return top * (1 - ay) + bottom * ay
+
+
+def _distorted_view() -> PlaneView:
+    def to_plane(px):  # a lens-like map: not bilinear, so the table's cells differ
+        r2 = ((px - [320.0, 240.0]) ** 2).sum(axis=1, keepdims=True)
+        return (px - [320.0, 240.0]) * 0.25 * (1 + 3e-7 * r2) + [7.0, -3.0]
+
+    return PlaneView(to_plane, np.array([0.0, 0.0, 500.0]), "camera")
+
+
+def test_a_lookup_in_split_tables_and_of_a_few_points_is_the_plain_one_to_the_bit():
+    rng = np.random.default_rng(11)
+    view, size = _distorted_view(), (640, 480)
+    points = np.column_stack([rng.uniform(-20, 660, 3000), rng.uniform(-20, 500, 3000)])
+    points[:500] = np.round(points[:500])  # on the grid's lines and pixel centres too
+    points[500:510] = [[-20, -20], [0, 0], [640, 480], [660, 500], [8, 8], [639, 0], [0, 479],
+                       [-1, 240], [320, 481], [632, 472]]  # fmt: skip
+    plain = _plain_lookup(view, points, size)
+    assert np.array_equal(view.lookup(points, size), plain)  # the vectorised path
+    for n in (1, 2, 3, 4):  # the one-point-at-a-time path
+        for k in range(0, 600, n):
+            assert np.array_equal(view.lookup(points[k : k + n], size), plain[k : k + n])
+    assert view.lookup(points[:0], size).shape == (0, 2)
+    # float32 and integer points are not taken the scalar way (float32 arithmetic differs)
+    for kind in (np.float32, np.int32):
+        few = points[:3].astype(kind)
+        assert np.array_equal(view.lookup(few, size), _plain_lookup(view, few, size))
+
+
+def test_twin_a_lookup_interpolated_another_way_differs_in_the_last_bits():
+    rng = np.random.default_rng(11)
+    view, size = _distorted_view(), (640, 480)
+    points = np.column_stack([rng.uniform(0, 640, 3000), rng.uniform(0, 480, 3000)])
+    plain = _plain_lookup(view, points, size)
+    table = view._table[size][0]
+    f = points / 8 + 1.0
+    i = f.astype(np.intp)
+    a = f - i
+    c00, c01 = table[i[:, 1], i[:, 0]], table[i[:, 1], i[:, 0] + 1]
+    c10, c11 = table[i[:, 1] + 1, i[:, 0]], table[i[:, 1] + 1, i[:, 0] + 1]
+    top = c00 + (c01 - c00) * a[:, :1]  # the same interpolation, rounded otherwise
+    bottom = c10 + (c11 - c10) * a[:, :1]
+    other = top + (bottom - top) * a[:, 1:]
+    assert np.allclose(other, plain, rtol=0, atol=1e-9)
+    assert not np.array_equal(other, plain)
