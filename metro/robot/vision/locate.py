@@ -317,16 +317,20 @@ class Locator:
         if self.lit_from_front:
             return shapes
         bounds = self._prism_bounds
+        r = None  # the blob's distance from the nadir, once for all its candidates
+        if self.projector is not None:
+            r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
         return [
             parts
             for parts in shapes
-            if not self._hopeless(bounds[self._keys[parts[0].name]], obs, obs_holes, sigma_mm)
+            if not self._hopeless(bounds[self._keys[parts[0].name]], obs, obs_holes, sigma_mm, r)
         ]
 
-    def _hopeless(self, bounds, obs: Region, obs_holes, sigma_mm: float) -> bool:
+    def _hopeless(self, bounds, obs: Region, obs_holes, sigma_mm: float, r=None) -> bool:
         """Is the score of a vertical prism's fit (:meth:`_fit`) above ``ACCEPT_SIGMA``
         wherever the fit ends, without fitting it? (``bounds``: :func:`_prism_bounds`; None:
-        not a vertical prism, never set aside.)
+        not a vertical prism, never set aside; ``r``: the observed centroid's distance from the
+        nadir, if known.)
 
         Every point of the body, at height ``z`` over its footprint's point ``p``, is seen at
         ``p + (k(z) - 1) (p - N)`` (``N`` the nadir, ``k(z) = H / (H - z)``, at most ``k`` at
@@ -357,12 +361,11 @@ class Locator:
         grow = 2.0 * 1.02 * cut * BACK_BLUR_PX * sigma_mm / EDGE_SIGMA_PX
         if self.projector is not None:
             k = self.view.height_mm / (self.view.height_mm - top)
-            r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
+            if r is None:
+                r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
             x = (r + k * reach) / (2.0 - k)
             grow += (k - 1.0) * (x + 2.0 * reach)
-        h = obs.support()
-        widths = h[: N_DIRECTIONS // 2] + h[N_DIRECTIONS // 2 :]
-        beyond = float(widths.max() - widths.min()) - (spread + grow) * (1 + BOUND_SLACK)
+        beyond = obs.width_range() - (spread + grow) * (1 + BOUND_SLACK)
         if beyond > WIDTH_RANGE_SIGMA * sigma_mm + BOUND_SLACK_MM:
             return True
         if hole_area is not None and len(obs_holes) == 1:
@@ -1173,8 +1176,7 @@ def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray |
     if x0 < 0 or y0 < 0 or x1 > width or y1 > height:
         return None
     g8 = gray[y0:y1, x0:x1]
-    filled = np.zeros(g8.shape, np.uint8)
-    cv2.drawContours(filled, [blob.outer.reshape(-1, 1, 2) - [x0, y0]], -1, 1, -1)
+    filled = _filled(blob.outer, g8.shape, (x0, y0))
     disc = _disc(GREY_REACH_PX)
     # the box's pixels of the plate, clear of every part; the part's, well inside it
     if plate_px is None:
@@ -1193,11 +1195,22 @@ def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray |
     area = float(coverage.near_values.sum())
     holes = []
     for contour in blob.holes:
-        inside = np.zeros(g8.shape, np.uint8)
-        cv2.drawContours(inside, [contour.reshape(-1, 1, 2) - [x0, y0]], -1, 1, -1)
+        # in a box of its own, its bounding box grown by the reach (inside the blob's box): the
+        # same pixels, row by row, as in the blob's box, for a fraction of the box's pixels
+        hx, hy, hw, hh = cv2.boundingRect(contour.reshape(-1, 1, 2))
+        corner = (hx - GREY_REACH_PX, hy - GREY_REACH_PX)
+        inside = _filled(contour, (hh + 2 * GREY_REACH_PX, hw + 2 * GREY_REACH_PX), corner)
         reach = cv2.dilate(inside, disc) > 0
-        holes.append(float((1.0 - coverage.at(reach)).sum()))
+        holes.append(float((1.0 - coverage.at(reach, (corner[0] - x0, corner[1] - y0))).sum()))
     return area + sum(holes), holes, coverage
+
+
+def _filled(contour: np.ndarray, shape: tuple[int, int], corner: tuple[int, int]) -> np.ndarray:
+    """A traced contour (n, 2) px filled (1, uint8) in the box of ``shape`` (h, w) whose corner
+    is at ``corner`` (x, y) px: the pixels ``cv2.drawContours(..., -1)`` fills."""
+    out = np.zeros(shape, np.uint8)
+    cv2.fillPoly(out, [contour.reshape(-1, 1, 2)], 1, offset=(-corner[0], -corner[1]))
+    return out
 
 
 @functools.cache
@@ -1249,9 +1262,12 @@ class _Coverage:
     near: np.ndarray
     origin: tuple[int, int]
 
-    def at(self, pixels: np.ndarray) -> np.ndarray:
-        """The coverage (float32) of the box's ``pixels`` (bool mask), row by row."""
-        return (self.plate - self.gray[pixels].astype(np.float32)) / (self.plate - self.part)
+    def at(self, pixels: np.ndarray, corner: tuple[int, int] = (0, 0)) -> np.ndarray:
+        """The coverage (float32) of the box's ``pixels`` (bool mask), row by row; ``corner``:
+        the mask covers the part of the box from there (x, y px in the box)."""
+        (x, y), (h, w) = corner, pixels.shape
+        gray = self.gray[y : y + h, x : x + w]
+        return (self.plate - gray[pixels].astype(np.float32)) / (self.plate - self.part)
 
     @functools.cached_property
     def near_values(self) -> np.ndarray:
@@ -1262,11 +1278,12 @@ class _Coverage:
     def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The covered pixels (cover != 0), row by row: their u, v in the frame (px, float)
         and their coverage."""
-        x0, y0 = self.origin
+        w, (x0, y0) = self.gray.shape[1], self.origin
         values = self.near_values
         covered = values != 0
-        row, col = np.nonzero(self.near)  # row by row, as the values
-        return col[covered] + float(x0), row[covered] + float(y0), values[covered]
+        at = np.flatnonzero(self.near)[covered]  # row by row, as the values
+        row, col = np.divmod(at, w)
+        return (col + x0).astype(np.float64), (row + y0).astype(np.float64), values[covered]
 
 
 def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:

@@ -127,6 +127,15 @@ class Region:
             self._cache["support"] = ((pts - self.centroid) @ DIRECTIONS).max(axis=0)
         return self._cache["support"]
 
+    def width_range(self) -> float:
+        """The range (max - min, mm) of the widths (opposite support values' sums) over the
+        directions' axes (computed once)."""
+        if "width_range" not in self._cache:
+            h = self.support()
+            widths = h[: N_DIRECTIONS // 2] + h[N_DIRECTIONS // 2 :]
+            self._cache["width_range"] = float(widths.max() - widths.min())
+        return self._cache["width_range"]
+
     def extent(self, theta: float) -> tuple[float, float]:
         """(min, max) of the positive polygons' points along ``theta`` from the centroid."""
         pts = np.vstack([p for p, s in zip(self.polygons, self.signs, strict=True) if s > 0])

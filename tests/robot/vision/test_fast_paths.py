@@ -16,12 +16,15 @@ import numpy as np
 from metro.robot.parts import Catalogue, default_parts
 from metro.robot.vision.locate import (
     ACCEPT_SIGMA,
+    GREY_REACH_PX,
     GREY_RING_PX,
     MIN_HOLE_AREA_MM2,
     Locator,
     PickOptions,
     _box_plate_pixels,
     _Coverage,
+    _disc,
+    _filled,
     _grey_areas,
     locate_parts,
     plate_pixels,
@@ -89,6 +92,86 @@ def test_grey_areas_read_the_plate_in_the_box_as_in_the_frame():
             assert a[:2] == b[:2] and np.array_equal(a[2].near_values, b[2].near_values)
             compared += 1
     assert compared >= 2
+
+
+def _mask_of_rings(rng: np.random.Generator, shape=(160, 220), n=7) -> np.ndarray:
+    """Discs, squares and turned polygons, some with holes (round, square, off-centre)."""
+    mask = np.zeros(shape, np.uint8)
+    for k in range(n):
+        c = (int(rng.integers(15, shape[1] - 15)), int(rng.integers(15, shape[0] - 15)))
+        r = int(rng.integers(6, 15))
+        if k % 3 == 2:
+            a = rng.uniform(0, np.pi) + np.arange(5) * 2 * np.pi / 5
+            pts = np.column_stack([c[0] + r * np.cos(a), c[1] + r * np.sin(a)])
+            cv2.fillPoly(mask, [np.round(pts).astype(np.int32)], 255)
+        else:
+            cv2.circle(mask, c, r, 255, -1)
+        if k % 2 == 0:
+            off = (c[0] + int(rng.integers(-2, 3)), c[1] + int(rng.integers(-2, 3)))
+            if k % 4 == 0:
+                cv2.circle(mask, off, r // 2, 0, -1)
+            else:
+                h = r // 2
+                mask[off[1] - h : off[1] + h, off[0] - h : off[0] + h] = 0
+    return mask
+
+
+def test_a_contour_filled_in_its_own_box_is_drawcontours_fill():
+    rng = np.random.default_rng(8)
+    compared = 0
+    for _ in range(10):
+        mask = _mask_of_rings(rng)
+        for blob in find_blobs(mask):
+            for contour in (blob.outer, *blob.holes):
+                x, y, w, h = cv2.boundingRect(contour.reshape(-1, 1, 2))
+                corner, shape = (x - 3, y - 5), (h + 9, w + 7)
+                plain = np.zeros(shape, np.uint8)
+                cv2.drawContours(plain, [contour.reshape(-1, 1, 2) - corner], -1, 1, -1)
+                assert np.array_equal(_filled(contour, shape, corner), plain)
+                # twin: the outline alone (no fill) is not it
+                outline = np.zeros(shape, np.uint8)
+                cv2.drawContours(outline, [contour.reshape(-1, 1, 2) - corner], -1, 1, 1)
+                assert not np.array_equal(outline, plain) or w < 3 or h < 3
+                compared += 1
+    assert compared > 80
+
+
+def _plain_hole_areas(blob, gray, coverage, origin) -> list[float]:
+    """The holes' grey-level areas as first written: each hole filled and dilated in the whole
+    of the blob's box."""
+    x0, y0 = origin
+    out = []
+    for contour in blob.holes:
+        inside = np.zeros(coverage.gray.shape, np.uint8)
+        cv2.drawContours(inside, [contour.reshape(-1, 1, 2) - [x0, y0]], -1, 1, -1)
+        reach = cv2.dilate(inside, _disc(GREY_REACH_PX)) > 0
+        out.append(float((1.0 - coverage.at(reach)).sum()))
+    return out
+
+
+def test_a_holes_grey_area_in_its_own_box_is_the_blob_boxs_to_the_bit():
+    rng = np.random.default_rng(9)
+    compared = 0
+    for _ in range(6):
+        mask = _mask_of_rings(rng)
+        gray = np.where(mask > 0, 30, 220).astype(np.uint8)
+        gray = cv2.GaussianBlur(gray, (5, 5), 1.0)
+        gray = cv2.add(gray, rng.integers(0, 6, gray.shape, dtype=np.uint8))  # noise
+        for blob in find_blobs(mask):
+            got = _grey_areas(blob, gray, mask)
+            if got is None or not blob.holes:
+                continue
+            _, holes, coverage = got
+            assert holes == _plain_hole_areas(blob, gray, coverage, coverage.origin)
+            # twin: a box of the hole's bounding box alone (not grown by the reach) cuts its
+            # reach off: another area
+            for contour, area in zip(blob.holes, holes, strict=True):
+                x, y, w, h = cv2.boundingRect(contour.reshape(-1, 1, 2))
+                reach = cv2.dilate(_filled(contour, (h, w), (x, y)), _disc(GREY_REACH_PX)) > 0
+                at = (x - coverage.origin[0], y - coverage.origin[1])
+                assert float((1.0 - coverage.at(reach, at)).sum()) != area
+            compared += len(holes)
+    assert compared >= 6
 
 
 def test_coverage_and_its_covered_pixels():
