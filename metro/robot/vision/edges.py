@@ -586,6 +586,7 @@ def fit_edges(
     free[2] = symmetry_of(part) != 0  # a circle's yaw is not a parameter
     result = None
     samples = None
+    aside = np.zeros(n_par, bool)  # the dimensions whose edges ran them off (left out)
     for _ in range(OUTER_ITERATIONS):
         rings = _rings(model, centre, theta, params, project)
         if samples is None:
@@ -617,6 +618,8 @@ def fit_edges(
         # a scale whose edges were not found is not determined: kept (0)
         for k in range(len(model.size_keys)):
             col = J[:, 3 + k]
+            if aside[3 + k]:
+                good &= np.abs(col) <= 1e-9
             if np.count_nonzero(good & (np.abs(col) > 1e-9)) < MIN_SAMPLES:
                 free[3 + k] = False
         if np.count_nonzero(good) < MIN_SAMPLES + n_par:
@@ -634,12 +637,20 @@ def fit_edges(
         step = np.zeros(n_par)
         step[free] = delta
         params = params + step
-        if (
-            math.hypot(params[0], params[1]) > MAX_MOVE_MM
-            or abs(params[2]) > MAX_TURN_RAD
-            or np.any(np.abs(params[3:]) > MAX_SCALE)
-        ):
+        if math.hypot(params[0], params[1]) > MAX_MOVE_MM or abs(params[2]) > MAX_TURN_RAD:
             return None  # not the edges of this pose: the outline's fit stands
+        runaway = np.abs(params) > MAX_SCALE
+        runaway[:3] = False
+        if runaway.any():
+            # the edges found for a dimension ran it further off than the outline can be (a
+            # shadow's edge across a small hole, the rim unseen): that dimension keeps its
+            # earlier measure, its edges are left out and the pose is fitted again from where
+            # this step started
+            params = params - step
+            params[runaway] = 0.0
+            aside |= runaway
+            result = None
+            continue
         used = weights > 0
         res_used = res[used]
         # the residuals' variance per unit weight (the weights' sum stands for the count)
@@ -656,6 +667,8 @@ def fit_edges(
             and np.all(np.abs(step[3:]) < STEP_SCALE)
         ):
             break
+    if result is None:
+        return None
     params, cov, n_used, n_samples, free, res_used = result
     se = np.full(n_par, np.inf)
     se[free] = np.sqrt(np.clip(np.diag(cov), 0, None))

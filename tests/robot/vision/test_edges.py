@@ -187,6 +187,32 @@ def test_a_nuts_across_flats_and_hole_from_their_own_edges():
     assert abs(fit.scales["across_flats"] - 1.0) < 0.002
 
 
+def _nut_image(flats_scale: float, hole_scale: float):
+    nut = _part("M12 nut")
+    outline = hole_polygon("hexagon", nut.across_flats * flats_scale)
+    hole = hole_polygon("circle", nut.hole_diameter * hole_scale)
+    return nut, _render(outline, nut.thickness, CENTRE, THETA, hole=hole)
+
+
+def test_a_hole_whose_edges_run_its_size_off_is_set_aside_and_the_pose_still_fitted():
+    # a hole rim 12 % out (another edge found for it: beyond any outline's error): the hole
+    # keeps its earlier measure, the pose and the flats come from the outer edges
+    nut, image = _nut_image(1.0, 1.12)
+    fit = _fit(nut, image, turn_deg=-2.0)
+    assert fit is not None and fit.pose_ok
+    assert np.hypot(*(fit.centre - CENTRE)) < 0.02
+    assert abs(math.degrees(fit.theta - THETA)) < 0.1
+    assert abs(fit.scales["across_flats"] - 1.0) < 0.002
+    assert "hole_diameter" not in fit.scales and "hole_diameter" not in fit.loose
+
+
+def test_twin_a_nut_whose_every_dimension_is_off_gives_no_pose_and_no_size():
+    # the flats 12 % out as well: what is left is not this nut's edges
+    nut, image = _nut_image(1.12, 1.12)
+    fit = _fit(nut, image, turn_deg=-2.0)
+    assert fit is None or (not fit.pose_ok and not fit.scales)
+
+
 def test_the_noise_is_measured():
     rng = np.random.default_rng(5)
     level = np.repeat(np.linspace(20, 230, 300)[None, :], 400, axis=0)
