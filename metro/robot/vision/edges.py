@@ -769,24 +769,30 @@ def refine_located(
 #: A front-lit bolt's yaw from its lit band's two long edges (:func:`refine_bolt_yaw`): the
 #: stretch of the shank they are looked for on (fractions of its length from its end: clear of
 #: the tip's rounding and the head's flats), the samples each edge needs (and the share of its
-#: samples found), the standard error the turn must be within, how far the two edges' turns may
-#: disagree (sigmas), and the largest turn taken (the outline's fit is within a degree or so).
+#: samples found), the standard error the turn must be within (the target is 1 deg: one limb's
+#: line was off its shank's axis by up to 0.37 deg on the point-lit tuning seeds, over its
+#: standard error), how far the two edges' turns may disagree (sigmas), and the largest turn
+#: taken (the outline's fit is within a degree or so).
 BAND_SPAN = (0.12, 0.85)
 BAND_MIN_SAMPLES = 12
 BAND_MIN_SHARE = 0.6
-BAND_MAX_SE_RAD = math.radians(0.1)
+BAND_MAX_SE_RAD = math.radians(0.15)
 BAND_DISAGREE = 4.0
 BAND_MAX_TURN_RAD = math.radians(2.0)
+#: A bolt whose other limb shows no step of either sign (in its own shadow, lit like the table)
+#: takes its turn from one limb found over this share of its samples.
+BAND_ONE_LIMB_SHARE = 0.9
 
 
 def _band_turn(
     gray32, imap: ImageMap, a, b, inward, noise, sign: float
-) -> tuple[float, float] | None:
+) -> tuple[float, float, float] | None:
     """The turn (rad, counter-clockwise) that lines the predicted edge ``a`` -> ``b`` (plane
-    mm) up with the image's, and its standard error: each sample's strongest step of ``sign``
-    (+1: brighter outward) along the outward normal (away from ``inward``), every
-    ``SAMPLE_SPACING_PX``, a line fitted to their displacements along the edge (twice, the
-    second time without the samples beyond 3 robust sigmas). None: too few samples found."""
+    mm) up with the image's, its standard error and the share of the samples found: each
+    sample's strongest step of ``sign`` (+1: brighter outward) along the outward normal (away
+    from ``inward``), every ``SAMPLE_SPACING_PX``, a line fitted to their displacements along
+    the edge (twice, the second time without the samples beyond 3 robust sigmas). None: too
+    few samples found."""
     d = b - a
     length = float(np.hypot(*d))
     t = d / length
@@ -830,12 +836,13 @@ def _band_turn(
     # a turn by dtheta moves the edge's point ``along`` from its middle by dtheta * along to the
     # left of ``t``: along the outward normal that is +-dtheta * along
     left = np.array([-t[1], t[0]])
-    return float(slope / np.dot(left, normal)), se
+    return float(slope / np.dot(left, normal)), se, float(ok.sum()) / n
 
 
-def _limb_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[float, float] | None:
-    """One limb's turn (:func:`_band_turn`) and its standard error. The flank beside a limb may
-    be darker or brighter than the table, and under a ring light it is a dark line: the shading
+def _limb_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[tuple | None, bool]:
+    """One limb's (turn, standard error, share found) (:func:`_band_turn`) or None, and whether
+    a step of either sign was found along it. The flank beside a limb may be darker or
+    brighter than the table, and under a ring light it is a dark line: the shading
     falls into it and the table rises out of it within 2 px, two steps of opposite signs, and
     the strongest step jumps between them along the limb (neither sign a clear majority). Both
     are parallel to the axis (the shank is the same all along it): each sign's strongest step is
@@ -847,10 +854,31 @@ def _limb_turn(gray32, imap: ImageMap, a, b, inward, noise) -> tuple[float, floa
         if t is not None
     ]
     if len(found) == 2:
-        (t1, s1), (t2, s2) = found
+        (t1, s1, _), (t2, s2, _) = found
+        if abs(t1 - t2) > BAND_DISAGREE * math.hypot(s1, s2):
+            return None, True
+    return (min(found, key=lambda t: t[1]) if found else None), bool(found)
+
+
+def _shank_turn(limbs) -> float | None:
+    """The shank's turn from its two limbs' (:func:`_limb_turn`): their weighted mean when both
+    are found and agree; one limb's when the other shows no step at all; None otherwise, or
+    when it is not determined to ``BAND_MAX_SE_RAD``."""
+    turns = [t for t, _ in limbs if t is not None]
+    if len(turns) == 2:
+        (t1, s1, _), (t2, s2, _) = turns
         if abs(t1 - t2) > BAND_DISAGREE * math.hypot(s1, s2):
             return None
-    return min(found, key=lambda t: t[1]) if found else None
+        w1, w2 = 1.0 / s1**2, 1.0 / s2**2
+        turn, se = (w1 * t1 + w2 * t2) / (w1 + w2), 1.0 / math.sqrt(w1 + w2)
+    elif len(turns) == 1 and sum(seen for _, seen in limbs) == 1:
+        # the other limb shows no step at all: this one's line alone, found all along
+        turn, se, share = turns[0]
+        if share < BAND_ONE_LIMB_SHARE:
+            return None
+    else:
+        return None
+    return turn if se <= BAND_MAX_SE_RAD else None
 
 
 def refine_bolt_yaw(
@@ -865,9 +893,11 @@ def refine_bolt_yaw(
     straight and parallel to the axis whatever the band's width and turn (the shank is the same
     all along it), so the turn that lines each predicted edge up with the image's is the yaw's
     error, to a small fraction of a degree over 20-50 mm of edge, however far the edge lies from
-    where the outline's threshold put it. Kept only when both edges are found above the noise,
-    agree, and determine the turn to ``BAND_MAX_SE_RAD``; the centre and the class are kept.
-    Anything else is returned as it is."""
+    where the outline's threshold put it. A turn is taken when both edges are found above the
+    noise and agree, or one is found all along the shank and the other shows no step at all (in
+    the bolt's own shadow, lit like the table), and it is determined to ``BAND_MAX_SE_RAD``;
+    re-predicted at the turned pose until the turn is small, the last pose whose turn passed is
+    kept. The centre and the class are kept. Anything else is returned as it is."""
     from metro.robot.vision.locate import _yaw_deg
 
     part, body = located.part, located.body
@@ -889,19 +919,13 @@ def refine_bolt_yaw(
     for _ in range(OUTER_ITERATIONS):
         ends = project.posed(ends3, centre, theta)
         middle = ends.mean(axis=0)
-        turns = [_limb_turn(gray32, imap, ends[i], ends[i + 1], middle, noise) for i in (0, 2)]
-        if any(t is None for t in turns):
-            return located
-        (t1, s1), (t2, s2) = turns
-        if abs(t1 - t2) > BAND_DISAGREE * math.hypot(s1, s2):
-            return located
-        w1, w2 = 1.0 / s1**2, 1.0 / s2**2
-        turn, se = (w1 * t1 + w2 * t2) / (w1 + w2), 1.0 / math.sqrt(w1 + w2)
-        if se > BAND_MAX_SE_RAD:
+        limbs = [_limb_turn(gray32, imap, ends[i], ends[i + 1], middle, noise) for i in (0, 2)]
+        turn = _shank_turn(limbs)
+        if turn is None or abs(theta + turn - start) > BAND_MAX_TURN_RAD:
+            if theta != start:
+                break  # the turns taken so far each passed
             return located
         theta += turn
-        if abs(theta - start) > BAND_MAX_TURN_RAD:
-            return located
         if abs(turn) < STEP_RAD:
             break
     sym = symmetry_of(part)

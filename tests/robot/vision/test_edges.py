@@ -326,18 +326,19 @@ def test_a_loosely_determined_size_replaces_only_an_outline_measure_clearly_off(
         assert out.size_mm["hole_diameter"] == pytest.approx(expect)
 
 
-def _bolt_image(theta: float, both_limbs: bool = True, seed: int = 0):
+def _bolt_image(theta: float, both_limbs: bool = True, seed: int = 0, lit_to: float = 1.0):
     """An M8x25 bolt's shank lit (its projected outline between its limbs at TOP, over the
     table), its head unlit; ``both_limbs`` False: only the half on its -w side is lit (the
-    other limb lit like the table: no step there)."""
+    other limb lit like the table: no step there); ``lit_to``: lit from its end to this share
+    of its length only."""
     from metro.robot.vision.silhouette import _bolt_frame
 
     bolt = _part("M8x25 bolt")
     place, r, length = _bolt_frame(bolt), bolt.shank_diameter / 2, bolt.length
     one = np.ones(1)
     n, w = (0.0, r) if both_limbs else (r, 0.0)  # the +w limb, or the shank's top line
-    limb = np.vstack([place(a, 0 * one, -r * one) for a in (0.0, length)])
-    other = np.vstack([place(a, n * one, w * one) for a in (length, 0.0)])
+    limb = np.vstack([place(a, 0 * one, -r * one) for a in (0.0, lit_to * length)])
+    other = np.vstack([place(a, n * one, w * one) for a in (lit_to * length, 0.0)])
     quad = Projector(np.array([0.0, 0.0, H_MM])).posed(np.vstack([limb, other]), CENTRE, theta)
     w, h = SIZE
     canvas = np.full((h * SUPER, w * SUPER), TABLE, np.float32)
@@ -350,12 +351,14 @@ def _bolt_image(theta: float, both_limbs: bool = True, seed: int = 0):
     return bolt, noisy.astype(np.uint8)
 
 
-def _bolt_refined(image_theta: float, start_theta: float, both_limbs: bool = True):
+def _bolt_refined(
+    image_theta: float, start_theta: float, both_limbs: bool = True, lit_to: float = 1.0
+):
     from dataclasses import replace
 
     from metro.robot.vision.silhouette import bolt_lit_body
 
-    bolt, image = _bolt_image(image_theta, both_limbs)
+    bolt, image = _bolt_image(image_theta, both_limbs, lit_to=lit_to)
     located = replace(_located(bolt, *CENTRE, start_theta, {}), body=bolt_lit_body(bolt, 0.8))
     project = Projector(np.array([0.0, 0.0, H_MM]))
     out = edges.refine_bolt_yaw(located, image, _view(), project, edges.noise_model(image))
@@ -374,9 +377,36 @@ def test_twin_a_shank_seen_1_5_deg_off_the_truth_is_measured_1_5_deg_off():
     assert abs(math.degrees(out.theta - THETA) - 1.5) < 0.05
 
 
-def test_twin_one_limb_lit_like_the_table_leaves_the_yaw_as_fitted():
+def test_a_bolt_with_one_limb_lit_like_the_table_takes_its_yaw_from_the_other():
+    # the other limb in the bolt's own shadow shows no step of either sign: the one limb found
+    # all along the shank gives the turn
     located, out = _bolt_refined(THETA, THETA + math.radians(0.8), both_limbs=False)
+    assert abs(math.degrees(out.theta - THETA)) < 0.05
+    assert (out.cls, out.x_mm, out.y_mm) == (located.cls, located.x_mm, located.y_mm)
+
+
+def test_twin_one_limb_found_over_part_of_the_shank_leaves_the_yaw_as_fitted():
+    # lit over 70 % of its length: the limb found over 79 % of its samples, not all along
+    located, out = _bolt_refined(THETA, THETA + math.radians(0.8), both_limbs=False, lit_to=0.7)
     assert out is located
+
+
+def test_a_bolts_yaw_keeps_the_last_turn_that_passed(monkeypatch):
+    # re-predicted at the turned pose, a limb lost: the turns taken before it stand
+    from dataclasses import replace
+
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    bolt, image = _bolt_image(THETA)
+    located = replace(_located(bolt, *CENTRE, THETA, {}), body=bolt_lit_body(bolt, 0.8))
+    project = Projector(np.array([0.0, 0.0, H_MM]))
+    noise = edges.noise_model(image)
+    for turns, expect in (([0.004, None], THETA + 0.004), ([None], None)):
+        answers = iter(turns)
+        monkeypatch.setattr(edges, "_shank_turn", lambda limbs, a=answers: next(a))
+        out = edges.refine_bolt_yaw(located, image, _view(), project, noise)
+        # twin: a first turn that does not pass leaves the yaw as fitted
+        assert out is located if expect is None else out.theta == pytest.approx(expect)
 
 
 def _dark_limbs_image(theta: float, taper_mm: float = 0.0, seed: int = 1):
