@@ -533,8 +533,9 @@ class Locator:
             for flats in (1, 3):
                 angle = self._band_angle(part, flats, turn, obs.area, centre, theta)
                 f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, angle, flats, turn))
-                angle = self._band_angle(part, flats, turn, obs.area, f.centre, f.theta, angle)
-                f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, angle, flats, turn))
+                again = self._band_angle(part, flats, turn, obs.area, f.centre, f.theta, angle)
+                if again != angle:  # else the same body: the same fit
+                    f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, again, flats, turn))
                 if f.score < best.score:
                     best = f
         if best.score <= ACCEPT_SIGMA / 2:
@@ -543,8 +544,10 @@ class Locator:
         for side in BOLT_LIMB_SIDES:
             angle = self._band_angle(part, 2, side, obs.area, centre, theta, limb=True)
             f = self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side))
-            angle = self._band_angle(part, 2, side, obs.area, f.centre, f.theta, angle, True)
-            sides.append(self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side)))
+            again = self._band_angle(part, 2, side, obs.area, f.centre, f.theta, angle, True)
+            if again != angle:  # else the same body: the same fit
+                f = self._fit(part, obs, [], sigma_mm, _limb_body(part, again, side))
+            sides.append(f)
         # the band at one limb and the head's flats on that side, or the mirror image shifted
         # across the axis: for one band width (cos^2 a = af / (4 sqrt 3 r)) the two outlines
         # are the same, and near it the model's own errors (not the noise) decide which fits

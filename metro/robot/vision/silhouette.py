@@ -194,14 +194,29 @@ def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1, turn: floa
     table on its flanks), its middle turned by ``turn`` (rad, toward the body's +y: a lamp to
     one side lights that side), and its head's flats that face up (``head_flats`` 1: the top
     flat; 2: with the slanted one beside it on the side of ``turn``, toward the lamp; 3: with
-    both slanted beside it). The band's half angle and turn are the lighting's, fitted."""
+    both slanted beside it). The band's half angle and turn are the lighting's, fitted.
+
+    Kept (``LIT_BODY_CACHE`` of them, read-only: shared): a front-lit frame's band solves ask
+    for the same bodies again and again (every bolt of a size starts at the same bounds), and
+    the same body keeps its stacked points (:attr:`Body.stacked`) computed once."""
+    # the turn's sign too: -0.0 == 0.0, but its head is lit on the other side
+    return _bolt_lit_body(bolt, half_angle, head_flats, turn, math.copysign(1.0, turn) > 0)
+
+
+#: How many of the front-lit bolts' lit bodies are kept (:func:`bolt_lit_body`; a diffuse-lit
+#: tuning frame asks for 8941, 3418 of them different).
+LIT_BODY_CACHE = 8192
+
+
+@functools.lru_cache(maxsize=LIT_BODY_CACHE)
+def _bolt_lit_body(bolt: Part, half_angle, head_flats: int, turn, lamp_on_plus_w: bool) -> Body:
     place = _bolt_frame(bolt)
     r, length = bolt.shank_diameter / 2, bolt.length
     phi = turn + np.linspace(-half_angle, half_angle, max(3, int(math.ceil(half_angle / 0.1)) + 1))
     w, n = r * np.sin(phi), r * np.cos(phi)
     band = np.vstack([place(a, n, w) for a in (0.0, length)])
-    head = _lit_head(bolt, head_flats, math.copysign(1.0, turn) > 0)
-    return Body((band, head), ())
+    band.flags.writeable = False
+    return Body((band, _lit_head(bolt, head_flats, lamp_on_plus_w)), ())
 
 
 @functools.lru_cache(maxsize=256)

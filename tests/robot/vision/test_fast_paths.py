@@ -385,6 +385,22 @@ def test_a_bolts_lit_body_with_its_head_kept_is_the_plain_one_to_the_bit():
     assert not np.array_equal(head, other)
 
 
+def test_a_kept_lit_body_is_the_one_built_afresh_and_read_only():
+    bolt = next(p for p in default_parts().parts if p.kind == "bolt")
+    for _ in range(2):  # built, then kept: the same points both times
+        for turn in (0.0, -0.0, 0.35, -0.35):
+            band, head = bolt_lit_body(bolt, 0.4, 2, turn).pieces
+            plain = _plain_lit_body(bolt, 0.4, 2, turn)
+            assert np.array_equal(band, plain[0]) and np.array_equal(head, plain[1])
+    assert bolt_lit_body(bolt, 0.4, 2, 0.35) is bolt_lit_body(bolt, 0.4, 2, 0.35)
+    band, _ = bolt_lit_body(bolt, 0.4, 2, 0.35).pieces
+    assert not band.flags.writeable
+    # twin: -0.0 equals 0.0 (a cache keyed by the turn alone would hand one for the other),
+    # but its head is lit on the other side
+    (_, plus), (_, minus) = (bolt_lit_body(bolt, 0.4, 2, t).pieces for t in (0.0, -0.0))
+    assert not np.array_equal(plus, minus)
+
+
 def _plain_lookup(view: PlaneView, image_px: np.ndarray, size) -> np.ndarray:
     """:meth:`PlaneView.lookup` as first written: the (rows, cols, 2) table's four corners
     gathered as (n, 2) rows."""
