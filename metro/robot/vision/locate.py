@@ -36,6 +36,7 @@ from metro.robot.vision.shape import (
     convex_union_terms,
     region_of,
     signed_area,
+    union_area,
     union_of_convex,
 )
 from metro.robot.vision.silhouette import (
@@ -1120,7 +1121,7 @@ def _band_offsets(band: np.ndarray, centre: np.ndarray, across: float) -> np.nda
 
 def _area_of(sil) -> float:
     """The area (mm^2) of a predicted silhouette (its pieces' union, holes not taken out)."""
-    return union_of_convex(list(sil.pieces), ()).area
+    return union_area(sil.pieces)
 
 
 def _shoelace(polygon: np.ndarray) -> float:

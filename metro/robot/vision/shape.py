@@ -152,15 +152,9 @@ def region_of(
     (a polygon's own area counts positive)."""
     polygons = tuple(np.asarray(p, dtype=np.float64) for p in polygons)
     signs = tuple(1.0 for _ in polygons) if signs is None else tuple(signs)
-    z, b, weight = _edges(polygons, signs)
-    origin = complex(z.sum() / len(z))  # z.mean() to the bit, without its overhead
-    z, b = z - origin, b - origin
-    # area and first moment: integral z dA = sum of S (z + b) / 3 over the fan triangles
+    z, b, weight, origin, s2, area = _area(polygons, signs)
+    # first moment: integral z dA = sum of S (z + b) / 3 over the fan triangles
     # (_integrals' n = 1, its (z^2 - b^2) / (z - b) written out)
-    s2 = (z.real * b.imag - z.imag * b.real) * weight
-    area = float(s2.sum() / 2)
-    if area <= 0:
-        raise ValueError("region has no area")
     shift = complex(np.dot(s2, z + b)) / 6 / area
     z, b = z - shift, b - shift
     moments = _integrals(z, b, weight, powers)[1] if powers else {}
@@ -168,6 +162,26 @@ def region_of(
     return Region(
         polygons, signs, area, np.array([centre.real, centre.imag]), moments, (z, b, weight)
     )
+
+
+def _area(polygons: tuple, signs: tuple):
+    """:func:`region_of`'s first steps: the edges about their mean point ``origin`` (complex),
+    twice each fan triangle's signed area ``s2`` and the area (> 0, else ValueError)."""
+    z, b, weight = _edges(polygons, signs)
+    origin = complex(z.sum() / len(z))  # z.mean() to the bit, without its overhead
+    z, b = z - origin, b - origin
+    s2 = (z.real * b.imag - z.imag * b.real) * weight
+    area = float(s2.sum() / 2)
+    if area <= 0:
+        raise ValueError("region has no area")
+    return z, b, weight, origin, s2, area
+
+
+def union_area(pieces: Sequence[np.ndarray]) -> float:
+    """``union_of_convex(pieces, ()).area`` to the bit, without the centroid (a front-lit
+    bolt's band is solved for its area: thousands of them a frame)."""
+    polys, signs = convex_union_terms(pieces)
+    return _area(tuple(np.asarray(p, dtype=np.float64) for p in polys), tuple(signs))[5]
 
 
 def union_of_convex(pieces: Sequence[np.ndarray], powers: Sequence[int] = (2, 3, 4, 6)) -> Region:

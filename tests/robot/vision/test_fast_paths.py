@@ -30,7 +30,13 @@ from metro.robot.vision.locate import (
     plate_pixels,
 )
 from metro.robot.vision.segment import SegmentOptions, find_blobs
-from metro.robot.vision.shape import convex_union_terms, region_of, signed_area, union_of_convex
+from metro.robot.vision.shape import (
+    convex_union_terms,
+    region_of,
+    signed_area,
+    union_area,
+    union_of_convex,
+)
 from metro.robot.vision.silhouette import (
     Projector,
     _pose,
@@ -229,6 +235,22 @@ def test_a_silhouettes_area_without_its_moments():
             assert signed_area(polys, [1.0] * len(polys)) > area * (1 + 1e-3)
     square = regular_polygon(4, math.sqrt(2) * 5, math.pi / 4)  # 10 x 10
     assert math.isclose(signed_area([square, square[::-1] * 0.5], [1.0, -1.0]), 75.0)
+
+
+def test_a_unions_area_alone_is_its_regions_to_the_bit():
+    project = Projector(np.array([175.0, 112.6, 620.0]))
+    rng = np.random.default_rng(12)
+    bolts = [p for p in default_parts().parts if p.kind == "bolt"]
+    shoelace_differs = 0
+    for k in range(300):
+        bolt = bolts[k % len(bolts)]
+        body = bolt_lit_body(bolt, rng.uniform(0.15, 1.5), 1 + k % 3, rng.uniform(-0.7, 0.7))
+        sil = silhouette(body, rng.uniform(-200, 400, 2), rng.uniform(-3, 3), project)
+        area = union_of_convex(list(sil.pieces), ()).area
+        assert union_area(sil.pieces) == area
+        # twin: the same area by the shoelace (other roundings) is not always these bits
+        shoelace_differs += signed_area(*convex_union_terms(sil.pieces)) != area
+    assert shoelace_differs > 0
 
 
 def test_a_silhouettes_holes_apart_are_its_holes_to_the_bit():
