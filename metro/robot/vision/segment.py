@@ -452,6 +452,10 @@ SHADOW_PENUMBRA_PX = 5.0
 #: reach (px): a shadow may have several levels (shadows that overlap), and a part is brighter
 #: than each shadow around it, while a lighter shadow is brighter only than a darker one.
 SHADOW_REACH_PX = 12
+#: ... and a part wider than the local mean's reach is left out of its shadow's table whole where
+#: a region above the lowest table within that reach is rimmed by steps above the local mean
+#: over more than this share of its outline (a bump of the texture rises smoothly: no step).
+RIM_STEPPED = 0.5
 
 
 def in_shadow(
@@ -514,7 +518,21 @@ def in_shadow(
         d = (smooth - table)[::2, ::2][w[::2, ::2] > 0]
         centre = float(np.median(d))
         noise = max(1.4826 * float(np.median(np.abs(d - centre))), 0.05)
-        exclude = core & (smooth - table > np.float32(TABLE_LOW_SIGMAS * noise))
+        # a part's pixels are excluded from its shadow's table where they step above it, and
+        # whole where a region above the lowest table within reach is rimmed by such steps: a
+        # part wider than the local mean's reach (a washer in a plate's shadow) is left out,
+        # not only its rim (its inside, averaged with itself, never stood above its own level);
+        # a bump of the texture, its rim a smooth rise, is not
+        step = core & (smooth - table > np.float32(TABLE_LOW_SIGMAS * noise))
+        above_lowest = core & (smooth - cv2.erode(table, reach) > np.float32(TABLE_SIGMAS * noise))
+        m, regions = cv2.connectedComponents(above_lowest.astype(np.uint8), connectivity=8)
+        rim = above_lowest & (cv2.erode(above_lowest.astype(np.uint8), _KERNEL) == 0)
+        stepped = rim & (cv2.dilate(step.astype(np.uint8), disc) > 0)
+        rimmed = np.bincount(regions[stepped], minlength=m) > RIM_STEPPED * np.bincount(
+            regions[rim], minlength=m
+        )
+        rimmed[0] = False
+        exclude = step | rimmed[regions]
     above = smooth - cv2.dilate(table, reach)
     seeds = core & (above > np.float32(TABLE_SIGMAS * noise))
     if not seeds.any():

@@ -467,6 +467,60 @@ def test_front_light_finds_a_washer_in_another_parts_shadow(monkeypatch):
     assert max(cv2.contourArea(b.outer) for b in blobs()) > 40000
 
 
+def _wide_washer_in_shadow(outer: float):
+    """A metal washer 1.6x the table's albedo in a raking lamp's shadow (lit by the ambient
+    alone, 0.2 of the lamp: on tuning seed 102 an M12 washer in the hole plate's shadow, 8
+    grey on a 5-grey shadowed table, the lit table 22-33), its outer radius ``outer`` px; the
+    frame, its log residual about the lit field and the washer's pixels."""
+    rng = np.random.default_rng(8)
+    h, w = 260, 480
+    yy, xx = np.mgrid[0:h, 0:w]
+    light = 26.0 * np.ones((h, w))
+    texture = cv2.resize(rng.normal(0.0, 1.0, (h // 24 + 2, w // 24 + 2)), (w, h))
+    albedo = 1.0 + 0.12 * texture
+    r = np.hypot(yy - 130, xx - 200)
+    washer = (r < outer) & (r > outer / 2)
+    albedo[washer] *= 1.6
+    lamp = np.ones((h, w))
+    lamp[30:230, 60:420] = 0.0
+    lamp = cv2.GaussianBlur(lamp, (0, 0), 1.5)  # the penumbra
+    frame = cv2.GaussianBlur(light * albedo * (0.2 + 0.8 * lamp), (0, 0), 0.7)
+    frame += rng.normal(0.0, 0.8, (h, w))
+    gray = np.clip(np.rint(frame), 0, 255).astype(np.uint8)
+    log_gray = (np.log(np.maximum(gray, 1)) - np.log(light)).astype(np.float32)
+    return gray, log_gray, washer
+
+
+def _shadow_found(outer: float):
+    """The pixels :func:`in_shadow` finds in :func:`_wide_washer_in_shadow`'s frame: the share
+    of the washer's, and how many lie over 2 px from it."""
+    from metro.robot.vision import segment as seg
+
+    gray, log_gray, washer = _wide_washer_in_shadow(outer)
+    found = seg.in_shadow(gray, log_gray, 0.11, np.zeros(gray.shape, bool))
+    near = cv2.dilate(washer.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    assert len(find_blobs(found.astype(np.uint8) * 255, min_area_px=100)[0].holes) == 1
+    return (found & washer).sum() / washer.sum(), int((found & ~near).sum())
+
+
+@pytest.mark.slow
+def test_front_light_finds_a_wide_washer_in_a_shadow_whole(monkeypatch):
+    """A part in a shadow is left out of the shadow's own table whole, however wide: its rim
+    steps above the table's local mean (6 px), and the region above the lowest table within
+    ``SHADOW_REACH_PX`` that this step rims is its inside. A 52 px washer (an M12 washer is
+    104 px across) is found with its hole, 97 % of its pixels and none beyond 2 px of it, as a
+    20 px one. Twins: a region left out whatever its rim (``RIM_STEPPED`` below 0) takes
+    bumps of the table's texture for parts; and before (its rim only left out) the wide
+    washer's inside, averaged with itself, never stood above its own level: 1.4 % found."""
+    from metro.robot.vision import segment as seg
+
+    for outer in (20.0, 52.0):
+        share, beyond = _shadow_found(outer)
+        assert share > 0.97 and beyond == 0
+    monkeypatch.setattr(seg, "RIM_STEPPED", -1.0)
+    assert _shadow_found(20.0)[1] > 40 and _shadow_found(52.0)[1] > 20
+
+
 @pytest.mark.slow
 def test_a_raking_lamps_field_does_not_bend_into_a_corner_of_shadows(monkeypatch):
     """A raking lamp is one direction: the lit table's level changes across the frame only by
