@@ -42,6 +42,7 @@ from metro.robot.vision.shape import (
 from metro.robot.vision.silhouette import (
     Projector,
     body_of,
+    bolt_lamp_body,
     bolt_lit_body,
     silhouette,
     silhouette_holes,
@@ -94,6 +95,19 @@ MIRROR_SIGMA = 2.0
 #: below the table beside it, of at least ``DARK_SIDE_MIN_PX`` pixels each.
 DARK_SIDE_SIGMA = 3.0
 DARK_SIDE_MIN_PX = 50
+#: A bolt none of whose bands above fits within the acceptance: the lamp's direction in its
+#: shank's cross-section (the band's middle, rad toward the body's +y) is looked for at these
+#: turns, the band's half angle and the head's flats lit by the same angle about it
+#: (:func:`~.silhouette.bolt_lamp_body`).
+LAMP_TURNS = tuple(round(0.2 * k, 1) for k in range(-6, 7))
+#: ... with the band's area the observed one plus these fractions of the most a threshold
+#: puts a face's edge inside it: its level anywhere within the blurred step's 10-90 % rise,
+#: up to 1.28 blur sigmas in (a face dimmer than the region's mean has its edge high on its
+#: step; measured on the point tuning seeds, the bands that fit at the true pose were 0.9-1.9
+#: of the area's sigmas larger than the outline), so the band's width is the shape's, not the
+#: inset area's. The area's miss stays in the score.
+LAMP_INSETS = (0.0, 0.5, 1.0)
+FRONT_INSET_PX = 1.2816 * FRONT_BLUR_PX
 #: The band's half angle is solved until its area is the observed one to this fraction (the
 #: area's own noise, the perimeter times the edge noise, is ~5 % of a bolt's).
 BAND_AREA_TOLERANCE = 1e-3
@@ -563,7 +577,50 @@ class Locator:
         for f in sides:
             if f.score < best.score:
                 best = f
+        if best.score > ACCEPT_SIGMA:
+            best = self._fit_lamp_band(part, obs, sigma_mm, best)
         return best
+
+    def _fit_lamp_band(self, part, obs: Region, sigma_mm: float, best: _Fit) -> _Fit:
+        """Front light, a bolt none of whose bands fits: the best of ``best`` and the fits of
+        the band a lamp to one side lights (:func:`~.silhouette.bolt_lamp_body`) at each of
+        ``LAMP_TURNS``, its half angle solved for the observed area plus each of
+        ``LAMP_INSETS`` of the threshold's inset along the outline. As the limb band's: a best
+        fit on one side of up (turn) within the acceptance whose best on the other side is
+        within ``MIRROR_SIGMA`` of it, the two poses apart beyond the noise, is marked as lit
+        from either side (:meth:`_lit_side` may tell). A band that lights no head flat is not
+        fitted (it does not say which end is the head)."""
+        centre, theta = self._start(part, obs)
+        hull = cv2.convexHull(obs.polygons[0].astype(np.float32))
+        inset_mm = FRONT_INSET_PX * sigma_mm / FRONT_EDGE_SIGMA_PX
+        perimeter = cv2.arcLength(hull, True)
+        sides = {}  # the best fit with the lamp toward -y, +y (turn 0: both)
+        for turn in LAMP_TURNS:
+            for inset in LAMP_INSETS:
+                area = obs.area + inset * inset_mm * perimeter
+                angle = self._band_angle(part, 0, turn, area, centre, theta, lamp=True)
+                body = bolt_lamp_body(part, angle, turn)
+                if len(body.pieces) < 2:
+                    continue
+                f = self._fit(part, obs, [], sigma_mm, body)
+                again = self._band_angle(part, 0, turn, area, f.centre, f.theta, angle, lamp=True)
+                if again != angle:  # else the same body: the same fit
+                    body = bolt_lamp_body(part, again, turn)
+                    if len(body.pieces) < 2:
+                        continue
+                    f = self._fit(part, obs, [], sigma_mm, body)
+                for side in (-1.0, 1.0) if turn == 0 else (math.copysign(1.0, turn),):
+                    if side not in sides or f.score < sides[side].score:
+                        sides[side] = f
+        if not sides:
+            return best
+        ranked = sorted(sides.values(), key=lambda f: f.score)
+        first, other = ranked[0], ranked[-1]  # one side only: the same fit, no mirror
+        if first.score <= ACCEPT_SIGMA and other.score <= MIRROR_SIGMA * ACCEPT_SIGMA:
+            apart = float(np.linalg.norm(first.centre - other.centre))
+            if apart > ACCEPT_SIGMA * sigma_mm:
+                first = replace(first, mirror_mm=apart, mirror=other)
+        return first if first.score < best.score else best
 
     def _camera_turn(self, part, centre, theta: float) -> float:
         """The turn (rad, toward the body's +y) of the direction from a bolt's axis midpoint
@@ -577,15 +634,22 @@ class Locator:
         to = self.projector.centre_mm - mid
         return math.atan2(float(to @ side), float(to @ up))
 
-    def _band_angle(self, part, flats, turn, area, centre, theta, start=None, limb=False) -> float:
+    def _band_angle(
+        self, part, flats, turn, area, centre, theta, start=None, limb=False, lamp=False
+    ) -> float:
         """The lit band's half angle (rad) whose predicted area at the pose is ``area``
         (secant steps; area grows with the angle), within its bounds (the band within the
         shank's upper half). ``limb``: the band reaches the shank's limb on the side of
-        ``turn``'s sign (:func:`_limb_body`)."""
+        ``turn``'s sign (:func:`_limb_body`). ``lamp``: the band about ``turn`` and the flats
+        it lights (:func:`~.silhouette.bolt_lamp_body`; up to the shank's far side)."""
         lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2 - (0.0 if limb else abs(turn))
+        if lamp:
+            hi = math.pi - abs(turn)
 
         def area_at(angle):
-            if limb:
+            if lamp:
+                body = bolt_lamp_body(part, angle, turn)
+            elif limb:
                 body = _limb_body(part, angle, turn)
             else:
                 body = bolt_lit_body(part, angle, flats, turn)

@@ -210,28 +210,68 @@ LIT_BODY_CACHE = 8192
 
 @functools.lru_cache(maxsize=LIT_BODY_CACHE)
 def _bolt_lit_body(bolt: Part, half_angle, head_flats: int, turn, lamp_on_plus_w: bool) -> Body:
+    return Body(
+        (_lit_band(bolt, half_angle, turn), _lit_head(bolt, head_flats, lamp_on_plus_w)), ()
+    )
+
+
+def _lit_band(bolt: Part, half_angle, turn) -> np.ndarray:
+    """The shank's band from ``turn - half_angle`` to ``turn + half_angle`` (n, 3), read-only."""
     place = _bolt_frame(bolt)
     r, length = bolt.shank_diameter / 2, bolt.length
     phi = turn + np.linspace(-half_angle, half_angle, max(3, int(math.ceil(half_angle / 0.1)) + 1))
     w, n = r * np.sin(phi), r * np.cos(phi)
     band = np.vstack([place(a, n, w) for a in (0.0, length)])
     band.flags.writeable = False
-    return Body((band, _lit_head(bolt, head_flats, lamp_on_plus_w)), ())
+    return band
+
+
+#: The directions (rad from up, toward the body's +y) a bolt head's top flat and its two
+#: slanted flats beside it face, and their vertices in :func:`_flats_head`'s hexagon (1-2 the
+#: top flat, 0-1 the slanted flat on the +w side, 2-3 on the -w side).
+HEAD_FLAT_TURNS = (0.0, math.pi / 3, -math.pi / 3)
+_HEAD_FLAT_VERTICES = ((1, 2), (0, 1), (2, 3))
+
+
+def lamp_lit_flats(half_angle: float, turn: float) -> tuple[int, ...]:
+    """The head's flats (indices into :data:`HEAD_FLAT_TURNS`) whose normal is within
+    ``half_angle`` of ``turn``: lit as the shank's band is (:func:`bolt_lamp_body`)."""
+    return tuple(k for k, psi in enumerate(HEAD_FLAT_TURNS) if abs(psi - turn) <= half_angle)
+
+
+@functools.lru_cache(maxsize=LIT_BODY_CACHE)
+def bolt_lamp_body(bolt: Part, half_angle: float, turn: float) -> Body:
+    """What one lamp to the side of a bolt shows of it: where its metal faces the lamp's
+    direction in the shank's cross-section (``turn``, rad from up toward the body's +y) within
+    ``half_angle`` (where its brightness, the lamp's cosine there, crosses the table's): the
+    shank's band about ``turn`` (the part of it beyond the camera's limb is hidden, and its
+    projection falls inside the outline: the band ends at the limb by itself) and the head's
+    flats that face the lamp within the same angle (the same metal, the same cosine:
+    :func:`lamp_lit_flats`; none lit: the band alone, one piece, which does not say which end
+    is the head). Kept as :func:`bolt_lit_body`'s are (read-only)."""
+    band, flats = _lit_band(bolt, half_angle, turn), lamp_lit_flats(half_angle, turn)
+    return Body((band, _flats_head(bolt, flats)) if flats else (band,), ())
+
+
+@functools.lru_cache(maxsize=256)
+def _flats_head(bolt: Part, flats: tuple[int, ...]) -> np.ndarray:
+    """The head's ``flats`` (indices into :data:`HEAD_FLAT_TURNS`) as one piece (n, 3),
+    read-only."""
+    place = _bolt_frame(bolt)
+    length, k, af = bolt.length, bolt.head_height, bolt.head_across_flats
+    hexagon = regular_polygon(6, af / math.sqrt(3))  # (w, n): vertices at n = 0, +-af/2
+    corners = hexagon[sorted({v for f in flats for v in _HEAD_FLAT_VERTICES[f]})]
+    head = np.vstack([place(a, corners[:, 1], corners[:, 0]) for a in (length, length + k)])
+    head.flags.writeable = False
+    return head
 
 
 @functools.lru_cache(maxsize=256)
 def _lit_head(bolt: Part, head_flats: int, lamp_on_plus_w: bool) -> np.ndarray:
     """:func:`bolt_lit_body`'s head (the same for every band): its flats that face up (n, 3)
     (read-only: shared)."""
-    place = _bolt_frame(bolt)
-    length, k, af = bolt.length, bolt.head_height, bolt.head_across_flats
-    hexagon = regular_polygon(6, af / math.sqrt(3))  # (w, n): vertices at n = 0, +-af/2
-    # hexagon vertices 1-2: the top flat; 0-1 the slanted flat on the +w side, 2-3 on the -w
-    toward_lamp = [0, 1, 2] if lamp_on_plus_w else [1, 2, 3]
-    top = hexagon[{1: [1, 2], 2: toward_lamp, 3: [0, 1, 2, 3]}[head_flats]]
-    head = np.vstack([place(a, top[:, 1], top[:, 0]) for a in (length, length + k)])
-    head.flags.writeable = False
-    return head
+    toward_lamp = (0, 1) if lamp_on_plus_w else (0, 2)
+    return _flats_head(bolt, {1: (0,), 2: toward_lamp, 3: (0, 1, 2)}[head_flats])
 
 
 def _bolt_body(bolt) -> Body:

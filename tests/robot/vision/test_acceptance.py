@@ -184,10 +184,12 @@ def test_front_light_edge_noise(front_lit_bolts, monkeypatch):
     """Under front light an outline lies anywhere on its face's blurred step (the threshold is
     a different fraction of each face's contrast): with that spread in the edge noise every
     part of the scene is recognised or unknown, most recognised. The twin: with the back
-    light's edge noise (the pixel grid's alone) fewer are."""
+    light's edge noise (the pixel grid's alone) fewer are. (The lamp's band, for bolts none
+    of whose bands fits, off: it would fit some of the twin's near misses.)"""
     from metro.robot.vision import locate
 
     catalogue, scene, view = front_lit_bolts
+    monkeypatch.setattr(locate, "LAMP_TURNS", ())
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     right = sum(name == c for name, c in found)
     assert right >= 14
@@ -214,11 +216,13 @@ def point_lit_bolts():
 def test_bolts_lit_from_one_side(point_lit_bolts, monkeypatch):
     """Under one lamp to the side (point light) a bolt's lit band is not on top of its shank
     but turned toward the lamp: fitted with its turn, 3 of the 10 bolts are recognised (the
-    others unknown, none wrong). The twin: with the band on top only, none is."""
+    others unknown, none wrong). The twin: with the band on top only, none is. (The limb band
+    and the lamp's band off: their own tests.)"""
     from metro.robot.vision import locate
 
     catalogue, scene, view = point_lit_bolts
     monkeypatch.setattr(locate, "BOLT_LIMB_SIDES", ())
+    monkeypatch.setattr(locate, "LAMP_TURNS", ())
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert all(c in (name, "unknown") for name, c in found), found
     assert sum(name == c for name, c in found if name in BOLTS) >= 3
@@ -237,10 +241,12 @@ def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
     their unlit half seen in the image (``Locator._lit_side``), one is unknown. The twins:
     without the unlit half's check (DARK_SIDE_SIGMA huge) 5 bolts; without the limb band 3 are
     recognised; without the mirror's check (MIRROR_SIGMA 0) some bolt is placed over 2 mm off;
-    with a catalogue that lacks the M10x50 bolt, neither M10x50 is taken for another part."""
+    with a catalogue that lacks the M10x50 bolt, neither M10x50 is taken for another part.
+    (The lamp's band off, ``LAMP_TURNS`` empty: :func:`test_bolts_lit_by_one_lamp`.)"""
     from metro.robot.vision import locate
 
     catalogue, scene, view = point_lit_bolts
+    monkeypatch.setattr(locate, "LAMP_TURNS", ())
 
     def found(cat=catalogue):
         located, _ = locate_parts(scene.image, Locator(view, cat, PickOptions()))
@@ -265,11 +271,42 @@ def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
 
 
 @pytest.mark.slow
+def test_bolts_lit_by_one_lamp(point_lit_bolts, monkeypatch):
+    """Under one lamp to the side a bolt's metal is brighter than the table where it faces the
+    lamp within some angle: its shank's band about the lamp's direction in its cross-section,
+    to the limb or not, and the head's flats within the same angle of it
+    (``Locator._fit_lamp_band``, tried when no other band fits), its outline inside the faces'
+    edges by up to the threshold's inset: with it 8 of the 10 bolts are recognised (one more
+    than the limb band's), each within 1 mm of its centre, none wrongly, the nuts too. The
+    twins: without it (``LAMP_TURNS`` empty) 7; with the band's area the outline's alone
+    (``LAMP_INSETS`` 0) 7."""
+    from metro.robot.vision import locate
+
+    catalogue, scene, view = point_lit_bolts
+
+    def found():
+        located, _ = locate_parts(scene.image, Locator(view, catalogue, PickOptions()))
+        return [(t.name, p and p.cls, d) for t, p, d in match(located, scene.truth)]
+
+    picks = found()
+    assert all(c in (name, "unknown") for name, c, _ in picks), picks
+    assert sum(name == c for name, c, _ in picks if name in BOLTS) >= 8
+    assert all(d < 1.0 for name, c, d in picks if name == c)
+    assert all(name == c for name, c, _ in picks if name not in BOLTS)
+    with monkeypatch.context() as m:
+        m.setattr(locate, "LAMP_TURNS", ())
+        assert sum(name == c for name, c, _ in found() if name in BOLTS) == 7
+    monkeypatch.setattr(locate, "LAMP_INSETS", (0.0,))
+    assert sum(name == c for name, c, _ in found() if name in BOLTS) == 7
+
+
+@pytest.mark.slow
 def test_ring_lit_bolts_band_faces_the_lens(monkeypatch):
     """Under a ring light round the lens a bolt's shank is brightest where it faces the lens:
     its lit band is turned toward the camera (``Locator._camera_turn``, from the transform's
     camera centre). With that turn tried all 10 bolts of a ring-lit scene are recognised, the
-    nuts too, none wrongly. The twin: with the fixed turns alone one is not."""
+    nuts too, none wrongly. The twin: with the fixed turns alone (and the lamp's band off) one
+    is not."""
     from metro.robot.vision import locate
     from metro.sim.parts_scene import demo_camera, render_parts_scene
 
@@ -282,6 +319,7 @@ def test_ring_lit_bolts_band_faces_the_lens(monkeypatch):
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert all(name == c for name, c in found), found
     monkeypatch.setattr(locate, "BOLT_TURN_TO_CAMERA", False)
+    monkeypatch.setattr(locate, "LAMP_TURNS", ())  # (the lamp's band fits that one too)
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert all(c in (name, "unknown") for name, c in found), found
     assert sum(name == c for name, c in found if name in BOLTS) == 9

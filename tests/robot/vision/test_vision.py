@@ -1075,3 +1075,75 @@ def test_the_unlit_half_tells_which_side_a_limb_bolt_is_lit_from():
     assert kept.centre == pytest.approx(true.centre)
     assert frame(None) is None
     assert frame(mirror).centre == pytest.approx(mirror.centre)
+
+
+def test_a_lamp_lights_the_head_flats_its_band_angle_reaches():
+    """One lamp to the side (``bolt_lamp_body``): the shank's band about the lamp's direction
+    in its cross-section (``turn``) spans ``r sin(turn - a) .. r sin(turn + a)`` seen from
+    above, and the head's flats lit are those whose normal (0, +-60 degrees) is within the
+    same half angle ``a`` of the turn: the top flat alone, with the slanted flat toward the
+    lamp, or the slanted flat alone (the lamp well to the side); none: the band alone, one
+    piece. The twin: the lamp on the other side lights the other slanted flat."""
+    from metro.robot.vision.silhouette import bolt_lamp_body, lamp_lit_flats
+
+    bolt = default_parts().by_name["M10x50 bolt"]
+    r, big = bolt.shank_diameter / 2, bolt.head_across_flats / math.sqrt(3)
+    assert lamp_lit_flats(0.3, 0.0) == (0,)
+    assert lamp_lit_flats(0.75, -0.6) == (0, 2)
+    assert lamp_lit_flats(0.75, 0.6) == (0, 1)
+    assert lamp_lit_flats(0.45, -0.9) == (2,)
+    assert lamp_lit_flats(1.2, 0.0) == (0, 1, 2)
+    for turn, half, (low, high) in (
+        (-0.6, 0.75, (-big, big / 2)),  # the top flat and the -y one: to the -y corner
+        (0.6, 0.75, (-big / 2, big)),
+        (-0.9, 0.45, (-big, -big / 2)),  # the -y slanted flat alone
+        (0.0, 0.3, (-big / 2, big / 2)),  # the top flat alone
+    ):
+        band, head = silhouette(bolt_lamp_body(bolt, half, turn), (0.0, 0.0), 0.0, None).pieces
+        assert band[:, 1].min() == pytest.approx(r * math.sin(turn - half))
+        assert band[:, 1].max() == pytest.approx(r * math.sin(turn + half))
+        assert (head[:, 1].min(), head[:, 1].max()) == pytest.approx((low, high))
+    _, head = silhouette(bolt_lamp_body(bolt, 0.45, 0.9), (0.0, 0.0), 0.0, None).pieces
+    assert (head[:, 1].min(), head[:, 1].max()) == pytest.approx((big / 2, big))
+    assert len(bolt_lamp_body(bolt, 0.2, 0.5).pieces) == 1  # 0.5 +- 0.2: no flat's normal
+
+
+def test_a_bolt_lit_by_one_lamp_is_fitted_with_the_flats_it_lights():
+    """A bolt lit from well to its -y side (the band turned 0.9 rad, half angle 0.45) shows its
+    -y slanted head flat alone, and its outline lies inside the faces' edges (eroded by one
+    edge sigma, 0.15 mm, as a threshold high on a face's blurred step puts it): fitted with the
+    lamp's band (``Locator._fit_lamp_band``: the turn looked for, the flats it lights, the
+    band's area the outline's plus the threshold's inset) it is within 1 sigma, at its pose to
+    0.3 mm and 0.5 degrees. The twins: without the lamp's band (``LAMP_TURNS`` empty: the
+    fixed bands, the limb band) it is thousands of sigmas off; with the band's area the
+    outline's alone (``LAMP_INSETS`` 0) beyond the acceptance."""
+    import types
+
+    from metro.robot.vision import locate
+    from metro.robot.vision.locate import ACCEPT_SIGMA, _Fit
+    from metro.robot.vision.silhouette import bolt_lamp_body
+
+    catalogue = default_parts()
+    bolt = catalogue.by_name["M10x50 bolt"]
+    view = types.SimpleNamespace(has_camera=False)  # orthographic: the footprint
+    locator = Locator(view, catalogue, PickOptions(height_correction=False))
+    centre, theta, sigma, scale = (60.0, 40.0), 0.4, 0.15, 20.0  # px per mm of the drawing
+    image = np.zeros((2400, 2400), np.uint8)
+    for piece in silhouette(bolt_lamp_body(bolt, 0.45, -0.9), centre, theta, None).pieces:
+        hull = cv2.convexHull(piece.astype(np.float32)).reshape(-1, 2)
+        cv2.fillPoly(image, [np.round(hull * scale * 16).astype(np.int32)], 255, cv2.LINE_8, 4)
+    k = round(sigma * scale)
+    image = cv2.erode(image, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1,) * 2))
+    contours, _ = cv2.findContours(image, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    obs = region_of([contours[0].reshape(-1, 2) / scale], powers=())
+    none = _Fit(bolt, None, 0.0, None, [], math.inf, "-")
+    fit = locator._fit_lit_bolt(bolt, obs, sigma, none)
+    assert fit.score < 1.0 and fit.mirror_mm is None
+    assert fit.centre == pytest.approx(centre, abs=0.3)
+    assert math.degrees(fit.theta - theta) == pytest.approx(0.0, abs=0.5)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(locate, "LAMP_TURNS", ())
+        assert locator._fit_lit_bolt(bolt, obs, sigma, none).score > 100 * ACCEPT_SIGMA
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(locate, "LAMP_INSETS", (0.0,))
+        assert locator._fit_lit_bolt(bolt, obs, sigma, none).score > ACCEPT_SIGMA
