@@ -55,6 +55,7 @@ __all__ = [
     "EdgeFit",
     "fit_edges",
     "noise_model",
+    "refine_bolt_length",
     "refine_bolt_yaw",
     "refine_frame",
     "refine_located",
@@ -932,6 +933,100 @@ def refine_bolt_yaw(
     return replace(located, theta=theta, yaw_deg=_yaw_deg(theta, sym))
 
 
+#: A front-lit bolt's length from its two ends' edges (:func:`refine_bolt_length`): the samples
+#: across each end (the shank's end on its top within +-``BOLT_END_PHI`` rad of the vertical,
+#: the head's top flat's far edge over ``BOLT_END_SPAN`` of its width), the share of them that
+#: must find the step (one sign), and the largest move of an end taken (mm).
+BOLT_END_SAMPLES = 8
+BOLT_END_PHI = 0.35
+BOLT_END_SPAN = 0.7
+BOLT_END_SHARE = 0.6
+BOLT_END_MAX_MM = 1.5
+
+
+def _end_offset(gray32, imap: ImageMap, points, outward, noise) -> float | None:
+    """The median displacement (mm, along ``outward``) of the step found at ``points``, the
+    predicted edge of one end; None when fewer than ``BOLT_END_SHARE`` of them find it with one
+    sign."""
+    n = len(points)
+    zeros = np.zeros(n, np.intp)
+    s = _Samples(
+        poly=zeros,
+        ring=zeros,
+        seg=zeros,
+        frac=np.zeros(n),
+        point=points,
+        normal=np.tile(outward, (n, 1)),
+        tangent=np.tile([-outward[1], outward[0]], (n, 1)),
+        edge_id=zeros,
+        window=np.full(n, SEARCH_PX),
+        expect=np.zeros(n),
+        ramp=np.zeros(n, bool),
+    )
+    d, sign = _find_edges(gray32, imap, s, points, noise)
+    ok = np.isfinite(d)
+    ok &= sign == (1.0 if np.sum(sign[ok]) >= 0 else -1.0)
+    if ok.sum() < BOLT_END_SHARE * n:
+        return None
+    return float(np.median(d[ok]))
+
+
+def refine_bolt_length(
+    located: Located,
+    gray: np.ndarray,
+    view: PlaneView,
+    project: Projector,
+    noise: tuple[float, float],
+) -> Located:
+    """A front-lit bolt fitted with its lit band with its length from its two ends' edges: the
+    shank's end (its top across the axis) and the head's top flat's far edge, each a step
+    against the table whatever the band's width, looked for along the axis outward at the
+    fitted pose (its yaw refined, :func:`refine_bolt_yaw`). Each end's displacement, through
+    the plane's move of that end per mm along the axis (the parallax at its height, the axis'
+    tilt), is its share of the length's error; the pose's own error along the axis moves both
+    ends alike and cancels. The outline's chords put the band's ends where the threshold cuts
+    their blurred, shaded steps (ring tuning seeds: 70 % of the bolts within 0.5 %). Kept only
+    when both ends are found (``BOLT_END_SHARE``) and neither moves by more than
+    ``BOLT_END_MAX_MM``; else returned as it is."""
+    part, body = located.part, located.body
+    if located.cls == "unknown" or part is None or part.kind != "bolt" or body is None:
+        return located
+    if located.theta is None or "length" not in located.size_mm:
+        return located
+    place, r = _bolt_frame(part), part.shank_diameter / 2
+    length, k, af = part.length, part.head_height, part.head_across_flats
+    centre = np.array([located.x_mm, located.y_mm], float)
+    h, w = gray.shape[:2]
+    imap = ImageMap(view, (w, h), centre)
+    gray32 = gray.astype(np.float32) if gray.dtype != np.float32 else gray
+    axis = np.array([math.cos(located.theta), math.sin(located.theta)])  # toward the head
+    phi = np.linspace(-BOLT_END_PHI, BOLT_END_PHI, BOLT_END_SAMPLES)
+    flat = np.linspace(-BOLT_END_SPAN, BOLT_END_SPAN, BOLT_END_SAMPLES) * af / (2 * math.sqrt(3))
+    ends = (
+        (
+            0.0,
+            r * np.cos(phi),
+            r * np.sin(phi),
+            -1.0,
+        ),  # the shank's end, outward: away from the head
+        (length + k, np.full(BOLT_END_SAMPLES, af / 2), flat, 1.0),  # the head's top flat
+    )
+    change = 0.0
+    for a, n, wide, way in ends:
+        points = project.posed(place(a, n, wide), centre, located.theta)
+        step = 0.1  # mm along the axis: the plane's move of the end per mm, by its difference
+        moved = project.posed(place(a + way * step, n, wide), centre, located.theta)
+        per_mm = float(np.mean((moved - points) @ (way * axis))) / step
+        d = _end_offset(gray32, imap, points, way * axis, noise)
+        if d is None or abs(d) > BOLT_END_MAX_MM:
+            return located
+        change += d / per_mm
+    value = length + change
+    sizes = {**located.size_mm, "length": value}
+    deviation = {**located.deviation_pct, "length": 100.0 * change / length}
+    return replace(located, size_mm=sizes, deviation_pct=deviation)
+
+
 def refine_frame(
     located: list[Located], gray: np.ndarray, view: PlaneView, project: Projector
 ) -> list[Located]:
@@ -944,7 +1039,9 @@ def refine_frame(
         return located
     noise = noise_model(gray)
     return [
-        refine_bolt_yaw(p, gray, view, project, noise)
+        refine_bolt_length(
+            refine_bolt_yaw(p, gray, view, project, noise), gray, view, project, noise
+        )
         if bolt(p)
         else refine_located(p, gray, view, project, noise)
         for p in located

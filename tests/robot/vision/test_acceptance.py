@@ -360,16 +360,18 @@ def test_back_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
 
 @pytest.mark.slow
 def test_front_lit_bolt_lengths(front_lit_bolts, monkeypatch):
-    """A front-lit bolt's length from chords along its axis through its lit band: within 1 %
-    of nominal for every recognised bolt of the scene. The twin: the chords on lines about the
-    footprint's axis (a quarter of the band's width either side) miss the narrow band where it
-    is seen shifted by its height, and some length is over 5 % off."""
+    """A front-lit bolt's length from chords along its axis through its lit band (the edge fit
+    off): within 1 % of nominal for every recognised bolt of the scene; from its two ends' edges
+    (``edges.refine_bolt_length``, the edge fit on) within 0.5 %. The twin: the chords on lines
+    about the footprint's axis (a quarter of the band's width either side) miss the narrow band
+    where it is seen shifted by its height, and some length is over 5 % off."""
     from metro.robot.vision import locate
 
     catalogue, scene, view = front_lit_bolts
 
-    def lengths():
-        located, _ = locate_parts(scene.image, Locator(view, catalogue, PickOptions()))
+    def lengths(edge_fit=False):
+        options = PickOptions(edge_fit=edge_fit)
+        located, _ = locate_parts(scene.image, Locator(view, catalogue, options))
         return [
             p.deviation_pct["length"]
             for t, p, _ in match(located, scene.truth)
@@ -378,6 +380,8 @@ def test_front_lit_bolt_lengths(front_lit_bolts, monkeypatch):
 
     right = lengths()
     assert len(right) >= 8 and max(abs(v) for v in right) <= 1.0
+    edged = lengths(edge_fit=True)
+    assert len(edged) >= 8 and max(abs(v) for v in edged) <= 0.5
 
     band_offsets = locate._band_offsets
 

@@ -462,3 +462,81 @@ def test_twin_a_dark_line_whose_two_sides_are_not_parallel_leaves_the_yaw_as_fit
     # its inner side turned 1.1 deg from the limb: the two signs' turns disagree, not used
     located, out = _dark_limbs_refined(0.5)
     assert out is located
+
+
+def _bolt_ends_image(length_scale: float, seed: int = 2):
+    """An M8x25 bolt's lit band on the top of its shank (+-0.6 rad) and its head's top flat
+    (drawn at their heights), the shank ``length_scale`` times the catalogue's (its end where
+    it is, the head moved along the axis), over the table."""
+    from metro.robot.vision.silhouette import _bolt_frame
+
+    bolt = _part("M8x25 bolt")
+    place, r = _bolt_frame(bolt), bolt.shank_diameter / 2
+    length, k, af = bolt.length * length_scale, bolt.head_height, bolt.head_across_flats
+    project = Projector(np.array([0.0, 0.0, H_MM]))
+    phi = np.linspace(-0.6, 0.6, 13)
+    band = np.vstack([place(a, r * np.cos(phi), r * np.sin(phi)) for a in (0.0, length)])
+    flat = np.array([-1.0, 1.0]) * af / (2 * math.sqrt(3))
+    head = np.vstack([place(a, np.full(2, af / 2), flat) for a in (length, length + k)])
+    w, h = SIZE
+    canvas = np.full((h * SUPER, w * SUPER), TABLE, np.float32)
+    for piece in (band, head):
+        hull = cv2.convexHull(project.posed(piece, CENTRE, THETA).astype(np.float32))
+        _fill(canvas, hull.reshape(-1, 2).astype(np.float64), TOP)
+    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
+    image = cv2.GaussianBlur(image, (0, 0), 0.7)
+    rng = np.random.default_rng(seed)
+    sigma = np.sqrt(4.0 + 4.0 * image / 255.0)
+    noisy = np.clip(np.rint(image + sigma * rng.standard_normal(image.shape)), 0, 255)
+    return bolt, noisy.astype(np.uint8)
+
+
+def _bolt_length_refined(length_scale: float, start_mm: float = 0.3):
+    from dataclasses import replace
+
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    bolt, image = _bolt_ends_image(length_scale)
+    # the outline's pose 0.3 mm off along the axis, its length 1 % short
+    at = CENTRE + start_mm * np.array([math.cos(THETA), math.sin(THETA)])
+    located = replace(
+        _located(bolt, *at, THETA, {"length": bolt.length * 0.99}), body=bolt_lit_body(bolt, 0.6)
+    )
+    project = Projector(np.array([0.0, 0.0, H_MM]))
+    out = edges.refine_bolt_length(located, image, _view(), project, edges.noise_model(image))
+    return bolt, located, out
+
+
+def test_a_front_lit_bolts_length_from_its_two_ends_edges():
+    # the pose's error along the axis moves both ends alike: it cancels (the ends of this
+    # drawing are found 0.04 and 0.02 mm out, 0.24 % of 25 mm, under the 0.5 % target; on
+    # the ring tuning seeds every bolt within 0.27 %)
+    bolt, located, out = _bolt_length_refined(1.0)
+    assert out.size_mm["length"] == pytest.approx(bolt.length, rel=0.003)
+    assert abs(out.deviation_pct["length"]) < 0.3
+    assert (out.cls, out.x_mm, out.y_mm, out.theta) == (
+        located.cls,
+        located.x_mm,
+        located.y_mm,
+        located.theta,
+    )
+
+
+def test_twin_a_bolt_drawn_1_percent_long_is_measured_1_percent_long():
+    bolt, _, out = _bolt_length_refined(1.01)
+    assert out.deviation_pct["length"] == pytest.approx(1.0, abs=0.3)
+    # and a bolt whose head's end shows no step (lit like the table) keeps the outline's measure
+    bolt, image = _bolt_ends_image(1.0)
+    from dataclasses import replace
+
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    located = replace(
+        _located(bolt, *CENTRE, THETA, {"length": bolt.length * 0.99}),
+        body=bolt_lit_body(bolt, 0.6),
+    )
+    flat = np.full_like(image, int(TABLE))
+    out = edges.refine_bolt_length(
+        located, flat, _view(), Projector(np.array([0.0, 0.0, H_MM])), (4.0, 0.0)
+    )
+    assert out is located
