@@ -90,6 +90,13 @@ BOLT_TURN_TO_CAMERA = True
 #: other side, 3-5 mm across) is beyond this many times the acceptance: the limb model's own
 #: errors reach 8 sigma on a true pose while its mirror may fit within 1 (docs/lighting.md).
 MIRROR_SIGMA = 2.0
+#: Front light: a recognised part's blob keeps this reach (px) about it when the regions set
+#: aside in shadows are added (:func:`_with_set_aside`): the closing's (3 x 3, three times),
+#: so none of them is closed onto it.
+CLAIMED_REACH_PX = 3
+#: ... and a blob of those regions alone (no blob of the first foreground in it) is kept when
+#: its area is at least this share of the catalogue's least part's nominal area.
+SET_ASIDE_LEAST = 0.5
 #: ... unless the grey image shows which side is unlit (:meth:`Locator._lit_side`): a pose's
 #: unlit strip this many table spreads (per pixel, not of the mean: the texture is correlated)
 #: below the table beside it, of at least ``DARK_SIDE_MIN_PX`` pixels each.
@@ -1446,12 +1453,23 @@ def locate_parts(
         lighting = seg.lighting_of(gray)
         if lighting == "front":
             gray = seg.gray_of(image, "front")
-    mask = seg.foreground(gray, lighting, options, image)
+    mask, more = seg.foreground_layers(gray, lighting, options, image)
     locator.lit_from_front = lighting == "front"
     locator.frame_gray = gray
     blobs = seg.find_blobs(mask)
+    found = _locate_blobs(blobs, image, locator, mask, colour_image)
+    if more is not None:
+        found = _with_set_aside(found, mask, more, image, locator, colour_image)
+    out = [located for _, located in found if located is not None]
+    if lighting == "front" and locator.projector is not None and locator.options.edge_fit:
+        out = refine_frame(out, gray, locator.view, locator.projector)
+    return out, lighting
+
+
+def _locate_blobs(blobs, image, locator: Locator, mask, colour_image) -> list:
+    """Each blob with what :meth:`Locator.locate` makes of it (None: dropped), in order."""
     if not blobs:
-        return [], lighting
+        return []
     traced = [c for b in blobs for c in (b.outer, *b.holes)]
     cuts = np.cumsum([len(c) for c in traced])[:-1]
     edges = seg.edge_offsets(traced)
@@ -1466,8 +1484,57 @@ def locate_parts(
         k += 1 + len(b.holes)
         edges_px = contours[k - 1 - len(b.holes) : k]
         located = locator.locate(b, outer_mm, holes_mm, image, edges_px, mask, colour_image)
-        if located is not None:
-            out.append(located)
-    if lighting == "front" and locator.projector is not None and locator.options.edge_fit:
-        out = refine_frame(out, gray, locator.view, locator.projector)
-    return out, lighting
+        out.append((b, located))
+    return out
+
+
+def _with_set_aside(found: list, mask, more, image, locator: Locator, colour_image) -> list:
+    """Front light: the blobs of ``more`` (the foreground with the shadowed regions
+    :func:`metro.robot.vision.segment.in_shadow` set aside as the lit table's edge), away from
+    the recognised parts of ``mask``, where they differ from ``mask``'s blobs, located in
+    their place: a part in another's shadow near its edge is found, and a part a shadow
+    crosses is one blob, its lit piece and its shadowed one, not pieces each far from its
+    centre. A recognised part keeps its blob, and a region set aside that touches one is its
+    own unlit side (a bolt's shank below its lit band, a head's far flat), not added."""
+    claimed = np.zeros(mask.shape, np.uint8)
+    for b, located in found:
+        if located is not None and located.cls != "unknown":
+            cv2.drawContours(claimed, [b.outer.reshape(-1, 1, 2)], -1, 1, thickness=cv2.FILLED)
+    reach = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * CLAIMED_REACH_PX + 1,) * 2)
+    claimed = cv2.dilate(claimed, reach) > 0
+    free = (more > 0) & ~claimed
+    n, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
+    if n < 2:
+        return found
+    pixels_free = np.bincount(labels.ravel(), minlength=n)
+    pixels_mask = np.bincount(labels[mask > 0], minlength=n)
+    beside = np.zeros(n, bool)
+    beside[
+        np.unique(labels[cv2.dilate(claimed.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0])
+    ] = True
+    have = np.zeros(n, bool)
+    for b, located in found:
+        if located is None or located.cls == "unknown":
+            have[labels[b.outer[0, 1], b.outer[0, 0]]] = True
+    changed = (pixels_free > pixels_mask) & (have | ~beside)
+    changed[0] = False
+    if not changed.any():
+        return found
+    kept = [
+        (b, located)
+        for b, located in found
+        if (located is not None and located.cls != "unknown")
+        or not changed[labels[b.outer[0, 1], b.outer[0, 0]]]
+    ]
+    wider_mask = np.where(changed[labels], np.uint8(255), np.uint8(0))
+    wider = seg.find_blobs(wider_mask)
+    located = _locate_blobs(wider, image, locator, np.maximum(mask, wider_mask), colour_image)
+    # a region with no part of mask's in it is a whole part or nothing: the unlit side of a
+    # part set aside beyond the reach (a head's far flat) is smaller than the least part
+    least = SET_ASIDE_LEAST * min(locator.nominal_area.values())
+    return kept + [
+        (b, p)
+        for b, p in located
+        if p is not None
+        and (have[labels[b.outer[0, 1], b.outer[0, 0]]] or p.region_mm.area >= least)
+    ]

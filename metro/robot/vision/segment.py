@@ -26,7 +26,15 @@ import numpy as np
 
 from metro.errors import InputError
 
-__all__ = ["Blob", "SegmentOptions", "find_blobs", "foreground", "gray_of", "lighting_of"]
+__all__ = [
+    "Blob",
+    "SegmentOptions",
+    "find_blobs",
+    "foreground",
+    "foreground_layers",
+    "gray_of",
+    "lighting_of",
+]
 
 LIGHTINGS = ("auto", "back", "front")
 METHODS = ("otsu", "fixed", "adaptive")
@@ -464,7 +472,8 @@ def in_shadow(
     sigma: float,
     found: np.ndarray,
     painted: np.ndarray | None = None,
-) -> np.ndarray:
+    aside: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Front light: the pixels of parts lying in a shadow (bool).
 
     A part in another's shadow is lit by the ambient alone (a raking lamp's: 0.06 of the lamp),
@@ -479,11 +488,14 @@ def in_shadow(
     halfway between the table and the region's mean within those levels; a region whose growth
     over the shadow's pixels (the penumbra too) reaches the lit table is the lit table's edge,
     no part; one touching a ``painted`` pixel (a coloured part's, found by its chroma) is left
-    to it. Empty where the frame has no shadow.
+    to it. Empty where the frame has no shadow. With ``aside``: also the pixels of the regions
+    set aside as the lit table's edge (the same rules but that one): a part in another's
+    shadow near that shadow's edge is one of them, and so is the unlit side of a lit part.
     """
     dark = log_gray < np.float32(-FIELD_CLIP_SIGMAS * sigma)
+    none = (np.zeros_like(dark), np.zeros_like(dark)) if aside else np.zeros_like(dark)
     if dark.sum() < 100:
-        return np.zeros_like(dark)
+        return none
     lit_table = ~dark & ~found
     away = cv2.distanceTransform((~lit_table).astype(np.uint8), cv2.DIST_L2, 5)
     core = dark & (away > np.float32(SHADOW_PENUMBRA_PX))
@@ -504,14 +516,14 @@ def in_shadow(
 
     smooth, den = within(g, dark.astype(np.float32), SHADOW_SMOOTH_PX)
     if core.sum() < 100:
-        return np.zeros_like(dark)
+        return none
     reach = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * SHADOW_REACH_PX + 1,) * 2)
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     exclude = np.zeros_like(core)
     for _ in range(LOCAL_ITERATIONS + 1):
         w = (core & (cv2.dilate(exclude.astype(np.uint8), disc) == 0)).astype(np.float32)
         if w.sum() < 100:
-            return np.zeros_like(dark)
+            return none
         near, den1 = within(smooth, w, 6.0)
         wide, _ = within(smooth, w, LOCAL_FILL_PX, step=4)
         table = np.where(den1 > 0.2, near, wide)
@@ -536,36 +548,57 @@ def in_shadow(
     above = smooth - cv2.dilate(table, reach)
     seeds = core & (above > np.float32(TABLE_SIGMAS * noise))
     if not seeds.any():
-        return np.zeros_like(dark)
+        return none
     # a region grown over the whole shadow (its penumbra too) into the lit table is its edge
     low = dark & (den > 0.3) & (above > np.float32(TABLE_LOW_SIGMAS * noise))
     n, labels = cv2.connectedComponents((low | lit_table).astype(np.uint8), connectivity=8)
     edge_of_lit = np.zeros(n, bool)
     edge_of_lit[np.unique(labels[lit_table])] = True
-    seeds &= ~edge_of_lit[labels]
-    grown = _grown(seeds, core & (above > np.float32(TABLE_LOW_SIGMAS * noise)))
-    n, labels = cv2.connectedComponents(grown.astype(np.uint8), connectivity=8)
-    total = np.bincount(labels.ravel(), weights=above.ravel(), minlength=n)
-    count = np.bincount(labels.ravel(), minlength=n)
-    level = np.clip(
-        total / np.maximum(count, 1) / 2, TABLE_LOW_SIGMAS * noise, TABLE_SIGMAS * noise
-    )
-    inside = grown & (above > level[labels].astype(np.float32))
-    if painted is not None and painted.any():
-        # a painted part's wall in its own shadow is its colour's (the chroma's growth): a
-        # region touching a coloured one is left to it
-        n, labels = cv2.connectedComponents(inside.astype(np.uint8), connectivity=8)
-        touching = np.zeros(n, bool)
-        touching[np.unique(labels[cv2.dilate(painted.astype(np.uint8), _KERNEL) > 0])] = True
-        touching[0] = False
-        inside &= ~touching[labels]
-    return inside
+    region = core & (above > np.float32(TABLE_LOW_SIGMAS * noise))
+
+    def parts_of(seeds):
+        grown = _grown(seeds, region)
+        n, labels = cv2.connectedComponents(grown.astype(np.uint8), connectivity=8)
+        total = np.bincount(labels.ravel(), weights=above.ravel(), minlength=n)
+        count = np.bincount(labels.ravel(), minlength=n)
+        level = np.clip(
+            total / np.maximum(count, 1) / 2, TABLE_LOW_SIGMAS * noise, TABLE_SIGMAS * noise
+        )
+        inside = grown & (above > level[labels].astype(np.float32))
+        if painted is not None and painted.any():
+            # a painted part's wall in its own shadow is its colour's (the chroma's growth): a
+            # region touching a coloured one is left to it
+            n, labels = cv2.connectedComponents(inside.astype(np.uint8), connectivity=8)
+            touching = np.zeros(n, bool)
+            touching[np.unique(labels[cv2.dilate(painted.astype(np.uint8), _KERNEL) > 0])] = 1
+            touching[0] = False
+            inside &= ~touching[labels]
+        return inside
+
+    edge = edge_of_lit[labels]
+    inside = parts_of(seeds & ~edge)
+    if not aside:
+        return inside
+    return inside, parts_of(seeds & edge) & ~inside
 
 
 def foreground(
     gray: np.ndarray, lighting: str, options: SegmentOptions, image: np.ndarray | None = None
 ) -> np.ndarray:
-    """The binary foreground (uint8 0/255, parts 255), closed.
+    """The binary foreground (uint8 0/255, parts 255), closed: :func:`foreground_layers`'s
+    first."""
+    return foreground_layers(gray, lighting, options, image)[0]
+
+
+def foreground_layers(
+    gray: np.ndarray, lighting: str, options: SegmentOptions, image: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The binary foreground (uint8 0/255, parts 255), closed; and under front light with the
+    automatic level, the same with the regions :func:`in_shadow` set aside as the lit table's
+    edge added (closed too; else None): a part in another part's shadow near its edge, a part
+    a shadow crosses (its shadowed piece beside its lit one), and the unlit sides of lit parts
+    are among them (see :func:`metro.robot.vision.locate.locate_parts`, which uses it only
+    where the first's blobs are not recognised).
 
     Front light, automatic level: a pixel brighter than the lit table's field there
     (:func:`table_field`) by ``TABLE_SIGMAS`` spreads (and, connected to those, by
@@ -581,6 +614,7 @@ def foreground(
     """
     invert = lighting == "back"
     kind = cv2.THRESH_BINARY_INV if invert else cv2.THRESH_BINARY
+    more = None
     if gray.dtype != np.uint8:
         gray = cv2.convertScaleAbs(gray, alpha=255.0 / max(float(gray.max()), 1.0))
     if options.method == "adaptive":
@@ -624,11 +658,16 @@ def foreground(
             bright = (seeded[labels] & inside) | (
                 coloured & ~(log_gray > np.float32(TABLE_SIGMAS * sigma))
             )
-            bright |= in_shadow(gray, log_gray, sigma, bright, coloured)
+            shadowed, aside = in_shadow(gray, log_gray, sigma, bright, coloured, aside=True)
+            bright |= shadowed
             mask = np.where(bright, np.uint8(255), np.uint8(0))
+            if aside.any():
+                more = np.where(bright | aside, np.uint8(255), np.uint8(0))
     if options.closing:
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _closing_kernel(options.closing))
-    return mask
+        if more is not None:
+            more = cv2.morphologyEx(more, cv2.MORPH_CLOSE, _closing_kernel(options.closing))
+    return mask, more
 
 
 def find_blobs(mask: np.ndarray, min_area_px: float = 4.0) -> list[Blob]:

@@ -467,7 +467,7 @@ def test_front_light_finds_a_washer_in_another_parts_shadow(monkeypatch):
     assert max(cv2.contourArea(b.outer) for b in blobs()) > 40000
 
 
-def _wide_washer_in_shadow(outer: float):
+def _wide_washer_in_shadow(outer: float, centre=(200, 130)):
     """A metal washer 1.6x the table's albedo in a raking lamp's shadow (lit by the ambient
     alone, 0.2 of the lamp: on tuning seed 102 an M12 washer in the hole plate's shadow, 8
     grey on a 5-grey shadowed table, the lit table 22-33), its outer radius ``outer`` px; the
@@ -478,7 +478,7 @@ def _wide_washer_in_shadow(outer: float):
     light = 26.0 * np.ones((h, w))
     texture = cv2.resize(rng.normal(0.0, 1.0, (h // 24 + 2, w // 24 + 2)), (w, h))
     albedo = 1.0 + 0.12 * texture
-    r = np.hypot(yy - 130, xx - 200)
+    r = np.hypot(yy - centre[1], xx - centre[0])
     washer = (r < outer) & (r > outer / 2)
     albedo[washer] *= 1.6
     lamp = np.ones((h, w))
@@ -519,6 +519,30 @@ def test_front_light_finds_a_wide_washer_in_a_shadow_whole(monkeypatch):
         assert share > 0.97 and beyond == 0
     monkeypatch.setattr(seg, "RIM_STEPPED", -1.0)
     assert _shadow_found(20.0)[1] > 40 and _shadow_found(52.0)[1] > 20
+
+
+def test_front_light_sets_aside_a_washer_at_its_shadows_edge():
+    """A washer in a shadow 3 px from its edge: its region, grown over the penumbra, reaches the
+    lit table, so it is set aside as the lit table's edge (the first layer: not found, as
+    before), and given as set aside with its hole (its pixels but those within the penumbra's
+    reach of the lit table) (``in_shadow(aside=True)``'s second,
+    ``foreground_layers``' second mask). Its twin, the washer in the middle of the shadow, is
+    found in the first layer, nothing set aside but specks of the penumbra."""
+    from metro.robot.vision import segment as seg
+
+    for centre, first in (((200, 53), False), ((200, 130), True)):
+        gray, log_gray, washer = _wide_washer_in_shadow(20.0, centre)
+        found, aside = seg.in_shadow(gray, log_gray, 0.11, np.zeros(gray.shape, bool), aside=True)
+        kept, other = (found, aside) if first else (aside, found)
+        assert other.sum() < 20  # specks of the penumbra at most
+        # (the washer's rim within the penumbra's reach of the lit table is not the shadow's)
+        near = cv2.dilate(washer.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        assert (kept & washer).sum() > 0.85 * washer.sum() and (kept & ~near).sum() < 20
+        (blob,) = find_blobs(kept.astype(np.uint8) * 255, min_area_px=100)
+        assert len(blob.holes) == 1
+        assert np.array_equal(
+            seg.in_shadow(gray, log_gray, 0.11, np.zeros(gray.shape, bool)), found
+        )
 
 
 @pytest.mark.slow
@@ -1147,3 +1171,57 @@ def test_a_bolt_lit_by_one_lamp_is_fitted_with_the_flats_it_lights():
     with pytest.MonkeyPatch.context() as m:
         m.setattr(locate, "LAMP_INSETS", (0.0,))
         assert locator._fit_lit_bolt(bolt, obs, sigma, none).score > ACCEPT_SIGMA
+
+
+def test_set_aside_regions_take_the_place_of_unrecognised_blobs_only():
+    """``locate._with_set_aside`` on a stub locator (a blob is recognised when its area is a
+    recognised square's): the recognised square A keeps its blob and the region set aside beside
+    it (its own unlit side, C) is not added; an unrecognised fragment B is located again with
+    the shadowed piece set aside beside it (D: one blob, B and D); a region set aside on its
+    own is added when at least half the least part (E), not when smaller (F). Twin: the same
+    with nothing recognised: A is located again with C."""
+    from types import SimpleNamespace
+
+    from metro.robot.vision import locate as lc
+
+    def box(m, u0, v0, u1, v1):
+        m[v0:v1, u0:u1] = 255
+
+    mask = np.zeros((200, 300), np.uint8)
+    box(mask, 20, 20, 60, 60)  # A
+    box(mask, 120, 20, 130, 50)  # B
+    more = mask.copy()
+    box(more, 60, 20, 75, 60)  # C, beside A
+    box(more, 120, 50, 130, 90)  # D, B's shadowed piece
+    box(more, 200, 100, 230, 130)  # E, alone, 900 px
+    box(more, 250, 20, 256, 26)  # F, alone, 36 px
+
+    def stub(recognised):
+        def locate(blob, outer_mm, holes_mm, image, edges_px, mask, colour_image):
+            area = float(
+                (
+                    mask[
+                        blob.outer[:, 1].min() : blob.outer[:, 1].max() + 1,
+                        blob.outer[:, 0].min() : blob.outer[:, 0].max() + 1,
+                    ]
+                    > 0
+                ).sum()
+            )
+            cls = "square" if recognised(area) else "unknown"
+            return SimpleNamespace(cls=cls, region_mm=SimpleNamespace(area=area))
+
+        view = SimpleNamespace(lookup=lambda points, size: np.asarray(points, float))
+        return SimpleNamespace(view=view, locate=locate, nominal_area={"least": 200.0})
+
+    def areas(recognised):
+        locator = stub(recognised)
+        found = lc._locate_blobs(find_blobs(mask), mask, locator, mask, None)
+        out = lc._with_set_aside(found, mask, more, mask, locator, None)
+        return sorted((p.cls, p.region_mm.area) for _, p in out)
+
+    assert areas(lambda a: a == 1600) == [
+        ("square", 1600.0),
+        ("unknown", 700.0),
+        ("unknown", 900.0),
+    ]
+    assert areas(lambda a: False) == [("unknown", 700.0), ("unknown", 900.0), ("unknown", 2200.0)]
