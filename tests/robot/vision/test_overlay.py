@@ -33,7 +33,9 @@ def test_crowded_labels_cover_no_other_label_and_stay_on_the_image():
 def test_twin_labels_drawn_at_their_centres_overlap():
     """What the overlay did before place_labels: each label 8 px right of and above its centre."""
     sizes, _, centres = _crowd()
-    rects = _rects([(u + 8, v - 8 - h) for (u, v), (_, h) in zip(centres, sizes)], sizes)
+    rects = _rects(
+        [(u + 8, v - 8 - h) for (u, v), (_, h) in zip(centres, sizes, strict=True)], sizes
+    )
     assert sum(_overlap(a, b) > 0 for a, b in itertools.combinations(rects, 2)) >= 10
 
 
