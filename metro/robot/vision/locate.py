@@ -31,6 +31,7 @@ from metro.errors import InputError
 from metro.robot.vision import segment as seg
 from metro.robot.vision.edges import ImageMap, refine_frame
 from metro.robot.vision.shape import (
+    DIRECTIONS,
     N_DIRECTIONS,
     Region,
     convex_union_terms,
@@ -86,6 +87,14 @@ BOLT_BAND_TURNS = (0.0, -0.35, 0.35, -0.7, 0.7)
 #: (one lamp well to a side, :func:`_limb_body`), when no band of ``BOLT_BAND_TURNS`` fits.
 BOLT_LIMB_SIDES = (-1.0, 1.0)
 BOLT_TURN_TO_CAMERA = True
+#: Front light, a sphere whose whole disc does not fit: its lit cap. A direction whose observed
+#: support is this many edge sigmas inside the predicted limb is on its unlit side (the Lambert
+#: shading falls to the ambient at the terminator, below the table beside it) ...
+SPHERE_UNLIT_SIGMA = 3.0
+#: ... and the limb (the directions not so) must hold at least this share of the directions, the
+#: unlit side one run of them: a lamp above the table lights at least the half of the disc on
+#: its side. The cap's area is at least this share of the disc's too (``Locator._areas_possible``).
+SPHERE_LIMB_SHARE = 0.5
 #: A bolt's band at its limb is placed only when the fit of its mirror image (lit from the
 #: other side, 3-5 mm across) is beyond this many times the acceptance: the limb model's own
 #: errors reach 8 sigma on a true pose while its mirror may fit within 1 (docs/lighting.md).
@@ -238,6 +247,7 @@ class _Fit:
     body: object = None  # the body whose outline was fitted (None: the part's silhouette)
     mirror_mm: float | None = None  # a lit-band bolt fitting lit from either side: poses apart
     mirror: object = None  # that bolt's fit lit from the other side (a _Fit)
+    cap: bool = False  # a front-lit sphere fitted by its lit cap's limb (its size not measured)
 
 
 def _chord_widths(polygon: np.ndarray, centre, theta: float, at: np.ndarray) -> np.ndarray:
@@ -306,6 +316,8 @@ class Locator:
             [
                 _area_of(silhouette(bolt_lit_body(p, BOLT_MIN_HALF_ANGLE), (0, 0), 0.0, None))
                 if p.kind == "bolt"
+                else SPHERE_LIMB_SHARE * self.nominal_area[p.name]
+                if p.kind == "solid" and p.shape == "sphere"
                 else self.nominal_area[p.name]
                 for p in first
             ]
@@ -629,6 +641,61 @@ class Locator:
                 first = replace(first, mirror_mm=apart, mirror=other)
         return first if first.score < best.score else best
 
+    def _fit_lit_cap(self, part, obs: Region, sigma_mm: float, best: _Fit) -> _Fit:
+        """Front light: the better of ``best`` and the fit of a sphere's lit cap by its limb.
+
+        A lamp to one side lights the sphere's half toward it; beyond the terminator it is lit
+        by the ambient alone, darker than the table beside it, and not found: the outline is
+        the limb on the lit side and, on the other, a curve inside the disc. So the predicted
+        limb (the whole silhouette, :func:`~.silhouette.silhouette`) is fitted to the observed
+        support function (about a fixed origin) over the directions where the two agree within
+        ``SPHERE_UNLIT_SIGMA`` edge sigmas, by least squares in the centre and an offset of
+        the outline along its normals (a support value moves by ``d . step + offset``: the
+        lit limb's edge, its step bright and steep, may lie off the model's by a pixel, and
+        one side alone cannot tell that from the centre); the other directions are the unlit
+        side. At least ``SPHERE_LIMB_SHARE`` of the directions must be limb, the rest one run.
+        The score: the limb directions' chi-square as in :meth:`_fit` (its degrees of freedom
+        their share of ``SHAPE_DOF``) and the offset in edge sigmas (a whole disc's area test:
+        its area off by the perimeter times the offset). The diameter is then not measured
+        (``_Fit.cap``)."""
+        body = self.bodies[part.name]
+        origin = obs.centroid
+        h_obs = ((obs.polygons[0] - origin) @ DIRECTIONS).max(axis=0)
+        centre, offset = obs.centroid.copy(), 0.0
+        columns = np.column_stack([DIRECTIONS.T, np.ones(N_DIRECTIONS)])
+
+        def residual(centre, offset):
+            limb_poly = silhouette(body, centre, 0.0, self.projector).pieces[0]
+            dh = h_obs - ((limb_poly - origin) @ DIRECTIONS).max(axis=0) - offset
+            return limb_poly, dh, dh > -SPHERE_UNLIT_SIGMA * sigma_mm
+
+        # the start: the centroid lies toward the lamp; moved toward the deepest miss (the
+        # unlit side) until the limb opposite it is the observed outline there
+        _, dh, _ = residual(centre, offset)
+        deepest = int(np.argmin(dh))
+        centre = centre - dh[(deepest + N_DIRECTIONS // 2) % N_DIRECTIONS] * DIRECTIONS[:, deepest]
+        for _ in range(2 * MAX_ITERATIONS):
+            _, dh, limb = residual(centre, offset)
+            if limb.sum() < 4:
+                return best
+            step = np.linalg.lstsq(columns[limb], dh[limb], rcond=None)[0]
+            centre, offset = centre + step[:2], offset + float(step[2])
+            if np.hypot(*step[:2]) < CONVERGED_MM / 10 and abs(step[2]) < CONVERGED_MM / 10:
+                break
+        limb_poly, dh, limb = residual(centre, offset)
+        k = int(limb.sum())
+        runs = int(np.count_nonzero(limb != np.roll(limb, 1)))  # changes around the circle
+        if k < SPHERE_LIMB_SHARE * N_DIRECTIONS or runs > 2:
+            return best
+        dof = SHAPE_DOF * k / N_DIRECTIONS
+        chi2 = dof * (math.sqrt(float((dh[limb] ** 2).mean())) / sigma_mm) ** 2
+        e_shape = max(0.0, (chi2 - dof) / math.sqrt(2 * dof))
+        worst, why = max((abs(offset) / sigma_mm, "limb offset"), (e_shape, "limb"))
+        if worst >= best.score:
+            return best
+        pred = region_of([limb_poly], powers=())
+        return _Fit(part, centre, 0.0, pred, [], worst, why, cap=True)
+
     def _camera_turn(self, part, centre, theta: float) -> float:
         """The turn (rad, toward the body's +y) of the direction from a bolt's axis midpoint
         to the camera, in the shank's cross-section: where a lamp at the lens (a ring light)
@@ -862,6 +929,9 @@ class Locator:
                 f = self._fit_lit_walls(parts[0], obs, obs_holes, sigma, f)
             if self.lit_from_front and parts[0].kind == "bolt":
                 f = self._fit_lit_bolt(parts[0], obs, sigma, f)
+            if self.lit_from_front and f.score > ACCEPT_SIGMA and not obs_holes:
+                if parts[0].kind == "solid" and parts[0].shape == "sphere":
+                    f = self._fit_lit_cap(parts[0], obs, sigma, f)
             fits.extend(f if p is f.part else replace(f, part=p) for p in parts)
         fits.sort(key=lambda f: f.score)
         return fits
@@ -1014,6 +1084,8 @@ class Locator:
                 "outer_diameter": by_area(part.outer_diameter, obs.area, fit.pred.area),
                 "inner_diameter": by_area(part.inner_diameter, ho.area, hp.area),
             }, nominal
+        if part.kind == "solid" and fit.cap:  # the unlit side not seen: not by the area
+            return {}, {}
         if part.kind == "solid":
             return {"size": by_area(part.size, obs.area, fit.pred.area)}, {"size": part.size}
         lo_o, hi_o = obs.extent(fit.theta)

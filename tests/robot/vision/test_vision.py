@@ -1225,3 +1225,47 @@ def test_set_aside_regions_take_the_place_of_unrecognised_blobs_only():
         ("unknown", 900.0),
     ]
     assert areas(lambda a: False) == [("unknown", 700.0), ("unknown", 900.0), ("unknown", 2200.0)]
+
+
+def _sphere_cap(radius, centre, lamp, beyond=0.4, n=72):
+    """A sphere's lit cap seen from above: its disc's half toward the ``lamp`` direction (rad)
+    and, beyond the terminator, a half ellipse of ``beyond`` times the radius (n, 2) mm."""
+    u = np.array([math.cos(lamp), math.sin(lamp)])
+    v = np.array([-u[1], u[0]])
+    phi = 2 * np.pi * np.arange(n) / n - np.pi / 2
+    along = np.where(np.cos(phi) >= 0, 1.0, beyond) * np.cos(phi)
+    return np.asarray(centre) + radius * (along[:, None] * u + np.sin(phi)[:, None] * v)
+
+
+def test_a_front_lit_sphere_is_fitted_by_its_lit_cap():
+    """Under a lamp to one side a sphere's far side is lit by the ambient alone, darker than
+    the table, and not found (on the raking tuning frames 2-20 % of its pixels): the outline is
+    its limb on the lamp's side and the terminator inside the disc beyond. ``_fit_lit_cap``
+    fits the limb where it is seen: a cap (the disc's half toward the lamp and half an ellipse
+    of 0.4 its radius beyond, its outline 0.1 mm grown, the lit edge's offset) at its centre to
+    0.1 mm (the directions just past the terminator's ends, within ``SPHERE_UNLIT_SIGMA``, are a
+    little inside the limb: 0.07 mm here), within the acceptance, its size not measured.
+    Twins: the whole disc's fit (``_fit``, the old model) is beyond the acceptance; the cap of a
+    disc 10 % smaller is beyond it; a disc cut on two sides (no one unlit side) is not fitted."""
+    import types
+
+    from metro.robot.vision.locate import ACCEPT_SIGMA, _Fit
+
+    catalogue = default_parts()
+    sphere = catalogue.by_name["red sphere"]
+    view = types.SimpleNamespace(has_camera=False)  # orthographic: the footprint
+    locator = Locator(view, catalogue, PickOptions(height_correction=False))
+    locator.lit_from_front = True
+    r, sigma = sphere.size / 2, 0.15
+    none = _Fit(sphere, None, 0.0, None, [], math.inf, "-")
+    cap = region_of([_sphere_cap(r + 0.1, (100.0, 50.0), 0.7)], powers=())
+    fit = locator._fit_lit_cap(sphere, cap, sigma, none)
+    assert fit.cap and fit.score < 1.0
+    assert fit.centre == pytest.approx([100.0, 50.0], abs=0.1)
+    assert locator._sizes(fit, cap, []) == ({}, {})
+    assert locator._fit(sphere, cap, [], sigma).score > ACCEPT_SIGMA  # the whole disc
+    small = region_of([_sphere_cap(0.9 * r, (100.0, 50.0), 0.7)], powers=())
+    assert locator._fit_lit_cap(sphere, small, sigma, none).score > ACCEPT_SIGMA
+    disc = _sphere_cap(r, (100.0, 50.0), 0.7, beyond=1.0)
+    band = region_of([disc[np.abs((disc - [100.0, 50.0]) @ [0.0, 1.0]) <= 0.6 * r]], powers=())
+    assert locator._fit_lit_cap(sphere, band, sigma, none) is none
