@@ -95,6 +95,14 @@ SPHERE_UNLIT_SIGMA = 3.0
 #: unlit side one run of them: a lamp above the table lights at least the half of the disc on
 #: its side. The cap's area is at least this share of the disc's too (``Locator._areas_possible``).
 SPHERE_LIMB_SHARE = 0.5
+#: The tapers (rad, :func:`~.silhouette.bolt_lit_body`) a front-lit bolt's band is tried with
+#: at its best turn and head when no band of even width fits within half the acceptance: the
+#: first both ways, the others the way that fitted better (on the ring tuning seeds' two
+#: tapered bands 0.06 fitted best, 0.03 and 0.1 within 2.4 sigma) ...
+BOLT_BAND_TAPERS = (0.05, 0.1)
+#: ... and only when that band is within this many acceptances (a taper moves the band's ends
+#: by a few per cent of its width: a band far off is another part's outline).
+BOLT_TAPER_WITHIN = 3.0
 #: A bolt's band at its limb is placed only when the fit of its mirror image (lit from the
 #: other side, 3-5 mm across) is beyond this many times the acceptance: the limb model's own
 #: errors reach 8 sigma on a true pose while its mirror may fit within 1 (docs/lighting.md).
@@ -561,6 +569,7 @@ class Locator:
         turns = BOLT_BAND_TURNS
         if self.projector is not None and BOLT_TURN_TO_CAMERA:
             turns = (*turns, self._camera_turn(part, centre, theta))
+        band_turn, band_score = None, math.inf  # the best band's turn and head
         for turn in turns:
             if turn and best.score <= ACCEPT_SIGMA / 2:
                 break
@@ -570,10 +579,17 @@ class Locator:
                 again = self._band_angle(part, flats, turn, obs.area, f.centre, f.theta, angle)
                 if again != angle:  # else the same body: the same fit
                     f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, again, flats, turn))
+                if f.score < band_score:
+                    band_turn, band_score = (turn, flats), f.score
                 if f.score < best.score:
                     best = f
         if best.score <= ACCEPT_SIGMA / 2:
             return best
+        if band_score <= BOLT_TAPER_WITHIN * ACCEPT_SIGMA:
+            # a highlight whose strength changes along the shank (under a ring light its half
+            # vector's component along the axis changes with the view along it): the band
+            # tapered, at the best band's turn and head
+            best = self._fit_tapered_band(part, obs, sigma_mm, best, *band_turn)
         sides = []
         for side in BOLT_LIMB_SIDES:
             angle = self._band_angle(part, 2, side, obs.area, centre, theta, limb=True)
@@ -598,6 +614,31 @@ class Locator:
                 best = f
         if best.score > ACCEPT_SIGMA:
             best = self._fit_lamp_band(part, obs, sigma_mm, best)
+        return best
+
+    def _fit_tapered_band(self, part, obs, sigma_mm: float, best: _Fit, turn, flats) -> _Fit:
+        """The best of ``best`` and the fits of the band at ``turn`` with the head's ``flats``
+        tapered (:func:`~.silhouette.bolt_lit_body`) by ``BOLT_BAND_TAPERS``: the first both
+        ways, the others the way that fitted better; its half angle solved for the area."""
+        centre, theta = self._start(part, obs)
+        tapered = {}
+        for k, size in enumerate(BOLT_BAND_TAPERS):
+            ways = (1.0, -1.0) if k == 0 else (min(tapered, key=lambda w: tapered[w]),)
+            for way in ways:
+                taper = way * size
+                angle = self._band_angle(part, flats, turn, obs.area, centre, theta, taper=taper)
+                body = bolt_lit_body(part, angle, flats, turn, taper)
+                f = self._fit(part, obs, [], sigma_mm, body)
+                again = self._band_angle(
+                    part, flats, turn, obs.area, f.centre, f.theta, angle, taper=taper
+                )
+                if again != angle:
+                    f = self._fit(
+                        part, obs, [], sigma_mm, bolt_lit_body(part, again, flats, turn, taper)
+                    )
+                tapered[way] = min(tapered.get(way, math.inf), f.score)
+                if f.score < best.score:
+                    best = f
         return best
 
     def _fit_lamp_band(self, part, obs: Region, sigma_mm: float, best: _Fit) -> _Fit:
@@ -709,16 +750,19 @@ class Locator:
         return math.atan2(float(to @ side), float(to @ up))
 
     def _band_angle(
-        self, part, flats, turn, area, centre, theta, start=None, limb=False, lamp=False
+        self, part, flats, turn, area, centre, theta, start=None, limb=False, lamp=False, taper=0.0
     ) -> float:
         """The lit band's half angle (rad) whose predicted area at the pose is ``area``
         (secant steps; area grows with the angle), within its bounds (the band within the
-        shank's upper half). ``limb``: the band reaches the shank's limb on the side of
-        ``turn``'s sign (:func:`_limb_body`). ``lamp``: the band about ``turn`` and the flats
-        it lights (:func:`~.silhouette.bolt_lamp_body`; up to the shank's far side)."""
+        shank's upper half, at both ends when ``taper``ed). ``limb``: the band reaches the
+        shank's limb on the side of ``turn``'s sign (:func:`_limb_body`). ``lamp``: the band
+        about ``turn`` and the flats it lights (:func:`~.silhouette.bolt_lamp_body`; up to the
+        shank's far side)."""
         lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2 - (0.0 if limb else abs(turn))
         if lamp:
             hi = math.pi - abs(turn)
+        if taper:
+            lo, hi = lo + abs(taper) / 2, hi - abs(taper) / 2
 
         def area_at(angle):
             if lamp:
@@ -726,7 +770,7 @@ class Locator:
             elif limb:
                 body = _limb_body(part, angle, turn)
             else:
-                body = bolt_lit_body(part, angle, flats, turn)
+                body = bolt_lit_body(part, angle, flats, turn, taper)
             return _area_of(silhouette(body, centre, theta, self.projector))
 
         a0 = lo if start is None else max(lo, start - 0.1)

@@ -188,19 +188,23 @@ def _bolt_frame(bolt):
     return place
 
 
-def bolt_lit_body(bolt: Part, half_angle: float, head_flats: int = 1, turn: float = 0.0) -> Body:
+def bolt_lit_body(
+    bolt: Part, half_angle: float, head_flats: int = 1, turn: float = 0.0, taper: float = 0.0
+) -> Body:
     """What front light shows of a bolt: the band of its shank whose surface faces up within
     ``half_angle`` (rad; a lit cylinder is bright where it faces the light and as dark as the
     table on its flanks), its middle turned by ``turn`` (rad, toward the body's +y: a lamp to
     one side lights that side), and its head's flats that face up (``head_flats`` 1: the top
     flat; 2: with the slanted one beside it on the side of ``turn``, toward the lamp; 3: with
-    both slanted beside it). The band's half angle and turn are the lighting's, fitted.
+    both slanted beside it). ``taper`` (rad): the half angle is ``half_angle - taper / 2`` at
+    the shank's end and ``half_angle + taper / 2`` at the head (a highlight whose strength
+    changes along the shank). The band's half angle, turn and taper are the lighting's, fitted.
 
     Kept (``LIT_BODY_CACHE`` of them, read-only: shared): a front-lit frame's band solves ask
     for the same bodies again and again (every bolt of a size starts at the same bounds), and
     the same body keeps its stacked points (:attr:`Body.stacked`) computed once."""
     # the turn's sign too: -0.0 == 0.0, but its head is lit on the other side
-    return _bolt_lit_body(bolt, half_angle, head_flats, turn, math.copysign(1.0, turn) > 0)
+    return _bolt_lit_body(bolt, half_angle, head_flats, turn, math.copysign(1.0, turn) > 0, taper)
 
 
 #: How many of the front-lit bolts' lit bodies are kept (:func:`bolt_lit_body`; a diffuse-lit
@@ -209,19 +213,26 @@ LIT_BODY_CACHE = 8192
 
 
 @functools.lru_cache(maxsize=LIT_BODY_CACHE)
-def _bolt_lit_body(bolt: Part, half_angle, head_flats: int, turn, lamp_on_plus_w: bool) -> Body:
+def _bolt_lit_body(
+    bolt: Part, half_angle, head_flats: int, turn, lamp_on_plus_w: bool, taper=0.0
+) -> Body:
     return Body(
-        (_lit_band(bolt, half_angle, turn), _lit_head(bolt, head_flats, lamp_on_plus_w)), ()
+        (_lit_band(bolt, half_angle, turn, taper), _lit_head(bolt, head_flats, lamp_on_plus_w)),
+        (),
     )
 
 
-def _lit_band(bolt: Part, half_angle, turn) -> np.ndarray:
-    """The shank's band from ``turn - half_angle`` to ``turn + half_angle`` (n, 3), read-only."""
+def _lit_band(bolt: Part, half_angle, turn, taper=0.0) -> np.ndarray:
+    """The shank's band from ``turn - half_angle`` to ``turn + half_angle`` (n, 3), read-only;
+    ``taper``: the half angle ``taper / 2`` less at the shank's end, more at the head."""
     place = _bolt_frame(bolt)
     r, length = bolt.shank_diameter / 2, bolt.length
-    phi = turn + np.linspace(-half_angle, half_angle, max(3, int(math.ceil(half_angle / 0.1)) + 1))
-    w, n = r * np.sin(phi), r * np.cos(phi)
-    band = np.vstack([place(a, n, w) for a in (0.0, length)])
+    m = max(3, int(math.ceil((half_angle + abs(taper) / 2) / 0.1)) + 1)
+    ends = []
+    for a, half in ((0.0, half_angle - taper / 2), (length, half_angle + taper / 2)):
+        phi = turn + np.linspace(-half, half, m)
+        ends.append(place(a, r * np.cos(phi), r * np.sin(phi)))
+    band = np.vstack(ends)
     band.flags.writeable = False
     return band
 

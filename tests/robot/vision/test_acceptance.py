@@ -190,6 +190,7 @@ def test_front_light_edge_noise(front_lit_bolts, monkeypatch):
 
     catalogue, scene, view = front_lit_bolts
     monkeypatch.setattr(locate, "LAMP_TURNS", ())
+    monkeypatch.setattr(locate, "BOLT_BAND_TAPERS", ())  # and the tapered band, the same
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     right = sum(name == c for name, c in found)
     assert right >= 14
@@ -223,6 +224,7 @@ def test_bolts_lit_from_one_side(point_lit_bolts, monkeypatch):
     catalogue, scene, view = point_lit_bolts
     monkeypatch.setattr(locate, "BOLT_LIMB_SIDES", ())
     monkeypatch.setattr(locate, "LAMP_TURNS", ())
+    monkeypatch.setattr(locate, "BOLT_BAND_TAPERS", ())  # and the tapered band, the same
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert all(c in (name, "unknown") for name, c in found), found
     assert sum(name == c for name, c in found if name in BOLTS) >= 3
@@ -247,6 +249,7 @@ def test_bolts_lit_to_their_limb(point_lit_bolts, monkeypatch):
 
     catalogue, scene, view = point_lit_bolts
     monkeypatch.setattr(locate, "LAMP_TURNS", ())
+    monkeypatch.setattr(locate, "BOLT_BAND_TAPERS", ())  # and the tapered band, the same
 
     def found(cat=catalogue):
         located, _ = locate_parts(scene.image, Locator(view, cat, PickOptions()))
@@ -305,8 +308,8 @@ def test_ring_lit_bolts_band_faces_the_lens(monkeypatch):
     """Under a ring light round the lens a bolt's shank is brightest where it faces the lens:
     its lit band is turned toward the camera (``Locator._camera_turn``, from the transform's
     camera centre). With that turn tried all 10 bolts of a ring-lit scene are recognised, the
-    nuts too, none wrongly. The twin: with the fixed turns alone (and the lamp's band off) one
-    is not."""
+    nuts too, none wrongly. The twin: with the fixed turns alone (and the lamp's band and the
+    tapered band off) one is not."""
     from metro.robot.vision import locate
     from metro.sim.parts_scene import demo_camera, render_parts_scene
 
@@ -320,6 +323,7 @@ def test_ring_lit_bolts_band_faces_the_lens(monkeypatch):
     assert all(name == c for name, c in found), found
     monkeypatch.setattr(locate, "BOLT_TURN_TO_CAMERA", False)
     monkeypatch.setattr(locate, "LAMP_TURNS", ())  # (the lamp's band fits that one too)
+    monkeypatch.setattr(locate, "BOLT_BAND_TAPERS", ())  # (and the tapered band)
     found = _classes(scene, Locator(view, catalogue, PickOptions()))
     assert all(c in (name, "unknown") for name, c in found), found
     assert sum(name == c for name, c in found if name in BOLTS) == 9

@@ -1049,6 +1049,57 @@ def test_a_bolt_lit_from_either_side_is_not_placed():
             assert fit.centre == pytest.approx([100.0, 50.0], abs=0.01)
 
 
+def test_a_lit_band_tapered_along_the_shank():
+    """A band ``taper``ed: its half angle a - t / 2 at the shank's end, a + t / 2 at the head,
+    so 2 r sin(a -+ t / 2) wide there (the twin: untapered, equal widths)."""
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    bolt = default_parts().by_name["M12x60 bolt"]
+    r = bolt.shank_diameter / 2
+    for taper in (0.1, -0.2, 0.0):
+        band = bolt_lit_body(bolt, 0.5, 1, 0.2, taper).pieces[0]
+        end, head = np.split(band, 2)
+        assert np.ptp(end[:, 1]) == pytest.approx(2 * r * math.sin(0.5 - taper / 2) * math.cos(0.2))
+        assert np.ptp(head[:, 1]) == pytest.approx(
+            2 * r * math.sin(0.5 + taper / 2) * math.cos(0.2)
+        )
+
+
+@pytest.mark.slow
+def test_a_bolts_band_tapered_along_its_shank_is_fitted(monkeypatch):
+    """Under a ring light the band is wider at one end of some shanks (the specular highlight's
+    strength changes along the shank with the half vector's component along the axis; on the
+    ring tuning seeds an M10x50 and an M12x60 bolt, 6.4 and 8.6 sigma off the even bands): when
+    no even band fits within half the acceptance, the best band is tried tapered
+    (``BOLT_BAND_TAPERS``). An outline tapered by 0.1 rad either way is fitted within 1 sigma at
+    its centre; the twin: with even bands only (and the lamp's band off) it is over the
+    acceptance."""
+    import types
+
+    from metro.robot.vision import locate
+    from metro.robot.vision.locate import ACCEPT_SIGMA, _Fit
+    from metro.robot.vision.shape import union_of_convex
+    from metro.robot.vision.silhouette import bolt_lit_body
+
+    catalogue = default_parts()
+    bolt = catalogue.by_name["M12x60 bolt"]
+    view = types.SimpleNamespace(has_camera=False)  # orthographic: the footprint
+    locator = Locator(view, catalogue, PickOptions(height_correction=False))
+    none = _Fit(bolt, None, 0.0, None, [], math.inf, "-")
+    for taper in (0.1, -0.1):
+        sil = silhouette(bolt_lit_body(bolt, 0.55, 1, 0.0, taper), (100.0, 50.0), 0.4, None)
+        obs = union_of_convex(list(sil.pieces))
+        fit = locator._fit_lit_bolt(bolt, obs, 0.15, none)
+        assert fit.score < 1.0
+        assert fit.centre == pytest.approx([100.0, 50.0], abs=0.05)
+        with monkeypatch.context() as m:
+            # (the lamp's band off too: with its inset it fits this drawn outline, 2.8 sigma,
+            # not the two ring-lit tuning bolts)
+            m.setattr(locate, "BOLT_BAND_TAPERS", ())
+            m.setattr(locate, "LAMP_TURNS", ())
+            assert locator._fit_lit_bolt(bolt, obs, 0.15, none).score > ACCEPT_SIGMA
+
+
 def test_the_unlit_half_tells_which_side_a_limb_bolt_is_lit_from():
     """The limb band and its mirror image have one outline, but each pose puts the shank's
     unlit half on its own side of the band: in a grey frame where the whole bolt is drawn
