@@ -95,6 +95,9 @@ SPHERE_UNLIT_SIGMA = 3.0
 #: unlit side one run of them: a lamp above the table lights at least the half of the disc on
 #: its side. The cap's area is at least this share of the disc's too (``Locator._areas_possible``).
 SPHERE_LIMB_SHARE = 0.5
+#: ... and a hole of its blob a gap of the mask (the dim side's ragged edge) when it lies this
+#: share of the radius or more from the centre (a washer's or a nut's hole is at its centre).
+SPHERE_GAP_OFF = 0.5
 #: The tapers (rad, :func:`~.silhouette.bolt_lit_body`) a front-lit bolt's band is tried with
 #: at its best turn and head when no band of even width fits within half the acceptance: the
 #: first both ways, the others the way that fitted better (on the ring tuning seeds' two
@@ -330,6 +333,8 @@ class Locator:
                 for p in first
             ]
         )
+        # under front light a sphere's blob may hold gaps of its unlit side (Locator._fit_lit_cap)
+        self._front_spheres = np.array([p.kind == "solid" and p.shape == "sphere" for p in first])
         # what bounds a vertical prism's silhouette wherever its fit ends (Locator._hopeless)
         self._prism_bounds = {
             self._keys[p.name]: _prism_bounds(p, self.bodies[p.name]) for p in first
@@ -351,7 +356,10 @@ class Locator:
             r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
             high = k * k * a + k * (k - 1) * r * perimeter
         low = self._front_low_area if self.lit_from_front else a
-        return (holes == n_holes) & (low - slack <= obs.area) & (obs.area <= high + slack)
+        same = holes == n_holes
+        if self.lit_from_front:
+            same = same | self._front_spheres
+        return same & (low - slack <= obs.area) & (obs.area <= high + slack)
 
     def _worth_fitting(self, shapes: list, obs: Region, obs_holes, sigma_mm: float) -> list:
         """The shapes whose fit may come within ``ACCEPT_SIGMA`` (:meth:`_hopeless` sets the
@@ -682,7 +690,7 @@ class Locator:
                 first = replace(first, mirror_mm=apart, mirror=other)
         return first if first.score < best.score else best
 
-    def _fit_lit_cap(self, part, obs: Region, sigma_mm: float, best: _Fit) -> _Fit:
+    def _fit_lit_cap(self, part, obs: Region, sigma_mm: float, best: _Fit, obs_holes=()) -> _Fit:
         """Front light: the better of ``best`` and the fit of a sphere's lit cap by its limb.
 
         A lamp to one side lights the sphere's half toward it; beyond the terminator it is lit
@@ -698,7 +706,10 @@ class Locator:
         The score: the limb directions' chi-square as in :meth:`_fit` (its degrees of freedom
         their share of ``SHAPE_DOF``) and the offset in edge sigmas (a whole disc's area test:
         its area off by the perimeter times the offset). The diameter is then not measured
-        (``_Fit.cap``)."""
+        (``_Fit.cap``). A sphere has no hole: a hole of the blob (``obs_holes``) is a gap of
+        the mask (the dim side's ragged edge enclosing the table) when it lies beyond
+        ``SPHERE_GAP_OFF`` of the radius from the centre (a washer's or a nut's hole is at its
+        centre); a hole nearer, and the blob is not this cap."""
         body = self.bodies[part.name]
         origin = obs.centroid
         h_obs = ((obs.polygons[0] - origin) @ DIRECTIONS).max(axis=0)
@@ -728,6 +739,11 @@ class Locator:
         runs = int(np.count_nonzero(limb != np.roll(limb, 1)))  # changes around the circle
         if k < SPHERE_LIMB_SHARE * N_DIRECTIONS or runs > 2:
             return best
+        radius = float(np.mean(np.hypot(*(limb_poly - limb_poly.mean(axis=0)).T)))
+        for hole in obs_holes:
+            off = hole.centroid - centre
+            if np.hypot(*off) < SPHERE_GAP_OFF * radius:
+                return best
         dof = SHAPE_DOF * k / N_DIRECTIONS
         chi2 = dof * (math.sqrt(float((dh[limb] ** 2).mean())) / sigma_mm) ** 2
         e_shape = max(0.0, (chi2 - dof) / math.sqrt(2 * dof))
@@ -973,9 +989,9 @@ class Locator:
                 f = self._fit_lit_walls(parts[0], obs, obs_holes, sigma, f)
             if self.lit_from_front and parts[0].kind == "bolt":
                 f = self._fit_lit_bolt(parts[0], obs, sigma, f)
-            if self.lit_from_front and f.score > ACCEPT_SIGMA and not obs_holes:
+            if self.lit_from_front and f.score > ACCEPT_SIGMA:
                 if parts[0].kind == "solid" and parts[0].shape == "sphere":
-                    f = self._fit_lit_cap(parts[0], obs, sigma, f)
+                    f = self._fit_lit_cap(parts[0], obs, sigma, f, obs_holes)
             fits.extend(f if p is f.part else replace(f, part=p) for p in parts)
         fits.sort(key=lambda f: f.score)
         return fits

@@ -1320,3 +1320,40 @@ def test_a_front_lit_sphere_is_fitted_by_its_lit_cap():
     disc = _sphere_cap(r, (100.0, 50.0), 0.7, beyond=1.0)
     band = region_of([disc[np.abs((disc - [100.0, 50.0]) @ [0.0, 1.0]) <= 0.6 * r]], powers=())
     assert locator._fit_lit_cap(sphere, band, sigma, none) is none
+
+
+def test_a_front_lit_spheres_gap_off_its_centre_is_not_a_hole():
+    """A sphere has no hole, but its dim side's ragged edge may enclose the table: on the raking
+    tuning frames four spheres' blobs held 1-2 holes of 2-7 mm2, 0.8-1.0 of the radius from the
+    centre. ``_fit_lit_cap`` takes a hole beyond ``SPHERE_GAP_OFF`` of the radius from the
+    fitted centre for such a gap (a 4 mm2 gap at 0.8 r: fitted at the centre to 0.1 mm), and
+    ``_areas_possible`` makes the sphere a candidate under front light whatever the holes.
+    Twins: the same gap at the centre (a washer's hole is there) is not fitted; under back light
+    the sphere is no candidate for a blob with a hole."""
+    import types
+
+    from metro.robot.vision.locate import _Fit
+
+    catalogue = default_parts()
+    sphere = catalogue.by_name["red sphere"]
+    view = types.SimpleNamespace(has_camera=False)  # orthographic: the footprint
+    locator = Locator(view, catalogue, PickOptions(height_correction=False))
+    r, sigma = sphere.size / 2, 0.15
+    none = _Fit(sphere, None, 0.0, None, [], math.inf, "-")
+    cap = region_of([_sphere_cap(r + 0.1, (100.0, 50.0), 0.7)], powers=())
+
+    def gap(at):
+        return region_of([regular_polygon(12, 1.15) + at], powers=())
+
+    away = np.array([100.0, 50.0]) - 0.8 * r * np.array([math.cos(0.7), math.sin(0.7)])
+    fit = locator._fit_lit_cap(sphere, cap, sigma, none, [gap(away)])
+    assert fit.cap and fit.score < 1.0
+    assert fit.centre == pytest.approx([100.0, 50.0], abs=0.1)
+    assert locator._fit_lit_cap(sphere, cap, sigma, none, [gap([100.0, 50.0])]) is none
+    first = [parts[0].name for parts in locator.shapes.values()]
+    disc = region_of([_sphere_cap(r, (100.0, 50.0), 0.7, beyond=1.0)], powers=())
+    for front in (True, False):
+        locator.lit_from_front = front
+        for holes, expected in ((0, True), (1, front)):
+            possible = locator._areas_possible(disc, sigma, holes).tolist()
+            assert dict(zip(first, possible, strict=True))["red sphere"] is expected
