@@ -264,6 +264,26 @@ class _Samples:
     ramp: np.ndarray  # a sphere's limb: its shading steepens into it (checked: STEP_TAIL)
 
 
+def _line_samples(points: np.ndarray, normal, tangent, expect: float) -> _Samples:
+    """Samples at ``points`` along one straight edge (its normal and tangent the same at each),
+    not of a body's polygons; ``expect``: the step's sign along ``normal``, or 0 (either)."""
+    n = len(points)
+    zeros = np.zeros(n, np.intp)
+    return _Samples(
+        poly=zeros,
+        ring=zeros,
+        seg=zeros,
+        frac=np.zeros(n),
+        point=points,
+        normal=np.tile(normal, (n, 1)),
+        tangent=np.tile(tangent, (n, 1)),
+        edge_id=zeros,
+        window=np.full(n, SEARCH_PX),
+        expect=np.full(n, expect),
+        ramp=np.zeros(n, bool),
+    )
+
+
 def _segments_dist(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance (n, m) of each point to each segment (a, b)."""
     ab = b - a
@@ -804,20 +824,7 @@ def _band_turn(
     n = max(2, int((BAND_SPAN[1] - BAND_SPAN[0]) * px / SAMPLE_SPACING_PX))
     along = np.linspace(BAND_SPAN[0], BAND_SPAN[1], n) * length
     points = a + along[:, None] * t
-    zeros = np.zeros(n, np.intp)
-    s = _Samples(
-        poly=zeros,
-        ring=zeros,
-        seg=zeros,
-        frac=np.zeros(n),
-        point=points,
-        normal=np.tile(normal, (n, 1)),
-        tangent=np.tile(t, (n, 1)),
-        edge_id=zeros,
-        window=np.full(n, SEARCH_PX),
-        expect=np.full(n, float(sign)),
-        ramp=np.zeros(n, bool),
-    )
+    s = _line_samples(points, normal, t, float(sign))
     disp, _ = _find_edges(gray32, imap, s, points, noise, signed=True)
     ok = np.isfinite(disp)
     if ok.sum() < max(BAND_MIN_SAMPLES, BAND_MIN_SHARE * n):
@@ -949,20 +956,7 @@ def _end_offset(gray32, imap: ImageMap, points, outward, noise) -> float | None:
     predicted edge of one end; None when fewer than ``BOLT_END_SHARE`` of them find it with one
     sign."""
     n = len(points)
-    zeros = np.zeros(n, np.intp)
-    s = _Samples(
-        poly=zeros,
-        ring=zeros,
-        seg=zeros,
-        frac=np.zeros(n),
-        point=points,
-        normal=np.tile(outward, (n, 1)),
-        tangent=np.tile([-outward[1], outward[0]], (n, 1)),
-        edge_id=zeros,
-        window=np.full(n, SEARCH_PX),
-        expect=np.zeros(n),
-        ramp=np.zeros(n, bool),
-    )
+    s = _line_samples(points, outward, np.array([-outward[1], outward[0]]), 0.0)
     d, sign = _find_edges(gray32, imap, s, points, noise)
     ok = np.isfinite(d)
     ok &= sign == (1.0 if np.sum(sign[ok]) >= 0 else -1.0)
