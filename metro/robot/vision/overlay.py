@@ -18,6 +18,9 @@ __all__ = ["draw_overlay", "place_labels", "printable"]
 KNOWN = (60, 200, 60)
 UNKNOWN = (40, 40, 230)
 NOT_PICKABLE = (0, 170, 255)
+#: What moving a label one ring further from its part costs, as a share of its area covering
+#: other parts' boxes (:func:`place_labels`).
+RING_COST = 0.35
 
 
 def printable(text: str, limit: int = 40) -> str:
@@ -124,7 +127,12 @@ def place_labels(
             ]
 
         others = [b for j, b in enumerate(boxes) if j != k]
-        costs = [_cost((x, y, x + tw, y + th), placed, others, (w, h)) for x, y in candidates]
+        # each ring out costs as much as covering RING_COST of the label's area with parts: a
+        # label stays near its part unless that hides much of another (long leaders cross)
+        costs = [
+            _cost((x, y, x + tw, y + th), placed, others, (w, h)) + RING_COST * tw * th * (i // 8)
+            for i, (x, y) in enumerate(candidates)
+        ]
         best = candidates[int(np.argmin(costs))]  # the first of the cheapest: the nearest place
         corners.append(best)
         placed.append((best[0], best[1], best[0] + tw, best[1] + th))

@@ -47,3 +47,18 @@ def test_a_lone_label_sits_right_beside_its_part():
 def test_a_part_at_the_right_edge_gets_its_label_on_its_left():
     corner = place_labels([(100, 20)], [(600, 200, 636, 240)], [(618, 220)], IMAGE, gap=6)
     assert corner == [(494, 210)]
+
+
+def test_a_label_stays_beside_its_part_over_a_corner_of_anothers_box(monkeypatch):
+    """Its right-hand place covers a tenth of it with a neighbour's box, every other place near
+    it more: it stays there rather than go a ring out (a long leader); twin: with moving out
+    free it goes."""
+    from metro.robot.vision import overlay
+
+    boxes = [(300, 200, 340, 240), (440, 212, 500, 400), (160, 150, 300, 300), (280, 100, 360, 200)]
+    boxes += [(280, 240, 360, 330)]
+    centres = [(320, 220), (470, 306), (230, 225), (320, 150), (320, 285)]
+    sizes = [(100, 20), (1, 1), (1, 1), (1, 1), (1, 1)]
+    assert place_labels(sizes, boxes, centres, IMAGE, gap=6)[0] == (346, 210)
+    monkeypatch.setattr(overlay, "RING_COST", 0.0)
+    assert place_labels(sizes, boxes, centres, IMAGE, gap=6)[0] != (346, 210)
