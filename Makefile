@@ -1,8 +1,8 @@
 # Two commands do all the set-up on a fresh Debian machine with Python 3.11 and make:
 #   make demo   - create .venv, install metro, run `metro demo` on the simulated cell
 #   make test   - the same set-up, then ruff (lint and format check), then the whole test suite
-#   make test-fast - the tests not marked slow (1580 tests in 37 s on 2 cores, 38 s with ruff;
-#                    the full suite, 1838 tests in 7 min 29 s, stays in `make test`)
+#   make test-fast - the tests not marked slow (1605 tests in 39 s on 2 cores, 40 s with ruff;
+#                    the full suite, 1866 tests in 7 min 30 s, stays in `make test`)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
