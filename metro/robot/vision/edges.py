@@ -431,6 +431,11 @@ def _sample_points(rings, s: _Samples) -> np.ndarray:
     return out
 
 
+def _float32(gray: np.ndarray) -> np.ndarray:
+    """The grey image as float32 (the edge profiles' sampling type), copied only if it is not."""
+    return gray if gray.dtype == np.float32 else gray.astype(np.float32)
+
+
 class ImageMap:
     """Plane mm -> image px for the points near one part: a local affine inverse of the view's
     map refined by Newton steps through it (``view.lookup``)."""
@@ -599,7 +604,7 @@ def fit_edges(
     h, w = gray.shape
     imap = ImageMap(view, (w, h), np.asarray(centre, float))
     mm_per_px = math.sqrt(abs(np.linalg.det(np.linalg.inv(imap.A))))
-    gray32 = gray.astype(np.float32) if gray.dtype != np.float32 else gray
+    gray32 = _float32(gray)
     n_par = 3 + len(model.size_keys)
     params = np.zeros(n_par)
     nadir = project.centre_mm[:2]
@@ -922,7 +927,7 @@ def refine_bolt_yaw(
     centre = np.array([located.x_mm, located.y_mm], float)
     h, w = gray.shape[:2]
     imap = ImageMap(view, (w, h), centre)
-    gray32 = gray.astype(np.float32) if gray.dtype != np.float32 else gray
+    gray32 = _float32(gray)
     theta = start = float(located.theta)
     for _ in range(OUTER_ITERATIONS):
         ends = project.posed(ends3, centre, theta)
@@ -992,7 +997,7 @@ def refine_bolt_length(
     centre = np.array([located.x_mm, located.y_mm], float)
     h, w = gray.shape[:2]
     imap = ImageMap(view, (w, h), centre)
-    gray32 = gray.astype(np.float32) if gray.dtype != np.float32 else gray
+    gray32 = _float32(gray)
     axis = np.array([math.cos(located.theta), math.sin(located.theta)])  # toward the head
     phi = np.linspace(-BOLT_END_PHI, BOLT_END_PHI, BOLT_END_SAMPLES)
     flat = np.linspace(-BOLT_END_SPAN, BOLT_END_SPAN, BOLT_END_SAMPLES) * af / (2 * math.sqrt(3))
@@ -1032,11 +1037,12 @@ def refine_frame(
     if not any(p.cls != "unknown" and (_model_of(p.part) is not None or bolt(p)) for p in located):
         return located
     noise = noise_model(gray)
+    gray32 = _float32(gray)  # once for the frame: each refine_* would copy the whole frame
     return [
         refine_bolt_length(
-            refine_bolt_yaw(p, gray, view, project, noise), gray, view, project, noise
+            refine_bolt_yaw(p, gray32, view, project, noise), gray32, view, project, noise
         )
         if bolt(p)
-        else refine_located(p, gray, view, project, noise)
+        else refine_located(p, gray32, view, project, noise)
         for p in located
     ]
