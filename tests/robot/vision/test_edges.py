@@ -52,6 +52,18 @@ def _fill(canvas: np.ndarray, polygon_mm: np.ndarray, value: float) -> None:
     cv2.fillPoly(canvas, [np.round(hi).astype(np.int32).reshape(-1, 1, 2)], value, shift=4)
 
 
+def _camera_image(canvas: np.ndarray, seed: int) -> np.ndarray:
+    """A supersampled drawing as the camera sees it: averaged to ``SIZE``, blurred 0.7 px, with
+    noise growing with the level (sigma 2-2.8 grey), 8 bits."""
+    image = cv2.resize(canvas, SIZE, interpolation=cv2.INTER_AREA)
+    image = cv2.GaussianBlur(image, (0, 0), 0.7)
+    rng = np.random.default_rng(seed)
+    sigma = np.sqrt(4.0 + 4.0 * np.maximum(image, 0) / 255.0)
+    return np.clip(np.rint(image + sigma * rng.standard_normal(image.shape)), 0, 255).astype(
+        np.uint8
+    )
+
+
 def _render(
     outline: np.ndarray,
     height: float,
@@ -91,13 +103,7 @@ def _render(
             h_top.astype(np.float32), h_bottom.astype(np.float32)
         )
         _fill(canvas, inter.reshape(-1, 2).astype(np.float64), TABLE)
-    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
-    image = cv2.GaussianBlur(image, (0, 0), 0.7)
-    rng = np.random.default_rng(seed)
-    sigma = np.sqrt(4.0 + 4.0 * np.maximum(image, 0) / 255.0)
-    return np.clip(np.rint(image + sigma * rng.standard_normal(image.shape)), 0, 255).astype(
-        np.uint8
-    )
+    return _camera_image(canvas, seed)
 
 
 def _part(name):
@@ -343,12 +349,7 @@ def _bolt_image(theta: float, both_limbs: bool = True, seed: int = 0, lit_to: fl
     w, h = SIZE
     canvas = np.full((h * SUPER, w * SUPER), TABLE, np.float32)
     _fill(canvas, quad, TOP)
-    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
-    image = cv2.GaussianBlur(image, (0, 0), 0.7)
-    rng = np.random.default_rng(seed)
-    sigma = np.sqrt(4.0 + 4.0 * image / 255.0)
-    noisy = np.clip(np.rint(image + sigma * rng.standard_normal(image.shape)), 0, 255)
-    return bolt, noisy.astype(np.uint8)
+    return bolt, _camera_image(canvas, seed)
 
 
 def _bolt_refined(
@@ -483,12 +484,7 @@ def _bolt_ends_image(length_scale: float, seed: int = 2):
     for piece in (band, head):
         hull = cv2.convexHull(project.posed(piece, CENTRE, THETA).astype(np.float32))
         _fill(canvas, hull.reshape(-1, 2).astype(np.float64), TOP)
-    image = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
-    image = cv2.GaussianBlur(image, (0, 0), 0.7)
-    rng = np.random.default_rng(seed)
-    sigma = np.sqrt(4.0 + 4.0 * image / 255.0)
-    noisy = np.clip(np.rint(image + sigma * rng.standard_normal(image.shape)), 0, 255)
-    return bolt, noisy.astype(np.uint8)
+    return bolt, _camera_image(canvas, seed)
 
 
 def _bolt_length_refined(length_scale: float, start_mm: float = 0.3):
