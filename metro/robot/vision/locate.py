@@ -582,11 +582,9 @@ class Locator:
             if turn and best.score <= ACCEPT_SIGMA / 2:
                 break
             for flats in (1, 3):
-                angle = self._band_angle(part, flats, turn, obs.area, centre, theta)
-                f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, angle, flats, turn))
-                again = self._band_angle(part, flats, turn, obs.area, f.centre, f.theta, angle)
-                if again != angle:  # else the same body: the same fit
-                    f = self._fit(part, obs, [], sigma_mm, bolt_lit_body(part, again, flats, turn))
+                body_at = functools.partial(bolt_lit_body, part, head_flats=flats, turn=turn)
+                bounds = _band_bounds(turn)
+                f = self._band_fit(part, obs, sigma_mm, obs.area, (centre, theta), body_at, bounds)
                 if f.score < band_score:
                     band_turn, band_score = (turn, flats), f.score
                 if f.score < best.score:
@@ -600,12 +598,11 @@ class Locator:
             best = self._fit_tapered_band(part, obs, sigma_mm, best, *band_turn)
         sides = []
         for side in BOLT_LIMB_SIDES:
-            angle = self._band_angle(part, 2, side, obs.area, centre, theta, limb=True)
-            f = self._fit(part, obs, [], sigma_mm, _limb_body(part, angle, side))
-            again = self._band_angle(part, 2, side, obs.area, f.centre, f.theta, angle, True)
-            if again != angle:  # else the same body: the same fit
-                f = self._fit(part, obs, [], sigma_mm, _limb_body(part, again, side))
-            sides.append(f)
+            body_at = functools.partial(_limb_body, part, side=side)
+            bounds = _band_bounds(side, limb=True)
+            sides.append(
+                self._band_fit(part, obs, sigma_mm, obs.area, (centre, theta), body_at, bounds)
+            )
         # the band at one limb and the head's flats on that side, or the mirror image shifted
         # across the axis: for one band width (cos^2 a = af / (4 sqrt 3 r)) the two outlines
         # are the same, and near it the model's own errors (not the noise) decide which fits
@@ -613,10 +610,9 @@ class Locator:
         # One within the acceptance and its mirror not far beyond it (MIRROR_SIGMA), poses
         # apart by more than the noise allows: which side is lit (where it lies) is not seen
         first, other = sorted(sides, key=lambda f: f.score) if len(sides) == 2 else (best, best)
-        if first.score <= ACCEPT_SIGMA and other.score <= MIRROR_SIGMA * ACCEPT_SIGMA:
-            apart = float(np.linalg.norm(first.centre - other.centre))
-            if apart > ACCEPT_SIGMA * sigma_mm:
-                sides = [replace(first, mirror_mm=apart, mirror=other)]
+        marked = _lit_from_either_side(first, other, sigma_mm)
+        if marked is not None:
+            sides = [marked]
         for f in sides:
             if f.score < best.score:
                 best = f
@@ -634,16 +630,11 @@ class Locator:
             ways = (1.0, -1.0) if k == 0 else (min(tapered, key=lambda w: tapered[w]),)
             for way in ways:
                 taper = way * size
-                angle = self._band_angle(part, flats, turn, obs.area, centre, theta, taper=taper)
-                body = bolt_lit_body(part, angle, flats, turn, taper)
-                f = self._fit(part, obs, [], sigma_mm, body)
-                again = self._band_angle(
-                    part, flats, turn, obs.area, f.centre, f.theta, angle, taper=taper
+                body_at = functools.partial(
+                    bolt_lit_body, part, head_flats=flats, turn=turn, taper=taper
                 )
-                if again != angle:
-                    f = self._fit(
-                        part, obs, [], sigma_mm, bolt_lit_body(part, again, flats, turn, taper)
-                    )
+                bounds = _band_bounds(turn, taper=taper)
+                f = self._band_fit(part, obs, sigma_mm, obs.area, (centre, theta), body_at, bounds)
                 tapered[way] = min(tapered.get(way, math.inf), f.score)
                 if f.score < best.score:
                     best = f
@@ -666,17 +657,13 @@ class Locator:
         for turn in LAMP_TURNS:
             for inset in LAMP_INSETS:
                 area = obs.area + inset * inset_mm * perimeter
-                angle = self._band_angle(part, 0, turn, area, centre, theta, lamp=True)
-                body = bolt_lamp_body(part, angle, turn)
-                if len(body.pieces) < 2:
+                body_at = functools.partial(bolt_lamp_body, part, turn=turn)
+                bounds = _band_bounds(turn, lamp=True)
+                f = self._band_fit(
+                    part, obs, sigma_mm, area, (centre, theta), body_at, bounds, needs_flat=True
+                )
+                if f is None:
                     continue
-                f = self._fit(part, obs, [], sigma_mm, body)
-                again = self._band_angle(part, 0, turn, area, f.centre, f.theta, angle, lamp=True)
-                if again != angle:  # else the same body: the same fit
-                    body = bolt_lamp_body(part, again, turn)
-                    if len(body.pieces) < 2:
-                        continue
-                    f = self._fit(part, obs, [], sigma_mm, body)
                 for side in (-1.0, 1.0) if turn == 0 else (math.copysign(1.0, turn),):
                     if side not in sides or f.score < sides[side].score:
                         sides[side] = f
@@ -684,10 +671,7 @@ class Locator:
             return best
         ranked = sorted(sides.values(), key=lambda f: f.score)
         first, other = ranked[0], ranked[-1]  # one side only: the same fit, no mirror
-        if first.score <= ACCEPT_SIGMA and other.score <= MIRROR_SIGMA * ACCEPT_SIGMA:
-            apart = float(np.linalg.norm(first.centre - other.centre))
-            if apart > ACCEPT_SIGMA * sigma_mm:
-                first = replace(first, mirror_mm=apart, mirror=other)
+        first = _lit_from_either_side(first, other, sigma_mm) or first
         return first if first.score < best.score else best
 
     def _fit_lit_cap(self, part, obs: Region, sigma_mm: float, best: _Fit, obs_holes=()) -> _Fit:
@@ -765,29 +749,35 @@ class Locator:
         to = self.projector.centre_mm - mid
         return math.atan2(float(to @ side), float(to @ up))
 
-    def _band_angle(
-        self, part, flats, turn, area, centre, theta, start=None, limb=False, lamp=False, taper=0.0
-    ) -> float:
-        """The lit band's half angle (rad) whose predicted area at the pose is ``area``
-        (secant steps; area grows with the angle), within its bounds (the band within the
-        shank's upper half, at both ends when ``taper``ed). ``limb``: the band reaches the
-        shank's limb on the side of ``turn``'s sign (:func:`_limb_body`). ``lamp``: the band
-        about ``turn`` and the flats it lights (:func:`~.silhouette.bolt_lamp_body`; up to the
-        shank's far side)."""
-        lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2 - (0.0 if limb else abs(turn))
-        if lamp:
-            hi = math.pi - abs(turn)
-        if taper:
-            lo, hi = lo + abs(taper) / 2, hi - abs(taper) / 2
+    def _band_fit(
+        self, part, obs, sigma_mm: float, area, start, body_at, bounds, needs_flat=False
+    ) -> _Fit | None:
+        """The fit of the band ``body_at(half_angle)`` gives, its half angle solved
+        (:meth:`_band_angle`) for ``area`` at the ``start`` pose, then again at the fitted pose
+        (fitted again only if it moved: else the same body, the same fit). ``needs_flat``: a
+        body that lights no head flat is not fitted (None: it does not say which end is the
+        head)."""
+        angle = self._band_angle(body_at, bounds, area, *start)
+        body = body_at(angle)
+        if needs_flat and len(body.pieces) < 2:
+            return None
+        f = self._fit(part, obs, [], sigma_mm, body)
+        again = self._band_angle(body_at, bounds, area, f.centre, f.theta, angle)
+        if again == angle:
+            return f
+        body = body_at(again)
+        if needs_flat and len(body.pieces) < 2:
+            return None
+        return self._fit(part, obs, [], sigma_mm, body)
+
+    def _band_angle(self, body_at, bounds, area, centre, theta, start=None) -> float:
+        """The half angle (rad) within ``bounds`` (:func:`_band_bounds`) of the band
+        ``body_at(half_angle)`` gives whose predicted area at the pose is ``area`` (secant
+        steps; area grows with the angle)."""
+        lo, hi = bounds
 
         def area_at(angle):
-            if lamp:
-                body = bolt_lamp_body(part, angle, turn)
-            elif limb:
-                body = _limb_body(part, angle, turn)
-            else:
-                body = bolt_lit_body(part, angle, flats, turn, taper)
-            return _area_of(silhouette(body, centre, theta, self.projector))
+            return _area_of(silhouette(body_at(angle), centre, theta, self.projector))
 
         a0 = lo if start is None else max(lo, start - 0.1)
         a1 = hi if start is None else min(hi, start + 0.1)
@@ -1299,6 +1289,31 @@ def _rounded_support(hull: np.ndarray, centre: np.ndarray, blur_mm: float) -> np
     keep = np.ones(len(pts), bool)
     keep[: len(poly)] = radius <= 0
     return ((pts[keep] - centre) @ DIRECTIONS).max(axis=0)
+
+
+def _lit_from_either_side(first: _Fit, other: _Fit, sigma_mm: float) -> _Fit | None:
+    """``first`` marked as lit from either side (its ``mirror``, :meth:`Locator._lit_side` may
+    tell) when it is within the acceptance, its best fit lit from the other side (``other``)
+    is within ``MIRROR_SIGMA`` of it and their poses lie apart by more than the noise allows;
+    else None."""
+    if first.score <= ACCEPT_SIGMA and other.score <= MIRROR_SIGMA * ACCEPT_SIGMA:
+        apart = float(np.linalg.norm(first.centre - other.centre))
+        if apart > ACCEPT_SIGMA * sigma_mm:
+            return replace(first, mirror_mm=apart, mirror=other)
+    return None
+
+
+def _band_bounds(turn: float, limb=False, lamp=False, taper=0.0) -> tuple[float, float]:
+    """A lit band's half angle's bounds (rad): the band within the shank's upper half at its
+    ``turn`` (``limb``: to the limb on the side of ``turn``'s sign, :func:`_limb_body`;
+    ``lamp``: about ``turn``, up to the shank's far side, :func:`~.silhouette.bolt_lamp_body`),
+    at both ends when ``taper``ed."""
+    lo, hi = BOLT_MIN_HALF_ANGLE, math.pi / 2 - (0.0 if limb else abs(turn))
+    if lamp:
+        hi = math.pi - abs(turn)
+    if taper:
+        lo, hi = lo + abs(taper) / 2, hi - abs(taper) / 2
+    return lo, hi
 
 
 def _limb_body(bolt, half_angle: float, side: float):
