@@ -19,7 +19,7 @@ KNOWN = (60, 200, 60)
 UNKNOWN = (40, 40, 230)
 NOT_PICKABLE = (0, 170, 255)
 #: What moving a label one ring further from its part costs, as a share of its area covering
-#: other parts' boxes (:func:`place_labels`).
+#: other parts (:func:`place_labels`).
 RING_COST = 0.35
 
 
@@ -58,9 +58,11 @@ def draw_overlay(
     sizes = [cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, scale, thickness) for t in labels]
     boxes = [_box(loc.outline_px) for loc in located]
     centres = [tuple(int(round(c)) for c in row["px"]) for row in rows]
+    parts = np.zeros((h, w), np.uint8)
+    cv2.fillPoly(parts, [np.round(loc.outline_px).astype(np.int32) for loc in located], 1)
     gap = int(6 * scale)
     corners = place_labels(
-        [(tw, th + base) for (tw, th), base in sizes], boxes, centres, (w, h), gap=gap
+        [(tw, th + base) for (tw, th), base in sizes], boxes, centres, parts, gap=gap
     )
     for row, text, (x, y), ((tw, th), base), box, (u, v) in zip(
         rows, labels, corners, sizes, boxes, centres, strict=True
@@ -99,19 +101,20 @@ def place_labels(
     sizes: Sequence[tuple[int, int]],
     boxes: Sequence[tuple[int, int, int, int]],
     centres: Sequence[tuple[int, int]],
-    image_size: tuple[int, int],
+    parts: np.ndarray,
     gap: int = 6,
 ) -> list[tuple[int, int]]:
     """The top-left corner of each label (``sizes``: width, height), placed in turn where it
-    covers the least of the labels placed before it, the parts' boxes (x0, y0, x1, y1) and the
-    image's outside: beside its own part first (right, left, above, below), then further out.
-    Crowded scenes overlapped their labels when each was drawn at its centre."""
-    w, h = image_size
+    covers the least of the labels placed before it, the parts (``parts``: the image's mask,
+    non-zero where a part is) and the image's outside: beside its own part's box (x0, y0, x1,
+    y1) first (right, left, above, below), then further out. Crowded scenes overlapped their
+    labels when each was drawn at its centre. The parts' pixels count, not their boxes: a
+    slanted bolt's box is mostly table."""
+    h, w = parts.shape
+    covered = cv2.integral((parts != 0).astype(np.uint8))  # covered[y, x]: part pixels above-left
     placed: list[tuple[int, int, int, int]] = []
     corners = []
-    for k, ((tw, th), (x0, y0, x1, y1), (u, v)) in enumerate(
-        zip(sizes, boxes, centres, strict=True)
-    ):
+    for (tw, th), (x0, y0, x1, y1), (u, v) in zip(sizes, boxes, centres, strict=True):
         candidates = []
         for ring in range(4):  # 0: touching the part's box, then one label height further out
             d = gap + ring * (th + gap)
@@ -125,12 +128,11 @@ def place_labels(
                 (x1 + d, y1 + d),
                 (x0 - d - tw, y1 + d),
             ]
-
-        others = [b for j, b in enumerate(boxes) if j != k]
         # each ring out costs as much as covering RING_COST of the label's area with parts: a
-        # label stays near its part unless that hides much of another (long leaders cross)
+        # label stays near its part unless that hides much of another (long leaders cross); its
+        # own part is never under a candidate (they lie outside its box)
         costs = [
-            _cost((x, y, x + tw, y + th), placed, others, (w, h)) + RING_COST * tw * th * (i // 8)
+            _cost((x, y, x + tw, y + th), placed, covered) + RING_COST * tw * th * (i // 8)
             for i, (x, y) in enumerate(candidates)
         ]
         best = candidates[int(np.argmin(costs))]  # the first of the cheapest: the nearest place
@@ -142,17 +144,17 @@ def place_labels(
 def _cost(
     rect: tuple[int, int, int, int],
     labels: Sequence[tuple[int, int, int, int]],
-    parts: Sequence[tuple[int, int, int, int]],
-    image_size: tuple[int, int],
+    covered: np.ndarray,
 ) -> float:
-    """What a label at ``rect`` hides: off the image is worst, another label next, a part least."""
+    """What a label at ``rect`` hides: off the image is worst, another label next, a part's pixel
+    least (``covered``: the parts mask's integral image)."""
+    h, w = covered.shape[0] - 1, covered.shape[1] - 1
     area = (rect[2] - rect[0]) * (rect[3] - rect[1])
-    outside = area - _overlap(rect, (0, 0, *image_size))
-    return (
-        100.0 * outside
-        + 10.0 * sum(_overlap(rect, r) for r in labels)
-        + sum(_overlap(rect, r) for r in parts)
-    )
+    x0, y0 = min(max(rect[0], 0), w), min(max(rect[1], 0), h)
+    x1, y1 = min(max(rect[2], 0), w), min(max(rect[3], 0), h)
+    inside = (x1 - x0) * (y1 - y0)
+    parts = covered[y1, x1] - covered[y0, x1] - covered[y1, x0] + covered[y0, x0]
+    return 100.0 * (area - inside) + 10.0 * sum(_overlap(rect, r) for r in labels) + float(parts)
 
 
 def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> int:

@@ -4,9 +4,20 @@ from __future__ import annotations
 
 import itertools
 
+import cv2
+import numpy as np
+
 from metro.robot.vision.overlay import _overlap, place_labels
 
 IMAGE = (640, 480)
+
+
+def _mask(boxes) -> np.ndarray:
+    """The parts' mask of parts that fill their boxes (x0, y0, x1, y1)."""
+    mask = np.zeros(IMAGE[::-1], np.uint8)
+    for x0, y0, x1, y1 in boxes:
+        mask[y0:y1, x0:x1] = 1
+    return mask
 
 
 def _crowd() -> tuple[list, list, list]:
@@ -23,7 +34,7 @@ def _rects(corners, sizes):
 
 def test_crowded_labels_cover_no_other_label_and_stay_on_the_image():
     sizes, boxes, centres = _crowd()
-    rects = _rects(place_labels(sizes, boxes, centres, IMAGE), sizes)
+    rects = _rects(place_labels(sizes, boxes, centres, _mask(boxes)), sizes)
     for a, b in itertools.combinations(rects, 2):
         assert _overlap(a, b) == 0, (a, b)
     for x0, y0, x1, y1 in rects:
@@ -40,12 +51,12 @@ def test_twin_labels_drawn_at_their_centres_overlap():
 
 
 def test_a_lone_label_sits_right_beside_its_part():
-    corner = place_labels([(100, 20)], [(300, 200, 340, 240)], [(320, 220)], IMAGE, gap=6)
+    corner = place_labels([(100, 20)], [(300, 200, 340, 240)], [(320, 220)], _mask([]), gap=6)
     assert corner == [(346, 210)]
 
 
 def test_a_part_at_the_right_edge_gets_its_label_on_its_left():
-    corner = place_labels([(100, 20)], [(600, 200, 636, 240)], [(618, 220)], IMAGE, gap=6)
+    corner = place_labels([(100, 20)], [(600, 200, 636, 240)], [(618, 220)], _mask([]), gap=6)
     assert corner == [(494, 210)]
 
 
@@ -59,6 +70,21 @@ def test_a_label_stays_beside_its_part_over_a_corner_of_anothers_box(monkeypatch
     boxes += [(280, 240, 360, 330)]
     centres = [(320, 220), (470, 306), (230, 225), (320, 150), (320, 285)]
     sizes = [(100, 20), (1, 1), (1, 1), (1, 1), (1, 1)]
-    assert place_labels(sizes, boxes, centres, IMAGE, gap=6)[0] == (346, 210)
+    assert place_labels(sizes, boxes, centres, _mask(boxes), gap=6)[0] == (346, 210)
     monkeypatch.setattr(overlay, "RING_COST", 0.0)
-    assert place_labels(sizes, boxes, centres, IMAGE, gap=6)[0] != (346, 210)
+    assert place_labels(sizes, boxes, centres, _mask(boxes), gap=6)[0] != (346, 210)
+
+
+def test_a_label_beside_a_slanted_neighbour_covers_its_box_not_its_pixels():
+    """A slanted bolt beside the part: its box covers the label's place on the right, its
+    pixels (a band from the box's bottom-left to its top-right) do not, so the label stays there;
+    twin: a parts mask of boxes (the old cost) sends it elsewhere."""
+    boxes = [(300, 200, 340, 240), (350, 120, 600, 330)]
+    centres = [(320, 220), (475, 225)]
+    sizes = [(100, 20), (1, 1)]
+    mask = np.zeros(IMAGE[::-1], np.uint8)
+    cv2.line(mask, (350, 330), (600, 120), 1, 16)
+    right = (346, 210)
+    assert not mask[210:230, 346:446].any()  # the place on the right is table
+    assert place_labels(sizes, boxes, centres, mask, gap=6)[0] == right
+    assert place_labels(sizes, boxes, centres, _mask(boxes), gap=6)[0] != right
