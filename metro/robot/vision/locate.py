@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from metro.errors import InputError
+from metro.robot.vision import kernels
 from metro.robot.vision import segment as seg
 from metro.robot.vision.edges import ImageMap, refine_frame
 from metro.robot.vision.shape import (
@@ -36,7 +37,6 @@ from metro.robot.vision.shape import (
     Region,
     convex_union_terms,
     region_of,
-    signed_area,
     union_area,
     union_of_convex,
 )
@@ -268,23 +268,19 @@ def _chord_widths(polygon: np.ndarray, centre, theta: float, at: np.ndarray) -> 
 
 def _union_chords(pieces, centre, theta: float, at) -> np.ndarray:
     """Chord widths of a union of overlapping convex pieces (first to last crossing)."""
-    c, s = math.cos(theta), math.sin(theta)
-    a = np.asarray(at, dtype=np.float64)[:, None]  # every offset at once: (len(at), n)
-    high = np.full(len(a), -np.inf)
-    low = np.full(len(a), np.inf)
-    count = np.zeros(len(a), np.intp)
-    for poly in pieces:
-        rel = poly - centre
-        x = rel[:, 0] * c + rel[:, 1] * s
-        y = -rel[:, 0] * s + rel[:, 1] * c
-        xn, yn = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))
-        cross = (x - a) * (xn - a) < 0
-        t = np.divide(a - x, xn - x, out=np.zeros(cross.shape), where=cross)  # only these used
-        ys = y + t * (yn - y)
-        high = np.maximum(high, np.where(cross, ys, -np.inf).max(axis=1))
-        low = np.minimum(low, np.where(cross, ys, np.inf).min(axis=1))
-        count += cross.sum(axis=1)
-    return np.where(count >= 2, high - low, np.nan)
+    points = pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
+    ends = np.cumsum([len(p) for p in pieces])
+    x, y = (float(v) for v in centre)
+    at = np.asarray(at, dtype=np.float64)
+    return kernels.chord_widths(
+        np.ascontiguousarray(points, dtype=np.float64),
+        ends,
+        x,
+        y,
+        math.cos(theta),
+        math.sin(theta),
+        at,
+    )
 
 
 class Locator:
@@ -488,9 +484,9 @@ class Locator:
         for k in range(MAX_ITERATIONS):
             posed = centre, theta  # the pose of the last prediction (its holes: after the fit)
             sil = silhouette(body_fitted, centre, theta, self.projector, holes=False)
-            terms = convex_union_terms(sil.pieces)
+            pred = region_of(*convex_union_terms(sil.pieces), powers)
             if k < 2:  # far off in area: not this part (the pose is not fitted yet: looser)
-                area = signed_area(*terms)  # the region's area, without its moments
+                area = pred.area
                 rough = abs(obs.area - area) / (2 * math.sqrt(math.pi * area) * sigma_mm)
                 # the start pose of a tall part at the field's edge may be off (its yaw taken
                 # from a silhouette that is not its footprint) and its area with it: a 25 mm cube
@@ -498,7 +494,6 @@ class Locator:
                 # near miss is rejected
                 if rough > PRESELECT_SIGMA * (PRESELECT_START if k == 0 else 1.0):
                     return _Fit(part, centre, theta, None, [], rough, "area", body)
-            pred = region_of(*terms, powers)
             step = obs.centroid - pred.centroid
             turn = _wrap(obs_angle - pred.angle(sym), 2 * math.pi / sym) if sym else 0.0
             centre = centre + step

@@ -20,6 +20,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
+from metro.robot.vision import kernels
+
 __all__ = ["Region", "region_of", "union_of_convex"]
 
 #: Directions (unit vectors, (2, k)) at which support functions are compared.
@@ -32,41 +34,15 @@ DIRECTIONS = np.stack(
 )
 
 
-def _edges(polygons, signs) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
-    """All polygons' edges as complex (start, end) and a weight per edge: the polygon's sign,
-    times -1 where the polygon runs clockwise (so each polygon's own area counts positive);
-    one polygon's weight is one number."""
-    starts, ends, weights = [], [], []
-    for p, sign in zip(polygons, signs, strict=True):
-        z = np.ascontiguousarray(p).view(np.complex128)[:, 0]  # x + iy, the same bits
-        b = np.concatenate((z[1:], z[:1]))
-        keep = z != b
-        if np.count_nonzero(keep) < len(z):
-            z = z[keep]
-            b = np.concatenate((z[1:], z[:1]))
-        twice = float(np.dot(z.real, b.imag) - np.dot(z.imag, b.real))  # only its sign is used
-        starts.append(z)
-        ends.append(b)
-        weights.append(sign if twice >= 0 else -sign)
-    if len(starts) == 1:
-        return starts[0], ends[0], float(weights[0])
-    sizes = [len(z) for z in starts]
-    return np.concatenate(starts), np.concatenate(ends), np.repeat(np.array(weights), sizes)
-
-
-def _integrals(z: np.ndarray, b: np.ndarray, weight: np.ndarray, powers) -> tuple[float, dict]:
-    """Weighted area and integrals of z^n dA (about the origin) over the edges' fan triangles."""
-    s2 = (z.real * b.imag - z.imag * b.real) * weight  # twice the signed triangle areas
-    w = s2 / (z - b)
-    out = {}
-    zk, bk = z, b  # z^(n+1) by repeated products (complex ** is exp/log: much slower)
-    top = max(powers) if powers else 0
-    for n in range(1, top + 1):
-        zk = zk * z
-        bk = bk * b
-        if n in powers:
-            out[n] = complex(np.dot(w, zk - bk)) / ((n + 1) * (n + 2))
-    return float(s2.sum() / 2), out
+def _stacked(polygons: tuple, signs: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The polygons' vertices one after the other (n, 2) float64, where each ends and its sign,
+    as the kernels take them."""
+    if len(polygons) == 1:
+        points = np.ascontiguousarray(polygons[0])
+    else:
+        points = np.concatenate(polygons)
+    ends = np.cumsum([len(p) for p in polygons])
+    return points, ends, np.array(signs, dtype=np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,8 +75,7 @@ class Region:
         the first time it is asked for when :func:`region_of` was not given ``n`` (the same to
         the bit)."""
         if n not in self.moments:
-            z, b, weight = self.edges
-            self.moments.update(_integrals(z, b, weight, (n,))[1])
+            self.moments[n] = kernels.edge_moment(*self.edges, n)
         return self.moments[n]
 
     def _angle(self, symmetry: int) -> float:
@@ -109,13 +84,7 @@ class Region:
             axis = 0.5 * math.atan2(m2.imag, m2.real)
             if symmetry == 2:
                 return axis
-            z, b, weight = self.edges
-            rot = complex(math.cos(axis), -math.sin(axis))
-            zr, br = z * rot, b * rot
-            s2 = (zr.conj() * br).imag * weight
-            xa, xb = zr.real, br.real
-            # xa^3 + xa^2 xb + xa xb^2 + xb^3, factorised (only the sign is used)
-            skew = float((s2 * ((xa * xa + xb * xb) * (xa + xb))).sum())
+            skew = kernels.skew(*self.edges, math.cos(axis), math.sin(axis))
             return axis if skew < 0 else axis + math.pi
         c = self.moment(symmetry)
         return math.atan2(c.imag, c.real) / symmetry
@@ -123,8 +92,10 @@ class Region:
     def support(self) -> np.ndarray:
         """Support function (k,) mm about the centroid at :data:`DIRECTIONS` (of the hull)."""
         if "support" not in self._cache:  # an observed region is compared with many candidates
-            pts = np.vstack([p for p, s in zip(self.polygons, self.signs, strict=True) if s > 0])
-            self._cache["support"] = ((pts - self.centroid) @ DIRECTIONS).max(axis=0)
+            pts = [p for p, s in zip(self.polygons, self.signs, strict=True) if s > 0]
+            pts = np.ascontiguousarray(pts[0]) if len(pts) == 1 else np.concatenate(pts)
+            x, y = self.centroid.tolist()
+            self._cache["support"] = kernels.support(pts, x, y, DIRECTIONS)
         return self._cache["support"]
 
     def width_range(self) -> float:
@@ -149,39 +120,28 @@ def region_of(
     powers: Sequence[int] = (2, 3, 4, 6),
 ) -> Region:
     """Features of the region ``sum(sign * polygon)``; each polygon (m, 2) mm, any orientation
-    (a polygon's own area counts positive)."""
+    (a polygon's own area counts positive). ValueError: no area."""
     polygons = tuple(np.asarray(p, dtype=np.float64) for p in polygons)
     signs = tuple(1.0 for _ in polygons) if signs is None else tuple(signs)
-    z, b, weight, origin, s2, area = _area(polygons, signs)
-    # first moment: integral z dA = sum of S (z + b) / 3 over the fan triangles
-    # (_integrals' n = 1, its (z^2 - b^2) / (z - b) written out)
-    shift = complex(np.dot(s2, z + b)) / 6 / area
-    z, b = z - shift, b - shift
-    moments = _integrals(z, b, weight, powers)[1] if powers else {}
-    centre = origin + shift
+    top = max(powers) if powers else 0
+    z, b, weight, area, centre, integrals = kernels.region_moments(*_stacked(polygons, signs), top)
+    if area <= 0:
+        raise ValueError("region has no area")
+    moments = {n: complex(integrals[n]) for n in powers}
     return Region(
         polygons, signs, area, np.array([centre.real, centre.imag]), moments, (z, b, weight)
     )
 
 
-def _area(polygons: tuple, signs: tuple):
-    """:func:`region_of`'s first steps: the edges about their mean point ``origin`` (complex),
-    twice each fan triangle's signed area ``s2`` and the area (> 0, else ValueError)."""
-    z, b, weight = _edges(polygons, signs)
-    origin = complex(z.sum() / len(z))  # z.mean() to the bit, without its overhead
-    z, b = z - origin, b - origin
-    s2 = (z.real * b.imag - z.imag * b.real) * weight
-    area = float(s2.sum() / 2)
+def union_area(pieces: Sequence[np.ndarray]) -> float:
+    """``union_of_convex(pieces, ()).area`` to the bit, without the centroid's moments (a
+    front-lit bolt's band is solved for its area: thousands of them a frame)."""
+    polys, signs = convex_union_terms(pieces)
+    polys = tuple(np.asarray(p, dtype=np.float64) for p in polys)
+    area = kernels.region_moments(*_stacked(polys, tuple(signs)), 0)[3]
     if area <= 0:
         raise ValueError("region has no area")
-    return z, b, weight, origin, s2, area
-
-
-def union_area(pieces: Sequence[np.ndarray]) -> float:
-    """``union_of_convex(pieces, ()).area`` to the bit, without the centroid (a front-lit
-    bolt's band is solved for its area: thousands of them a frame)."""
-    polys, signs = convex_union_terms(pieces)
-    return _area(tuple(np.asarray(p, dtype=np.float64) for p in polys), tuple(signs))[5]
+    return area
 
 
 def union_of_convex(pieces: Sequence[np.ndarray], powers: Sequence[int] = (2, 3, 4, 6)) -> Region:
@@ -203,14 +163,3 @@ def convex_union_terms(pieces: Sequence[np.ndarray]) -> tuple[list, list]:
                 polys.append(inter.reshape(-1, 2).astype(np.float64))
                 signs.append(-1.0)
     return polys, signs
-
-
-def signed_area(polygons: Sequence[np.ndarray], signs: Sequence[float]) -> float:
-    """The area of ``sum(sign * polygon)`` (each polygon's own area positive) by the shoelace
-    formula: :func:`region_of`'s area to rounding, without its moments."""
-    total = 0.0
-    for p, sign in zip(polygons, signs, strict=True):
-        x, y = p[:, 0], p[:, 1]
-        twice = float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1])) + x[-1] * y[0] - x[0] * y[-1]
-        total += sign * abs(twice) / 2
-    return total

@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from metro.robot.vision import kernels
+
 if TYPE_CHECKING:
     from metro.robot.parts import Part
 
@@ -94,11 +96,11 @@ class Body:
         return np.vstack(arrays), [slice(e - len(a), e) for a, e in zip(arrays, ends, strict=True)]
 
     @cached_property
-    def stacked_complex(self) -> tuple[np.ndarray, np.ndarray]:
-        """:attr:`stacked`'s points as ``x + iy`` (complex) and their heights ``z``: a pose is
-        then one complex product (:meth:`Projector.posed_complex`)."""
+    def stacked_xyz(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:attr:`stacked`'s points' x, y and z, each contiguous: a pose is then one kernel
+        call (:func:`~.kernels.pose_project`)."""
         points = self.stacked[0]
-        return points[:, 0] + 1j * points[:, 1], np.ascontiguousarray(points[:, 2])
+        return tuple(np.ascontiguousarray(points[:, k]) for k in range(3))
 
     def top_faces(self) -> Body:
         """What front light shows of a shiny, flat-topped part: its top faces and the top
@@ -434,11 +436,12 @@ def _flat32(body: Body, centre, theta: float, project: Projector | None, part: s
     """The body's stacked points ``part`` posed and projected, (m, 2) float32 (the hulls are
     taken in float32, ``cv2.convexHull``); each point's the same whatever the slice."""
     if project is None:
-        flat = _pose(body.stacked[0][part], centre, theta)[:, :2]
-    else:  # posed and projected in one go (_pose, then project, to rounding)
-        q, z = body.stacked_complex
-        flat = project.posed_complex(q[part], z[part], centre, theta)
-    return flat.astype(np.float32)
+        return _pose(body.stacked[0][part], centre, theta)[:, :2].astype(np.float32)
+    x, y, z = (a[part] for a in body.stacked_xyz)  # posed and projected in one go
+    c, s = math.cos(theta), math.sin(theta)
+    return kernels.pose_project(
+        x, y, z, float(centre[0]), float(centre[1]), c, s, project.centre_mm
+    )
 
 
 def _hole_polygons(flat32: np.ndarray, where: Sequence[slice]) -> tuple[np.ndarray, ...]:
@@ -480,16 +483,3 @@ class Projector:
         out[:, 0] = cam[0] + (x * c - y * s + centre[0] - cam[0]) * scale
         out[:, 1] = cam[1] + (x * s + y * c + centre[1] - cam[1]) * scale
         return out
-
-    def posed_complex(
-        self, q: np.ndarray, z: np.ndarray, centre: Sequence[float] | np.ndarray, theta: float
-    ) -> np.ndarray:
-        """:meth:`posed` of the points ``q = x + iy`` (complex) at heights ``z`` (n, 2) mm, to
-        rounding (a few 1e-14 mm): the rotation is one complex product, three numpy passes
-        in all instead of a dozen."""
-        cam = self.centre_mm
-        origin = complex(cam[0], cam[1])
-        scale = cam[2] / (cam[2] - z)
-        shift = complex(centre[0] - cam[0], centre[1] - cam[1])
-        moved = (q * complex(math.cos(theta), math.sin(theta)) + shift) * scale + origin
-        return moved.view(np.float64).reshape(-1, 2)

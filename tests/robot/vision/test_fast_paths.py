@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from metro.robot.parts import Catalogue, default_parts
+from metro.robot.vision import kernels
 from metro.robot.vision.locate import (
     ACCEPT_SIGMA,
     GREY_REACH_PX,
@@ -26,14 +27,15 @@ from metro.robot.vision.locate import (
     _disc,
     _filled,
     _grey_areas,
+    _union_chords,
     locate_parts,
     plate_pixels,
 )
 from metro.robot.vision.segment import SegmentOptions, find_blobs
 from metro.robot.vision.shape import (
+    DIRECTIONS,
     convex_union_terms,
     region_of,
-    signed_area,
     union_area,
     union_of_convex,
 )
@@ -209,32 +211,123 @@ def test_projected_pose_is_the_pose_projected_to_the_bit():
         assert not np.allclose(project.posed(points, centre, -theta), expected)
 
 
-def test_a_complex_pose_is_the_pose_projected_to_rounding():
+def test_the_pose_kernel_is_the_pose_projected_to_the_bit():
     rng = np.random.default_rng(7)
     project = Projector(np.array([175.0, 112.6, 620.0]))
     points = np.column_stack([rng.normal(size=(50, 2)) * 20, rng.uniform(0, 15, 50)])
-    q, z = points[:, 0] + 1j * points[:, 1], points[:, 2]
+    x, y, z = (np.ascontiguousarray(points[:, k]) for k in range(3))
     for _ in range(10):
         centre, theta = rng.uniform(-200, 400, 2), float(rng.uniform(-4, 4))
-        expected = project(_pose(points, centre, theta))
-        got = project.posed_complex(q, z, centre, theta)
-        assert got.shape == expected.shape and np.abs(got - expected).max() < 1e-12
+        expected = project.posed(points, centre, theta).astype(np.float32)
+        c, s = math.cos(theta), math.sin(theta)
+        got = kernels.pose_project(x, y, z, *centre, c, s, project.centre_mm)
+        assert got.dtype == np.float32 and np.array_equal(got, expected)
         # twin: the rotation's sense matters
-        assert np.abs(project.posed_complex(q, z, centre, -theta) - expected).max() > 1e-3
+        wrong = kernels.pose_project(x, y, z, *centre, c, -s, project.centre_mm)
+        assert np.abs(wrong - expected).max() > 1e-3
 
 
-def test_a_silhouettes_area_without_its_moments():
-    catalogue = default_parts()
+def _plain_region(polygons, signs, powers=(2, 3, 4, 6), recentred=True):
+    """:func:`region_of` as numpy computed it (before the kernel): area, centroid, moments,
+    and the edges about the centroid (``recentred`` False: the moments' fan triangles taken
+    about the vertices' mean point, not the centroid: wrong)."""
+    starts, ends, weights = [], [], []
+    for p, sign in zip(polygons, signs, strict=True):
+        z = np.ascontiguousarray(p, dtype=np.float64).view(np.complex128)[:, 0]
+        z = z[z != np.roll(z, -1)]
+        b = np.roll(z, -1)
+        twice = float(np.dot(z.real, b.imag) - np.dot(z.imag, b.real))
+        starts.append(z)
+        ends.append(b)
+        weights.append(np.full(len(z), sign if twice >= 0 else -sign))
+    z, b, weight = np.concatenate(starts), np.concatenate(ends), np.concatenate(weights)
+    origin = z.mean()
+    z, b = z - origin, b - origin
+    s2 = (z.real * b.imag - z.imag * b.real) * weight
+    area = float(s2.sum() / 2)
+    shift = complex(np.dot(s2, z + b)) / 6 / area
+    z, b = z - shift, b - shift
+    if recentred:
+        s2 = (z.real * b.imag - z.imag * b.real) * weight
+    w = s2 / (z - b)
+    moments, zk, bk = {}, z, b
+    for n in range(1, max(powers) + 1):
+        zk, bk = zk * z, bk * b
+        if n in powers:
+            moments[n] = complex(np.dot(w, zk - bk)) / ((n + 1) * (n + 2))
+    return area, origin + shift, moments, (z, b, weight)
+
+
+def _plain_angle(region_edges, moments, symmetry: int) -> float:
+    """:meth:`Region.angle` as numpy computed it."""
+    if symmetry in (1, 2):
+        axis = 0.5 * math.atan2(moments[2].imag, moments[2].real)
+        if symmetry == 2:
+            return axis
+        z, b, weight = region_edges
+        rot = complex(math.cos(axis), -math.sin(axis))
+        zr, br = z * rot, b * rot
+        s2 = (zr.conj() * br).imag * weight
+        xa, xb = zr.real, br.real
+        skew = float((s2 * ((xa * xa + xb * xb) * (xa + xb))).sum())
+        return axis if skew < 0 else axis + math.pi
+    return math.atan2(moments[symmetry].imag, moments[symmetry].real) / symmetry
+
+
+def _regions_to_compare(rng: np.random.Generator):
+    """Signed polygons as the pick core asks about them: every catalogue part's silhouette
+    pieces with their overlaps at random poses, a traced pixel outline (repeated points, any
+    sense), a region less a hole."""
     project = Projector(np.array([175.0, 112.6, 620.0]))
-    for part in catalogue.parts:
-        sil = silhouette(body_of(part), (300.0, -40.0), 0.7, project)
-        polys, signs = convex_union_terms(sil.pieces)
-        area = region_of(polys, signs, ()).area
-        assert math.isclose(signed_area(polys, signs), area, rel_tol=1e-12)
-        if len(polys) > 2:  # twin: a bolt's overlap counted as area, not taken out of it
-            assert signed_area(polys, [1.0] * len(polys)) > area * (1 + 1e-3)
-    square = regular_polygon(4, math.sqrt(2) * 5, math.pi / 4)  # 10 x 10
-    assert math.isclose(signed_area([square, square[::-1] * 0.5], [1.0, -1.0]), 75.0)
+    for part in default_parts().parts:
+        for _ in range(3):
+            pose = rng.uniform((0.0, -50.0), (350.0, 275.0)), float(rng.uniform(-3, 3))
+            yield convex_union_terms(silhouette(body_of(part), *pose, project).pieces)
+    for _ in range(10):
+        outline = rng.normal(size=(60, 2)) * [20.0, 6.0] + [300.0, -40.0]
+        polygon = outline[np.argsort(np.arctan2(*(outline - outline.mean(axis=0)).T[::-1]))]
+        traced = np.repeat(np.round(polygon * 4) / 4, rng.integers(1, 3, len(polygon)), axis=0)
+        yield [traced[::-1] if rng.random() < 0.5 else traced], [1.0]
+        yield [traced, 0.3 * (traced - traced.mean(axis=0)) + traced.mean(axis=0)], [1.0, -1.0]
+
+
+def test_the_region_kernel_is_the_plain_region_to_rounding():
+    rng = np.random.default_rng(21)
+    worst = 0.0
+    compared = 0
+    for polys, signs in _regions_to_compare(rng):
+        area, centre, moments, edges = _plain_region(polys, signs)
+        got = region_of(polys, signs)
+        assert math.isclose(got.area, area, rel_tol=1e-13)
+        assert abs(complex(*got.centroid) - centre) < 1e-12
+        for n in (2, 3, 4, 6):  # to rounding of the region's own scale (near 0 for symmetries)
+            scale = area ** (1 + n / 2)
+            assert abs(got.moments[n] - moments[n]) <= 1e-13 * scale
+            assert region_of(polys, signs, ()).moment(n) == got.moments[n]  # lazily: the same
+            worst = max(worst, abs(got.moments[n] - moments[n]) / scale)
+        for symmetry in (1, 2, 3, 4, 6):
+            plain = _plain_angle(edges, moments, symmetry)
+            assert abs(_wrapped(got.angle(symmetry) - plain)) < 1e-9
+        pts = np.vstack([p for p, s in zip(polys, signs, strict=True) if s > 0])
+        plain_support = ((pts - [centre.real, centre.imag]) @ DIRECTIONS).max(axis=0)
+        assert np.abs(got.support() - plain_support).max() < 1e-12
+        # twin: the moments' fan about the vertices' mean, not the centroid, are not these
+        wrong = _plain_region(polys, signs, recentred=False)[2]
+        assert max(abs(wrong[n] - moments[n]) / area ** (1 + n / 2) for n in (2, 3, 4, 6)) > 1e-10
+        compared += 1
+    assert compared >= 40 and worst > 0  # the sums' order is not numpy's: not always its bits
+
+
+def _wrapped(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def _shoelace_area(polygons, signs) -> float:
+    total = 0.0
+    for p, sign in zip(polygons, signs, strict=True):
+        x, y = p[:, 0], p[:, 1]
+        total += sign * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))) / 2
+    return total
 
 
 def test_a_unions_area_alone_is_its_regions_to_the_bit():
@@ -249,7 +342,7 @@ def test_a_unions_area_alone_is_its_regions_to_the_bit():
         area = union_of_convex(list(sil.pieces), ()).area
         assert union_area(sil.pieces) == area
         # twin: the same area by the shoelace (other roundings) is not always these bits
-        shoelace_differs += signed_area(*convex_union_terms(sil.pieces)) != area
+        shoelace_differs += _shoelace_area(*convex_union_terms(sil.pieces)) != area
     assert shoelace_differs > 0
 
 
@@ -484,3 +577,41 @@ def test_twin_a_lookup_interpolated_another_way_differs_in_the_last_bits():
     other = top + (bottom - top) * a[:, 1:]
     assert np.allclose(other, plain, rtol=0, atol=1e-9)
     assert not np.array_equal(other, plain)
+
+
+def _plain_union_chords(pieces, centre, theta: float, at) -> np.ndarray:
+    """``locate._union_chords`` as numpy computed it (before the kernel)."""
+    c, s = math.cos(theta), math.sin(theta)
+    a = np.asarray(at, dtype=np.float64)[:, None]
+    high, low = np.full(len(a), -np.inf), np.full(len(a), np.inf)
+    count = np.zeros(len(a), np.intp)
+    for poly in pieces:
+        rel = poly - centre
+        x, y = rel[:, 0] * c + rel[:, 1] * s, -rel[:, 0] * s + rel[:, 1] * c
+        xn, yn = np.roll(x, -1), np.roll(y, -1)
+        cross = (x - a) * (xn - a) < 0
+        t = np.divide(a - x, xn - x, out=np.zeros(cross.shape), where=cross)
+        ys = y + t * (yn - y)
+        high = np.maximum(high, np.where(cross, ys, -np.inf).max(axis=1))
+        low = np.minimum(low, np.where(cross, ys, np.inf).min(axis=1))
+        count += cross.sum(axis=1)
+    return np.where(count >= 2, high - low, np.nan)
+
+
+def test_the_chord_kernel_is_the_plain_chords_to_the_bit():
+    rng = np.random.default_rng(22)
+    project = Projector(np.array([175.0, 112.6, 620.0]))
+    bolts = [p for p in default_parts().parts if p.kind == "bolt"]
+    for k in range(30):
+        bolt = bolts[k % len(bolts)]
+        centre, theta = rng.uniform((0.0, -50.0), (350.0, 275.0)), float(rng.uniform(-3, 3))
+        pieces = silhouette(body_of(bolt), centre, theta, project).pieces
+        at = np.array([-0.25, 0.0, 0.25, 40.0]) * bolt.shank_diameter  # the last one misses
+        for across in (theta, theta + math.pi / 2):
+            plain = _plain_union_chords(pieces, centre, across, at)
+            got = _union_chords(pieces, centre, across, at)
+            assert np.array_equal(got, plain, equal_nan=True) and np.isnan(got[-1])
+        # twin: the shank's chord alone along the axis (the length) is short of the union's
+        union = _union_chords(pieces, centre, theta + math.pi / 2, np.zeros(1))[0]
+        shank = _union_chords(pieces[:1], centre, theta + math.pi / 2, np.zeros(1))[0]
+        assert union - shank > 0.5 * bolt.head_height

@@ -1,0 +1,198 @@
+"""Compiled kernels of the pick core's per-blob geometry (numba, plain arrays in and out).
+
+A back-lit frame's 30 blobs cost some 25 000 Python-level calls: each candidate's fit poses its
+body, takes its pieces' hulls and their union's moments, four times, and every step of those is
+a dozen numpy calls on a few dozen points, each costing more than its points. These kernels do
+such a step in one call: the same formulas, one loop over the points. The sums run in another
+order than numpy's (pairwise, BLAS), so the results are numpy's to rounding (a few units of the
+last place), not to the bit.
+
+Compiled on first use and cached (``cache=True``: in ``__pycache__`` beside this file, reused by
+every later process while this file is unchanged).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["chord_widths", "edge_moment", "pose_project", "region_moments", "skew", "support"]
+
+
+@njit(cache=True)
+def region_moments(points: np.ndarray, ends: np.ndarray, signs: np.ndarray, top: int) -> tuple:
+    """The signed polygons' edges about the region's centroid and its integrals.
+
+    ``points`` (n, 2) float64 mm: the polygons one after the other, polygon ``k`` ending (not
+    inclusive) at ``ends[k]``, counted with ``signs[k]`` (each polygon's own area positive,
+    whichever way it runs); a vertex equal to the next is dropped. Returns the edges' starts
+    and ends (complex, relative to the centroid), each edge's weight (its polygon's sign, times
+    -1 for a clockwise polygon), the area (<= 0: no region), the centroid (complex) and the
+    integrals of ``(z - centroid)^n dA`` for n = 0..``top`` (entry 0 unused), by the
+    triangle fan about the origin (``integral z^n dA = 2 S sum_k a^k b^(n-k) / ((n+1)(n+2))``).
+    """
+    n = points.shape[0]
+    z = np.empty(n, np.complex128)
+    b = np.empty(n, np.complex128)
+    weight = np.empty(n)
+    m = 0
+    start = 0
+    total = 0j
+    for k in range(len(ends)):
+        end = ends[k]
+        first = m
+        for i in range(start, end):
+            j = i + 1 if i + 1 < end else start
+            if points[i, 0] != points[j, 0] or points[i, 1] != points[j, 1]:
+                z[m] = complex(points[i, 0], points[i, 1])
+                m += 1
+        twice = 0.0
+        for i in range(first, m):
+            nxt = z[i + 1] if i + 1 < m else z[first]
+            b[i] = nxt
+            twice += z[i].real * nxt.imag - z[i].imag * nxt.real
+        w = signs[k] if twice >= 0 else -signs[k]
+        for i in range(first, m):
+            weight[i] = w
+            total += z[i]
+        start = end
+    z, b, weight = z[:m], b[:m], weight[:m]
+    moments = np.zeros(top + 1, np.complex128)
+    if m == 0:
+        return z, b, weight, 0.0, 0j, moments
+    origin = total / m
+    s2 = np.empty(m)
+    area2 = 0.0
+    first_moment = 0j
+    for i in range(m):
+        z[i] -= origin
+        b[i] -= origin
+        s2[i] = (z[i].real * b[i].imag - z[i].imag * b[i].real) * weight[i]
+        area2 += s2[i]
+        first_moment += s2[i] * (z[i] + b[i])
+    area = area2 / 2
+    if area <= 0:
+        return z, b, weight, area, origin, moments
+    shift = first_moment / 6 / area
+    for i in range(m):
+        z[i] -= shift
+        b[i] -= shift
+        if top >= 1:  # the fan about the centroid now
+            zi, bi = z[i], b[i]
+            w = (zi.real * bi.imag - zi.imag * bi.real) * weight[i] / (zi - bi)
+            zk, bk = zi, bi
+            for p in range(1, top + 1):
+                zk = zk * zi
+                bk = bk * bi
+                moments[p] += w * (zk - bk)
+    for p in range(1, top + 1):
+        moments[p] /= (p + 1) * (p + 2)
+    return z, b, weight, area, origin + shift, moments
+
+
+@njit(cache=True)
+def edge_moment(z: np.ndarray, b: np.ndarray, weight: np.ndarray, power: int) -> complex:
+    """The integral of ``z^power dA`` (complex) over edges (:func:`region_moments`' first three
+    results): its fan triangles' sums, as there."""
+    out = 0j
+    for i in range(len(z)):
+        zi, bi = z[i], b[i]
+        s2 = (zi.real * bi.imag - zi.imag * bi.real) * weight[i]
+        w = s2 / (zi - bi)
+        zk, bk = zi, bi
+        for _ in range(power):
+            zk = zk * zi
+            bk = bk * bi
+        out += w * (zk - bk)
+    return out / ((power + 1) * (power + 2))
+
+
+@njit(cache=True)
+def skew(z: np.ndarray, b: np.ndarray, weight: np.ndarray, cos_a: float, sin_a: float) -> float:
+    """The third moment along the axis (cos_a, sin_a) of the edges' region, up to a positive
+    factor: ``sum S (xa^3 + xa^2 xb + xa xb^2 + xb^3)`` over the fan triangles, ``xa``, ``xb``
+    the edge's ends along the axis (only its sign is used)."""
+    out = 0.0
+    for i in range(len(z)):
+        # rotated by -axis: x along it, y across
+        za = z[i] * complex(cos_a, -sin_a)
+        zb = b[i] * complex(cos_a, -sin_a)
+        s2 = (za.real * zb.imag - za.imag * zb.real) * weight[i]
+        xa, xb = za.real, zb.real
+        out += s2 * ((xa * xa + xb * xb) * (xa + xb))
+    return out
+
+
+@njit(cache=True)
+def support(points: np.ndarray, cx: float, cy: float, directions: np.ndarray) -> np.ndarray:
+    """The support function (k,) of ``points`` (n, 2) about (cx, cy) at ``directions`` (2, k)."""
+    k = directions.shape[1]
+    out = np.full(k, -np.inf)
+    for i in range(points.shape[0]):
+        x, y = points[i, 0] - cx, points[i, 1] - cy
+        for j in range(k):
+            h = x * directions[0, j] + y * directions[1, j]
+            if h > out[j]:
+                out[j] = h
+    return out
+
+
+@njit(cache=True)
+def pose_project(
+    x: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    cx: float,
+    cy: float,
+    cos_t: float,
+    sin_t: float,
+    camera: np.ndarray,
+) -> np.ndarray:
+    """Body points (x, y, z) mm at the footprint pose (cx, cy; yaw cos_t, sin_t) seen from
+    ``camera`` (3,) mm, plane frame, and mapped onto the plane: (n, 2) float32 (the hulls are
+    taken in float32)."""
+    n = len(x)
+    out = np.empty((n, 2), np.float32)
+    ox, oy, h = camera[0], camera[1], camera[2]
+    sx, sy = cx - ox, cy - oy
+    for i in range(n):
+        scale = h / (h - z[i])
+        out[i, 0] = (x[i] * cos_t - y[i] * sin_t + sx) * scale + ox
+        out[i, 1] = (x[i] * sin_t + y[i] * cos_t + sy) * scale + oy
+    return out
+
+
+@njit(cache=True)
+def chord_widths(
+    points: np.ndarray,
+    ends: np.ndarray,
+    cx: float,
+    cy: float,
+    cos_t: float,
+    sin_t: float,
+    at: np.ndarray,
+) -> np.ndarray:
+    """Widths across direction (cos_t, sin_t) of a union of convex polygons' cuts at offsets
+    ``at`` along it from (cx, cy): from the first crossing to the last (NaN where a line
+    crosses fewer than two edges). ``points``/``ends`` as :func:`region_moments`'."""
+    out = np.empty(len(at))
+    for q in range(len(at)):
+        a = at[q]
+        high, low, count = -np.inf, np.inf, 0
+        start = 0
+        for k in range(len(ends)):
+            end = ends[k]
+            for i in range(start, end):
+                j = i + 1 if i + 1 < end else start
+                rx, ry = points[i, 0] - cx, points[i, 1] - cy
+                nx, ny = points[j, 0] - cx, points[j, 1] - cy
+                x, y = rx * cos_t + ry * sin_t, -rx * sin_t + ry * cos_t
+                xn, yn = nx * cos_t + ny * sin_t, -nx * sin_t + ny * cos_t
+                if (x - a) * (xn - a) < 0:
+                    ys = y + (a - x) / (xn - x) * (yn - y)
+                    high = max(high, ys)
+                    low = min(low, ys)
+                    count += 1
+            start = end
+        out[q] = high - low if count >= 2 else np.nan
+    return out
