@@ -262,6 +262,9 @@ class _Samples:
     window: np.ndarray  # the search's half-width (px) for each sample
     expect: np.ndarray  # the step's sign along the outward normal where known (-1), else 0
     ramp: np.ndarray  # a sphere's limb: its shading steepens into it (checked: STEP_TAIL)
+    #: the edge's curvature in the image (1/px), positive where its centre of curvature lies
+    #: along the normal (a hole's rim), negative on the material's side (a disc's limb)
+    curvature: np.ndarray | None = None
 
 
 def _line_samples(points: np.ndarray, normal, tangent, expect: float) -> _Samples:
@@ -281,6 +284,7 @@ def _line_samples(points: np.ndarray, normal, tangent, expect: float) -> _Sample
         window=np.full(n, SEARCH_PX),
         expect=np.full(n, expect),
         ramp=np.zeros(n, bool),
+        curvature=np.zeros(n),
     )
 
 
@@ -366,6 +370,7 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
     expect = np.array([r[7] for r in rows])
     ramp = np.array([model.polygons[r[0]].sphere for r in rows])
     point = seg_a[edge_id] + frac[:, None] * (seg_b[edge_id] - seg_a[edge_id])
+    curvature = _curvature(rings, poly, ring, point, normal, mm_per_px)
     tangent = np.column_stack([-normal[:, 1], normal[:, 0]])
     dist = _segments_dist(point, all_a, all_b)
     dist[np.arange(len(point)), edge_id] = np.inf  # its own edge
@@ -394,7 +399,24 @@ def _samples(model: _Model, rings, nadir: np.ndarray, mm_per_px: float) -> _Samp
         window[sel],
         expect[sel],
         ramp[sel],
+        curvature[sel],
     )
+
+
+def _curvature(rings, poly, ring, point, normal, mm_per_px: float) -> np.ndarray:
+    """Each sample's edge curvature in the image (1/px, signed as :class:`_Samples` has it): a
+    circle's polygon (more than ``SMOOTH_SIDES`` sides) is a circle of its circumradius about
+    its centre; a polygon's sides are straight (0)."""
+    out = np.zeros(len(poly))
+    for k, r in {(int(a), int(b)) for a, b in zip(poly.tolist(), ring.tolist(), strict=True)}:
+        pts = rings[k][r]
+        if len(pts) <= SMOOTH_SIDES:
+            continue
+        side = float(np.mean(np.hypot(*(np.roll(pts, -1, axis=0) - pts).T))) / mm_per_px
+        sel = (poly == k) & (ring == r)
+        toward = np.einsum("ij,ij->i", normal[sel], pts.mean(axis=0) - point[sel]) > 0
+        out[sel] = np.where(toward, 1.0, -1.0) * 2.0 * math.sin(math.pi / len(pts)) / side
+    return out
 
 
 def _turned(s: _Samples, rings) -> _Samples:
@@ -503,6 +525,21 @@ def _gradient_noise_gain() -> float:
 _NOISE_GAIN: list[float] = []
 
 
+def _curved_edge_px2() -> float:
+    """How far (px) a curved step's gradient peaks inside it, toward its centre of curvature,
+    per unit curvature (1/px): its blur (the optics', ``locate.FRONT_BLUR_PX``, and the pixel's
+    area, 1/12 px^2) as a Gaussian of variance ``v`` puts the peak of a circle's radial gradient
+    at ``R - v / (2 R)`` (the kernel's integral over the circle grows toward its centre), and
+    each profile at a tangent offset ``a`` (``TANGENT_OFFSETS_PX``) meets the circle ``a^2 /
+    (2 R)`` nearer its centre: ``(v + mean(a^2)) / 2``, 0.62 px^2 (measured by the operator on
+    drawn discs of radius 8-20 px: 0.52-0.64). A hole of 10 px radius is otherwise measured 0.6 %
+    small, a disc too."""
+    from metro.robot.vision.locate import FRONT_BLUR_PX
+
+    v = FRONT_BLUR_PX**2 + 1.0 / 12.0
+    return (v + float(np.mean(np.square(TANGENT_OFFSETS_PX)))) / 2.0
+
+
 def _noise_gain() -> float:
     if not _NOISE_GAIN:
         _NOISE_GAIN.append(_gradient_noise_gain())
@@ -562,6 +599,8 @@ def _find_edges(
     inner = np.clip(peak - tail, 0, len(at) - 1)
     ok &= ~s.ramp | (np.abs(grad[rows, inner]) < STEP_TAIL * np.abs(value))
     s_px = at[p] + np.clip(off, -1, 1) * PROFILE_STEP_PX
+    if s.curvature is not None:
+        s_px = s_px - _curved_edge_px2() * s.curvature
     found = imap.to_plane(u + s_px[:, None] * m)
     d = np.einsum("ij,ij->i", found - points, s.normal)
     d[~ok] = np.nan
@@ -597,10 +636,32 @@ def fit_edges(
 ) -> EdgeFit | None:
     """Fit ``part``'s pose (from ``centre`` (2,) mm, ``theta`` rad) and its dimensions to the
     grey image's edges (see the module docstring); None for a part without an edge model or
-    with too few edges found."""
+    with too few edges found. A fit whose pose is not determined is fitted again with the
+    dimensions determined less well than the target (``MAX_SE_SCALE``) left out: their edges
+    disagree among themselves (another step found on some: a shadow's line across a hole's
+    lit wall) and pull the pose with them; that fit is taken if its pose is determined."""
     model = _model_of(part)
     if model is None:
         return None
+    fit = _fit_edges(part, model, centre, theta, gray, view, project, noise, ())
+    if fit is None or fit.pose_ok:
+        return fit
+    loose = tuple(
+        k
+        for k, key in enumerate(model.size_keys)
+        if key not in fit.scales and fit.se[3 + k] < np.inf
+    )
+    if not loose:
+        return fit
+    again = _fit_edges(part, model, centre, theta, gray, view, project, noise, loose)
+    return again if again is not None and again.pose_ok else fit
+
+
+def _fit_edges(
+    part: Part, model: _Model, centre, theta: float, gray, view, project, noise, aside_keys
+) -> EdgeFit | None:
+    """:func:`fit_edges` with the dimensions ``aside_keys`` (indices into the model's size
+    keys) left out from the start (their edges not used, their scales not fitted)."""
     h, w = gray.shape
     imap = ImageMap(view, (w, h), np.asarray(centre, float))
     mm_per_px = math.sqrt(abs(np.linalg.det(np.linalg.inv(imap.A))))
@@ -613,6 +674,7 @@ def fit_edges(
     result = None
     samples = None
     aside = np.zeros(n_par, bool)  # the dimensions whose edges ran them off (left out)
+    aside[[3 + k for k in aside_keys]] = True
     for _ in range(OUTER_ITERATIONS):
         rings = _rings(model, centre, theta, params, project)
         if samples is None:

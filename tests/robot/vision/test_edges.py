@@ -8,6 +8,7 @@ the catalogue's is measured 2 % large; a part whose contrast is under the noise 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -536,3 +537,110 @@ def test_twin_a_bolt_drawn_1_percent_long_is_measured_1_percent_long():
         located, flat, _view(), Projector(np.array([0.0, 0.0, H_MM])), (4.0, 0.0)
     )
     assert out is located
+
+
+def _disc_image(radius_px: float, hole: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A disc of ``radius_px`` (a hole: dark in a bright face; else bright on the table), drawn
+    exactly (each pixel's coverage from 16x16 sub-pixels), blurred 0.7 px, without noise; and
+    its centre (mm)."""
+    w, h = SIZE
+    centre_px = np.array([100.3, 85.2])
+    inside, outside = (TABLE, TOP) if hole else (TOP, TABLE)
+    image = np.full((h, w), outside, np.float32)
+    # the pixels within 25 px of the centre, from their sub-pixels (the rest are outside)
+    x0, y0, n = 75, 60, 50
+    yy, xx = np.mgrid[0 : n * SUPER, 0 : n * SUPER]
+    r = np.hypot(
+        x0 + (xx + 0.5) / SUPER - 0.5 - centre_px[0], y0 + (yy + 0.5) / SUPER - 0.5 - centre_px[1]
+    )
+    window = np.where(r < radius_px, inside, outside).astype(np.float32)
+    image[y0 : y0 + n, x0 : x0 + n] = cv2.resize(window, (n, n), interpolation=cv2.INTER_AREA)
+    return cv2.GaussianBlur(image, (0, 0), 0.7), _view().lookup(centre_px[None], SIZE)[0]
+
+
+def _disc_radius_px(radius_px: float, hole: bool, curved: bool = True) -> float:
+    """The disc's radius (px) as the edges found around it at its drawn circle put it."""
+    image, centre = _disc_image(radius_px, hole)
+    mm_px = H_MM / F_PX
+    ang = np.linspace(0.0, 2 * np.pi, 60, endpoint=False)
+    radial = np.column_stack([np.cos(ang), np.sin(ang)])
+    points = centre + radius_px * mm_px * radial
+    normal = -radial if hole else radial  # from the material outward
+    s = edges._line_samples(points, np.zeros(2), np.zeros(2), 0.0)
+    curvature = np.full(len(points), (1.0 if hole else -1.0) / radius_px)
+    s = replace(
+        s,
+        normal=normal,
+        tangent=np.column_stack([-normal[:, 1], normal[:, 0]]),
+        curvature=curvature if curved else np.zeros(len(points)),
+    )
+    imap = edges.ImageMap(_view(), SIZE, centre)
+    d, _ = edges._find_edges(image, imap, s, points, (0.01, 0.0))
+    assert np.isfinite(d).all()
+    return radius_px + float(np.mean(-d if hole else d)) / mm_px
+
+
+@pytest.mark.parametrize("hole", [True, False])
+def test_a_curved_edge_is_found_on_its_circle(hole):
+    # an M6 nut's hole is 10 px across at the demo cell's scale: its blurred rim's gradient peaks
+    # 0.06 px inside it (0.6 % of its radius) and each profile beside the sample meets it nearer
+    # its centre; the curvature's correction puts it back (a disc's edge the same)
+    for radius in (8.0, 10.0, 13.0, 20.0):
+        assert abs(_disc_radius_px(radius, hole) - radius) < 0.012
+
+
+@pytest.mark.parametrize("hole", [True, False])
+def test_twin_a_curved_edge_taken_for_a_straight_one_is_found_inside_its_circle(hole):
+    assert _disc_radius_px(10.0, hole, curved=False) - 10.0 < -0.04
+    assert _disc_radius_px(8.0, hole, curved=False) - 8.0 < -0.06
+
+
+def test_a_pose_a_loose_dimension_spoils_is_fitted_again_without_it(monkeypatch):
+    # an M6 nut's hole rim partly another step (a shadow's line across its lit wall): the hole
+    # determined only loosely and the pose with it not; fitted again without the hole, the pose
+    # is (raking tuning seed 111: the outline's yaw, 1.78 deg off, kept otherwise)
+    nut = _part("M12 nut")
+    image = _render(
+        hole_polygon("hexagon", nut.across_flats),
+        nut.thickness,
+        CENTRE,
+        THETA,
+        hole=hole_polygon("circle", nut.hole_diameter),
+    )
+    real = edges._fit_edges
+    calls = []
+
+    def spoiled(part, model, centre, theta, gray, view, project, noise, aside_keys):
+        calls.append(aside_keys)
+        fit = real(part, model, centre, theta, gray, view, project, noise, aside_keys)
+        if aside_keys:
+            return fit
+        se = (*fit.se[:4], 0.008)
+        return replace(fit, pose_ok=False, scales={"across_flats": 1.0}, loose={}, se=se)
+
+    monkeypatch.setattr(edges, "_fit_edges", spoiled)
+    fit = _fit(nut, image, turn_deg=-2.0)
+    assert calls == [(), (1,)]
+    assert fit.pose_ok and "hole_diameter" not in fit.scales and "hole_diameter" not in fit.loose
+    assert abs(math.degrees(fit.theta - THETA)) < 0.1
+
+
+def test_twin_a_pose_not_determined_without_the_loose_dimension_either_is_not_taken(monkeypatch):
+    nut = _part("M12 nut")
+    image = _render(
+        hole_polygon("hexagon", nut.across_flats),
+        nut.thickness,
+        CENTRE,
+        THETA,
+        hole=hole_polygon("circle", nut.hole_diameter),
+    )
+    real = edges._fit_edges
+
+    def spoiled(part, model, centre, theta, gray, view, project, noise, aside_keys):
+        fit = real(part, model, centre, theta, gray, view, project, noise, aside_keys)
+        se = (*fit.se[:4], 0.01)
+        return replace(fit, pose_ok=False, scales={"across_flats": 1.0}, loose={}, se=se)
+
+    monkeypatch.setattr(edges, "_fit_edges", spoiled)
+    fit = _fit(nut, image, turn_deg=-2.0)
+    assert not fit.pose_ok and fit.se[4] == 0.01  # the first fit's, as it was
