@@ -16,7 +16,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["chord_widths", "edge_moment", "pose_project", "region_moments", "skew", "support"]
+__all__ = [
+    "chord_widths",
+    "edge_moment",
+    "pose_project",
+    "region_moments",
+    "skew",
+    "strip_values",
+    "support",
+]
 
 
 @njit(cache=True)
@@ -196,3 +204,62 @@ def chord_widths(
             start = end
         out[q] = high - low if count >= 2 else np.nan
     return out
+
+
+@njit(cache=True)
+def strip_values(
+    near: np.ndarray,
+    values: np.ndarray,
+    origin: tuple,
+    affine: tuple,
+    cuts: tuple,
+    tables: tuple,
+    centre: tuple,
+    axis: tuple,
+) -> np.ndarray:
+    """The coverage ``values`` (float32, of the ``near`` pixels (bool (h, w)) row by row) of the
+    pixels whose offset along ``axis`` from ``centre`` (mm on the plane) is within the strip
+    ``cuts`` = (a0, a1, exact_mm), a0 <= offset < a1, in their order; 0-valued ones left out.
+
+    A pixel (u, v) = (column, row) + ``origin`` (px) is at the offset ``o + gu u + gv v``
+    (``affine`` = (o, gu, gv): the plane's map over a box is nearly affine); within ``exact_mm``
+    of a cut it is mapped exactly instead: the bilinear table of :meth:`.view.PlaneView.lookup`
+    (``tables`` = (x table, y table (rows, cols), step px)), the same operations."""
+    x0, y0 = origin
+    o, gu, gv = affine
+    a0, a1, exact_mm = cuts
+    tx, ty, step = tables
+    cx, cy = centre
+    ax_x, ax_y = axis
+    rows, cols = tx.shape
+    out = np.empty(len(values), np.float32)
+    k = 0
+    m = 0
+    h, w = near.shape
+    for r in range(h):
+        for c in range(w):
+            if not near[r, c]:
+                continue
+            value = values[k]
+            k += 1
+            if value == 0:
+                continue
+            u, v = float(c + x0), float(r + y0)
+            along = o + gu * u + gv * v
+            if abs(along - a0) < exact_mm or abs(along - a1) < exact_mm:
+                fx, fy = u / step + 1.0, v / step + 1.0
+                ix = min(max(int(fx), 0), cols - 2)
+                iy = min(max(int(fy), 0), rows - 2)
+                dx, dy = fx - ix, fy - iy
+                ex, ey = 1 - dx, 1 - dy
+                px = (tx[iy, ix] * ex + tx[iy, ix + 1] * dx) * ey + (
+                    tx[iy + 1, ix] * ex + tx[iy + 1, ix + 1] * dx
+                ) * dy
+                py = (ty[iy, ix] * ex + ty[iy, ix + 1] * dx) * ey + (
+                    ty[iy + 1, ix] * ex + ty[iy + 1, ix + 1] * dx
+                ) * dy
+                along = (px - cx) * ax_x + (py - cy) * ax_y
+            if a0 <= along < a1:
+                out[m] = value
+                m += 1
+    return out[:m]

@@ -49,6 +49,7 @@ from metro.robot.vision.silhouette import (
     silhouette_holes,
     symmetry_of,
 )
+from metro.robot.vision.view import TABLE_STEP_PX
 
 if TYPE_CHECKING:
     from metro.robot.parts import Catalogue
@@ -1161,15 +1162,19 @@ class Locator:
         axis = np.array([c, s])
         gu, gv = (mm[1] - mm[0]) @ axis / 8.0, (mm[2] - mm[0]) @ axis / 8.0
         o = (mm[0] - fit.centre) @ axis - gu * p0[0] - gv * p0[1]
-        u, v, cover = coverage.pixels
-        along = o + gu * u + gv * v
         # near the cuts (where the affine map may put a pixel on the wrong side) exactly
-        (near,) = np.nonzero(
-            (np.abs(along - a0) < STRIP_EXACT_MM) | (np.abs(along - a1) < STRIP_EXACT_MM)
+        _, tx, ty = self.view.tables((w, h))
+        inside = kernels.strip_values(
+            coverage.near,
+            coverage.near_values,
+            (int(x0), int(y0)),
+            (float(o), float(gu), float(gv)),
+            (float(a0), float(a1), STRIP_EXACT_MM),
+            (tx, ty, float(TABLE_STEP_PX)),
+            (float(fit.centre[0]), float(fit.centre[1])),
+            (c, s),
         )
-        exact = self.view.lookup(np.column_stack([u[near], v[near]]), (w, h))
-        along[near] = (exact - fit.centre) @ axis
-        observed = float(cover[(along >= a0) & (along < a1)].sum()) * jacobian
+        observed = float(inside.sum()) * jacobian
         big = 1e3
         strip = np.array([[a0, -big], [a1, -big], [a1, big], [a0, big]])
         strip = fit.centre + strip @ np.array([[c, s], [-s, c]])
@@ -1490,17 +1495,6 @@ class _Coverage:
     def near_values(self) -> np.ndarray:
         """The coverage of the pixels within reach, row by row."""
         return self.at(self.near)
-
-    @functools.cached_property
-    def pixels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The covered pixels (cover != 0), row by row: their u, v in the frame (px, float)
-        and their coverage."""
-        w, (x0, y0) = self.gray.shape[1], self.origin
-        values = self.near_values
-        covered = values != 0
-        at = np.flatnonzero(self.near)[covered]  # row by row, as the values
-        row, col = np.divmod(at, w)
-        return (col + x0).astype(np.float64), (row + y0).astype(np.float64), values[covered]
 
 
 def _hole_pixels(contour: np.ndarray, mask: np.ndarray) -> int:

@@ -97,18 +97,8 @@ class PlaneView:
         0.0003 mm of the exact map everywhere, and a frame's outlines are mapped in a few ms
         instead of undistorting every point. Built once per image size.
         """
-        tables = self._table.get(tuple(image_size))
         step = TABLE_STEP_PX
-        if tables is None:
-            w, h = image_size
-            gx = np.arange(-step, w + 2 * step, step, dtype=np.float64)
-            gy = np.arange(-step, h + 2 * step, step, dtype=np.float64)
-            grid = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
-            table = self.to_plane(grid).reshape(len(gy), len(gx), 2)
-            # x and y apart, each one flat array (a gather from each is a third of the time)
-            tables = table, np.ascontiguousarray(table[..., 0]), np.ascontiguousarray(table[..., 1])
-            self._table[tuple(image_size)] = tables
-        table, tx, ty = tables
+        table, tx, ty = self.tables(image_size)
         rows, cols = table.shape[:2]
         if len(image_px) <= SCALAR_LOOKUP_MAX and image_px.dtype == np.float64:
             return _lookup_scalar(table, image_px, step, rows, cols)
@@ -126,6 +116,22 @@ class PlaneView:
             bottom = t.take(below) * bx + t.take(below + 1) * ax
             out[:, k] = top * by + bottom * ay
         return out
+
+    def tables(self, image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`lookup`'s table (rows, cols, 2) mm of the plane point every ``TABLE_STEP_PX``
+        from (-step, -step) px, and its x and y apart (rows, cols), each contiguous (a gather
+        from each is a third of the time); built once per image size (w, h)."""
+        tables = self._table.get(tuple(image_size))
+        if tables is None:
+            step = TABLE_STEP_PX
+            w, h = image_size
+            gx = np.arange(-step, w + 2 * step, step, dtype=np.float64)
+            gy = np.arange(-step, h + 2 * step, step, dtype=np.float64)
+            grid = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
+            table = self.to_plane(grid).reshape(len(gy), len(gx), 2)
+            tables = table, np.ascontiguousarray(table[..., 0]), np.ascontiguousarray(table[..., 1])
+            self._table[tuple(image_size)] = tables
+        return tables
 
     @property
     def has_camera(self) -> bool:

@@ -20,6 +20,7 @@ from metro.robot.vision.locate import (
     GREY_REACH_PX,
     GREY_RING_PX,
     MIN_HOLE_AREA_MM2,
+    STRIP_EXACT_MM,
     Locator,
     PickOptions,
     _box_plate_pixels,
@@ -182,21 +183,75 @@ def test_a_holes_grey_area_in_its_own_box_is_the_blob_boxs_to_the_bit():
     assert compared >= 6
 
 
-def test_coverage_and_its_covered_pixels():
+def test_coverage_of_the_pixels_within_reach():
     rng = np.random.default_rng(5)
     gray = rng.integers(0, 256, (7, 9)).astype(np.uint8)
-    gray[2, 3] = 200  # the plate's level: no coverage although near
     near = rng.random(gray.shape) < 0.6
-    near[2, 3] = True
     coverage = _Coverage(gray, 200.0, 40.5, near, (100, 200))
     plain = (200.0 - gray.astype(np.float32)) / np.float32(200.0 - 40.5)
-    plain[~near] = 0.0
+    assert coverage.near_values.dtype == np.float32
     assert np.array_equal(coverage.near_values, plain[near])
-    u, v, values = coverage.pixels
-    ys, xs = np.nonzero(plain)
-    assert np.array_equal(u, xs + 100.0) and np.array_equal(v, ys + 200.0)
-    assert np.array_equal(values, plain[ys, xs])
-    assert len(values) < near.sum()  # twin: the pixel at the plate's level is not listed
+    assert not np.array_equal(coverage.at(~near), plain[near])  # twin: other pixels
+
+
+def _plain_strip_area(locator, coverage, fit, a0: float, a1: float, exact_mm: float) -> float:
+    """The grey-level area (px) of a bolt's shank strip as ``Locator._strip_width`` read it in
+    numpy (before the kernel): every covered pixel's along-axis offset by the box's affine map,
+    those within ``exact_mm`` of a cut mapped exactly by the view's lookup."""
+    h, w = locator.frame_gray.shape
+    ch, cw = coverage.gray.shape
+    x0, y0 = coverage.origin
+    p0 = np.array([x0 + cw / 2, y0 + ch / 2])
+    mm = locator.view.lookup(np.array([p0, p0 + [8.0, 0.0], p0 + [0.0, 8.0]]), (w, h))
+    axis = np.array([math.cos(fit.theta), math.sin(fit.theta)])
+    gu, gv = (mm[1] - mm[0]) @ axis / 8.0, (mm[2] - mm[0]) @ axis / 8.0
+    o = (mm[0] - fit.centre) @ axis - gu * p0[0] - gv * p0[1]
+    values = coverage.near_values
+    covered = values != 0
+    row, col = np.divmod(np.flatnonzero(coverage.near)[covered], cw)
+    u, v, cover = (col + x0).astype(np.float64), (row + y0).astype(np.float64), values[covered]
+    along = o + gu * u + gv * v
+    (near,) = np.nonzero((np.abs(along - a0) < exact_mm) | (np.abs(along - a1) < exact_mm))
+    exact = locator.view.lookup(np.column_stack([u[near], v[near]]), (w, h))
+    along[near] = (exact - fit.centre) @ axis
+    return float(cover[(along >= a0) & (along < a1)].sum())
+
+
+def test_the_strip_kernel_reads_the_plain_strips_pixels_to_the_bit():
+    # a map onto the plane that is not affine over a box (the lens' distortion, exaggerated)
+    view = PlaneView(
+        lambda px: px * 0.2 + 2e-5 * (px - 900.0) ** 2, np.array([175.0, 112.6, 620.0]), "camera"
+    )
+    locator = Locator(view, default_parts(), PickOptions())
+    locator.frame_gray = np.zeros((1080, 1920), np.uint8)
+    bolt = locator.catalogue.by_name["M8x40 bolt"]
+    rng = np.random.default_rng(23)
+    affine_differs = 0
+    for _ in range(8):
+        box = (int(rng.integers(0, 1700)), int(rng.integers(0, 900)))
+        gray = rng.integers(0, 256, (120, 160)).astype(np.uint8)
+        near = rng.random(gray.shape) < 0.7
+        coverage = _Coverage(gray, 230.0, 20.0, near, box)
+        centre = view.lookup(np.array([[box[0] + 80.0, box[1] + 60.0]]), (1920, 1080))[0]
+        fit = replace(
+            locator._fit(bolt, *_observed(locator, bolt, centre, 0.3), 0.07), centre=centre
+        )
+        a0, a1 = sorted(rng.uniform(-8.0, 8.0, 2))
+        piece = fit.pred.polygons[0]
+        expected = _plain_strip_area(locator, coverage, fit, a0, a1, STRIP_EXACT_MM)
+        width = locator._strip_width(coverage, 1.0, piece, fit, a0, a1)
+        area, _ = cv2.intersectConvexConvex(*(_strip_polygons(piece, fit, a0, a1)))
+        assert width == (expected - float(area)) / (a1 - a0)
+        # twin: the affine map alone puts some pixels on the other side of a cut
+        affine_differs += _plain_strip_area(locator, coverage, fit, a0, a1, 0.0) != expected
+    assert affine_differs >= 2
+
+
+def _strip_polygons(piece, fit, a0: float, a1: float):
+    c, s = math.cos(fit.theta), math.sin(fit.theta)
+    strip = np.array([[a0, -1e3], [a1, -1e3], [a1, 1e3], [a0, 1e3]])
+    strip = fit.centre + strip @ np.array([[c, s], [-s, c]])
+    return piece.astype(np.float32), strip.astype(np.float32)
 
 
 def test_projected_pose_is_the_pose_projected_to_the_bit():
