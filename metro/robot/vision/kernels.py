@@ -18,7 +18,9 @@ from numba import njit
 
 __all__ = [
     "chord_widths",
+    "coverage_values",
     "edge_moment",
+    "grey_histograms",
     "pose_project",
     "region_moments",
     "skew",
@@ -261,5 +263,43 @@ def strip_values(
                 along = (px - cx) * ax_x + (py - cy) * ax_y
             if a0 <= along < a1:
                 out[m] = value
+                m += 1
+    return out[:m]
+
+
+@njit(cache=True)
+def grey_histograms(
+    gray: np.ndarray, ring: np.ndarray, eroded: np.ndarray, filled: np.ndarray
+) -> tuple:
+    """Two histograms (256 counts each, int64) of a box's grey levels (uint8 (h, w)) in one
+    pass: of the pixels where ``ring`` is nonzero (the plate's), and of those where both
+    ``eroded`` and ``filled`` are (the part's, well inside its outline); all (h, w) uint8."""
+    plate = np.zeros(256, np.int64)
+    part = np.zeros(256, np.int64)
+    h, w = gray.shape
+    for r in range(h):
+        for c in range(w):
+            g = gray[r, c]
+            if ring[r, c] != 0:
+                plate[g] += 1
+            if eroded[r, c] != 0 and filled[r, c] != 0:
+                part[g] += 1
+    return plate, part
+
+
+@njit(cache=True)
+def coverage_values(gray: np.ndarray, pixels: np.ndarray, plate: float, part: float) -> np.ndarray:
+    """``(plate - g) / (plate - part)`` in float32 (numpy's operations on a float32 array with
+    Python floats) of the grey levels ``gray`` (uint8 (h, w)) where ``pixels`` (bool (h, w)),
+    row by row."""
+    out = np.empty(gray.size, np.float32)
+    top = np.float32(plate)
+    span = np.float32(plate - part)
+    m = 0
+    h, w = gray.shape
+    for r in range(h):
+        for c in range(w):
+            if pixels[r, c]:
+                out[m] = (top - np.float32(gray[r, c])) / span
                 m += 1
     return out[:m]

@@ -1405,8 +1405,8 @@ def _grey_areas(blob, gray: np.ndarray, mask: np.ndarray, plate_px: np.ndarray |
         ring = _box_plate_pixels(mask, (x0, y0, x1, y1))
     else:
         ring = plate_px[y0:y1, x0:x1].view(np.uint8)
-    body = cv2.bitwise_and(cv2.erode(mask[y0:y1, x0:x1], disc), filled)
-    plate_hist, part_hist = (cv2.calcHist([g8], [0], m, [256], [0, 256]) for m in (ring, body))
+    eroded = cv2.erode(mask[y0:y1, x0:x1], disc)
+    plate_hist, part_hist = kernels.grey_histograms(g8, ring, eroded, filled)
     if plate_hist.sum() < 20 or part_hist.sum() < 20:
         return None
     plate = _median_of_histogram(plate_hist)
@@ -1488,8 +1488,9 @@ class _Coverage:
         """The coverage (float32) of the box's ``pixels`` (bool mask), row by row; ``corner``:
         the mask covers the part of the box from there (x, y px in the box)."""
         (x, y), (h, w) = corner, pixels.shape
-        gray = self.gray[y : y + h, x : x + w]
-        return (self.plate - gray[pixels].astype(np.float32)) / (self.plate - self.part)
+        return kernels.coverage_values(
+            self.gray[y : y + h, x : x + w], pixels, self.plate, self.part
+        )
 
     @functools.cached_property
     def near_values(self) -> np.ndarray:

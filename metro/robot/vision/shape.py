@@ -12,6 +12,7 @@ triangle fan (Green's theorem): for the triangle (0, a, b), a and b complex,
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -38,11 +39,12 @@ def _stacked(polygons: tuple, signs: tuple) -> tuple[np.ndarray, np.ndarray, np.
     """The polygons' vertices one after the other (n, 2) float64, where each ends and its sign,
     as the kernels take them."""
     if len(polygons) == 1:
-        points = np.ascontiguousarray(polygons[0])
-    else:
-        points = np.concatenate(polygons)
-    ends = np.cumsum([len(p) for p in polygons])
-    return points, ends, np.array(signs, dtype=np.float64)
+        points = polygons[0]
+        if not points.flags.c_contiguous:
+            points = np.ascontiguousarray(points)
+        return points, np.array((len(points),)), np.array(signs)
+    ends = np.array(tuple(itertools.accumulate(len(p) for p in polygons)))
+    return np.concatenate(polygons), ends, np.array(signs)
 
 
 @dataclass(frozen=True, eq=False)

@@ -670,3 +670,22 @@ def test_the_chord_kernel_is_the_plain_chords_to_the_bit():
         union = _union_chords(pieces, centre, theta + math.pi / 2, np.zeros(1))[0]
         shank = _union_chords(pieces[:1], centre, theta + math.pi / 2, np.zeros(1))[0]
         assert union - shank > 0.5 * bolt.head_height
+
+
+def test_the_grey_histograms_are_calchists_of_the_ring_and_the_body():
+    rng = np.random.default_rng(24)
+    for _ in range(5):
+        mask = _mask_of_rings(rng)
+        gray = rng.integers(0, 256, mask.shape).astype(np.uint8)
+        box = (slice(10, 140), slice(20, 200))  # views, as the blob's box is
+        ring = plate_pixels(mask)[box].view(np.uint8)
+        eroded = cv2.erode(mask, _disc(GREY_REACH_PX))[box]
+        filled = (rng.random(mask.shape) < 0.5).astype(np.uint8)[box]
+        plate, part = kernels.grey_histograms(gray[box], ring, eroded, filled)
+        body = cv2.bitwise_and(eroded, filled)
+        for got, m in ((plate, ring), (part, body)):
+            expected = cv2.calcHist([gray[box]], [0], m, [256], [0, 256]).ravel()
+            assert got.sum() > 100 and np.array_equal(got, expected)
+        # twin: the part's histogram without the outline's fill is another
+        unfilled = cv2.calcHist([gray[box]], [0], eroded, [256], [0, 256]).ravel()
+        assert unfilled.sum() > part.sum() and not np.array_equal(part, unfilled)
