@@ -526,7 +526,7 @@ class Locator:
             dh = obs.support() - _rounded_support(sil.pieces[0], pred.centroid, blur_mm)
         # the shape as a chi-square over the support function's directions, as a normal deviate
         # (neighbouring directions share their extreme point: SHAPE_DOF independent ones)
-        dh -= dh.mean()
+        dh -= dh.sum() / len(dh)  # dh.mean() to the bit, without its overhead
         chi2 = SHAPE_DOF * (math.sqrt(float((dh * dh).sum()) / len(dh)) / sigma_mm) ** 2
         e_shape = max(0.0, (chi2 - SHAPE_DOF) / math.sqrt(2 * SHAPE_DOF))
         worst, why = max((e_area, "area"), (e_shape, "shape"))
@@ -815,7 +815,8 @@ class Locator:
         else:
             outer_px, holes_px, coverage = grey
         obs = replace(obs, area=outer_px * jacobian)
-        px = tuple(float(v) for v in blob.outer.mean(axis=0))
+        # the mean pixel (mean(axis=0) to the bit: the integer sums are exact in float64)
+        px = tuple(float(v) / len(blob.outer) for v in blob.outer.sum(axis=0).tolist())
         if obs.area < self.options.min_area_mm2:
             return None
         obs_holes, obs_holes_all = [], []
