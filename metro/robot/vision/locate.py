@@ -70,6 +70,12 @@ FRONT_BLUR_PX = 0.7
 #: it and thresholded at half the step is rounded (:func:`_rounded_support`).
 BACK_BLUR_PX = math.hypot(0.6, EDGE_SIGMA_PX)
 FRONT_EDGE_SIGMA_PX = math.hypot(EDGE_SIGMA_PX, 2 * 1.2816 * FRONT_BLUR_PX / math.sqrt(12))
+#: Under front light a prism's outline is a blurred step thresholded too (where it crosses the
+#: table's level): its vertices are rounded as the back-lit ones are (:func:`_rounded_support`),
+#: by the front-lit optics' blur with the pixel's own area (px). A triangular prism's 60 degree
+#: tips were the front-lit solids' worst shape scores (point tuning seeds 3.9-7.1 sigma with
+#: the sharp polygon: the two green ones on seed 110 unknown).
+FRONT_VERTEX_BLUR_PX = math.hypot(FRONT_BLUR_PX, EDGE_SIGMA_PX)
 MAX_ITERATIONS = 4
 CONVERGED_MM = 0.05  # a step this small changes the predicted offset by < 0.001 mm
 CONVERGED_RAD = 0.002
@@ -519,7 +525,13 @@ class Locator:
         hull = np.vstack(sil.pieces)
         perimeter = cv2.arcLength(cv2.convexHull(hull.astype(np.float32)), True)
         e_area = abs(obs.area - pred.area) / (perimeter * sigma_mm)
-        if self.lit_from_front or part.kind != "solid" or not sym or len(sil.pieces) != 1:
+        if self.lit_from_front and part.kind == "solid" and sym:
+            # a front-lit prism's outline (its top face and lit walls: their union's hull) is
+            # blurred and thresholded too: its vertices rounded by the front blur
+            blur_mm = FRONT_VERTEX_BLUR_PX * sigma_mm / FRONT_EDGE_SIGMA_PX
+            whole = cv2.convexHull(hull.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+            dh = obs.support() - _rounded_support(whole, pred.centroid, blur_mm)
+        elif self.lit_from_front or part.kind != "solid" or not sym or len(sil.pieces) != 1:
             dh = obs.support() - pred.support()
         else:  # a back-lit prism's vertices, blurred and thresholded, are rounded
             blur_mm = BACK_BLUR_PX * sigma_mm / EDGE_SIGMA_PX

@@ -363,6 +363,38 @@ def test_back_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
 
 
 @pytest.mark.slow
+def test_front_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
+    """Under the point lamp a triangular prism's outline is a blurred step thresholded too: with
+    its predicted outline's vertices rounded by the front blur (``FRONT_VERTEX_BLUR_PX``) all
+    16 of one colour (told by it from the others) are recognised within 3.5 sigma. The twin:
+    the sharp polygon scores one over 5 (on the point tuning seeds two over the acceptance's 6:
+    unknown)."""
+    from metro.robot.vision import locate
+    from metro.sim.parts_scene import demo_camera, render_parts_scene
+
+    catalogue = default_parts()
+    solids = [p for p in catalogue.parts if p.kind == "solid"]
+    name = next(p.name for p in solids if p.shape == "tri_prism" and p.colour == "green")
+    one = replace(
+        catalogue, parts=tuple(p for p in catalogue.parts if p.kind != "solid" or p.name == name)
+    )
+    scene = render_parts_scene(
+        one, [name] * 16, demo_camera(), np.random.default_rng(7121), "point"
+    )
+    view = PlaneView.from_transform(demo_transform())
+
+    def scores():
+        located, _ = locate_parts(scene.image, Locator(view, one, PickOptions()))
+        found = match(located, scene.truth)
+        assert all(p is not None and p.cls in (name, "unknown") for _, p, _ in found)
+        return [p.score if p.cls == name else math.inf for _, p, _ in found]
+
+    assert max(scores()) < 3.5
+    monkeypatch.setattr(locate, "FRONT_VERTEX_BLUR_PX", 0.0)
+    assert max(scores()) > 5.0
+
+
+@pytest.mark.slow
 def test_front_lit_bolt_lengths(front_lit_bolts, monkeypatch):
     """A front-lit bolt's length from chords along its axis through its lit band (the edge fit
     off): within 1 % of nominal for every recognised bolt of the scene; from its two ends' edges
