@@ -217,10 +217,15 @@ def _holes_miss_mm(predicted, observed) -> float:
         h = region_of([poly], powers=())
         p_h = cv2.arcLength(poly.astype(np.float32), True)
         total += min(
-            math.hypot(float(np.linalg.norm(h.centroid - o.centroid)), abs(h.area - o.area) / p_h)
-            for o in observed
+            math.hypot(_norm(h.centroid - o.centroid), abs(h.area - o.area) / p_h) for o in observed
         )
     return total
+
+
+def _norm(v: np.ndarray) -> float:
+    """``float(np.linalg.norm(v))`` of a real vector to the bit (its own steps: the square root
+    of ``v.dot(v)``), without its checks' overhead."""
+    return math.sqrt(float(v.dot(v)))
 
 
 def _wrap(angle: float, period: float) -> float:
@@ -356,7 +361,7 @@ class Locator:
         high = a
         if self.projector is not None:
             k = self.view.height_mm / (self.view.height_mm - height)
-            r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
+            r = _norm(obs.centroid - self.view.nadir_mm)
             high = k * k * a + k * (k - 1) * r * perimeter
         low = self._front_low_area if self.lit_from_front else a
         same = holes == n_holes
@@ -372,7 +377,7 @@ class Locator:
         bounds = self._prism_bounds
         r = None  # the blob's distance from the nadir, once for all its candidates
         if self.projector is not None:
-            r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
+            r = _norm(obs.centroid - self.view.nadir_mm)
         return [
             parts
             for parts in shapes
@@ -415,7 +420,7 @@ class Locator:
         if self.projector is not None:
             k = self.view.height_mm / (self.view.height_mm - top)
             if r is None:
-                r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
+                r = _norm(obs.centroid - self.view.nadir_mm)
             x = (r + k * reach) / (2.0 - k)
             grow += (k - 1.0) * (x + 2.0 * reach)
         beyond = obs.width_range() - (spread + grow) * (1 + BOUND_SLACK)
@@ -441,7 +446,7 @@ class Locator:
         high = a
         if self.projector is not None:
             k = self.view.height_mm / (self.view.height_mm - part.resting_height)
-            r = float(np.linalg.norm(obs.centroid - self.view.nadir_mm))
+            r = _norm(obs.centroid - self.view.nadir_mm)
             high = k * k * a + k * (k - 1) * r * perimeter
         return a - slack <= obs.area <= high + slack
 
@@ -549,13 +554,13 @@ class Locator:
         for hp, poly in zip(holes_pred, hole_polys, strict=True):
             k = min(
                 (i for i in range(len(obs_holes)) if i not in used),
-                key=lambda i: float(np.linalg.norm(obs_holes[i].centroid - hp.centroid)),
+                key=lambda i: _norm(obs_holes[i].centroid - hp.centroid),
             )
             used.add(k)
             ho = obs_holes[k]
             p_h = cv2.arcLength(poly.astype(np.float32), True)
             e_hole = abs(ho.area - hp.area) / (p_h * sigma_mm)
-            off = float(np.linalg.norm(ho.centroid - hp.centroid)) / sigma_mm
+            off = _norm(ho.centroid - hp.centroid) / sigma_mm
             worst, why = max((worst, why), (e_hole, "hole area"), (off, "hole position"))
         return _Fit(part, centre, theta, pred, holes_pred, worst, why, body)
 
@@ -1093,9 +1098,7 @@ class Locator:
 
         hole_pairs = []
         for hp in fit.holes_pred:
-            ho = min(
-                obs_holes, key=lambda o, hp=hp: float(np.linalg.norm(o.centroid - hp.centroid))
-            )
+            ho = min(obs_holes, key=lambda o, hp=hp: _norm(o.centroid - hp.centroid))
             hole_pairs.append((ho, hp))
         if part.kind == "bolt":
             # the length along the axis (chords across the lines at -r/2, 0, r/2 off the axis),
@@ -1199,9 +1202,7 @@ class Locator:
         out = []
         c, s = math.cos(fit.theta), math.sin(fit.theta)
         for hole, centre, hp in zip(part.holes, part.hole_centres(), fit.holes_pred, strict=True):
-            ho = min(
-                obs_holes, key=lambda o, hp=hp: float(np.linalg.norm(o.centroid - hp.centroid))
-            )
+            ho = min(obs_holes, key=lambda o, hp=hp: _norm(o.centroid - hp.centroid))
             size = hole.size * math.sqrt(ho.area / hp.area)
             # the hole's footprint centre: the plate's pose applied to its place in the plate
             x = fit.centre[0] + centre[0] * c - centre[1] * s
@@ -1310,7 +1311,7 @@ def _lit_from_either_side(first: _Fit, other: _Fit, sigma_mm: float) -> _Fit | N
     is within ``MIRROR_SIGMA`` of it and their poses lie apart by more than the noise allows;
     else None."""
     if first.score <= ACCEPT_SIGMA and other.score <= MIRROR_SIGMA * ACCEPT_SIGMA:
-        apart = float(np.linalg.norm(first.centre - other.centre))
+        apart = _norm(first.centre - other.centre)
         if apart > ACCEPT_SIGMA * sigma_mm:
             return replace(first, mirror_mm=apart, mirror=other)
     return None
