@@ -3,9 +3,11 @@
 A back-lit frame's 30 blobs cost some 25 000 Python-level calls: each candidate's fit poses its
 body, takes its pieces' hulls and their union's moments, four times, and every step of those is
 a dozen numpy calls on a few dozen points, each costing more than its points. These kernels do
-such a step in one call: the same formulas, one loop over the points. The sums run in another
-order than numpy's (pairwise, BLAS), so the results are numpy's to rounding (a few units of the
-last place), not to the bit.
+such a step in one call: the same formulas, one loop over the points. The region's sums
+(:func:`region_moments`, :func:`edge_moment`, :func:`skew`) and the support function's
+products run in another order than numpy's (pairwise, BLAS): numpy's to rounding (a few units
+of the last place), not to the bit; the others do numpy's operations in its order, to the bit
+(``tests/robot/vision/test_fast_paths.py`` checks each against the numpy code).
 
 Compiled on first use and cached (``cache=True``: in ``__pycache__`` beside this file, reused by
 every later process while this file is unchanged).
