@@ -45,6 +45,7 @@ from metro.robot.vision.silhouette import (
     body_of,
     bolt_lamp_body,
     bolt_lit_body,
+    bolt_shadowed_body,
     silhouette,
     silhouette_holes,
     symmetry_of,
@@ -157,6 +158,26 @@ WIDTH_RANGE_SIGMA = 2 * math.sqrt(N_DIRECTIONS) * SHAPE_RMS_SIGMA
 #: Float32 hulls and float64 bounds: the slack (mm, relative) the bounds are given for rounding.
 BOUND_SLACK_MM = 1e-3
 BOUND_SLACK = 1e-5
+#: Front light: two unknown blobs whose outlines come within this many mm of each other on the
+#: plane are tried as one bolt whose head's shadow falls across its shank (a point lamp beyond
+#: the head: the shank's lit band cut off the head's flats; :func:`_joined_bolts`). The head
+#: rises above the shank's top by ``head_across_flats - shank_diameter`` at most (the
+#: catalogue's bolts: 4-6 mm), and a lamp 45 degrees up or higher casts that no further along
+#: the shank; the thresholds' insets add a pixel either side.
+JOIN_GAP_MM = 6.0
+JOIN_BOLTS = True
+#: A joined pair no bolt fits within the acceptance: the band ended this many mm short of the
+#: head (its shadow) and the head's top flat alone or with the slanted flat toward the lamp
+#: (:func:`~.silhouette.bolt_shadowed_body`), at each of ``LAMP_TURNS``.
+SHADOW_GAPS_MM = (1.0, 2.0, 3.0)
+#: ...whose best such fit holds every point of both blobs' outlines within this many edge sigmas
+#: of the bolt's whole silhouette there, and reaches its two ends along the axis (the shank's end
+#: and the head's end face) within ``CUT_END_MM``: one part, a bolt the model cannot fit (the
+#: fringe of its head's far flat seen against its own shadow), reported once, ``unknown``, at
+#: that fit's centre.
+CUT_INSIDE_SIGMA = 3.0
+CUT_OUTSIDE_SHARE = 0.3
+CUT_END_MM = 1.0
 #: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
 #: (eroded) pixels that must be of one catalogue colour, and the most of the ring just outside
 #: it (the table there by the back light) that may be of that colour. Either fails: the colour
@@ -938,6 +959,75 @@ class Locator:
             )
         return self._result(best, obs, obs_holes, blob, colour, base, coverage, jacobian)
 
+    def shadow_cut_bolt(self, blob, outer_mm, edges_px, pieces_mm) -> Located | None:
+        """Two blobs joined (``blob``, its outline ``outer_mm`` on the plane and ``edges_px``
+        in the image; ``pieces_mm``: each blob's own outline) that no part fits: one
+        ``unknown`` part when they are a bolt cut in two by its head's shadow, else None.
+
+        Each bolt is fitted with its band ended short of the head
+        (:func:`~.silhouette.bolt_shadowed_body`, ``SHADOW_GAPS_MM``; the head's top flat alone
+        or with the slanted flat toward the lamp) at each of ``LAMP_TURNS``, the band's half
+        angle solved for the union's area (:meth:`_band_fit`). The best fit's pose is a bolt's
+        when every point of both outlines lies within ``CUT_INSIDE_SIGMA`` edge sigmas of that
+        bolt's whole silhouette there and the union reaches both its ends along the axis
+        within ``CUT_END_MM`` (the shank's end, the head's end face): the part is reported at
+        that centre, unknown (its shape, the fringe of the head's far flat seen against its
+        own shadow, is not the model's), with the nearest bolt and its score in the reason."""
+        obs = region_of([outer_mm], powers=())
+        jacobian = obs.area / _shoelace(edges_px[0])
+        obs = replace(obs, area=_counted_area(blob.outer, False) * jacobian)
+        sigma = FRONT_EDGE_SIGMA_PX * math.sqrt(jacobian)
+        best = None
+        for parts in self.shapes.values():
+            part = parts[0]
+            if part.kind != "bolt":
+                continue
+            start = self._start(part, obs)
+            for turn in LAMP_TURNS:
+                flats = ((0,), (0, 1), (0, 2))
+                for gap in SHADOW_GAPS_MM:
+                    for lit in flats:
+                        body_at = functools.partial(
+                            bolt_shadowed_body, part, turn=turn, gap=gap, flats=lit
+                        )
+                        bounds = _band_bounds(turn, lamp=True)
+                        f = self._band_fit(part, obs, sigma, obs.area, start, body_at, bounds)
+                        if f.pred is not None and (best is None or f.score < best.score):
+                            best = f
+        if best is None:
+            return None
+        whole = silhouette(self.bodies[best.part.name], best.centre, best.theta, self.projector)
+        hulls = [cv2.convexHull(np.asarray(p, np.float32)) for p in whole.pieces]
+        for piece in pieces_mm:  # each blob's share of outline points outside the bolt
+            inside = np.full(len(piece), -np.inf)
+            for hull in hulls:  # signed distance (mm) into the nearest piece
+                d = [cv2.pointPolygonTest(hull, (float(x), float(y)), True) for x, y in piece]
+                inside = np.maximum(inside, d)
+            if np.mean(inside < -CUT_INSIDE_SIGMA * sigma) > CUT_OUTSIDE_SHARE:
+                return None
+        axis = np.array([math.cos(best.theta), math.sin(best.theta)])
+        end = float((outer_mm @ axis).min() - (np.vstack(whole.pieces) @ axis).min())
+        if abs(end) > CUT_END_MM:  # the shank's end (the head's may be in a shadow)
+            return None
+        px = tuple(float(v) / len(blob.outer) for v in blob.outer.sum(axis=0).tolist())
+        return Located(
+            cls="unknown",
+            kind=None,
+            colour=None,
+            x_mm=float(best.centre[0]),
+            y_mm=float(best.centre[1]),
+            yaw_deg=None,
+            size_mm={},
+            deviation_pct={},
+            px=px,
+            reason=(
+                f"a bolt cut in two by a shadow: two blobs (nearest {best.part.name}, its band "
+                f"shadowed: {best.why} off by {best.score:.1f} sigma)"
+            ),
+            region_mm=obs,
+            outline_px=blob.outer,
+        )
+
     def _lit_side(self, fit: _Fit, blob, mask) -> _Fit | None:
         """Of a limb-band bolt's two poses lit from either side (``fit`` and ``fit.mirror``,
         the same outline), the one whose unlit half is seen in the grey image, or None.
@@ -1611,6 +1701,8 @@ def locate_parts(
     found = _locate_blobs(blobs, image, locator, mask, colour_image)
     if more is not None:
         found = _with_set_aside(found, mask, more, image, locator, colour_image)
+    if lighting == "front" and locator.projector is not None and JOIN_BOLTS:
+        found = _joined_bolts(found, image, locator, mask, colour_image)
     out = [located for _, located in found if located is not None]
     if lighting == "front" and locator.projector is not None and locator.options.edge_fit:
         out = refine_frame(out, gray, locator.view, locator.projector)
@@ -1689,3 +1781,75 @@ def _with_set_aside(found: list, mask, more, image, locator: Locator, colour_ima
         if p is not None
         and (have[labels[b.outer[0, 1], b.outer[0, 0]]] or p.region_mm.area >= least)
     ]
+
+
+def _joined_bolts(found: list, image, locator: Locator, mask, colour_image) -> list:
+    """Front light: pairs of ``found``'s unknown blobs within ``JOIN_GAP_MM`` of each other on
+    the plane, nearest first, each located as one blob (:func:`_bridged`: the two outlines as
+    one polygon, so its area, moments and support function are the union's). A point lamp
+    beyond a bolt's head puts the head's shadow across the shank: the lit band and the head's
+    flats apart. A pair whose union is recognised as a bolt, with every test a single blob's
+    fit passes, replaces its two blobs; else a pair that is a bolt cut so by its outline
+    (:meth:`Locator.shadow_cut_bolt`) is one ``unknown`` part at that bolt's centre. Each blob
+    is joined once at most; the others stay."""
+    open_ = [
+        k
+        for k, (b, p) in enumerate(found)
+        if p is not None and p.cls == "unknown" and not b.touches_border
+    ]
+    if len(open_) < 2:
+        return found
+    h, w = image.shape[:2]
+    traced = {}  # each open blob's contours moved onto the edge (px) and mapped (mm)
+    for k in open_:
+        b = found[k][0]
+        contours = (b.outer, *b.holes)
+        edges = seg.edge_offsets(contours)
+        cuts = np.cumsum([len(c) for c in contours])[:-1]
+        traced[k] = (np.split(edges, cuts), np.split(locator.view.lookup(edges, (w, h)), cuts))
+    pairs = []
+    for n, i in enumerate(open_):
+        for j in open_[n + 1 :]:
+            a, b = traced[i][1][0], traced[j][1][0]
+            lo = np.maximum(a.min(axis=0), b.min(axis=0))
+            hi = np.minimum(a.max(axis=0), b.max(axis=0))
+            if np.any(lo - hi > JOIN_GAP_MM):  # the boxes alone are further apart
+                continue
+            d = np.hypot(*(a[:, None, :] - b[None, :, :]).transpose(2, 0, 1))
+            ia, jb = np.unravel_index(int(np.argmin(d)), d.shape)
+            if d[ia, jb] <= JOIN_GAP_MM:
+                pairs.append((float(d[ia, jb]), i, j, int(ia), int(jb)))
+    used, joined = set(), []
+    for _, i, j, ia, jb in sorted(pairs):
+        if i in used or j in used:
+            continue
+        blob, outer_mm, holes_mm, edges_px = _bridged(
+            found[i][0], found[j][0], traced[i], traced[j], ia, jb
+        )
+        located = locator.locate(blob, outer_mm, holes_mm, image, edges_px, mask, colour_image)
+        if located is None or located.cls == "unknown" or located.kind != "bolt":
+            located = locator.shadow_cut_bolt(
+                blob, outer_mm, edges_px, (traced[i][1][0], traced[j][1][0])
+            )
+        if located is not None:
+            used.update((i, j))
+            joined.append((blob, located))
+    if not joined:
+        return found
+    return [f for k, f in enumerate(found) if k not in used] + joined
+
+
+def _bridged(a: seg.Blob, b: seg.Blob, traced_a, traced_b, ia: int, jb: int):
+    """Two blobs as one: ``a``'s outer contour to its point ``ia``, across to ``b``'s point
+    ``jb``, around ``b`` and back (the bridge traversed both ways: its area and moments cancel,
+    the pixels counted by Pick's theorem are the two blobs', :func:`_counted_area`), the holes
+    of both; for the traced contours (px), their edges (px) and their map onto the plane (mm)
+    alike. Returns the blob, its outer outline (mm), its holes (mm) and its edges (px)."""
+
+    def bridge(pa, pb):
+        return np.concatenate((pa[: ia + 1], pb[jb:], pb[: jb + 1], pa[ia:]))
+
+    (edges_a, mm_a), (edges_b, mm_b) = traced_a, traced_b
+    blob = seg.Blob(bridge(a.outer, b.outer), (*a.holes, *b.holes), False)
+    edges_px = [bridge(edges_a[0], edges_b[0]), *edges_a[1:], *edges_b[1:]]
+    return blob, bridge(mm_a[0], mm_b[0]), [*mm_a[1:], *mm_b[1:]], edges_px

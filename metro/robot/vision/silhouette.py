@@ -266,6 +266,23 @@ def bolt_lamp_body(bolt: Part, half_angle: float, turn: float) -> Body:
     return Body((band, _flats_head(bolt, flats)) if flats else (band,), ())
 
 
+@functools.lru_cache(maxsize=LIT_BODY_CACHE)
+def bolt_shadowed_body(
+    bolt: Part, half_angle: float, turn: float, gap: float, flats: tuple[int, ...]
+) -> Body:
+    """A bolt under a point lamp beyond its head: the head's shadow falls across the shank's
+    lit band next to it, so the band (as :func:`bolt_lamp_body`'s, about ``turn`` within
+    ``half_angle``) ends ``gap`` mm short of the head, and the head shows its ``flats``
+    (indices into :data:`HEAD_FLAT_TURNS`). Kept as :func:`bolt_lit_body`'s are (read-only)."""
+    place = _bolt_frame(bolt)
+    r = bolt.shank_diameter / 2
+    m = max(3, int(math.ceil(half_angle / 0.1)) + 1)
+    phi = turn + np.linspace(-half_angle, half_angle, m)
+    band = np.vstack([place(a, r * np.cos(phi), r * np.sin(phi)) for a in (0.0, bolt.length - gap)])
+    band.flags.writeable = False
+    return Body((band, _flats_head(bolt, flats)), ())
+
+
 @functools.lru_cache(maxsize=256)
 def _flats_head(bolt: Part, flats: tuple[int, ...]) -> np.ndarray:
     """The head's ``flats`` (indices into :data:`HEAD_FLAT_TURNS`) as one piece (n, 3),

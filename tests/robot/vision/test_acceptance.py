@@ -427,3 +427,53 @@ def test_front_lit_bolt_lengths(front_lit_bolts, monkeypatch):
 
     monkeypatch.setattr(locate, "_band_offsets", about_axis)
     assert max(abs(v) for v in lengths()) > 5.0
+
+
+#: Point tuning bolts (seeds 100, 106, 108, 111, 112) whose head's shadow cuts them in two.
+CUT_BOLTS = [
+    ("M10x50 bolt", 202.7, 117.9, 178.5),
+    ("M8x25 bolt", 231.2, 160.0, -124.1),
+    ("M8x25 bolt", 309.2, 188.6, -136.6),
+    ("M12x60 bolt", 245.0, 71.2, -150.3),
+    ("M10x50 bolt", 309.5, 113.9, -112.2),
+]
+
+
+@pytest.mark.slow
+def test_bolts_cut_in_two_by_their_heads_shadow(monkeypatch):
+    """Under the point lamp, five bolts lying with their head toward the lamp: its shadow falls
+    across the shank's first millimetres, and each is two blobs, the band and the head (each
+    a fragment far from the bolt's centre: missed). Joined (``locate._joined_bolts``), at least
+    four are one part each, within 2 mm of the centre, none of a wrong class. The twins: the
+    join off, none is (two fragments each); the catalogue's bolts 8 mm longer (a wrong model),
+    none is joined (its fits' poses do not hold both pieces or reach the shank's end)."""
+    from metro.robot.vision import locate
+    from metro.sim.parts_scene import demo_camera, render_parts_scene
+
+    catalogue = default_parts()
+    scene = render_parts_scene(
+        catalogue, CUT_BOLTS, demo_camera(), np.random.default_rng(7130), "point"
+    )
+    view = PlaneView.from_transform(demo_transform())
+
+    def whole(parts):
+        located, _ = locate_parts(scene.image, Locator(view, parts, PickOptions()))
+        assert all(p.cls in ("unknown", *BOLTS) for p in located)
+        for t, p, _ in match(located, scene.truth, within_mm=40.0):
+            assert p is None or p.cls in (t.name, "unknown")
+        near = [
+            [p for p in located if math.dist((p.x_mm, p.y_mm), t.centre_mm) < 2.0]
+            for t in scene.truth
+        ]
+        return sum(len(n) == 1 for n in near)
+
+    assert whole(catalogue) >= 4
+    longer = replace(
+        catalogue,
+        parts=tuple(
+            replace(p, length=p.length + 8.0) if p.kind == "bolt" else p for p in catalogue.parts
+        ),
+    )
+    assert whole(longer) == 0
+    monkeypatch.setattr(locate, "JOIN_BOLTS", False)
+    assert whole(catalogue) == 0

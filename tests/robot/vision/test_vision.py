@@ -1357,3 +1357,35 @@ def test_a_front_lit_spheres_gap_off_its_centre_is_not_a_hole():
         for holes, expected in ((0, True), (1, front)):
             possible = locator._areas_possible(disc, sigma, holes).tolist()
             assert dict(zip(first, possible, strict=True))["red sphere"] is expected
+
+
+def test_two_blobs_bridged_are_their_union():
+    """Two blobs joined as one (``locate._bridged``, a bolt cut in two by its head's shadow):
+    the bridge is traversed both ways, so the joined outline's area and its pixels counted
+    (Pick's theorem) are the two blobs' sums, and its centroid their area-weighted mean. The
+    twin: the gap between them filled (one blob) counts the gap's pixels too."""
+    from metro.robot.vision import locate
+
+    mask = np.zeros((60, 90), np.uint8)
+    mask[10:30, 5:40] = 255
+    mask[15:22, 46:80] = 255
+    a, b = find_blobs(mask)
+    traced = []
+    for blob in (a, b):
+        edges = [blob.outer.astype(np.float64)]
+        traced.append((edges, edges))  # the plane's "mm" as the pixels: the map is not tested
+    d = np.hypot(*(a.outer[:, None, :] - b.outer[None, :, :]).transpose(2, 0, 1))
+    ia, jb = np.unravel_index(int(np.argmin(d)), d.shape)
+    blob, outer_mm, holes_mm, edges_px = locate._bridged(a, b, *traced, int(ia), int(jb))
+    counted = [locate._counted_area(x.outer, False) for x in (a, b)]
+    assert locate._counted_area(blob.outer, False) == pytest.approx(sum(counted))
+    assert int(np.count_nonzero(mask)) == pytest.approx(sum(counted))
+    areas = [region_of([x.outer.astype(np.float64)], powers=()) for x in (a, b)]
+    union = region_of([outer_mm], powers=())
+    assert union.area == pytest.approx(areas[0].area + areas[1].area)
+    mean = (areas[0].area * areas[0].centroid + areas[1].area * areas[1].centroid) / union.area
+    assert np.allclose(union.centroid, mean)
+    assert holes_mm == [] and len(edges_px) == 1
+    mask[15:22, 40:46] = 255  # the two joined by filling the gap between them
+    (closed,) = find_blobs(mask)
+    assert locate._counted_area(closed.outer, False) == sum(counted) + 42
