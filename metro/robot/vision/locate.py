@@ -959,7 +959,13 @@ class Locator:
             )
         return self._result(best, obs, obs_holes, blob, colour, base, coverage, jacobian)
 
-    def shadow_cut_bolt(self, blob, outer_mm, edges_px, pieces_mm) -> Located | None:
+    def shadow_cut_bolt(
+        self,
+        blob: seg.Blob,
+        outer_mm: np.ndarray,
+        edges_px: Sequence[np.ndarray],
+        pieces_mm: Sequence[np.ndarray],
+    ) -> Located | None:
         """Two blobs joined (``blob``, its outline ``outer_mm`` on the plane and ``edges_px``
         in the image; ``pieces_mm``: each blob's own outline) that no part fits: one
         ``unknown`` part when they are a bolt cut in two by its head's shadow, else None.
