@@ -170,14 +170,16 @@ JOIN_BOLTS = True
 #: head (its shadow) and the head's top flat alone or with the slanted flat toward the lamp
 #: (:func:`~.silhouette.bolt_shadowed_body`), at each of ``LAMP_TURNS``.
 SHADOW_GAPS_MM = (1.0, 2.0, 3.0)
-#: ...whose best such fit holds every point of both blobs' outlines within this many edge sigmas
-#: of the bolt's whole silhouette there, and reaches its two ends along the axis (the shank's end
-#: and the head's end face) within ``CUT_END_MM``: one part, a bolt the model cannot fit (the
-#: fringe of its head's far flat seen against its own shadow), reported once, ``unknown``, at
-#: that fit's centre.
+#: ...whose best such fit's pose holds both blobs in the bolt's whole silhouette there (of the
+#: shank's blob, the one nearer the shank's end, at most ``CUT_OUTSIDE_SHARE`` of its outline
+#: more than ``CUT_INSIDE_SIGMA`` edge sigmas outside it; of the head's, the fringe of its dim
+#: far flat seen against its own shadow hanging on it, at most ``CUT_HEAD_OUTSIDE_SHARE``) and
+#: whose union reaches the shank's end within ``CUT_END_MM``: one part, a bolt the model cannot
+#: fit, reported once, ``unknown``, at that fit's centre.
 CUT_INSIDE_SIGMA = 3.0
 CUT_OUTSIDE_SHARE = 0.3
-CUT_END_MM = 1.0
+CUT_HEAD_OUTSIDE_SHARE = 0.5
+CUT_END_MM = 1.5
 #: A separate colour frame (front-lit, same camera, scene unmoved): the share of a blob's
 #: (eroded) pixels that must be of one catalogue colour, and the most of the ring just outside
 #: it (the table there by the back light) that may be of that colour. Either fails: the colour
@@ -974,11 +976,12 @@ class Locator:
         (:func:`~.silhouette.bolt_shadowed_body`, ``SHADOW_GAPS_MM``; the head's top flat alone
         or with the slanted flat toward the lamp) at each of ``LAMP_TURNS``, the band's half
         angle solved for the union's area (:meth:`_band_fit`). The best fit's pose is a bolt's
-        when every point of both outlines lies within ``CUT_INSIDE_SIGMA`` edge sigmas of that
-        bolt's whole silhouette there and the union reaches both its ends along the axis
-        within ``CUT_END_MM`` (the shank's end, the head's end face): the part is reported at
-        that centre, unknown (its shape, the fringe of the head's far flat seen against its
-        own shadow, is not the model's), with the nearest bolt and its score in the reason."""
+        when both blobs lie in that bolt's whole silhouette there (``CUT_INSIDE_SIGMA``: at
+        most ``CUT_OUTSIDE_SHARE`` of the shank's blob's outline outside, of the head's
+        ``CUT_HEAD_OUTSIDE_SHARE``) and the union reaches the shank's end within ``CUT_END_MM``
+        (the head's end may be in a shadow): the part is reported at that centre, unknown (its
+        shape, the fringe of the head's far flat seen against its own shadow, is not the
+        model's), with the nearest bolt and its score in the reason."""
         obs = region_of([outer_mm], powers=())
         jacobian = obs.area / _shoelace(edges_px[0])
         obs = replace(obs, area=_counted_area(blob.outer, False) * jacobian)
@@ -1004,16 +1007,18 @@ class Locator:
             return None
         whole = silhouette(self.bodies[best.part.name], best.centre, best.theta, self.projector)
         hulls = [cv2.convexHull(np.asarray(p, np.float32)) for p in whole.pieces]
-        for piece in pieces_mm:  # each blob's share of outline points outside the bolt
-            inside = np.full(len(piece), -np.inf)
-            for hull in hulls:  # signed distance (mm) into the nearest piece
+        axis = np.array([math.cos(best.theta), math.sin(best.theta)])
+        shank_first = sorted(pieces_mm, key=lambda piece: float((piece @ axis).min()))
+        shares = (CUT_OUTSIDE_SHARE, CUT_HEAD_OUTSIDE_SHARE)
+        for piece, share in zip(shank_first, shares, strict=True):
+            inside = np.full(len(piece), -np.inf)  # signed distance (mm) into the nearest piece
+            for hull in hulls:
                 d = [cv2.pointPolygonTest(hull, (float(x), float(y)), True) for x, y in piece]
                 inside = np.maximum(inside, d)
-            if np.mean(inside < -CUT_INSIDE_SIGMA * sigma) > CUT_OUTSIDE_SHARE:
+            if np.mean(inside < -CUT_INSIDE_SIGMA * sigma) > share:
                 return None
-        axis = np.array([math.cos(best.theta), math.sin(best.theta)])
         end = float((outer_mm @ axis).min() - (np.vstack(whole.pieces) @ axis).min())
-        if abs(end) > CUT_END_MM:  # the shank's end (the head's may be in a shadow)
+        if abs(end) > CUT_END_MM:
             return None
         px = tuple(float(v) / len(blob.outer) for v in blob.outer.sum(axis=0).tolist())
         return Located(
