@@ -24,6 +24,7 @@ __all__ = [
     "edge_moment",
     "grey_histograms",
     "pose_project",
+    "region_area",
     "region_moments",
     "skew",
     "strip_values",
@@ -100,6 +101,47 @@ def region_moments(points: np.ndarray, ends: np.ndarray, signs: np.ndarray, top:
     for p in range(1, top + 1):
         moments[p] /= (p + 1) * (p + 2)
     return z, b, weight, area, origin + shift, moments
+
+
+@njit(cache=True)
+def region_area(points: np.ndarray, ends: np.ndarray, signs: np.ndarray) -> float:
+    """:func:`region_moments`' area alone, its operations in its order (to the bit), without
+    its edges and integrals: a front-lit bolt's band is solved for its area, thousands of
+    unions of a few dozen points a frame, whose arrays cost more to hand back than the sums."""
+    n = points.shape[0]
+    z = np.empty(n, np.complex128)
+    b = np.empty(n, np.complex128)
+    weight = np.empty(n)
+    m = 0
+    start = 0
+    total = 0j
+    for k in range(len(ends)):
+        end = ends[k]
+        first = m
+        for i in range(start, end):
+            j = i + 1 if i + 1 < end else start
+            if points[i, 0] != points[j, 0] or points[i, 1] != points[j, 1]:
+                z[m] = complex(points[i, 0], points[i, 1])
+                m += 1
+        twice = 0.0
+        for i in range(first, m):
+            nxt = z[i + 1] if i + 1 < m else z[first]
+            b[i] = nxt
+            twice += z[i].real * nxt.imag - z[i].imag * nxt.real
+        w = signs[k] if twice >= 0 else -signs[k]
+        for i in range(first, m):
+            weight[i] = w
+            total += z[i]
+        start = end
+    if m == 0:
+        return 0.0
+    origin = total / m
+    area2 = 0.0
+    for i in range(m):
+        zi = z[i] - origin
+        bi = b[i] - origin
+        area2 += (zi.real * bi.imag - zi.imag * bi.real) * weight[i]
+    return area2 / 2
 
 
 @njit(cache=True)

@@ -47,6 +47,7 @@ from metro.robot.vision.silhouette import (
     bolt_lit_body,
     bolt_shadowed_body,
     silhouette,
+    silhouette_area,
     silhouette_holes,
     symmetry_of,
 )
@@ -338,6 +339,7 @@ class Locator:
         }
         self.lit_from_front = False  # set per frame by locate_parts
         self.frame_gray = None  # the frame's grey image (set per frame by locate_parts)
+        self._band_memo = {}  # a bolt's band areas and fits at poses (:meth:`_band_fit`)
         self.nominal_area = {}
         self.nominal_perimeter = {}
         for p in catalogue.parts:
@@ -609,6 +611,7 @@ class Locator:
         predicted area is the observed one (at the start, then at the fitted pose); its turn
         (a lamp to one side) 0 first, then the others of ``BOLT_BAND_TURNS`` while no fit is
         within half the acceptance."""
+        self._band_memo = {}  # this blob's and part's (kept for the call only)
         centre, theta = self._start(part, obs)
         turns = BOLT_BAND_TURNS
         if self.projector is not None and BOLT_TURN_TO_CAMERA:
@@ -792,28 +795,48 @@ class Locator:
         (:meth:`_band_angle`) for ``area`` at the ``start`` pose, then again at the fitted pose
         (fitted again only if it moved: else the same body, the same fit). ``needs_flat``: a
         body that lights no head flat is not fitted (None: it does not say which end is the
-        head)."""
+        head). A body's fit is kept (``_band_memo``, as :meth:`_band_angle`'s areas: the
+        same body, observation and part give the same fit): the lamp band's insets and a band
+        whose angle stops at its bound ask for it again."""
         angle = self._band_angle(body_at, bounds, area, *start)
         body = body_at(angle)
         if needs_flat and len(body.pieces) < 2:
             return None
-        f = self._fit(part, obs, [], sigma_mm, body)
+        f = self._band_body_fit(part, obs, sigma_mm, body)
         again = self._band_angle(body_at, bounds, area, f.centre, f.theta, angle)
         if again == angle:
             return f
         body = body_at(again)
         if needs_flat and len(body.pieces) < 2:
             return None
-        return self._fit(part, obs, [], sigma_mm, body)
+        return self._band_body_fit(part, obs, sigma_mm, body)
+
+    def _band_body_fit(self, part, obs, sigma_mm: float, body) -> _Fit:
+        """``self._fit`` of a band's body (no holes), kept in ``_band_memo``."""
+        key = ("fit", body, obs, part, sigma_mm)  # the objects: kept alive with their fit
+        f = self._band_memo.get(key)
+        if f is None:
+            f = self._fit(part, obs, [], sigma_mm, body)
+            self._band_memo[key] = f
+        return f
 
     def _band_angle(self, body_at, bounds, area, centre, theta, start=None) -> float:
         """The half angle (rad) within ``bounds`` (:func:`_band_bounds`) of the band
         ``body_at(half_angle)`` gives whose predicted area at the pose is ``area`` (secant
-        steps; area grows with the angle)."""
+        steps; area grows with the angle). A body's area at a pose is kept (``_band_memo``,
+        reset by each :meth:`_fit_lit_bolt`: its bands' searches start at the same pose and
+        bounds, and a point-lit frame's solves ask for a third of their areas again)."""
         lo, hi = bounds
+        pose = float(centre[0]), float(centre[1]), float(theta)
 
         def area_at(angle):
-            return _area_of(silhouette(body_at(angle), centre, theta, self.projector))
+            body = body_at(angle)  # kept (lru_cache): the same object for the same band
+            key = (body, *pose)  # the body itself: kept alive with its area
+            area = self._band_memo.get(key)
+            if area is None:
+                area = silhouette_area(body, centre, theta, self.projector)
+                self._band_memo[key] = area
+            return area
 
         a0 = lo if start is None else max(lo, start - 0.1)
         a1 = hi if start is None else min(hi, start + 0.1)

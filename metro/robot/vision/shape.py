@@ -140,7 +140,7 @@ def union_area(pieces: Sequence[np.ndarray]) -> float:
     front-lit bolt's band is solved for its area: thousands of them a frame)."""
     polys, signs = convex_union_terms(pieces)
     polys = tuple(np.asarray(p, dtype=np.float64) for p in polys)
-    area = kernels.region_moments(*_stacked(polys, tuple(signs)), 0)[3]
+    area = kernels.region_area(*_stacked(polys, tuple(signs)))
     if area <= 0:
         raise ValueError("region has no area")
     return area

@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from metro.robot.vision import kernels
+from metro.robot.vision.shape import union_area
 
 if TYPE_CHECKING:
     from metro.robot.parts import Part
@@ -230,11 +231,16 @@ def _lit_band(bolt: Part, half_angle, turn, taper=0.0) -> np.ndarray:
     place = _bolt_frame(bolt)
     r, length = bolt.shank_diameter / 2, bolt.length
     m = max(3, int(math.ceil((half_angle + abs(taper) / 2) / 0.1)) + 1)
-    ends = []
-    for a, half in ((0.0, half_angle - taper / 2), (length, half_angle + taper / 2)):
+    # both ends' cross-sections in one array (one placing); untapered, the same angles
+    sections = []
+    for half in (half_angle - taper / 2, half_angle + taper / 2):
+        if sections and taper == 0:
+            sections.append(sections[0])
+            continue
         phi = turn + np.linspace(-half, half, m)
-        ends.append(place(a, r * np.cos(phi), r * np.sin(phi)))
-    band = np.vstack(ends)
+        sections.append((r * np.cos(phi), r * np.sin(phi)))
+    n, w = (np.concatenate(c) for c in zip(*sections, strict=True))
+    band = place(np.repeat((0.0, length), m), n, w)
     band.flags.writeable = False
     return band
 
@@ -434,6 +440,20 @@ def silhouette(
     flat32 = _flat32(body, centre, theta, project, slice(0, stop))
     pieces = tuple(_hull32(flat32[w]).astype(np.float64) for w in where[:n])
     return Silhouette(pieces, _hole_polygons(flat32, where[n:]) if holes else ())
+
+
+def silhouette_area(
+    body: Body, centre: Sequence[float] | np.ndarray, theta: float, project: Projector | None
+) -> float:
+    """The area (mm^2) of :func:`silhouette`'s pieces' union (holes not taken out), to the bit
+    (:func:`~.shape.union_area`), the pieces' hulls handed on in float32 (their float64 copies
+    hold the same values): a front-lit bolt's band is solved for its area, thousands a frame."""
+    if body.sphere_radius is not None or not body.pieces:
+        return union_area(silhouette(body, centre, theta, project).pieces)
+    where = body.stacked[1]
+    n = len(body.pieces)
+    flat32 = _flat32(body, centre, theta, project, slice(0, where[n - 1].stop))
+    return union_area([_hull32(flat32[w]) for w in where[:n]])
 
 
 def silhouette_holes(

@@ -7,6 +7,7 @@ done wrongly (a box dilated without its reach, an overlap counted twice) differs
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import replace
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from metro.robot.parts import Catalogue, default_parts
 from metro.robot.vision import kernels
+from metro.robot.vision import locate as locate_module
 from metro.robot.vision.locate import (
     ACCEPT_SIGMA,
     GREY_REACH_PX,
@@ -23,6 +25,7 @@ from metro.robot.vision.locate import (
     STRIP_EXACT_MM,
     Locator,
     PickOptions,
+    _band_bounds,
     _box_plate_pixels,
     _Coverage,
     _disc,
@@ -44,9 +47,11 @@ from metro.robot.vision.silhouette import (
     Projector,
     _pose,
     body_of,
+    bolt_lamp_body,
     bolt_lit_body,
     regular_polygon,
     silhouette,
+    silhouette_area,
     silhouette_holes,
 )
 from metro.robot.vision.view import PlaneView
@@ -373,6 +378,23 @@ def test_the_region_kernel_is_the_plain_region_to_rounding():
     assert compared >= 40 and worst > 0  # the sums' order is not numpy's: not always its bits
 
 
+def test_the_area_kernel_is_the_region_kernels_area_to_the_bit():
+    from metro.robot.vision.shape import _stacked
+
+    rng = np.random.default_rng(22)
+    overlaps = 0
+    for polys, signs in _regions_to_compare(rng):
+        polys = tuple(np.asarray(p, dtype=np.float64) for p in polys)
+        points, ends, sign_array = _stacked(polys, tuple(signs))
+        area = kernels.region_moments(points, ends, sign_array, 0)[3]
+        assert kernels.region_area(points, ends, sign_array) == area
+        # twin: a kernel adding every polygon (an overlap or a hole counted in) is not it
+        if (sign_array < 0).any():
+            assert kernels.region_area(points, ends, np.abs(sign_array)) > area + 1e-9
+            overlaps += 1
+    assert overlaps >= 10
+
+
 def _wrapped(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
@@ -399,6 +421,28 @@ def test_a_unions_area_alone_is_its_regions_to_the_bit():
         # twin: the same area by the shoelace (other roundings) is not always these bits
         shoelace_differs += _shoelace_area(*convex_union_terms(sil.pieces)) != area
     assert shoelace_differs > 0
+
+
+def test_a_silhouettes_area_is_its_pieces_unions_to_the_bit():
+    project = Projector(np.array([175.0, 112.6, 620.0]))
+    rng = np.random.default_rng(13)
+    catalogue = default_parts()
+    bolts = [p for p in catalogue.parts if p.kind == "bolt"]
+    bodies = [body_of(p) for p in catalogue.parts]  # spheres, holes, plates' pieces
+    for k in range(60):
+        bolt, half, turn = bolts[k % len(bolts)], rng.uniform(0.15, 1.5), rng.uniform(-1.2, 1.2)
+        bodies.append(bolt_lit_body(bolt, half, 1 + k % 3, turn, rng.uniform(-0.1, 0.1)))
+        bodies.append(bolt_lamp_body(bolt, half, turn))  # one piece when it lights no flat
+    overlapped = 0
+    for body in bodies:
+        for where in (project, None):
+            pose = rng.uniform(-200, 400, 2), float(rng.uniform(-3, 3))
+            pieces = silhouette(body, *pose, where).pieces
+            area = union_area(pieces)
+            assert silhouette_area(body, *pose, where) == area
+            # twin: the pieces' areas added (their overlap counted twice) are not the area
+            overlapped += sum(union_area([p]) for p in pieces) > area + 1e-6
+    assert overlapped >= 60
 
 
 def test_a_silhouettes_holes_apart_are_its_holes_to_the_bit():
@@ -555,6 +599,41 @@ def test_a_bolts_lit_body_with_its_head_kept_is_the_plain_one_to_the_bit():
     assert not np.array_equal(head, other)
 
 
+def _plain_tapered_band(bolt, half_angle: float, turn: float, taper: float) -> np.ndarray:
+    """A tapered band (:func:`bolt_lit_body`'s ``taper``) as first written: each end's
+    cross-section apart, placed by the frame's formulas."""
+    t, r = bolt.axis_tilt_rad, bolt.shank_diameter / 2
+    mid = (bolt.length + bolt.head_height) / 2
+    m = max(3, math.ceil((half_angle + abs(taper) / 2) / 0.1) + 1)
+    ends = []
+    for a, half in ((0.0, half_angle - taper / 2), (bolt.length, half_angle + taper / 2)):
+        phi = turn + np.linspace(-half, half, m)
+        n, w = r * np.cos(phi), r * np.sin(phi)
+        ends.append(
+            np.column_stack(
+                [
+                    (a - mid) * math.cos(t) - n * math.sin(t),
+                    w,
+                    r * math.cos(t) + a * math.sin(t) + n * math.cos(t),
+                ]
+            )  # fmt: skip
+        )
+    return np.vstack(ends)
+
+
+def test_a_tapered_band_is_the_plain_one_to_the_bit():
+    bolts = [p for p in default_parts().parts if p.kind == "bolt"]
+    for bolt in bolts:
+        for half_angle in (0.15, 0.62, 1.5):
+            for turn in (0.0, -0.35, 0.7):
+                for taper in (0.05, -0.1, 0.1):
+                    band = bolt_lit_body(bolt, half_angle, 1, turn, taper).pieces[0]
+                    assert np.array_equal(band, _plain_tapered_band(bolt, half_angle, turn, taper))
+    # twin: tapered the other way (the ends' cross-sections swapped) is not this band
+    band = bolt_lit_body(bolts[0], 0.62, 1, 0.35, 0.1).pieces[0]
+    assert not np.array_equal(band, _plain_tapered_band(bolts[0], 0.62, 0.35, -0.1))
+
+
 def test_a_kept_lit_body_is_the_one_built_afresh_and_read_only():
     bolt = next(p for p in default_parts().parts if p.kind == "bolt")
     for _ in range(2):  # built, then kept: the same points both times
@@ -689,3 +768,60 @@ def test_the_grey_histograms_are_calchists_of_the_ring_and_the_body():
         # twin: the part's histogram without the outline's fill is another
         unfilled = cv2.calcHist([gray[box]], [0], eroded, [256], [0, 256]).ravel()
         assert unfilled.sum() > part.sum() and not np.array_equal(part, unfilled)
+
+
+class _Forgetful(dict):
+    """A band memo that keeps nothing: every area and fit computed afresh."""
+
+    def __setitem__(self, key, value) -> None:
+        pass
+
+
+class _Skewed(dict):
+    """A band memo that keeps every area 1 % too large (a wrong memo)."""
+
+    def __setitem__(self, key, value) -> None:
+        super().__setitem__(key, value * 1.01 if isinstance(value, float) else value)
+
+
+def _lamp_lit_bolt(memo):
+    """A bolt's lamp band fit (:meth:`Locator._band_fit`, the lamp's body at two insets'
+    areas) to its own predicted outline under a lamp, with ``memo`` as the band memo: the fits
+    and how many areas were computed."""
+    locator = Locator(_camera_view(), default_parts(), PickOptions())
+    bolt = next(p for p in default_parts().parts if p.kind == "bolt")
+    sil = silhouette(bolt_lamp_body(bolt, 0.9, 0.4), (160.0, 95.0), 0.6, locator.projector)
+    obs = union_of_convex(list(sil.pieces))
+    locator._band_memo = memo
+    computed = []
+    area_of = locate_module.silhouette_area
+    locate_module.silhouette_area = lambda *a: computed.append(1) or area_of(*a)
+    try:
+        fits = []
+        for inset in (0.0, 0.02):
+            fits.append(
+                locator._band_fit(
+                    bolt,
+                    obs,
+                    0.05,
+                    obs.area * (1 + inset),
+                    locator._start(bolt, obs),
+                    functools.partial(bolt_lamp_body, bolt, turn=0.4),
+                    _band_bounds(0.4, lamp=True),
+                    needs_flat=True,
+                )
+            )
+    finally:
+        locate_module.silhouette_area = area_of
+    return fits, len(computed)
+
+
+def test_a_band_fit_with_its_areas_and_fits_kept_is_the_one_computed_afresh_to_the_bit():
+    kept, n_kept = _lamp_lit_bolt({})
+    afresh, n_afresh = _lamp_lit_bolt(_Forgetful())
+    for a, b in zip(kept, afresh, strict=True):
+        assert np.array_equal(a.centre, b.centre) and a.theta == b.theta and a.score == b.score
+    assert n_kept < n_afresh  # the second inset's search starts where the first's did
+    # twin: a memo handing back areas 1 % off solves another band: another fit
+    skewed, _ = _lamp_lit_bolt(_Skewed())
+    assert not np.array_equal(skewed[1].centre, kept[1].centre)
