@@ -464,6 +464,18 @@ SHADOW_REACH_PX = 12
 #: a region above the lowest table within that reach is rimmed by steps above the local mean
 #: over more than this share of its outline (a bump of the texture rises smoothly: no step).
 RIM_STEPPED = 0.5
+#: ... the table and the parts left out of it found again from each other this many times (or
+#: until the parts left out stay the same), the table the one without the last parts left out:
+#: the table falls as more of a wide part is left out, and more of it then steps above the
+#: table. More would find more of a dim part in a shadow's middle (raking tuning seeds, missed:
+#: 51 with 2, 43 with 3, 36 with 4, 28 with 8) and lose the rim of one at the shadow's edge,
+#: the table there, the part left out, nearer the penumbra's rise (a washer 3 px from the
+#: edge: set aside whole with its hole with 3; its hole filled with 4, 8 % of it lost with 8).
+SHADOW_ITERATIONS = 3
+#: ... and for the regions set aside as the lit table's edge (``in_shadow(aside=True)``'s
+#: second) this many: more gave point-lit frames phantoms of the penumbra there, which the
+#: joining of bolts' pieces took up (``test_bolts_cut_in_two_by_their_heads_shadow``).
+ASIDE_ITERATIONS = 2
 
 
 def in_shadow(
@@ -481,7 +493,8 @@ def in_shadow(
     and the table beside it call it shadow (darker than the field by ``FIELD_CLIP_SIGMAS``). The
     shadow is a region with its own level: its pixels (away from the lit table by the penumbra,
     ``SHADOW_PENUMBRA_PX``) smoothed over ``SHADOW_SMOOTH_PX`` within the shadow, its table the
-    mean of those within 6 px (16 px where a part leaves too few), parts found left out (twice),
+    mean of those within 6 px (16 px where a part leaves too few), parts found left out
+    (``SHADOW_ITERATIONS`` times, the table from the last),
     then the highest such mean within ``SHADOW_REACH_PX``. The noise is the spread of the
     smoothed pixels about their table, measured there. A part's pixels: above that table by
     ``TABLE_SIGMAS`` spreads, grown into the connected ones above ``TABLE_LOW_SIGMAS``, edged
@@ -520,7 +533,7 @@ def in_shadow(
     reach = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * SHADOW_REACH_PX + 1,) * 2)
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     exclude = np.zeros_like(core)
-    for _ in range(LOCAL_ITERATIONS + 1):
+    for k in range(SHADOW_ITERATIONS + 1):
         w = (core & (cv2.dilate(exclude.astype(np.uint8), disc) == 0)).astype(np.float32)
         if w.sum() < 100:
             return none
@@ -530,6 +543,10 @@ def in_shadow(
         d = (smooth - table)[::2, ::2][w[::2, ::2] > 0]
         centre = float(np.median(d))
         noise = max(1.4826 * float(np.median(np.abs(d - centre))), 0.05)
+        if k <= ASIDE_ITERATIONS:
+            edge_table = table, noise
+        if k == SHADOW_ITERATIONS:
+            break  # the table and its noise without the last exclusion's parts
         # a part's pixels are excluded from its shadow's table where they step above it, and
         # whole where a region above the lowest table within reach is rimmed by such steps: a
         # part wider than the local mean's reach (a washer in a plate's shadow) is left out,
@@ -544,20 +561,24 @@ def in_shadow(
             regions[rim], minlength=m
         )
         rimmed[0] = False
-        exclude = step | rimmed[regions]
-    above = smooth - cv2.dilate(table, reach)
-    seeds = core & (above > np.float32(TABLE_SIGMAS * noise))
-    if not seeds.any():
-        return none
-    # a region grown over the whole shadow (its penumbra too) into the lit table is its edge
-    low = dark & (den > 0.3) & (above > np.float32(TABLE_LOW_SIGMAS * noise))
-    n, labels = cv2.connectedComponents((low | lit_table).astype(np.uint8), connectivity=8)
-    edge_of_lit = np.zeros(n, bool)
-    edge_of_lit[np.unique(labels[lit_table])] = True
-    region = core & (above > np.float32(TABLE_LOW_SIGMAS * noise))
+        left_out = step | rimmed[regions]
+        if np.array_equal(left_out, exclude):
+            break  # the table is the one without these
+        exclude = left_out
 
-    def parts_of(seeds):
-        grown = _grown(seeds, region)
+    def parts_of(table, noise, at_edge):
+        above = smooth - cv2.dilate(table, reach)
+        seeds = core & (above > np.float32(TABLE_SIGMAS * noise))
+        if not seeds.any():
+            return np.zeros_like(core)
+        # a region grown over the whole shadow (its penumbra too) into the lit table is its edge
+        low = dark & (den > 0.3) & (above > np.float32(TABLE_LOW_SIGMAS * noise))
+        n, labels = cv2.connectedComponents((low | lit_table).astype(np.uint8), connectivity=8)
+        edge_of_lit = np.zeros(n, bool)
+        edge_of_lit[np.unique(labels[lit_table])] = True
+        region = core & (above > np.float32(TABLE_LOW_SIGMAS * noise))
+        edge = edge_of_lit[labels]
+        grown = _grown(seeds & (edge if at_edge else ~edge), region)
         n, labels = cv2.connectedComponents(grown.astype(np.uint8), connectivity=8)
         total = np.bincount(labels.ravel(), weights=above.ravel(), minlength=n)
         count = np.bincount(labels.ravel(), minlength=n)
@@ -575,11 +596,12 @@ def in_shadow(
             inside &= ~touching[labels]
         return inside
 
-    edge = edge_of_lit[labels]
-    inside = parts_of(seeds & ~edge)
+    inside = parts_of(table, noise, False)
     if not aside:
         return inside
-    return inside, parts_of(seeds & edge) & ~inside
+    # the regions at the lit table's edge from the table of ASIDE_ITERATIONS: beside the
+    # penumbra a table from more exclusions is nearer its rise (SHADOW_ITERATIONS)
+    return inside, parts_of(*edge_table, True) & ~inside
 
 
 def foreground(

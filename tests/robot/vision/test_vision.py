@@ -467,12 +467,13 @@ def test_front_light_finds_a_washer_in_another_parts_shadow(monkeypatch):
     assert max(cv2.contourArea(b.outer) for b in blobs()) > 40000
 
 
-def _wide_washer_in_shadow(outer: float, centre=(200, 130)):
-    """A metal washer 1.6x the table's albedo in a raking lamp's shadow (lit by the ambient
-    alone, 0.2 of the lamp: on tuning seed 102 an M12 washer in the hole plate's shadow, 8
-    grey on a 5-grey shadowed table, the lit table 22-33), its outer radius ``outer`` px; the
+def _wide_washer_in_shadow(outer: float, centre=(200, 130), gain=1.6, noise=0.8, seed=8):
+    """A metal washer ``gain`` x the table's albedo in a raking lamp's shadow (lit by the
+    ambient alone, 0.2 of the lamp: on tuning seed 102 an M12 washer in the hole plate's
+    shadow, 8 grey on a 5-grey shadowed table, the lit table 22-33), its outer radius ``outer``
+    px, the frame's noise ``noise`` grey levels (``seed``: its texture's and noise's); the
     frame, its log residual about the lit field and the washer's pixels."""
-    rng = np.random.default_rng(8)
+    rng = np.random.default_rng(seed)
     h, w = 260, 480
     yy, xx = np.mgrid[0:h, 0:w]
     light = 26.0 * np.ones((h, w))
@@ -480,23 +481,23 @@ def _wide_washer_in_shadow(outer: float, centre=(200, 130)):
     albedo = 1.0 + 0.12 * texture
     r = np.hypot(yy - centre[1], xx - centre[0])
     washer = (r < outer) & (r > outer / 2)
-    albedo[washer] *= 1.6
+    albedo[washer] *= gain
     lamp = np.ones((h, w))
     lamp[30:230, 60:420] = 0.0
     lamp = cv2.GaussianBlur(lamp, (0, 0), 1.5)  # the penumbra
     frame = cv2.GaussianBlur(light * albedo * (0.2 + 0.8 * lamp), (0, 0), 0.7)
-    frame += rng.normal(0.0, 0.8, (h, w))
+    frame += rng.normal(0.0, noise, (h, w))
     gray = np.clip(np.rint(frame), 0, 255).astype(np.uint8)
     log_gray = (np.log(np.maximum(gray, 1)) - np.log(light)).astype(np.float32)
     return gray, log_gray, washer
 
 
-def _shadow_found(outer: float):
+def _shadow_found(outer: float, **frame):
     """The pixels :func:`in_shadow` finds in :func:`_wide_washer_in_shadow`'s frame: the share
     of the washer's, and how many lie over 2 px from it."""
     from metro.robot.vision import segment as seg
 
-    gray, log_gray, washer = _wide_washer_in_shadow(outer)
+    gray, log_gray, washer = _wide_washer_in_shadow(outer, **frame)
     found = seg.in_shadow(gray, log_gray, 0.11, np.zeros(gray.shape, bool))
     near = cv2.dilate(washer.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     assert len(find_blobs(found.astype(np.uint8) * 255, min_area_px=100)[0].holes) == 1
@@ -519,6 +520,30 @@ def test_front_light_finds_a_wide_washer_in_a_shadow_whole(monkeypatch):
         assert share > 0.97 and beyond == 0
     monkeypatch.setattr(seg, "RIM_STEPPED", -1.0)
     assert _shadow_found(20.0)[1] > 40 and _shadow_found(52.0)[1] > 20
+
+
+def test_front_light_leaves_a_dim_wide_washer_out_of_its_shadows_table():
+    """A washer in a shadow near the raking tuning frames' own contrast and noise (8 grey on
+    the shadowed table's 5, their noise 1.55 grey a pixel, here 1.2), 70 px across: each time more
+    of it is left out of the shadow's table, the table there falls and more of it steps above
+    it, so the two are found again from each other (``SHADOW_ITERATIONS`` times, or until the
+    parts left out stay the same), and the table is the one without the last parts left out:
+    found with its hole, 96 % of its pixels, none beyond 2 px of it. Its twin, the loop as it
+    was (two exclusions, the table from the one before the last; tuning seed 102's M8 washer
+    in a shadow, missed): 31 % of it, not the washer."""
+    from metro.robot.vision import segment as seg
+
+    frame = dict(gain=1.5, noise=1.2, seed=9)
+    share, beyond = _shadow_found(35.0, **frame)
+    assert share > 0.9 and beyond == 0
+    seg_iterations = seg.SHADOW_ITERATIONS
+    try:
+        seg.SHADOW_ITERATIONS = 2
+        gray, log_gray, washer = _wide_washer_in_shadow(35.0, **frame)
+        found = seg.in_shadow(gray, log_gray, 0.11, np.zeros(gray.shape, bool))
+        assert (found & washer).sum() < 0.5 * washer.sum()
+    finally:
+        seg.SHADOW_ITERATIONS = seg_iterations
 
 
 def test_front_light_sets_aside_a_washer_at_its_shadows_edge():
