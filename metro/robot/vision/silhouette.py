@@ -228,21 +228,47 @@ def _bolt_lit_body(
 def _lit_band(bolt: Part, half_angle, turn, taper=0.0) -> np.ndarray:
     """The shank's band from ``turn - half_angle`` to ``turn + half_angle`` (n, 3), read-only;
     ``taper``: the half angle ``taper / 2`` less at the shank's end, more at the head."""
-    place = _bolt_frame(bolt)
-    r, length = bolt.shank_diameter / 2, bolt.length
+    r = bolt.shank_diameter / 2
     m = max(3, int(math.ceil((half_angle + abs(taper) / 2) / 0.1)) + 1)
-    # both ends' cross-sections in one array (one placing); untapered, the same angles
+    # both ends' cross-sections in one array; untapered, the same angles
     sections = []
     for half in (half_angle - taper / 2, half_angle + taper / 2):
         if sections and taper == 0:
             sections.append(sections[0])
             continue
-        phi = turn + np.linspace(-half, half, m)
+        phi = turn + _linspace(-half, half, m)
         sections.append((r * np.cos(phi), r * np.sin(phi)))
     n, w = (np.concatenate(c) for c in zip(*sections, strict=True))
-    band = place(np.repeat((0.0, length), m), n, w)
+    along, up, cos_t, sin_t = _band_frame(bolt, m)
+    band = np.empty((2 * m, 3))  # _bolt_frame's place(), its terms without n kept
+    band[:, 0] = along - n * sin_t
+    band[:, 1] = w
+    band[:, 2] = up + n * cos_t
     band.flags.writeable = False
     return band
+
+
+@functools.lru_cache(maxsize=256)
+def _band_frame(bolt: Part, m: int) -> tuple:
+    """The terms of :func:`_bolt_frame`'s ``place`` that do not depend on a band's angles, for
+    its ``m`` points at the shank's end then ``m`` at the head: ``(a - mid) cos t`` and
+    ``r cos t + a sin t`` (read-only), and ``cos t``, ``sin t``."""
+    t = bolt.axis_tilt_rad
+    r = bolt.shank_diameter / 2
+    mid = (bolt.length + bolt.head_height) / 2
+    cos_t, sin_t = math.cos(t), math.sin(t)
+    a = np.repeat((0.0, bolt.length), m)
+    along, up = (a - mid) * cos_t, r * cos_t + a * sin_t
+    along.flags.writeable = up.flags.writeable = False
+    return along, up, cos_t, sin_t
+
+
+def _linspace(start: float, stop: float, m: int) -> np.ndarray:
+    """``np.linspace(start, stop, m)`` (m >= 2) to the bit, its steps without its checks."""
+    y = np.arange(m, dtype=np.float64) * ((stop - start) / (m - 1))
+    y += start
+    y[-1] = stop
+    return y
 
 
 #: The directions (rad from up, toward the body's +y) a bolt head's top flat and its two

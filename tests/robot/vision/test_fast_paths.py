@@ -45,6 +45,7 @@ from metro.robot.vision.shape import (
 )
 from metro.robot.vision.silhouette import (
     Projector,
+    _linspace,
     _pose,
     body_of,
     bolt_lamp_body,
@@ -632,6 +633,20 @@ def test_a_tapered_band_is_the_plain_one_to_the_bit():
     # twin: tapered the other way (the ends' cross-sections swapped) is not this band
     band = bolt_lit_body(bolts[0], 0.62, 1, 0.35, 0.1).pieces[0]
     assert not np.array_equal(band, _plain_tapered_band(bolts[0], 0.62, 0.35, -0.1))
+
+
+def test_a_bands_angles_are_linspaces_to_the_bit():
+    rng = np.random.default_rng(23)
+    other_rounding = 0
+    for _ in range(500):
+        half, m = float(rng.uniform(0.0, 1.7)), int(rng.integers(2, 20))
+        expected = np.linspace(-half, half, m)
+        assert np.array_equal(_linspace(-half, half, m), expected)
+        # twin: the fractions of the span (another rounding) are not always these bits
+        fractions = -half + (2 * half) * (np.arange(m) / (m - 1))
+        other_rounding += not np.array_equal(fractions, expected)
+    assert np.array_equal(_linspace(-0.0, 0.0, 4), np.linspace(-0.0, 0.0, 4))
+    assert other_rounding > 0
 
 
 def test_a_kept_lit_body_is_the_one_built_afresh_and_read_only():
