@@ -329,6 +329,31 @@ def test_ring_lit_bolts_band_faces_the_lens(monkeypatch):
     assert sum(name == c for name, c in found if name in BOLTS) == 9
 
 
+def _sixteen_scores(name: str, seed: int, lighting: str):
+    """Sixteen of the solid ``name`` rendered under ``lighting`` with a catalogue holding no
+    other solid (so it is told without its colour): a function picking them afresh (a test
+    patches a model's constant between calls) that returns their scores, infinite where
+    unknown, and asserts none is missed or another class."""
+    from metro.sim.parts_scene import demo_camera, render_parts_scene
+
+    catalogue = default_parts()
+    one = replace(
+        catalogue, parts=tuple(p for p in catalogue.parts if p.kind != "solid" or p.name == name)
+    )
+    scene = render_parts_scene(
+        one, [name] * 16, demo_camera(), np.random.default_rng(seed), lighting
+    )
+    view = PlaneView.from_transform(demo_transform())
+
+    def scores():
+        located, _ = locate_parts(scene.image, Locator(view, one, PickOptions()))
+        found = match(located, scene.truth)
+        assert all(p is not None and p.cls in (name, "unknown") for _, p, _ in found)
+        return [p.score if p.cls == name else math.inf for _, p, _ in found]
+
+    return scores
+
+
 @pytest.mark.slow
 def test_back_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
     """A back-lit triangular prism's 60 degree vertices, blurred by the lens and thresholded at
@@ -338,22 +363,9 @@ def test_back_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
     some over 3 sigma (on the study's seeds a few over the acceptance's 6: unknown); a blur
     twice the camera's over-rounds them (some over 2 sigma)."""
     from metro.robot.vision import locate
-    from metro.sim.parts_scene import demo_camera, render_parts_scene
 
-    catalogue = default_parts()
-    name = next(p.name for p in catalogue.parts if p.kind == "solid" and p.shape == "tri_prism")
-    one = replace(
-        catalogue, parts=tuple(p for p in catalogue.parts if p.kind != "solid" or p.name == name)
-    )
-    scene = render_parts_scene(one, [name] * 16, demo_camera(), np.random.default_rng(7120), "back")
-    view = PlaneView.from_transform(demo_transform())
-
-    def scores():
-        located, _ = locate_parts(scene.image, Locator(view, one, PickOptions()))
-        found = match(located, scene.truth)
-        assert all(p is not None and p.cls in (name, "unknown") for _, p, _ in found)
-        return [p.score if p.cls == name else math.inf for _, p, _ in found]
-
+    solids = [p for p in default_parts().parts if p.kind == "solid"]
+    scores = _sixteen_scores(next(p.name for p in solids if p.shape == "tri_prism"), 7120, "back")
     blur = locate.BACK_BLUR_PX
     assert max(scores()) < 1.5
     monkeypatch.setattr(locate, "BACK_BLUR_PX", 0.0)
@@ -370,25 +382,10 @@ def test_front_lit_triangle_tips_are_rounded_by_the_blur(monkeypatch):
     the sharp polygon scores one over 5 (on the point tuning seeds two over the acceptance's 6:
     unknown)."""
     from metro.robot.vision import locate
-    from metro.sim.parts_scene import demo_camera, render_parts_scene
 
-    catalogue = default_parts()
-    solids = [p for p in catalogue.parts if p.kind == "solid"]
+    solids = [p for p in default_parts().parts if p.kind == "solid"]
     name = next(p.name for p in solids if p.shape == "tri_prism" and p.colour == "green")
-    one = replace(
-        catalogue, parts=tuple(p for p in catalogue.parts if p.kind != "solid" or p.name == name)
-    )
-    scene = render_parts_scene(
-        one, [name] * 16, demo_camera(), np.random.default_rng(7121), "point"
-    )
-    view = PlaneView.from_transform(demo_transform())
-
-    def scores():
-        located, _ = locate_parts(scene.image, Locator(view, one, PickOptions()))
-        found = match(located, scene.truth)
-        assert all(p is not None and p.cls in (name, "unknown") for _, p, _ in found)
-        return [p.score if p.cls == name else math.inf for _, p, _ in found]
-
+    scores = _sixteen_scores(name, 7121, "point")
     assert max(scores()) < 3.5
     monkeypatch.setattr(locate, "FRONT_VERTEX_BLUR_PX", 0.0)
     assert max(scores()) > 5.0
