@@ -929,6 +929,12 @@ class Locator:
                     if obs.area > 1.5 * biggest or len(obs_holes) > 3
                     else "matches no catalogue part"
                 ) + f" (area {obs.area:.0f} mm2, {len(obs_holes)} hole(s))"
+            # front light: a shadow across a plate's hole (back light casts none: unchanged)
+            plate = self._plate_outline(outer_mm, sigma) if self.lit_from_front else None
+            if plate is not None:  # its holes do not match: placed by its outline
+                name, centre = plate
+                reason += f"; the outline of a {name}, its holes not all seen"
+                base = {**base, "x_mm": float(centre[0]), "y_mm": float(centre[1])}
             return Located(cls="unknown", reason=reason, **{**base, "colour": colour})
         # colour decides between solids of the same shape (measured only when it can matter)
         solids = [f for f in fits_ok if f.part.kind == "solid"]
@@ -983,6 +989,72 @@ class Locator:
                 **{**base, "colour": colour},
             )
         return self._result(best, obs, obs_holes, blob, colour, base, coverage, jacobian)
+
+    def _plate_outline(self, outer_mm: np.ndarray, sigma_mm: float):
+        """A plate's (name, footprint centre) from a blob's outer outline alone, or None.
+
+        A shadow across a plate's hole joins it to the outside or splits it (raking light):
+        the holes no longer match, but the outline's hull is still the plate's rectangle where
+        its sides are seen. Its axis: the hull's edges that lie within PLATE_AXIS_DEG of the
+        least-area rectangle's (a corner cut by a shadow leaves a slanted edge, left out);
+        its centre: the hull's mid-extent along both axes, against the same of the predicted
+        silhouette (so the top's parallax cancels). Accepted only when both extents are the
+        plate's within PLATE_EXTENT_SIGMA edge sigmas, no outline point lies beyond the
+        predicted silhouette by that much (nothing else in the blob) and the outline runs on
+        the predicted rectangle's sides for PLATE_SIDES_SEEN of their length.
+        """
+        plates = [p for p in self.catalogue.parts if p.kind == "plate"]
+        if not plates or len(outer_mm) < 8:
+            return None
+        hull = cv2.convexHull(outer_mm.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+        (_, _), (w, h), ang = cv2.minAreaRect(hull.astype(np.float32))
+        theta0 = math.radians(ang) + (math.pi / 2 if h > w else 0.0)
+        edges = np.roll(hull, -1, axis=0) - hull
+        lengths = np.hypot(edges[:, 0], edges[:, 1])
+        phi = np.arctan2(edges[:, 1], edges[:, 0])
+        off = (phi - theta0 + math.pi / 4) % (math.pi / 2) - math.pi / 4
+        keep = np.abs(off) < math.radians(PLATE_AXIS_DEG)
+        if lengths[keep].sum() <= 0:
+            return None
+        theta = (
+            theta0
+            + float(
+                np.arctan2(
+                    (lengths[keep] * np.sin(4 * off[keep])).sum(),
+                    (lengths[keep] * np.cos(4 * off[keep])).sum(),
+                )
+            )
+            / 4
+        )
+        axes = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
+        tol = PLATE_EXTENT_SIGMA * sigma_mm
+        for part in plates:
+            centre = hull.mean(axis=0)
+            for _ in range(2):
+                sil, _ = self._predict(part, centre, theta)
+                ph = np.vstack(sil.pieces)
+                po, pp = hull @ axes.T, ph @ axes.T
+                ext_o = po.max(axis=0) - po.min(axis=0)
+                ext_p = pp.max(axis=0) - pp.min(axis=0)
+                mid_o = (po.max(axis=0) + po.min(axis=0)) / 2
+                mid_p = (pp.max(axis=0) + pp.min(axis=0)) / 2
+                centre = centre + (mid_o - mid_p) @ axes
+            if np.any(np.abs(ext_o - ext_p) > tol):
+                continue
+            sil, _ = self._predict(part, centre, theta)
+            pred = cv2.convexHull(np.vstack(sil.pieces).astype(np.float32))
+            d_out = np.array(
+                [cv2.pointPolygonTest(pred, (float(x), float(y)), True) for x, y in outer_mm]
+            )
+            if d_out.min() < -tol:  # some of the blob beyond the plate: not the plate alone
+                continue
+            seen = np.abs(d_out) <= tol
+            steps = np.hypot(*(np.roll(outer_mm, -1, axis=0) - outer_mm).T)
+            perimeter = cv2.arcLength(pred, True)
+            if (steps * (seen & np.roll(seen, -1))).sum() < PLATE_SIDES_SEEN * perimeter:
+                continue
+            return part.name, centre
+        return None
 
     def shadow_cut_bolt(
         self,
@@ -1503,6 +1575,12 @@ def _counted_area(contour: np.ndarray, hole: bool) -> float:
 
 
 #: Grey-level areas: the blurred edge is summed over this many px either side of the outline;
+#: a plate found by its outline alone (Locator._plate_outline): the hull's edges within this
+#: of its axis, the extents within this many edge sigmas, its sides seen for this fraction
+PLATE_AXIS_DEG = 10.0
+PLATE_EXTENT_SIGMA = 5.0
+PLATE_SIDES_SEEN = 0.6
+
 #: the plate's level is taken at least GREY_RING_PX[0] px from any part within
 #: GREY_RING_PX[1] px of the blob's box, the part's from inside.
 GREY_REACH_PX = 3

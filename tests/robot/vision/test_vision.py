@@ -124,6 +124,61 @@ def test_a_plates_holes_say_which_way_round_by_their_areas(catalogue):
     assert _holes_miss_mm([], regions[0]) == math.inf
 
 
+def _notched_plate(locator, catalogue, centre, theta, notch=True, corner=True, longer=0.0):
+    """The predicted outline of the hole plate at (centre, theta) on ``locator``'s plane, 0.2 mm
+    apart, with a shadow's notch 15 mm deep and 20 mm wide into a long side towards its square
+    hole and a corner cut 12 mm (a cube's shadow across it under raking light: tuning 106-108);
+    ``longer`` mm added to its length (a plate that is not the catalogue's)."""
+    part = catalogue.by_name["hole plate"]
+    sil, _ = locator._predict(part, np.asarray(centre, float), theta)
+    hull = cv2.convexHull(np.vstack(sil.pieces).astype(np.float32)).reshape(-1, 2)
+    ring = np.vstack([hull, hull[:1]]).astype(np.float64)
+    pts = []
+    for a, b in zip(ring[:-1], ring[1:], strict=True):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / 0.2)))
+        pts.append(a + (b - a) * np.arange(n)[:, None] / n)
+    pts = np.vstack(pts)
+    c, s = math.cos(theta), math.sin(theta)
+    local = (pts - centre) @ np.array([[c, -s], [s, c]])  # the plate's frame: x along its length
+    local[:, 0] += np.sign(local[:, 0]) * longer / 2
+    if notch:
+        inside = (local[:, 0] > 30.0) & (local[:, 0] < 50.0) & (local[:, 1] > 20.0)
+        local[inside, 1] = 10.0
+    if corner:
+        cut = local[:, 0] - local[:, 1] - (75.0 + 25.0 - 12.0)
+        local[cut > 0] -= cut[cut > 0, None] * np.array([0.5, -0.5])
+    return centre + local @ np.array([[c, s], [-s, c]])
+
+
+@pytest.mark.slow  # ~1 s: the locator's tables and 13 outlines
+def test_a_plate_whose_holes_a_shadow_crosses_is_placed_by_its_outline(cell, catalogue):
+    """A shadow across the hole plate's square hole joins it to the outside (raking tuning
+    106-108: the plate unknown, its centre, the blob's centroid, 8-11 mm off, so missed): its
+    outline's hull is still the plate's rectangle where its sides are seen, and gives its
+    centre. Twins: the notched outline's centroid (the old centre) is > 2 mm off; a plate
+    2 mm longer than the catalogue's, or one with a part touching it, is not placed."""
+    view = camera_plane_view(cell.camera)
+    locator = Locator(view, catalogue, PickOptions())
+    sigma = 0.15  # mm: a front-lit edge's at the demo camera
+    for centre, theta in (((150.0, 110.0), 0.4), ((90.0, 160.0), -1.2), ((250.0, 70.0), 2.5)):
+        centre = np.array(centre)
+        outline = _notched_plate(locator, catalogue, centre, theta)
+        found = locator._plate_outline(outline, sigma)
+        assert found is not None and found[0] == "hole plate"
+        assert np.linalg.norm(found[1] - centre) < 0.2  # mm
+        old = region_of([outline], powers=()).centroid  # the unknown's centre before
+        assert np.linalg.norm(old - centre) > 2.0
+        longer = _notched_plate(locator, catalogue, centre, theta, longer=2.0)
+        assert locator._plate_outline(longer, sigma) is None
+        c, s = math.cos(theta), math.sin(theta)
+        touching = outline.copy()  # a 10 mm bump on its +x end (a washer against it)
+        end = (outline - centre) @ np.array([c, s]) > 70.0
+        touching[end] += 8.0 * np.array([c, s])
+        assert locator._plate_outline(touching, sigma) is None
+    whole = _notched_plate(locator, catalogue, centre, theta, notch=False, corner=False)
+    assert np.linalg.norm(locator._plate_outline(whole, sigma)[1] - centre) < 0.05
+
+
 # --- segmentation ------------------------------------------------------------------------------
 
 
