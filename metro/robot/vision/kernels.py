@@ -33,17 +33,11 @@ __all__ = [
 
 
 @njit(cache=True)
-def region_moments(points: np.ndarray, ends: np.ndarray, signs: np.ndarray, top: int) -> tuple:
-    """The signed polygons' edges about the region's centroid and its integrals.
-
-    ``points`` (n, 2) float64 mm: the polygons one after the other, polygon ``k`` ending (not
-    inclusive) at ``ends[k]``, counted with ``signs[k]`` (each polygon's own area positive,
-    whichever way it runs); a vertex equal to the next is dropped. Returns the edges' starts
-    and ends (complex, relative to the centroid), each edge's weight (its polygon's sign, times
-    -1 for a clockwise polygon), the area (<= 0: no region), the centroid (complex) and the
-    integrals of ``(z - centroid)^n dA`` for n = 0..``top`` (entry 0 unused), by the
-    triangle fan about the origin (``integral z^n dA = 2 S sum_k a^k b^(n-k) / ((n+1)(n+2))``).
-    """
+def _signed_edges(points: np.ndarray, ends: np.ndarray, signs: np.ndarray) -> tuple:
+    """The polygons' edges (starts ``z``, ends ``b``, complex) with repeated vertices dropped,
+    each edge's weight (its polygon's sign, times -1 for a clockwise polygon), their count ``m``
+    (the arrays' first ``m`` entries hold them) and the kept vertices' sum: the first step of
+    :func:`region_moments` and :func:`region_area`."""
     n = points.shape[0]
     z = np.empty(n, np.complex128)
     b = np.empty(n, np.complex128)
@@ -69,6 +63,22 @@ def region_moments(points: np.ndarray, ends: np.ndarray, signs: np.ndarray, top:
             weight[i] = w
             total += z[i]
         start = end
+    return z, b, weight, m, total
+
+
+@njit(cache=True)
+def region_moments(points: np.ndarray, ends: np.ndarray, signs: np.ndarray, top: int) -> tuple:
+    """The signed polygons' edges about the region's centroid and its integrals.
+
+    ``points`` (n, 2) float64 mm: the polygons one after the other, polygon ``k`` ending (not
+    inclusive) at ``ends[k]``, counted with ``signs[k]`` (each polygon's own area positive,
+    whichever way it runs); a vertex equal to the next is dropped. Returns the edges' starts
+    and ends (complex, relative to the centroid), each edge's weight (its polygon's sign, times
+    -1 for a clockwise polygon), the area (<= 0: no region), the centroid (complex) and the
+    integrals of ``(z - centroid)^n dA`` for n = 0..``top`` (entry 0 unused), by the
+    triangle fan about the origin (``integral z^n dA = 2 S sum_k a^k b^(n-k) / ((n+1)(n+2))``).
+    """
+    z, b, weight, m, total = _signed_edges(points, ends, signs)
     z, b, weight = z[:m], b[:m], weight[:m]
     moments = np.zeros(top + 1, np.complex128)
     if m == 0:
@@ -108,31 +118,7 @@ def region_area(points: np.ndarray, ends: np.ndarray, signs: np.ndarray) -> floa
     """:func:`region_moments`' area alone, its operations in its order (to the bit), without
     its edges and integrals: a front-lit bolt's band is solved for its area, thousands of
     unions of a few dozen points a frame, whose arrays cost more to hand back than the sums."""
-    n = points.shape[0]
-    z = np.empty(n, np.complex128)
-    b = np.empty(n, np.complex128)
-    weight = np.empty(n)
-    m = 0
-    start = 0
-    total = 0j
-    for k in range(len(ends)):
-        end = ends[k]
-        first = m
-        for i in range(start, end):
-            j = i + 1 if i + 1 < end else start
-            if points[i, 0] != points[j, 0] or points[i, 1] != points[j, 1]:
-                z[m] = complex(points[i, 0], points[i, 1])
-                m += 1
-        twice = 0.0
-        for i in range(first, m):
-            nxt = z[i + 1] if i + 1 < m else z[first]
-            b[i] = nxt
-            twice += z[i].real * nxt.imag - z[i].imag * nxt.real
-        w = signs[k] if twice >= 0 else -signs[k]
-        for i in range(first, m):
-            weight[i] = w
-            total += z[i]
-        start = end
+    z, b, weight, m, total = _signed_edges(points, ends, signs)
     if m == 0:
         return 0.0
     origin = total / m
