@@ -167,7 +167,7 @@ def test_twin_a_part_under_the_noise_gives_no_fit():
 
 
 def test_a_nuts_across_flats_and_hole_from_their_own_edges():
-    nut, image = _nut_image()
+    nut, image = _nut_image(1.0, 1.0)
     fit = _fit(nut, image, turn_deg=-2.0)
     assert fit is not None and fit.pose_ok
     assert np.hypot(*(fit.centre - CENTRE)) < 0.02
@@ -588,24 +588,11 @@ def test_twin_a_curved_edge_taken_for_a_straight_one_is_found_inside_its_circle(
     assert _disc_radius_px(8.0, hole, curved=False) - 8.0 < -0.06
 
 
-def _nut_image():
-    """An M12 nut with its hole, drawn at CENTRE, THETA: the part and its image."""
-    nut = _part("M12 nut")
-    image = _render(
-        hole_polygon("hexagon", nut.across_flats),
-        nut.thickness,
-        CENTRE,
-        THETA,
-        hole=hole_polygon("circle", nut.hole_diameter),
-    )
-    return nut, image
-
-
 def test_a_pose_a_loose_dimension_spoils_is_fitted_again_without_it(monkeypatch):
     # an M6 nut's hole rim partly another step (a shadow's line across its lit wall): the hole
     # determined only loosely and the pose with it not; fitted again without the hole, the pose
     # is (raking tuning seed 111: the outline's yaw, 1.78 deg off, kept otherwise)
-    nut, image = _nut_image()
+    nut, image = _nut_image(1.0, 1.0)
     real = edges._fit_edges
     calls = []
 
@@ -625,7 +612,7 @@ def test_a_pose_a_loose_dimension_spoils_is_fitted_again_without_it(monkeypatch)
 
 
 def test_twin_a_pose_not_determined_without_the_loose_dimension_either_is_not_taken(monkeypatch):
-    nut, image = _nut_image()
+    nut, image = _nut_image(1.0, 1.0)
     real = edges._fit_edges
 
     def spoiled(part, model, centre, theta, gray, view, project, noise, aside_keys):
